@@ -1,0 +1,28 @@
+// rotor_phase_f64.wgsl — phase snippet of the f64 kernel (pasted at `//@PHASE` of rotor.wgsl).
+// naga has no f64 sin/cos, so phases come from the host: at the start of every revolution
+// (cos, sin) of 2π·frac(κ r) from `rev_phase` (computed in f64), and per half step the
+// fixed rotations by π/N (shaft) and πκ/N (cage) from the lane parameters. At most 2N
+// rotations accumulate before the next re-anchoring (error ~ 2N · 1e-16).
+
+fn phase_first(lp: LaneParams, rev: u32) -> Phase {
+    var p: Phase;
+    p.cphi = real(1.0);
+    p.sphi = real(0.0);
+    p.ccage = rev_phase[2u * rev];
+    p.scage = rev_phase[2u * rev + 1u];
+    return p;
+}
+
+fn phase_next(lp: LaneParams, p: Phase, half: u32, rev: u32) -> Phase {
+    var q: Phase;
+    q.cphi = p.cphi * lp.shaft_half_cos - p.sphi * lp.shaft_half_sin;
+    q.sphi = p.sphi * lp.shaft_half_cos + p.cphi * lp.shaft_half_sin;
+    q.ccage = p.ccage * lp.cage_half_cos - p.scage * lp.cage_half_sin;
+    q.scage = p.scage * lp.cage_half_cos + p.ccage * lp.cage_half_sin;
+    return q;
+}
+
+// The power law needs pow, which f64 lacks; the host rejects law 2 for f64 batches.
+fn power_law(d: real, k: real, n: real) -> real {
+    return real(0.0);
+}

@@ -1,0 +1,65 @@
+//! Input errors: every rejected value names its key, the value and what is allowed.
+
+use std::fmt;
+
+/// A parameter or spec value that is not allowed. The binary exits with code 2 on it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub struct InputError {
+    /// The key or parameter name, e.g. `rotor.mass_kg`.
+    pub key: String,
+    /// The offending value as the user wrote it (or as it was computed).
+    pub value: String,
+    /// What would have been accepted.
+    pub allowed: String,
+}
+
+impl fmt::Display for InputError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "invalid `{}` = {}: {}",
+            self.key, self.value, self.allowed
+        )
+    }
+}
+
+impl InputError {
+    pub fn new(
+        key: impl Into<String>,
+        value: impl fmt::Display,
+        allowed: impl Into<String>,
+    ) -> Self {
+        Self {
+            key: key.into(),
+            value: value.to_string(),
+            allowed: allowed.into(),
+        }
+    }
+}
+
+/// Checks that `value` is finite and strictly positive.
+pub fn positive(key: &str, value: f64) -> Result<(), InputError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(InputError::new(key, value, "must be a finite number > 0"))
+    }
+}
+
+/// Checks that `value` is finite and not negative.
+pub fn non_negative(key: &str, value: f64) -> Result<(), InputError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(InputError::new(key, value, "must be a finite number >= 0"))
+    }
+}
+
+/// Checks that `value` is finite.
+pub fn finite(key: &str, value: f64) -> Result<(), InputError> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(InputError::new(key, value, "must be a finite number"))
+    }
+}

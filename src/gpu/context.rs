@@ -1,0 +1,320 @@
+//! GPU adapter discovery and selection, device creation (SHADER_F64 when present), and the error type `GpuError` of the whole `gpu` module.
+
+use std::sync::{Arc, Mutex};
+
+/// Everything that can go wrong on the GPU path, in words a user can act on.
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    #[error("no GPU adapter found: {0}")]
+    NoAdapter(String),
+    #[error("adapter `{0}` does not support 64-bit floats (SHADER_F64); use f32 or another adapter")]
+    NoF64(String),
+    #[error("could not open a device on adapter `{adapter}`: {reason}")]
+    DeviceRequest { adapter: String, reason: String },
+    #[error("shader error:\n{0}")]
+    Shader(String),
+    #[error("GPU validation error: {0}")]
+    Validation(String),
+    #[error("GPU out of memory: {0}")]
+    OutOfMemory(String),
+    #[error("GPU internal error: {0}")]
+    Internal(String),
+    #[error("GPU device lost: {0}")]
+    DeviceLost(String),
+    #[error("reading results back from the GPU failed: {0}")]
+    Readback(String),
+    #[error("invalid batch input: {0}")]
+    InvalidInput(String),
+    #[error("batch exceeds adapter limits: {0}")]
+    Limits(String),
+    #[error(
+        "device step counter of lane {lane} is {got}, expected {expected}: the driver cut the \
+         kernel's loops short (llvmpipe stops them after 65535 iterations); results discarded"
+    )]
+    StepCountMismatch { lane: usize, expected: u64, got: u64 },
+}
+
+impl GpuError {
+    fn from_wgpu(e: wgpu::Error) -> Self {
+        match e {
+            wgpu::Error::OutOfMemory { source } => GpuError::OutOfMemory(source.to_string()),
+            wgpu::Error::Validation { description, .. } => GpuError::Validation(description),
+            wgpu::Error::Internal { description, .. } => GpuError::Internal(description),
+        }
+    }
+}
+
+/// One adapter, as the `info` listing shows it.
+#[derive(Clone, Debug)]
+pub struct AdapterSummary {
+    pub name: String,
+    /// "DiscreteGpu", "IntegratedGpu", "Cpu", ...
+    pub device_type: String,
+    /// "Vulkan", "Metal", "Dx12", "Gl", ...
+    pub backend: String,
+    pub driver: String,
+    pub driver_info: String,
+    /// SHADER_F64 supported (needed by the f64 kernel).
+    pub shader_f64: bool,
+    pub max_buffer_size_bytes: u64,
+    pub max_storage_buffer_binding_size_bytes: u64,
+    pub max_storage_buffers_per_shader_stage: u32,
+    pub max_compute_workgroups_per_dimension: u32,
+    pub max_compute_invocations_per_workgroup: u32,
+}
+
+impl AdapterSummary {
+    fn of(adapter: &wgpu::Adapter) -> Self {
+        let info = adapter.get_info();
+        let limits = adapter.limits();
+        AdapterSummary {
+            name: info.name,
+            device_type: format!("{:?}", info.device_type),
+            backend: format!("{:?}", info.backend),
+            driver: info.driver,
+            driver_info: info.driver_info,
+            shader_f64: adapter.features().contains(wgpu::Features::SHADER_F64),
+            max_buffer_size_bytes: limits.max_buffer_size,
+            max_storage_buffer_binding_size_bytes: limits.max_storage_buffer_binding_size,
+            max_storage_buffers_per_shader_stage: limits.max_storage_buffers_per_shader_stage,
+            max_compute_workgroups_per_dimension: limits.max_compute_workgroups_per_dimension,
+            max_compute_invocations_per_workgroup: limits.max_compute_invocations_per_workgroup,
+        }
+    }
+}
+
+impl std::fmt::Display for AdapterSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} [{} / {}] driver {} {} | f64: {} | max buffer {} MiB, max storage binding {} MiB, \
+             {} storage buffers/stage, {} workgroups/dim, {} invocations/workgroup",
+            self.name,
+            self.device_type,
+            self.backend,
+            self.driver,
+            self.driver_info,
+            if self.shader_f64 { "yes" } else { "no" },
+            self.max_buffer_size_bytes >> 20,
+            self.max_storage_buffer_binding_size_bytes >> 20,
+            self.max_storage_buffers_per_shader_stage,
+            self.max_compute_workgroups_per_dimension,
+            self.max_compute_invocations_per_workgroup,
+        )
+    }
+}
+
+fn instance() -> wgpu::Instance {
+    wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
+}
+
+fn compute_capable(a: &wgpu::Adapter) -> bool {
+    a.get_downlevel_capabilities()
+        .flags
+        .contains(wgpu::DownlevelFlags::COMPUTE_SHADERS)
+}
+
+/// All adapters wgpu can see (for an `info` listing), compute-capable or not.
+pub fn list_adapters() -> Vec<AdapterSummary> {
+    let inst = instance();
+    pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()))
+        .iter()
+        .map(AdapterSummary::of)
+        .collect()
+}
+
+/// How to pick an adapter.
+#[derive(Clone, Debug, Default)]
+pub struct AdapterChoice {
+    /// Case-insensitive substring of the adapter name (e.g. from `WGPU_ADAPTER_NAME`).
+    pub name_contains: Option<String>,
+    /// Refuse adapters without SHADER_F64.
+    pub require_f64: bool,
+}
+
+impl AdapterChoice {
+    /// Name filter from the `WGPU_ADAPTER_NAME` environment variable, if set.
+    pub fn from_env() -> Self {
+        AdapterChoice {
+            name_contains: std::env::var("WGPU_ADAPTER_NAME")
+                .ok()
+                .filter(|s| !s.is_empty()),
+            require_f64: false,
+        }
+    }
+}
+
+/// An open device with its queue and an error sink for uncaptured errors and device loss.
+pub struct GpuContext {
+    pub adapter: wgpu::Adapter,
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub summary: AdapterSummary,
+    errors: Arc<Mutex<Vec<GpuError>>>,
+}
+
+impl std::fmt::Debug for GpuContext {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GpuContext")
+            .field("adapter", &self.summary.name)
+            .finish()
+    }
+}
+
+fn type_rank(t: wgpu::DeviceType) -> u32 {
+    match t {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Other => 3,
+        wgpu::DeviceType::Cpu => 4,
+    }
+}
+
+impl GpuContext {
+    /// Picks an adapter (discrete before integrated before CPU, f64-capable first) and opens a
+    /// device with the adapter's own limits and SHADER_F64 when the adapter has it.
+    pub fn new(choice: &AdapterChoice) -> Result<Self, GpuError> {
+        let inst = instance();
+        let all = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
+        if all.is_empty() {
+            return Err(GpuError::NoAdapter(
+                "wgpu enumerated no adapters (is a Vulkan/Metal/DX12 driver installed? on Linux \
+                 without a GPU install mesa-vulkan-drivers for llvmpipe)"
+                    .into(),
+            ));
+        }
+        let names: Vec<String> = all.iter().map(|a| a.get_info().name).collect();
+        let mut cands: Vec<wgpu::Adapter> = all
+            .into_iter()
+            .filter(compute_capable)
+            .filter(|a| match &choice.name_contains {
+                Some(n) => a
+                    .get_info()
+                    .name
+                    .to_lowercase()
+                    .contains(&n.to_lowercase()),
+                None => true,
+            })
+            .collect();
+        if choice.require_f64 {
+            let before = cands.len();
+            cands.retain(|a| a.features().contains(wgpu::Features::SHADER_F64));
+            if before > 0 && cands.is_empty() {
+                return Err(GpuError::NoF64(
+                    choice.name_contains.clone().unwrap_or_else(|| names.join(", ")),
+                ));
+            }
+        }
+        cands.sort_by_key(|a| {
+            (
+                type_rank(a.get_info().device_type),
+                !a.features().contains(wgpu::Features::SHADER_F64),
+                a.get_info().backend != wgpu::Backend::Vulkan,
+            )
+        });
+        let Some(adapter) = cands.into_iter().next() else {
+            return Err(GpuError::NoAdapter(format!(
+                "no compute-capable adapter matches{}; adapters seen: {}",
+                choice
+                    .name_contains
+                    .as_ref()
+                    .map(|n| format!(" name `{n}`"))
+                    .unwrap_or_default(),
+                names.join(", ")
+            )));
+        };
+        Self::with_adapter(adapter)
+    }
+
+    /// Opens a device on a given adapter.
+    pub fn with_adapter(adapter: wgpu::Adapter) -> Result<Self, GpuError> {
+        let summary = AdapterSummary::of(&adapter);
+        let features = if summary.shader_f64 {
+            wgpu::Features::SHADER_F64
+        } else {
+            wgpu::Features::empty()
+        };
+        let desc = wgpu::DeviceDescriptor {
+            label: Some("sweep-gpu"),
+            required_features: features,
+            required_limits: adapter.limits(),
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        };
+        let (device, queue) =
+            pollster::block_on(adapter.request_device(&desc)).map_err(|e| {
+                GpuError::DeviceRequest {
+                    adapter: summary.name.clone(),
+                    reason: e.to_string(),
+                }
+            })?;
+        let errors: Arc<Mutex<Vec<GpuError>>> = Arc::default();
+        let sink = errors.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            if let Ok(mut v) = sink.lock() {
+                v.push(GpuError::from_wgpu(e));
+            }
+        }));
+        let sink = errors.clone();
+        device.set_device_lost_callback(move |reason, msg| {
+            if reason != wgpu::DeviceLostReason::Destroyed {
+                if let Ok(mut v) = sink.lock() {
+                    v.push(GpuError::DeviceLost(format!("{reason:?}: {msg}")));
+                }
+            }
+        });
+        Ok(GpuContext {
+            adapter,
+            device,
+            queue,
+            summary,
+            errors,
+        })
+    }
+
+    /// Adapter from `WGPU_ADAPTER_NAME` (if set), else the best one.
+    pub fn from_env() -> Result<Self, GpuError> {
+        Self::new(&AdapterChoice::from_env())
+    }
+
+    /// Does the device run f64 kernels?
+    pub fn has_f64(&self) -> bool {
+        self.device.features().contains(wgpu::Features::SHADER_F64)
+    }
+
+    /// Returns the first error reported asynchronously (uncaptured error, device loss), if any.
+    pub fn take_error(&self) -> Result<(), GpuError> {
+        let mut v = self.errors.lock().map_err(|_| {
+            GpuError::Internal("error sink poisoned".into())
+        })?;
+        if v.is_empty() {
+            Ok(())
+        } else {
+            Err(v.remove(0))
+        }
+    }
+
+    /// Runs `f` inside validation + out-of-memory error scopes and returns the first error.
+    pub fn scoped<T>(&self, f: impl FnOnce() -> T) -> Result<T, GpuError> {
+        let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let val = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let out = f();
+        let e_val = pollster::block_on(val.pop());
+        let e_oom = pollster::block_on(oom.pop());
+        if let Some(e) = e_val.or(e_oom) {
+            return Err(GpuError::from_wgpu(e));
+        }
+        self.take_error()?;
+        Ok(out)
+    }
+
+    /// Blocks until all submitted work is done.
+    pub fn wait(&self) -> Result<(), GpuError> {
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| GpuError::DeviceLost(e.to_string()))?;
+        self.take_error()
+    }
+}

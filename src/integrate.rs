@@ -1,0 +1,163 @@
+//! The f64 reference integrator: fixed-step RK4 with time counted in shaft revolutions and an
+//! integer number of steps per revolution (MODEL.md §6).
+
+use crate::model::rhs::rk4_step;
+use crate::model::{Coeffs, Phase, State, System};
+use crate::statics::equilibrium_under;
+use std::f64::consts::{PI, TAU};
+
+/// The step never exceeds `1/STEPS_PER_LINEAR_PERIOD` of the fastest linearised period.
+pub const STEPS_PER_LINEAR_PERIOD: f64 = 32.0;
+
+/// A displacement beyond this (m) means the point has diverged (the bearing would be gone).
+pub const DIVERGENCE_LIMIT_M: f64 = 1e-2;
+
+/// Fewest steps per revolution at `speed_rad_s` so that `h ≤ T_min / STEPS_PER_LINEAR_PERIOD`.
+///
+/// `T_min = 2π/ω_max`, with `ω_max` the larger linearised natural frequency at the static
+/// equilibrium under the peak load `m (g + e ω²)`, a stiffer point than gravity alone.
+pub fn min_steps_per_rev(system: &System, speed_rad_s: f64) -> u32 {
+    let r = &system.rotor;
+    let load = r.mass_kg * (r.gravity_m_s2.abs() + r.eccentricity_m * speed_rad_s * speed_rad_s);
+    let omega_max = match equilibrium_under(system, 0.0, [0.0, load]) {
+        Ok(eq) => eq.natural_freq_rad_s[1],
+        Err(_) => return u32::MAX,
+    };
+    (STEPS_PER_LINEAR_PERIOD * omega_max / speed_rad_s)
+        .ceil()
+        .max(1.0) as u32
+}
+
+/// Why a trajectory stopped early.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum Failure {
+    #[error("state became non-finite at revolution {rev}, step {step}")]
+    NonFinite { rev: u64, step: u32 },
+    #[error("displacement exceeded {DIVERGENCE_LIMIT_M} m at revolution {rev}, step {step}")]
+    Diverged { rev: u64, step: u32 },
+}
+
+/// What the observer sees once per step: the state at the start of step `step` of
+/// revolution `rev`, and the largest ball deformation (m) at that state.
+#[derive(Debug, Clone, Copy)]
+pub struct StepView<'a> {
+    pub rev: u64,
+    pub step: u32,
+    pub state: &'a State<f64>,
+    pub max_deformation_m: f64,
+}
+
+/// One rotor instance integrated at one speed, resumable (continuation changes the speed and
+/// carries on from the state reached).
+#[derive(Debug, Clone)]
+pub struct Trajectory {
+    coeffs: Coeffs<f64>,
+    steps_per_rev: u32,
+    cage_ratio: f64,
+    /// Step size, s.
+    h_s: f64,
+    /// `cos, sin` of the shaft angle at each half step of a revolution (`2N + 1` entries).
+    shaft: Vec<(f64, f64)>,
+    /// State `[x m, y m, vx m/s, vy m/s]` at the start of revolution `rev`.
+    pub state: State<f64>,
+    /// Revolutions done since the start (the cage phase depends on it).
+    pub rev: u64,
+}
+
+impl Trajectory {
+    /// A trajectory of `system` at `speed_rad_s` (> 0) with `steps_per_rev` steps per
+    /// revolution, starting from `initial` at revolution 0.
+    pub fn new(system: &System, speed_rad_s: f64, steps_per_rev: u32, initial: State<f64>) -> Self {
+        let mut t = Trajectory {
+            coeffs: Coeffs::new(system, speed_rad_s),
+            steps_per_rev,
+            cage_ratio: system.bearing.cage_ratio(),
+            h_s: 0.0,
+            shaft: Vec::new(),
+            state: initial,
+            rev: 0,
+        };
+        t.set_speed(system, speed_rad_s, steps_per_rev);
+        t
+    }
+
+    /// Changes the speed (and step count) keeping the state and revolution count.
+    pub fn set_speed(&mut self, system: &System, speed_rad_s: f64, steps_per_rev: u32) {
+        self.coeffs = Coeffs::new(system, speed_rad_s);
+        self.steps_per_rev = steps_per_rev;
+        self.h_s = TAU / (speed_rad_s * steps_per_rev as f64);
+        let n = steps_per_rev as f64;
+        self.shaft = (0..=2 * steps_per_rev)
+            .map(|i| (PI * i as f64 / n).sin_cos())
+            .map(|(s, c)| (c, s))
+            .collect();
+    }
+
+    /// Steps per revolution in use.
+    pub fn steps_per_rev(&self) -> u32 {
+        self.steps_per_rev
+    }
+
+    /// Step size in s.
+    pub fn step_s(&self) -> f64 {
+        self.h_s
+    }
+
+    /// Integrates `revs` revolutions, calling `observer` at the start of every step.
+    pub fn run(
+        &mut self,
+        revs: u64,
+        mut observer: impl FnMut(StepView<'_>),
+    ) -> Result<(), Failure> {
+        let n = self.steps_per_rev;
+        let half_step_cage = self.cage_ratio / (2 * n) as f64;
+        for _ in 0..revs {
+            // Cage phase in revolutions at this revolution's start, reduced in f64.
+            let cage0 = (self.cage_ratio * self.rev as f64).fract();
+            let cage = |i: u32| {
+                let (s, c) = (TAU * (cage0 + half_step_cage * i as f64)).sin_cos();
+                (c, s)
+            };
+            let mut cage_start = cage(0);
+            for k in 0..n {
+                let i = 2 * k;
+                let start = Phase {
+                    shaft: self.shaft[i as usize],
+                    cage: cage_start,
+                };
+                let mid = Phase {
+                    shaft: self.shaft[i as usize + 1],
+                    cage: cage(i + 1),
+                };
+                let end = Phase {
+                    shaft: self.shaft[i as usize + 2],
+                    cage: cage(i + 2),
+                };
+                let (next, max_d) =
+                    rk4_step(&self.coeffs, &self.state, self.h_s, &start, &mid, &end);
+                observer(StepView {
+                    rev: self.rev,
+                    step: k,
+                    state: &self.state,
+                    max_deformation_m: max_d,
+                });
+                if !next.iter().all(|v| v.is_finite()) {
+                    return Err(Failure::NonFinite {
+                        rev: self.rev,
+                        step: k,
+                    });
+                }
+                if next[0].abs() > DIVERGENCE_LIMIT_M || next[1].abs() > DIVERGENCE_LIMIT_M {
+                    return Err(Failure::Diverged {
+                        rev: self.rev,
+                        step: k,
+                    });
+                }
+                self.state = next;
+                cage_start = end.cage;
+            }
+            self.rev += 1;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,175 @@
+//! The `sweep-gpu` command line: a thin layer over the library.
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use sweep_gpu::error::{positive, InputError};
+use sweep_gpu::model::{Bearing, ContactLaw, Rotor, System};
+use sweep_gpu::output::{ensure_dir, num, write_csv};
+
+#[derive(Parser)]
+#[command(
+    name = "sweep-gpu",
+    version,
+    about = "Nonlinear rotor–ball-bearing dynamics over whole parameter grids"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Reproduce the paper's statics (§2): per-ball laws, Eq. 3 comparison, Fig. 3/4 data.
+    Static {
+        /// Output directory for the CSV files.
+        #[arg(long, default_value = "out/static")]
+        out: PathBuf,
+    },
+    /// Integrate one rotor per law at one speed and write its steady-state time history.
+    Trace(TraceArgs),
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum LawChoice {
+    Hertz,
+    Cubic,
+    Both,
+}
+
+#[derive(Args)]
+struct TraceArgs {
+    /// Contact law(s), with the paper's per-ball coefficients.
+    #[arg(long, value_enum, default_value = "both")]
+    law: LawChoice,
+    /// Shaft speed ω in rad/s.
+    #[arg(long)]
+    speed_rad_s: f64,
+    /// Rotor mass in kg.
+    #[arg(long, default_value_t = 500.0)]
+    mass_kg: f64,
+    /// Viscous damping in N·s/m.
+    #[arg(long, default_value_t = 5000.0)]
+    damping_n_s_per_m: f64,
+    /// Mass offset (eccentricity) in µm.
+    #[arg(long, default_value_t = 20.0)]
+    eccentricity_um: f64,
+    /// Radial internal clearance 2δ0 in µm.
+    #[arg(long, default_value_t = 20.0)]
+    clearance_um: f64,
+    /// Steps per shaft revolution (raised to the stability floor when below it).
+    #[arg(long, default_value_t = 256)]
+    steps_per_rev: u32,
+    /// Revolutions of transient discarded before recording.
+    #[arg(long, default_value_t = 300)]
+    transient_revs: u64,
+    /// Revolutions recorded.
+    #[arg(long, default_value_t = 20)]
+    record_revs: u64,
+    /// Output directory.
+    #[arg(long, default_value = "out/trace")]
+    out: PathBuf,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            if e.chain().any(|c| c.downcast_ref::<InputError>().is_some()) {
+                ExitCode::from(2)
+            } else {
+                ExitCode::FAILURE
+            }
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Static { out } => {
+            ensure_dir(&out)?;
+            print!(
+                "{}",
+                sweep_gpu::report::static_report(&Bearing::SKF_6312, &out)?
+            );
+            Ok(())
+        }
+        Command::Trace(a) => trace_cmd(&a),
+    }
+}
+
+fn trace_cmd(a: &TraceArgs) -> Result<()> {
+    positive("speed_rad_s", a.speed_rad_s)?;
+    if a.steps_per_rev < 4 {
+        return Err(
+            InputError::new("steps_per_rev", a.steps_per_rev, "must be an integer >= 4").into(),
+        );
+    }
+    let laws = match a.law {
+        LawChoice::Hertz => vec![ContactLaw::PAPER_HERTZ],
+        LawChoice::Cubic => vec![ContactLaw::PAPER_CUBIC],
+        LawChoice::Both => vec![ContactLaw::PAPER_HERTZ, ContactLaw::PAPER_CUBIC],
+    };
+    let settings = sweep_gpu::trace::TraceSettings {
+        speed_rad_s: a.speed_rad_s,
+        steps_per_rev: a.steps_per_rev,
+        transient_revs: a.transient_revs,
+        record_revs: a.record_revs.max(1),
+    };
+    ensure_dir(&a.out)?;
+    let mut rows = Vec::new();
+    for law in laws {
+        let system = System {
+            bearing: Bearing::SKF_6312,
+            law,
+            rotor: Rotor {
+                mass_kg: a.mass_kg,
+                damping_n_s_per_m: a.damping_n_s_per_m,
+                eccentricity_m: a.eccentricity_um * 1e-6,
+                ..Rotor::default()
+            },
+            radial_clearance_m: a.clearance_um * 1e-6,
+        };
+        system.validate()?;
+        let tr = sweep_gpu::trace::trace(&system, &settings)
+            .with_context(|| format!("tracing the {} law", law.name()))?;
+        println!(
+            "{:<6} ω = {} rad/s, {} steps/rev: half peak-to-peak x = {:.4} µm, y = {:.4} µm",
+            law.name(),
+            a.speed_rad_s,
+            tr.steps_per_rev,
+            tr.half_peak_to_peak(0) * 1e6,
+            tr.half_peak_to_peak(1) * 1e6
+        );
+        for (t, s) in &tr.samples {
+            rows.push([
+                law.name().to_string(),
+                num(a.speed_rad_s),
+                num(*t),
+                num(s[0] * 1e6),
+                num(s[1] * 1e6),
+                num(s[2] * 1e3),
+                num(s[3] * 1e3),
+            ]);
+        }
+    }
+    let path = a.out.join("trace.csv");
+    write_csv(
+        &path,
+        &[
+            "law",
+            "speed_rad_s",
+            "t_s",
+            "x_um",
+            "y_um",
+            "vx_mm_s",
+            "vy_mm_s",
+        ],
+        rows,
+    )?;
+    println!("Wrote {}", path.display());
+    Ok(())
+}

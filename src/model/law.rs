@@ -1,0 +1,133 @@
+//! Per-ball contact laws (MODEL.md §2): force, stiffness, potential and declared validity range.
+
+use super::Real;
+use crate::error::{finite, positive, InputError};
+
+/// Paper Eq. (6): Hertz per-ball stiffness `cb`, N/m^1.5.
+pub const PAPER_HERTZ_CB: f64 = 7.20e9;
+/// Paper Eq. (7): cubic per-ball coefficients `ae` N/m³, `be` N/m², `ce` N/m.
+pub const PAPER_CUBIC: [f64; 3] = [-1.59e14, 3.43e11, 3.67e7];
+/// Deformation up to which the cubic fit was made (paper §2: 1000 µm), in m.
+pub const CUBIC_FIT_RANGE_M: f64 = 1000e-6;
+
+/// A per-ball contact law `Fe(δ)` for deformation `δ > 0` in m, force in N.
+///
+/// Adding a law is one variant here and one branch in `shaders/rotor.wgsl`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ContactLaw<T = f64> {
+    /// `Fe = cb δ^1.5`, `cb` in N/m^1.5.
+    Hertz { cb: T },
+    /// `Fe = a δ³ + b δ² + c δ`, `a` N/m³, `b` N/m², `c` N/m.
+    Cubic { a: T, b: T, c: T },
+    /// `Fe = k δ^n`, `k` in N/m^n, `n` dimensionless.
+    Power { k: T, n: T },
+}
+
+impl ContactLaw<f64> {
+    /// The paper's Hertz law (Eq. 6).
+    pub const PAPER_HERTZ: Self = ContactLaw::Hertz { cb: PAPER_HERTZ_CB };
+    /// The paper's cubic law (Eq. 7).
+    pub const PAPER_CUBIC: Self = ContactLaw::Cubic {
+        a: PAPER_CUBIC[0],
+        b: PAPER_CUBIC[1],
+        c: PAPER_CUBIC[2],
+    };
+
+    /// Short lowercase name used in files: `hertz`, `cubic`, `power`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ContactLaw::Hertz { .. } => "hertz",
+            ContactLaw::Cubic { .. } => "cubic",
+            ContactLaw::Power { .. } => "power",
+        }
+    }
+
+    /// Largest per-ball deformation in m for which the law is declared valid.
+    pub fn validity_limit_m(&self) -> f64 {
+        match self {
+            ContactLaw::Cubic { .. } => CUBIC_FIT_RANGE_M,
+            ContactLaw::Hertz { .. } | ContactLaw::Power { .. } => f64::INFINITY,
+        }
+    }
+
+    /// The coefficients with their names and units, e.g. `("cb [N/m^1.5]", 7.2e9)`.
+    pub fn coefficients(&self) -> Vec<(&'static str, f64)> {
+        match *self {
+            ContactLaw::Hertz { cb } => vec![("cb [N/m^1.5]", cb)],
+            ContactLaw::Cubic { a, b, c } => {
+                vec![("ae [N/m^3]", a), ("be [N/m^2]", b), ("ce [N/m]", c)]
+            }
+            ContactLaw::Power { k, n } => vec![("k [N/m^n]", k), ("n [-]", n)],
+        }
+    }
+
+    /// Rejects coefficients that do not give a restoring contact.
+    pub fn validate(&self, prefix: &str) -> Result<(), InputError> {
+        match *self {
+            ContactLaw::Hertz { cb } => positive(&format!("{prefix}cb_n_per_m1_5"), cb),
+            ContactLaw::Cubic { a, b, c } => {
+                finite(&format!("{prefix}a_n_per_m3"), a)?;
+                finite(&format!("{prefix}b_n_per_m2"), b)?;
+                positive(&format!("{prefix}c_n_per_m"), c)
+            }
+            ContactLaw::Power { k, n } => {
+                positive(&format!("{prefix}k"), k)?;
+                if !(n.is_finite() && (1.0..=4.0).contains(&n)) {
+                    return Err(InputError::new(
+                        format!("{prefix}exponent"),
+                        n,
+                        "must be in [1, 4]",
+                    ));
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+impl<T: Real> ContactLaw<T> {
+    /// The same law in another precision.
+    pub fn cast<U: Real>(&self) -> ContactLaw<U> {
+        let c = |v: T| U::of(v.to64());
+        match *self {
+            ContactLaw::Hertz { cb } => ContactLaw::Hertz { cb: c(cb) },
+            ContactLaw::Cubic { a, b, c: lin } => ContactLaw::Cubic {
+                a: c(a),
+                b: c(b),
+                c: c(lin),
+            },
+            ContactLaw::Power { k, n } => ContactLaw::Power { k: c(k), n: c(n) },
+        }
+    }
+
+    /// Contact force in N for a deformation `d > 0` in m (`δ^1.5 = δ·√δ`).
+    #[inline(always)]
+    pub fn force(&self, d: T) -> T {
+        match *self {
+            ContactLaw::Hertz { cb } => cb * d * d.sqrt(),
+            ContactLaw::Cubic { a, b, c } => ((a * d + b) * d + c) * d,
+            ContactLaw::Power { k, n } => k * d.powf(n),
+        }
+    }
+
+    /// Contact stiffness `dFe/dδ` in N/m at deformation `d > 0` in m.
+    #[inline(always)]
+    pub fn stiffness(&self, d: T) -> T {
+        match *self {
+            ContactLaw::Hertz { cb } => T::of(1.5) * cb * d.sqrt(),
+            ContactLaw::Cubic { a, b, c } => (T::of(3.0) * a * d + T::of(2.0) * b) * d + c,
+            ContactLaw::Power { k, n } => k * n * d.powf(n - T::one()),
+        }
+    }
+
+    /// Contact potential energy `∫₀^d Fe` in J at deformation `d > 0` in m.
+    pub fn potential(&self, d: T) -> T {
+        match *self {
+            ContactLaw::Hertz { cb } => cb * d * d * d.sqrt() / T::of(2.5),
+            ContactLaw::Cubic { a, b, c } => {
+                ((a / T::of(4.0) * d + b / T::of(3.0)) * d + c / T::of(2.0)) * d * d
+            }
+            ContactLaw::Power { k, n } => k * d.powf(n + T::one()) / (n + T::one()),
+        }
+    }
+}

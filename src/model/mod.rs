@@ -1,0 +1,13 @@
+//! The physics of MODEL.md §1–2, written once and generic over `f32`/`f64`.
+
+pub mod bearing;
+pub mod law;
+pub mod real;
+pub mod rhs;
+pub mod rotor;
+
+pub use bearing::Bearing;
+pub use law::ContactLaw;
+pub use real::Real;
+pub use rhs::{Coeffs, Phase, State};
+pub use rotor::{Rotor, System};

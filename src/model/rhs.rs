@@ -1,0 +1,171 @@
+//! Right-hand side of the equations of motion (MODEL.md §1), generic over precision.
+
+use super::{ContactLaw, Real, System};
+
+/// State `[x, y, vx, vy]`: displacements in m (y positive downward), velocities in m/s.
+pub type State<T> = [T; 4];
+
+/// Per-instance constants of the equations of motion at one shaft speed, in SI units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Coeffs<T> {
+    pub law: ContactLaw<T>,
+    /// Number of balls `Nb`.
+    pub n_balls: u32,
+    /// `cos(2π/Nb)`, `sin(2π/Nb)`: the fixed rotation from one ball to the next.
+    pub ball_step: (T, T),
+    /// Half clearance `δ0`, m.
+    pub half_clearance: T,
+    /// `1/m`, 1/kg.
+    pub inv_mass: T,
+    /// Viscous damping `c`, N·s/m.
+    pub damping: T,
+    /// Gravity `g`, m/s².
+    pub gravity: T,
+    /// Unbalance acceleration amplitude `e ω²`, m/s².
+    pub unbalance: T,
+}
+
+/// Phases at one RHS evaluation, given as cosines and sines so that a kernel without
+/// trigonometry (f64 WGSL) can be fed from the host.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Phase<T> {
+    /// `cos ωt`, `sin ωt` of the shaft (unbalance) angle.
+    pub shaft: (T, T),
+    /// `cos θc`, `sin θc` of the cage angle (ball 1's position).
+    pub cage: (T, T),
+}
+
+impl Coeffs<f64> {
+    /// Constants for `system` turning at `speed_rad_s`.
+    pub fn new(system: &System, speed_rad_s: f64) -> Self {
+        let step = std::f64::consts::TAU / system.bearing.n_balls as f64;
+        Coeffs {
+            law: system.law,
+            n_balls: system.bearing.n_balls,
+            ball_step: (step.cos(), step.sin()),
+            half_clearance: system.half_clearance_m(),
+            inv_mass: 1.0 / system.rotor.mass_kg,
+            damping: system.rotor.damping_n_s_per_m,
+            gravity: system.rotor.gravity_m_s2,
+            unbalance: system.rotor.eccentricity_m * speed_rad_s * speed_rad_s,
+        }
+    }
+}
+
+impl<T: Real> Coeffs<T> {
+    /// The same constants in another precision.
+    pub fn cast<U: Real>(&self) -> Coeffs<U> {
+        let c = |v: T| U::of(v.to64());
+        Coeffs {
+            law: self.law.cast(),
+            n_balls: self.n_balls,
+            ball_step: (c(self.ball_step.0), c(self.ball_step.1)),
+            half_clearance: c(self.half_clearance),
+            inv_mass: c(self.inv_mass),
+            damping: c(self.damping),
+            gravity: c(self.gravity),
+            unbalance: c(self.unbalance),
+        }
+    }
+
+    /// Bearing force `(Fx, Fy)` in N on the shaft at `(x, y)` m, and the largest ball
+    /// deformation `max δ_j` in m (negative when no ball touches).
+    ///
+    /// Ball `j` sits at `θc + 2π j/Nb`; its direction follows from ball `j−1`'s by the fixed
+    /// rotation `ball_step`, so one sincos per evaluation serves all balls.
+    #[inline(always)]
+    pub fn bearing_force(&self, x: T, y: T, cage: (T, T)) -> (T, T, T) {
+        let (cr, sr) = self.ball_step;
+        let (mut c, mut s) = cage;
+        let (mut fx, mut fy) = (T::zero(), T::zero());
+        let mut max_d = T::neg_infinity();
+        for _ in 0..self.n_balls {
+            let d = x * c + y * s - self.half_clearance;
+            max_d = max_d.max(d);
+            if d > T::zero() {
+                let f = self.law.force(d);
+                fx = fx + f * c;
+                fy = fy + f * s;
+            }
+            (c, s) = (c * cr - s * sr, s * cr + c * sr);
+        }
+        (fx, fy, max_d)
+    }
+
+    /// Time derivative of `state` at phases `ph`, and the largest ball deformation in m.
+    #[inline(always)]
+    pub fn derivative(&self, state: &State<T>, ph: &Phase<T>) -> (State<T>, T) {
+        let [x, y, vx, vy] = *state;
+        let (fx, fy, max_d) = self.bearing_force(x, y, ph.cage);
+        let ax = self.unbalance * ph.shaft.0 - (self.damping * vx + fx) * self.inv_mass;
+        let ay =
+            self.gravity + self.unbalance * ph.shaft.1 - (self.damping * vy + fy) * self.inv_mass;
+        ([vx, vy, ax, ay], max_d)
+    }
+
+    /// Bearing stiffness matrix `∂F/∂(x, y)` in N/m at `(x, y)` m (balls in contact only).
+    pub fn stiffness_matrix(&self, x: T, y: T, cage: (T, T)) -> [[T; 2]; 2] {
+        let (cr, sr) = self.ball_step;
+        let (mut c, mut s) = cage;
+        let mut k = [[T::zero(); 2]; 2];
+        for _ in 0..self.n_balls {
+            let d = x * c + y * s - self.half_clearance;
+            if d > T::zero() {
+                let kb = self.law.stiffness(d);
+                k[0][0] = k[0][0] + kb * c * c;
+                k[0][1] = k[0][1] + kb * c * s;
+                k[1][1] = k[1][1] + kb * s * s;
+            }
+            (c, s) = (c * cr - s * sr, s * cr + c * sr);
+        }
+        k[1][0] = k[0][1];
+        k
+    }
+
+    /// Contact potential energy of all balls in J at `(x, y)` m.
+    pub fn contact_potential(&self, x: T, y: T, cage: (T, T)) -> T {
+        let (cr, sr) = self.ball_step;
+        let (mut c, mut s) = cage;
+        let mut u = T::zero();
+        for _ in 0..self.n_balls {
+            let d = x * c + y * s - self.half_clearance;
+            if d > T::zero() {
+                u = u + self.law.potential(d);
+            }
+            (c, s) = (c * cr - s * sr, s * cr + c * sr);
+        }
+        u
+    }
+}
+
+/// One classic RK4 step of size `h` s: phases at the step start, midpoint and end.
+#[inline(always)]
+pub fn rk4_step<T: Real>(
+    co: &Coeffs<T>,
+    s: &State<T>,
+    h: T,
+    start: &Phase<T>,
+    mid: &Phase<T>,
+    end: &Phase<T>,
+) -> (State<T>, T) {
+    let half = h * T::of(0.5);
+    let add = |a: &State<T>, k: &State<T>, f: T| {
+        [
+            a[0] + f * k[0],
+            a[1] + f * k[1],
+            a[2] + f * k[2],
+            a[3] + f * k[3],
+        ]
+    };
+    let (k1, max_d) = co.derivative(s, start);
+    let (k2, _) = co.derivative(&add(s, &k1, half), mid);
+    let (k3, _) = co.derivative(&add(s, &k2, half), mid);
+    let (k4, _) = co.derivative(&add(s, &k3, h), end);
+    let sixth = h / T::of(6.0);
+    let two = T::of(2.0);
+    let mut out = *s;
+    for i in 0..4 {
+        out[i] = s[i] + sixth * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
+    }
+    (out, max_d)
+}

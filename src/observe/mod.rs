@@ -1,0 +1,4 @@
+//! Steady-state observables computed from recorded samples.
+pub mod poincare;
+pub mod spectrum;
+pub mod stats;

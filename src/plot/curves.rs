@@ -1,0 +1,591 @@
+//! Line and scatter figures: the generic panel figure used everywhere, frequency–amplitude
+//! curves (paper Figs. 9–11) and bifurcation diagrams from the stroboscopic samples.
+
+use std::path::{Path, PathBuf};
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::data::{
+    axis_values, direction_words, fixed_text, law_name, same, sorted_laws, swept, Axis, Coord,
+    PointRow, PoincareRow, DIRECTIONS, SPEED,
+};
+use super::style::{
+    self, direction_color, draw_legend, draw_marker, fmt_file, fmt_num, font, group_colors,
+    titled, DResult, Figure, Legend, Marker, DESC_PX, LABEL_PX, LEGEND_W,
+};
+use super::{PlotError, PlotOptions};
+
+/// A polyline (possibly broken into segments) with optional markers.
+pub(crate) struct Line {
+    pub segments: Vec<Vec<(f64, f64)>>,
+    pub color: RGBColor,
+    pub width: u32,
+    /// `None`: solid; `Some((dash, gap))` in px.
+    pub dash: Option<(u32, u32)>,
+    pub marker: Option<Marker>,
+    /// Draw a marker every `marker_every` points, starting at `marker_offset`.
+    pub marker_every: usize,
+    pub marker_offset: usize,
+}
+
+impl Line {
+    pub fn solid(points: Vec<(f64, f64)>, color: RGBColor, width: u32) -> Line {
+        Line {
+            segments: vec![points],
+            color,
+            width,
+            dash: None,
+            marker: None,
+            marker_every: 1,
+            marker_offset: 0,
+        }
+    }
+}
+
+/// A cloud of points.
+pub(crate) struct Scatter {
+    pub points: Vec<(f64, f64)>,
+    pub color: RGBColor,
+    pub radius: i32,
+}
+
+/// One chart inside a figure.
+pub(crate) struct Panel {
+    pub xlabel: String,
+    pub ylabel: String,
+    pub lines: Vec<Line>,
+    pub scatter: Vec<Scatter>,
+    /// Points marked with a black cross (validity range exceeded).
+    pub crosses: Vec<(f64, f64)>,
+    /// Fixed x range; otherwise the data range.
+    pub x_range: Option<(f64, f64)>,
+    /// Include y = 0 in the y range.
+    pub y_zero: bool,
+}
+
+impl Panel {
+    pub fn new(xlabel: impl Into<String>, ylabel: impl Into<String>) -> Panel {
+        Panel {
+            xlabel: xlabel.into(),
+            ylabel: ylabel.into(),
+            lines: Vec::new(),
+            scatter: Vec::new(),
+            crosses: Vec::new(),
+            x_range: None,
+            y_zero: false,
+        }
+    }
+
+    fn ranges(&self) -> ((f64, f64), (f64, f64)) {
+        let (mut x0, mut x1, mut y0, mut y1) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
+        let pts = self
+            .lines
+            .iter()
+            .flat_map(|l| l.segments.iter().flatten())
+            .chain(self.scatter.iter().flat_map(|s| s.points.iter()))
+            .chain(self.crosses.iter());
+        for &(x, y) in pts {
+            if self
+                .x_range
+                .map(|(a, b)| x < a.min(b) || x > a.max(b))
+                .unwrap_or(false)
+            {
+                continue;
+            }
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+        if !x0.is_finite() {
+            (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+        }
+        if let Some(r) = self.x_range {
+            (x0, x1) = r;
+        }
+        if self.y_zero {
+            y0 = y0.min(0.0);
+            y1 = y1.max(0.0);
+        }
+        let pad = |a: f64, b: f64, frac: f64| {
+            let d = b - a;
+            if d <= 1e-12 * a.abs().max(b.abs()).max(1e-12) {
+                let h = (0.05 * a.abs()).max(1e-3);
+                (a - h, b + h)
+            } else {
+                (a - frac * d, b + frac * d)
+            }
+        };
+        let (x0, x1) = if self.x_range.is_some() {
+            (x0, x1)
+        } else {
+            pad(x0, x1, 0.02)
+        };
+        let (mut y0, y1) = pad(y0, y1, 0.06);
+        if self.y_zero && y0 < 0.0 && self.lines.iter().chain([].iter()).all(|_| true) {
+            // keep a zero baseline flush when all data are non-negative
+            let all_nonneg = self
+                .lines
+                .iter()
+                .flat_map(|l| l.segments.iter().flatten())
+                .chain(self.scatter.iter().flat_map(|s| s.points.iter()))
+                .all(|p| p.1 >= 0.0);
+            if all_nonneg {
+                y0 = 0.0;
+            }
+        }
+        ((x0, x1), (y0, y1))
+    }
+}
+
+/// Panels stacked vertically, sharing a title and a legend column.
+pub(crate) struct PanelFig {
+    pub title: String,
+    pub subtitle: String,
+    pub panels: Vec<Panel>,
+    pub legend: Vec<Legend>,
+    pub size: (u32, u32),
+}
+
+impl Figure for PanelFig {
+    fn size(&self) -> (u32, u32) {
+        self.size
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DResult {
+        let body = titled(root, &self.title, &self.subtitle)?;
+        let (w, _) = body.dim_in_pixel();
+        let (main, side) = body.split_horizontally(w - LEGEND_W);
+        let areas = main.split_evenly((self.panels.len().max(1), 1));
+        for (panel, area) in self.panels.iter().zip(&areas) {
+            draw_panel(root, area, panel)?;
+        }
+        draw_legend(&side, &self.legend, 20)?;
+        Ok(())
+    }
+}
+
+fn draw_panel<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    area: &DrawingArea<DB, Shift>,
+    p: &Panel,
+) -> DResult {
+    let ((x0, x1), (y0, y1)) = p.ranges();
+    let mut chart = ChartBuilder::on(area)
+        .margin(12)
+        .margin_right(25)
+        .x_label_area_size(62)
+        .y_label_area_size(100)
+        .build_cartesian_2d(x0..x1, y0..y1)?;
+    let fmt = |v: &f64| fmt_num(*v);
+    chart
+        .configure_mesh()
+        .light_line_style(TRANSPARENT)
+        .bold_line_style(RGBColor(225, 225, 225).stroke_width(1))
+        .x_desc(p.xlabel.as_str())
+        .y_desc(p.ylabel.as_str())
+        .label_style(font(LABEL_PX))
+        .axis_desc_style(font(DESC_PX))
+        .x_label_formatter(&fmt)
+        .y_label_formatter(&fmt)
+        .x_labels(10)
+        .y_labels(8)
+        .draw()?;
+    for s in &p.scatter {
+        let c = s.color;
+        let r = s.radius;
+        chart.draw_series(
+            s.points
+                .iter()
+                .map(move |&pt| Circle::new(pt, r, c.mix(0.75).filled())),
+        )?;
+    }
+    for l in &p.lines {
+        for seg in &l.segments {
+            if seg.len() < 2 {
+                continue;
+            }
+            let style = l.color.stroke_width(l.width);
+            match l.dash {
+                None => {
+                    chart.draw_series(LineSeries::new(seg.iter().copied(), style))?;
+                }
+                Some((d, g)) => {
+                    chart.draw_series(DashedLineSeries::new(seg.iter().copied(), d, g, style))?;
+                }
+            }
+        }
+    }
+    let base = root.get_base_pixel();
+    let px = |pt: (f64, f64)| {
+        let (x, y) = chart.backend_coord(&pt);
+        (x - base.0, y - base.1)
+    };
+    for l in &p.lines {
+        if let Some(m) = l.marker {
+            let every = l.marker_every.max(1);
+            let mut k = 0usize;
+            for seg in &l.segments {
+                for &pt in seg {
+                    if k % every == l.marker_offset % every && pt.0 >= x0 && pt.0 <= x1 {
+                        draw_marker(root, m, px(pt), 5, l.color)?;
+                    }
+                    k += 1;
+                }
+            }
+        }
+    }
+    for &pt in &p.crosses {
+        root.draw(&Cross::new(px(pt), 5, BLACK.stroke_width(2)))?;
+    }
+    Ok(())
+}
+
+pub(crate) fn law_marker(law: &str) -> Marker {
+    match law {
+        "hertz" => Marker::Circle,
+        "cubic" => Marker::Triangle,
+        "power" => Marker::Square,
+        _ => Marker::Cross,
+    }
+}
+
+const DASH: (u32, u32) = (9, 6);
+const DOT: (u32, u32) = (2, 5);
+
+fn dir_dash(dir: &str, continuation: bool) -> Option<(u32, u32)> {
+    match dir {
+        "down" => Some(DASH),
+        "none" if continuation => Some(DOT),
+        _ => None,
+    }
+}
+
+/// "Hertz and cubic laws", "Hertz law", "Hertz, cubic and power laws".
+fn laws_text(laws: &[String]) -> String {
+    let names: Vec<String> = laws.iter().map(|l| law_name(l)).collect();
+    match names.len() {
+        0 => String::new(),
+        1 => format!("{} law", names[0]),
+        n => format!("{} and {} laws", names[..n - 1].join(", "), names[n - 1]),
+    }
+}
+
+fn fixed_parts(values: &[Vec<f64>; 4], shown: &[Axis]) -> Vec<String> {
+    Axis::all()
+        .into_iter()
+        .filter(|a| !shown.contains(a) && !values[a.0].is_empty())
+        .map(|a| {
+            let n = values[a.0].len();
+            if n > 1 {
+                format!(
+                    "{} (first of {n} values)",
+                    fixed_text(a, values[a.0][0])
+                )
+            } else {
+                fixed_text(a, values[a.0][0])
+            }
+        })
+        .collect()
+}
+
+pub(crate) fn freq_amp(
+    rows: &[PointRow],
+    out: &Path,
+    opts: &PlotOptions,
+    written: &mut Vec<PathBuf>,
+) -> Result<(), PlotError> {
+    let params: Vec<[f64; 4]> = rows.iter().map(|r| r.p).collect();
+    let values = axis_values(&params);
+    if values[SPEED.0].len() < 2 {
+        return Ok(());
+    }
+    let sw = swept(&values);
+    let groups: Vec<Option<Axis>> = {
+        let g: Vec<Option<Axis>> = sw.iter().filter(|a| **a != SPEED).map(|a| Some(*a)).collect();
+        if g.is_empty() {
+            vec![None]
+        } else {
+            g
+        }
+    };
+    let laws = sorted_laws(rows.iter().map(|r| r.law.as_str()));
+    let dirs: Vec<&str> = DIRECTIONS
+        .iter()
+        .copied()
+        .filter(|d| rows.iter().any(|r| r.direction == *d))
+        .collect();
+    let continuation = dirs.iter().any(|d| *d != "none");
+    for g in groups {
+        let shown: Vec<Axis> = std::iter::once(SPEED).chain(g).collect();
+        let gvals: Vec<Option<f64>> = match g {
+            Some(a) => values[a.0].iter().map(|v| Some(*v)).collect(),
+            None => vec![None],
+        };
+        let colors = group_colors(gvals.len());
+        let sel: Vec<&PointRow> = rows
+            .iter()
+            .filter(|r| {
+                Axis::all()
+                    .into_iter()
+                    .filter(|a| !shown.contains(a))
+                    .all(|a| same(r.p[a.0], values[a.0][0]))
+            })
+            .collect();
+        for c in Coord::both() {
+            let mut panel = Panel::new(
+                SPEED.info().label,
+                format!("{} half peak-to-peak amplitude [µm]", c.key()),
+            );
+            panel.y_zero = true;
+            let mut any_flag = false;
+            for (li, law) in laws.iter().enumerate() {
+                for dir in &dirs {
+                    for (gi, gv) in gvals.iter().enumerate() {
+                        let mut pts: Vec<&PointRow> = sel
+                            .iter()
+                            .copied()
+                            .filter(|r| &r.law == law && r.direction == *dir)
+                            .filter(|r| match (g, gv) {
+                                (Some(a), Some(v)) => same(r.p[a.0], *v),
+                                _ => true,
+                            })
+                            .collect();
+                        if pts.is_empty() {
+                            continue;
+                        }
+                        pts.sort_by(|a, b| a.p[SPEED.0].total_cmp(&b.p[SPEED.0]));
+                        let mut segments = vec![Vec::new()];
+                        for r in &pts {
+                            match r.amp(c).filter(|_| r.ok) {
+                                Some(v) => {
+                                    segments.last_mut().unwrap().push((r.p[SPEED.0], v));
+                                    if r.validity_exceeded {
+                                        panel.crosses.push((r.p[SPEED.0], v));
+                                        any_flag = true;
+                                    }
+                                }
+                                None => segments.push(Vec::new()),
+                            }
+                        }
+                        segments.retain(|s| !s.is_empty());
+                        let n: usize = segments.iter().map(|s| s.len()).sum();
+                        let every = (n / 12).max(1);
+                        let color = if g.is_some() {
+                            colors[gi]
+                        } else {
+                            style::law_color(law)
+                        };
+                        panel.lines.push(Line {
+                            segments,
+                            color,
+                            width: 2,
+                            dash: dir_dash(dir, continuation),
+                            marker: Some(law_marker(law)),
+                            marker_every: every,
+                            marker_offset: li * every / laws.len().max(1),
+                        });
+                    }
+                }
+            }
+            let mut legend = Vec::new();
+            match g {
+                Some(a) => {
+                    legend.push(Legend::Heading(a.info().label.to_string()));
+                    for (gi, gv) in gvals.iter().enumerate() {
+                        legend.push(Legend::Line(
+                            colors[gi],
+                            4,
+                            None,
+                            fixed_text(a, gv.unwrap_or(0.0)),
+                        ));
+                    }
+                    legend.push(Legend::Heading("contact law".into()));
+                    for law in &laws {
+                        legend.push(Legend::Marker(law_marker(law), GREY_DARK, law_name(law)));
+                    }
+                }
+                None => {
+                    legend.push(Legend::Heading("contact law".into()));
+                    for law in &laws {
+                        legend.push(Legend::Marker(
+                            law_marker(law),
+                            style::law_color(law),
+                            law_name(law),
+                        ));
+                    }
+                }
+            }
+            legend.push(Legend::Heading("speed sweep".into()));
+            for dir in &dirs {
+                legend.push(Legend::Line(
+                    GREY_DARK,
+                    2,
+                    dir_dash(dir, continuation),
+                    direction_words(dir).to_string(),
+                ));
+            }
+            if any_flag {
+                legend.push(Legend::Marker(
+                    Marker::Cross,
+                    BLACK,
+                    "validity range exceeded".into(),
+                ));
+            }
+            let mut sub = Vec::new();
+            if let Some(a) = g {
+                sub.push(format!("one curve per {}", a.info().label));
+            }
+            let fixed = fixed_parts(&values, &shown);
+            if !fixed.is_empty() {
+                sub.push(format!("fixed: {}", fixed.join(", ")));
+            }
+            let fig = PanelFig {
+                title: format!(
+                    "Frequency–amplitude curves, {} — {}",
+                    c.words(),
+                    laws_text(&laws)
+                ),
+                subtitle: sub.join("; "),
+                panels: vec![panel],
+                legend,
+                size: super::FIGURE_SIZE,
+            };
+            let stem = match g {
+                Some(a) => format!("freq-amp_{}_by-{}", c.key(), a.info().key),
+                None => format!("freq-amp_{}", c.key()),
+            };
+            style::render(&fig, out, &stem, opts, written)?;
+        }
+    }
+    Ok(())
+}
+
+const GREY_DARK: RGBColor = RGBColor(60, 60, 60);
+
+pub(crate) fn bifurcation(
+    rows: &[PoincareRow],
+    out: &Path,
+    opts: &PlotOptions,
+    written: &mut Vec<PathBuf>,
+) -> Result<(), PlotError> {
+    let params: Vec<[f64; 4]> = rows.iter().map(|r| r.p).collect();
+    let values = axis_values(&params);
+    if values[SPEED.0].len() < 2 {
+        return Ok(());
+    }
+    let others: Vec<Axis> = swept(&values)
+        .into_iter()
+        .filter(|a| *a != SPEED)
+        .collect();
+    // Distinct combinations of the other swept axes, sorted.
+    let mut combos: Vec<Vec<f64>> = rows
+        .iter()
+        .map(|r| others.iter().map(|a| r.p[a.0]).collect())
+        .collect();
+    combos.sort_by(|a: &Vec<f64>, b: &Vec<f64>| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| x.total_cmp(y))
+            .find(|o| o.is_ne())
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    combos.dedup_by(|a, b| a.iter().zip(b.iter()).all(|(x, y)| same(*x, *y)));
+    let total = combos.len();
+    if total > opts.max_groups.max(1) {
+        combos.truncate(1);
+    }
+    let constants: Vec<String> = Axis::all()
+        .into_iter()
+        .filter(|a| *a != SPEED && values[a.0].len() == 1)
+        .map(|a| fixed_text(a, values[a.0][0]))
+        .collect();
+    let laws = sorted_laws(rows.iter().map(|r| r.law.as_str()));
+    for law in &laws {
+        for combo in &combos {
+            let sel: Vec<&PoincareRow> = rows
+                .iter()
+                .filter(|r| &r.law == law)
+                .filter(|r| others.iter().zip(combo).all(|(a, v)| same(r.p[a.0], *v)))
+                .collect();
+            if sel.is_empty() {
+                continue;
+            }
+            let mut suffix = String::new();
+            let mut fixed: Vec<String> = Vec::new();
+            for (a, v) in others.iter().zip(combo) {
+                suffix.push_str(&format!("_{}-{}", a.info().key, fmt_file(*v)));
+                fixed.push(fixed_text(*a, *v));
+            }
+            fixed.extend(constants.iter().cloned());
+            for c in Coord::both() {
+                let mut panel = Panel::new(
+                    SPEED.info().label,
+                    format!("stroboscopic {} (once per revolution) [µm]", c.key()),
+                );
+                panel.x_range = Some((values[SPEED.0][0], *values[SPEED.0].last().unwrap()));
+                let mut legend = vec![Legend::Heading("speed sweep".into())];
+                // up: larger marks, down: smaller on top, so coinciding branches show both.
+                for (dir, radius) in [("none", 2), ("up", 3), ("down", 1)] {
+                    let pts: Vec<(f64, f64)> = sel
+                        .iter()
+                        .filter(|r| r.direction == dir)
+                        .map(|r| {
+                            (
+                                r.p[SPEED.0],
+                                match c {
+                                    Coord::X => r.x,
+                                    Coord::Y => r.y,
+                                },
+                            )
+                        })
+                        .collect();
+                    if pts.is_empty() {
+                        continue;
+                    }
+                    legend.push(Legend::Marker(
+                        if radius == 1 { Marker::Dot } else { Marker::Circle },
+                        direction_color(dir),
+                        direction_words(dir).to_string(),
+                    ));
+                    panel.scatter.push(Scatter {
+                        points: pts,
+                        color: direction_color(dir),
+                        radius,
+                    });
+                }
+                let mut subtitle = if fixed.is_empty() {
+                    String::new()
+                } else {
+                    format!("fixed: {}", fixed.join(", "))
+                };
+                if total > combos.len() {
+                    subtitle.push_str(&format!(
+                        " (first of {total} parameter combinations; more than {} are not drawn)",
+                        opts.max_groups
+                    ));
+                }
+                let fig = PanelFig {
+                    title: format!(
+                        "Bifurcation diagram, {} — {} law",
+                        c.words(),
+                        law_name(law)
+                    ),
+                    subtitle,
+                    panels: vec![panel],
+                    legend,
+                    size: super::FIGURE_SIZE,
+                };
+                let stem = format!("bifurcation_{law}_{}{suffix}", c.key());
+                style::render(&fig, out, &stem, opts, written)?;
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,425 @@
+//! Typed rows of the input CSV files, the swept-axis metadata and small grouping helpers.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use super::csvio::Table;
+use super::PlotError;
+
+/// One of the four swept parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub(crate) struct Axis(pub usize);
+
+/// Speed, clearance, eccentricity, mass (index order = display order).
+pub(crate) const SPEED: Axis = Axis(0);
+
+pub(crate) struct AxisInfo {
+    /// Key used in file names.
+    pub key: &'static str,
+    /// CSV column.
+    pub column: &'static str,
+    /// Axis label with unit.
+    pub label: &'static str,
+    /// Short symbol for titles.
+    pub sym: &'static str,
+    /// Unit for titles.
+    pub unit: &'static str,
+}
+
+pub(crate) const AXES: [AxisInfo; 4] = [
+    AxisInfo {
+        key: "speed",
+        column: "speed_rad_s",
+        label: "shaft speed ω [rad/s]",
+        sym: "ω",
+        unit: "rad/s",
+    },
+    AxisInfo {
+        key: "clearance",
+        column: "clearance_um",
+        label: "radial clearance 2δ0 [µm]",
+        sym: "2δ0",
+        unit: "µm",
+    },
+    AxisInfo {
+        key: "eccentricity",
+        column: "eccentricity_um",
+        label: "mass offset e [µm]",
+        sym: "e",
+        unit: "µm",
+    },
+    AxisInfo {
+        key: "mass",
+        column: "mass_kg",
+        label: "rotor mass m [kg]",
+        sym: "m",
+        unit: "kg",
+    },
+];
+
+impl Axis {
+    pub fn info(self) -> &'static AxisInfo {
+        &AXES[self.0]
+    }
+    pub fn all() -> [Axis; 4] {
+        [Axis(0), Axis(1), Axis(2), Axis(3)]
+    }
+}
+
+/// One row of `points.csv`.
+#[derive(Debug, Clone)]
+pub(crate) struct PointRow {
+    pub point_id: String,
+    pub law: String,
+    pub direction: String,
+    /// speed, clearance, eccentricity, mass.
+    pub p: [f64; 4],
+    pub ok: bool,
+    pub status: String,
+    pub motion: String,
+    pub x_amp: Option<f64>,
+    pub y_amp: Option<f64>,
+    pub validity_exceeded: bool,
+}
+
+impl PointRow {
+    pub fn amp(&self, coord: Coord) -> Option<f64> {
+        match coord {
+            Coord::X => self.x_amp,
+            Coord::Y => self.y_amp,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Coord {
+    X,
+    Y,
+}
+
+impl Coord {
+    pub fn both() -> [Coord; 2] {
+        [Coord::X, Coord::Y]
+    }
+    pub fn key(self) -> &'static str {
+        match self {
+            Coord::X => "x",
+            Coord::Y => "y",
+        }
+    }
+    pub fn words(self) -> &'static str {
+        match self {
+            Coord::X => "horizontal x",
+            Coord::Y => "vertical y",
+        }
+    }
+}
+
+pub(crate) const DIRECTIONS: [&str; 3] = ["none", "up", "down"];
+
+pub(crate) fn direction_words(d: &str) -> &'static str {
+    match d {
+        "up" => "run-up",
+        "down" => "run-down",
+        _ => "independent",
+    }
+}
+
+pub(crate) fn law_name(law: &str) -> String {
+    match law {
+        "hertz" => "Hertz".to_string(),
+        other => other.to_string(),
+    }
+}
+
+/// Laws in display order: hertz, cubic, power, then any other alphabetically.
+pub(crate) fn law_rank(law: &str) -> (usize, String) {
+    let r = match law {
+        "hertz" => 0,
+        "cubic" => 1,
+        "power" => 2,
+        _ => 3,
+    };
+    (r, law.to_string())
+}
+
+pub(crate) fn sorted_laws<'a>(it: impl Iterator<Item = &'a str>) -> Vec<String> {
+    let mut v: Vec<String> = it.map(|s| s.to_string()).collect();
+    v.sort_by_key(|l| law_rank(l));
+    v.dedup();
+    v
+}
+
+fn is_motion(s: &str) -> bool {
+    matches!(s, "QP" | "irregular" | "undetermined")
+        || (s.len() > 1 && s.starts_with('P') && s[1..].chars().all(|c| c.is_ascii_digit()))
+}
+
+pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
+    let t = Table::read(path)?;
+    let c_id = t.col("point_id")?;
+    let c_law = t.col("law")?;
+    let c_dir = t.col("direction")?;
+    let c_p = [
+        t.col(AXES[0].column)?,
+        t.col(AXES[1].column)?,
+        t.col(AXES[2].column)?,
+        t.col(AXES[3].column)?,
+    ];
+    let c_status = t.col("status")?;
+    let c_motion = t.col("motion")?;
+    let c_x = t.col("x_half_p2p_um")?;
+    let c_y = t.col("y_half_p2p_um")?;
+    let c_val = t.col("validity_exceeded")?;
+    let mut out = Vec::with_capacity(t.rows.len());
+    for (line, rec) in &t.rows {
+        let line = *line;
+        let status = t.word(
+            line,
+            rec,
+            c_status,
+            &["ok", "nan", "diverged"],
+            "ok, nan or diverged",
+        )?;
+        let ok = status == "ok";
+        let mut p = [0.0; 4];
+        for k in 0..4 {
+            p[k] = t.f64(line, rec, c_p[k])?;
+        }
+        let motion = t.str(rec, c_motion).to_string();
+        if ok && !is_motion(&motion) {
+            return Err(PlotError::BadValue {
+                file: t.file.clone(),
+                line,
+                column: "motion".into(),
+                value: motion,
+                expected: "a motion type (P1..P8, QP, irregular, undetermined)",
+            });
+        }
+        let (x_amp, y_amp) = if ok {
+            (t.opt_f64(line, rec, c_x)?, t.opt_f64(line, rec, c_y)?)
+        } else {
+            (None, None)
+        };
+        out.push(PointRow {
+            point_id: t.nonempty(line, rec, c_id)?,
+            law: t.nonempty(line, rec, c_law)?.to_ascii_lowercase(),
+            direction: t.word(line, rec, c_dir, &DIRECTIONS, "none, up or down")?,
+            p,
+            ok,
+            status,
+            motion,
+            x_amp,
+            y_amp,
+            validity_exceeded: ok && t.bool(line, rec, c_val)?,
+        });
+    }
+    Ok(out)
+}
+
+/// One row of `poincare.csv`.
+#[derive(Debug, Clone)]
+pub(crate) struct PoincareRow {
+    pub law: String,
+    pub direction: String,
+    pub p: [f64; 4],
+    pub x: f64,
+    pub y: f64,
+}
+
+pub(crate) fn load_poincare(path: &Path) -> Result<Vec<PoincareRow>, PlotError> {
+    let t = Table::read(path)?;
+    let c_law = t.col("law")?;
+    let c_dir = t.col("direction")?;
+    let c_p = [
+        t.col(AXES[0].column)?,
+        t.col(AXES[1].column)?,
+        t.col(AXES[2].column)?,
+        t.col(AXES[3].column)?,
+    ];
+    let c_x = t.col("x_um")?;
+    let c_y = t.col("y_um")?;
+    let mut out = Vec::with_capacity(t.rows.len());
+    for (line, rec) in &t.rows {
+        let line = *line;
+        let mut p = [0.0; 4];
+        for k in 0..4 {
+            p[k] = t.f64(line, rec, c_p[k])?;
+        }
+        let (x, y) = (t.opt_f64(line, rec, c_x)?, t.opt_f64(line, rec, c_y)?);
+        let (Some(x), Some(y)) = (x, y) else {
+            continue; // a non-finite sample of a failed run: nothing to draw
+        };
+        out.push(PoincareRow {
+            law: t.nonempty(line, rec, c_law)?.to_ascii_lowercase(),
+            direction: t.word(line, rec, c_dir, &DIRECTIONS, "none, up or down")?,
+            p,
+            x,
+            y,
+        });
+    }
+    Ok(out)
+}
+
+/// One row of `spectra.csv`.
+#[derive(Debug, Clone)]
+pub(crate) struct SpectrumRow {
+    pub point_id: String,
+    pub law: String,
+    pub direction: String,
+    pub coord: Coord,
+    pub order: f64,
+    pub amplitude: f64,
+}
+
+pub(crate) fn load_spectra(path: &Path) -> Result<Vec<SpectrumRow>, PlotError> {
+    let t = Table::read(path)?;
+    let c_id = t.col("point_id")?;
+    let c_law = t.col("law")?;
+    let c_dir = t.col("direction")?;
+    let c_coord = t.col("coord")?;
+    let c_order = t.col("order")?;
+    let c_amp = t.col("amplitude_um")?;
+    let mut out = Vec::with_capacity(t.rows.len());
+    for (line, rec) in &t.rows {
+        let line = *line;
+        let coord = match t.word(line, rec, c_coord, &["x", "y"], "x or y")?.as_str() {
+            "x" => Coord::X,
+            _ => Coord::Y,
+        };
+        let Some(amplitude) = t.opt_f64(line, rec, c_amp)? else {
+            continue;
+        };
+        out.push(SpectrumRow {
+            point_id: t.nonempty(line, rec, c_id)?,
+            law: t.nonempty(line, rec, c_law)?.to_ascii_lowercase(),
+            direction: t.word(line, rec, c_dir, &DIRECTIONS, "none, up or down")?,
+            coord,
+            order: t.f64(line, rec, c_order)?,
+            amplitude,
+        });
+    }
+    Ok(out)
+}
+
+/// One row of `trace.csv`.
+#[derive(Debug, Clone)]
+pub(crate) struct TraceRow {
+    pub law: String,
+    pub speed: f64,
+    pub t: f64,
+    pub x: f64,
+    pub y: f64,
+}
+
+pub(crate) fn load_trace(path: &Path) -> Result<Vec<TraceRow>, PlotError> {
+    let t = Table::read(path)?;
+    let c_law = t.col("law")?;
+    let c_speed = t.col("speed_rad_s")?;
+    let c_t = t.col("t_s")?;
+    let c_x = t.col("x_um")?;
+    let c_y = t.col("y_um")?;
+    let mut out = Vec::with_capacity(t.rows.len());
+    for (line, rec) in &t.rows {
+        let line = *line;
+        out.push(TraceRow {
+            law: t.nonempty(line, rec, c_law)?.to_ascii_lowercase(),
+            speed: t.f64(line, rec, c_speed)?,
+            t: t.f64(line, rec, c_t)?,
+            x: t.f64(line, rec, c_x)?,
+            y: t.f64(line, rec, c_y)?,
+        });
+    }
+    Ok(out)
+}
+
+/// A table of named numeric columns (the static-command files).
+pub(crate) struct NumTable {
+    pub cols: Vec<Vec<Option<f64>>>,
+}
+
+fn load_numeric(path: &Path, names: &[&str]) -> Result<NumTable, PlotError> {
+    let t = Table::read(path)?;
+    let cols_idx = names
+        .iter()
+        .map(|n| t.col(n))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut cols = vec![Vec::with_capacity(t.rows.len()); names.len()];
+    for (line, rec) in &t.rows {
+        for (k, c) in cols_idx.iter().enumerate() {
+            cols[k].push(t.opt_f64(*line, rec, *c)?);
+        }
+    }
+    Ok(NumTable { cols })
+}
+
+pub(crate) const FIG3_COLS: [&str; 3] = ["deformation_um", "hertz_force_n", "cubic_force_n"];
+pub(crate) const FIG4_COLS: [&str; 4] = [
+    "force_n",
+    "hertz_stiffness_n_per_mm",
+    "cubic_stiffness_n_per_mm",
+    "eq3_stiffness_n_per_mm",
+];
+
+pub(crate) fn load_fig3(path: &Path) -> Result<NumTable, PlotError> {
+    load_numeric(path, &FIG3_COLS)
+}
+
+pub(crate) fn load_fig4(path: &Path) -> Result<NumTable, PlotError> {
+    load_numeric(path, &FIG4_COLS)
+}
+
+/// Relative equality used to group parameter values read back from text.
+pub(crate) fn same(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1e-300)
+}
+
+/// Sorted distinct values.
+pub(crate) fn distinct(vals: impl Iterator<Item = f64>) -> Vec<f64> {
+    let mut v: Vec<f64> = vals.collect();
+    v.sort_by(|a, b| a.total_cmp(b));
+    v.dedup_by(|a, b| same(*a, *b));
+    v
+}
+
+/// Index of `v` in the sorted distinct list `vals`.
+pub(crate) fn index_of(vals: &[f64], v: f64) -> Option<usize> {
+    let i = vals.partition_point(|&x| x < v && !same(x, v));
+    (i < vals.len() && same(vals[i], v)).then_some(i)
+}
+
+/// The distinct values of each axis over `p`.
+pub(crate) fn axis_values(params: &[[f64; 4]]) -> [Vec<f64>; 4] {
+    let mut out: [Vec<f64>; 4] = Default::default();
+    for (k, o) in out.iter_mut().enumerate() {
+        *o = distinct(params.iter().map(|p| p[k]));
+    }
+    out
+}
+
+/// Swept axes: those with more than one distinct value.
+pub(crate) fn swept(values: &[Vec<f64>; 4]) -> Vec<Axis> {
+    Axis::all()
+        .into_iter()
+        .filter(|a| values[a.0].len() > 1)
+        .collect()
+}
+
+/// Human text for an axis held at a value, e.g. "2δ0 = 20 µm".
+pub(crate) fn fixed_text(a: Axis, v: f64) -> String {
+    format!(
+        "{} = {} {}",
+        a.info().sym,
+        super::style::fmt_num(v),
+        a.info().unit
+    )
+}
+
+/// Groups items by a key, keeping keys sorted.
+pub(crate) fn group_by<K: Ord, T, F: Fn(&T) -> K>(items: &[T], key: F) -> BTreeMap<K, Vec<&T>> {
+    let mut m: BTreeMap<K, Vec<&T>> = BTreeMap::new();
+    for it in items {
+        m.entry(key(it)).or_default().push(it);
+    }
+    m
+}

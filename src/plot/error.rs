@@ -1,0 +1,67 @@
+//! The error type of the `plot` module: every message names the file, and the column and
+//! line where one is at fault.
+
+use std::path::PathBuf;
+
+/// What can go wrong while reading a CSV file or drawing a figure.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// A CSV file that was asked for does not exist.
+    #[error("{}: file not found", file.display())]
+    MissingFile {
+        /// The file.
+        file: PathBuf,
+    },
+    /// A file could not be read, a directory created, or a figure renamed into place.
+    #[error("{}: {source}", file.display())]
+    Io {
+        /// The file or directory.
+        file: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The header lacks a column the figure needs.
+    #[error("{}: missing column `{column}` (header has: {header})", file.display())]
+    MissingColumn {
+        /// The file.
+        file: PathBuf,
+        /// The column looked for.
+        column: String,
+        /// The header as found, comma-separated.
+        header: String,
+    },
+    /// A value could not be parsed.
+    #[error("{}: line {line}, column `{column}`: {value:?} is not {expected}", file.display())]
+    BadValue {
+        /// The file.
+        file: PathBuf,
+        /// 1-based line number in the file (the header is line 1).
+        line: u64,
+        /// The column.
+        column: String,
+        /// The text found.
+        value: String,
+        /// What was expected, e.g. "a number".
+        expected: &'static str,
+    },
+    /// The CSV reader failed (e.g. a row with the wrong number of fields).
+    #[error("{}: line {line}: {source}", file.display())]
+    Csv {
+        /// The file.
+        file: PathBuf,
+        /// 1-based line number, 0 when unknown.
+        line: u64,
+        /// The cause.
+        #[source]
+        source: csv::Error,
+    },
+    /// plotters failed while drawing a figure.
+    #[error("{}: drawing failed: {message}", file.display())]
+    Draw {
+        /// The figure being written.
+        file: PathBuf,
+        /// plotters' message.
+        message: String,
+    },
+}

@@ -1,0 +1,256 @@
+//! Module `plot`: PNG (and SVG) figures regenerated from the CSV files a run leaves in a directory.
+//!
+//! Everything here depends only on `std`, `plotters`, `csv`, `thiserror` and `rustfft`; it
+//! imports nothing from the rest of the crate, so it can be compiled and tested on its own.
+//!
+//! # Entry points
+//! * [`plot_dir`] looks at which CSV files exist in `dir` and writes every figure they
+//!   support into `dir/figures/`; it returns the files written (PNG, plus SVG when
+//!   [`PlotOptions::svg`] is set).
+//! * [`plot_points`], [`plot_poincare`], [`plot_spectra`], [`plot_trace`], [`plot_static`]
+//!   do one input file each (the binary calls them at the end of each command).
+//!
+//! # Figures (file names are stable: they depend only on the data, never on time or order)
+//! Sizes: single-panel figures are [`FIGURE_SIZE`] (1200 × 800 px); the two trace figures,
+//! which stack an x and a y panel, are [`TALL_FIGURE_SIZE`] (1200 × 1000 px). The SVG has
+//! the same size in px. `LAW` ∈ {hertz, cubic, power}, `DIR` ∈ {none, up, down} (none =
+//! independent mode, up/down = continuation run-up/run-down), `C` ∈ {x, y}, `A`, `B` are
+//! axis keys (`speed`, `clearance`, `eccentricity`, `mass`; A is the earlier one in that
+//! order and goes on the horizontal axis). Axes not shown are fixed at their *smallest*
+//! value ("first value"), which every title states.
+//!
+//! From `points.csv` (swept axes = those with more than one distinct value):
+//! * `amplitude_LAW_DIR_C_A-B.png`: heatmap of the C half peak-to-peak amplitude over
+//!   axes A × B (when ≥ 2 axes are swept), viridis colour bar in µm (log colour with
+//!   [`PlotOptions::log_color`]). Hatched grey cells: status nan/diverged; white: no row;
+//!   small black cross: the deformation left the law's validity range.
+//! * `amplitude-diff_hertz-cubic_DIR_C_A-B.png`: Hertz − cubic of the same quantity,
+//!   diverging blue–white–red colour bar symmetric about 0 µm.
+//! * `motion_LAW_DIR_A-B.png`: motion-type map (P1…P8, QP, irregular, undetermined) with
+//!   fixed categorical colours and a legend.
+//! * `freq-amp_C_by-G.png`: frequency–amplitude curves (paper Figs. 9–11): C amplitude
+//!   against speed, one colour per value of the swept axis G, run-up solid, run-down
+//!   dashed, independent mode dotted; laws told apart by marker (Hertz ●, cubic ▲,
+//!   power ■). When speed is the only swept axis the file is `freq-amp_C.png`.
+//!
+//! From `poincare.csv` (when more than one speed is present):
+//! * `bifurcation_LAW_C[_K1-V1_K2-V2…].png`: stroboscopic C against speed, run-up, run-down
+//!   and independent mode in distinct colours. One figure per combination of the other
+//!   swept axes (suffix `_clearance-20_mass-500`, decimal point written `p`) when there are
+//!   at most [`PlotOptions::max_groups`] combinations, otherwise only the combination at
+//!   the first (smallest) values, still with its suffix.
+//!
+//! From `spectra.csv` (optional):
+//! * `spectrum-map_LAW_DIR_C.png`: spectral cascade, amplitude (colour, µm) over speed ×
+//!   frequency order, other axes at their first value (only when ≥ 2 speeds).
+//!
+//! From `trace.csv` (one figure pair per speed in the file):
+//! * `trace-time_SPEED.png`: x and y time histories, all laws overlaid (paper Figs. 6–8,
+//!   left); `SPEED` is e.g. `300rad_s`.
+//! * `trace-spectrum_SPEED.png`: one-sided amplitude spectra of x and y computed here with
+//!   an FFT over the last whole number of shaft revolutions (rectangular window, mean
+//!   removed, so `A cos(kωt)` shows as `A`; DC excluded), x axis in orders of shaft speed
+//!   up to [`PlotOptions::max_order`].
+//!
+//! From the `static` command:
+//! * `static_force-deformation.png` (from `fig3_force_deformation.csv`): radial force
+//!   against radial deformation, Hertz and cubic fits (paper Fig. 3).
+//! * `static_stiffness-force.png` (from `fig4_stiffness_force.csv`): radial stiffness
+//!   against radial force, Hertz, cubic and the design-manual Eq. 3 (paper Fig. 4).
+//!
+//! Text is drawn with DejaVu Sans embedded in the binary (`assets/fonts/`, licence beside
+//! it), so figures are identical on a machine without system fonts. Every file is written
+//! to a temporary name in the same directory and then renamed.
+
+mod csvio;
+mod curves;
+mod data;
+mod error;
+mod heatmap;
+mod statics;
+mod style;
+mod trace;
+
+#[cfg(test)]
+mod tests;
+
+use std::path::{Path, PathBuf};
+
+pub use error::PlotError;
+
+/// Pixel size of single-panel figures (width, height).
+pub const FIGURE_SIZE: (u32, u32) = (1200, 800);
+/// Pixel size of the two-panel (x above y) trace figures.
+pub const TALL_FIGURE_SIZE: (u32, u32) = (1200, 1000);
+
+/// Input file names looked for by [`plot_dir`].
+pub const POINTS_CSV: &str = "points.csv";
+/// Stroboscopic samples.
+pub const POINCARE_CSV: &str = "poincare.csv";
+/// Per-point amplitude spectra (optional).
+pub const SPECTRA_CSV: &str = "spectra.csv";
+/// Time history written by the `trace` command.
+pub const TRACE_CSV: &str = "trace.csv";
+/// Static force–deformation table (paper Fig. 3).
+pub const FIG3_CSV: &str = "fig3_force_deformation.csv";
+/// Static stiffness–force table (paper Fig. 4).
+pub const FIG4_CSV: &str = "fig4_stiffness_force.csv";
+/// Sub-directory of the run directory that receives the figures.
+pub const FIGURES_DIR: &str = "figures";
+
+/// Options shared by all figures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlotOptions {
+    /// Logarithmic colour scale for amplitude heatmaps and spectral cascades (default false).
+    pub log_color: bool,
+    /// Also write an SVG beside each PNG (default true).
+    pub svg: bool,
+    /// Upper end of the order axis of spectra (frequency / shaft speed; default 8).
+    pub max_order: f64,
+    /// Most parameter combinations that get their own bifurcation diagram before only
+    /// the first combination is drawn (default 8).
+    pub max_groups: usize,
+}
+
+impl Default for PlotOptions {
+    fn default() -> Self {
+        PlotOptions {
+            log_color: false,
+            svg: true,
+            max_order: 8.0,
+            max_groups: 8,
+        }
+    }
+}
+
+/// Writes every figure that the CSV files present in `dir` support into `dir/figures/`.
+///
+/// Files that are absent are skipped silently; a file that is present but lacks a needed
+/// column, or holds a malformed value, is an error naming the file and the column.
+/// Returns the paths written, in a deterministic order.
+pub fn plot_dir(dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotError> {
+    let out = dir.join(FIGURES_DIR);
+    let mut written = Vec::new();
+    let p = dir.join(POINTS_CSV);
+    if p.is_file() {
+        written.extend(plot_points(&p, &out, opts)?);
+    }
+    let p = dir.join(POINCARE_CSV);
+    if p.is_file() {
+        written.extend(plot_poincare(&p, &out, opts)?);
+    }
+    let p = dir.join(SPECTRA_CSV);
+    if p.is_file() {
+        written.extend(plot_spectra(&p, &out, opts)?);
+    }
+    let p = dir.join(TRACE_CSV);
+    if p.is_file() {
+        written.extend(plot_trace(&p, &out, opts)?);
+    }
+    let f3 = dir.join(FIG3_CSV);
+    let f4 = dir.join(FIG4_CSV);
+    if f3.is_file() || f4.is_file() {
+        written.extend(plot_static(
+            Some(f3.as_path()).filter(|p| p.is_file()),
+            Some(f4.as_path()).filter(|p| p.is_file()),
+            &out,
+            opts,
+        )?);
+    }
+    Ok(written)
+}
+
+/// Heatmaps, difference maps, motion-type maps and frequency–amplitude curves from a
+/// `points.csv` file, written into `out_dir` (created if needed).
+pub fn plot_points(
+    points_csv: &Path,
+    out_dir: &Path,
+    opts: &PlotOptions,
+) -> Result<Vec<PathBuf>, PlotError> {
+    let rows = data::load_points(points_csv)?;
+    let mut written = Vec::new();
+    style::ensure_dir(out_dir)?;
+    heatmap::amplitude_maps(&rows, out_dir, opts, &mut written)?;
+    heatmap::motion_maps(&rows, out_dir, opts, &mut written)?;
+    curves::freq_amp(&rows, out_dir, opts, &mut written)?;
+    Ok(written)
+}
+
+/// Bifurcation diagrams from a `poincare.csv` file.
+pub fn plot_poincare(
+    poincare_csv: &Path,
+    out_dir: &Path,
+    opts: &PlotOptions,
+) -> Result<Vec<PathBuf>, PlotError> {
+    let rows = data::load_poincare(poincare_csv)?;
+    let mut written = Vec::new();
+    style::ensure_dir(out_dir)?;
+    curves::bifurcation(&rows, out_dir, opts, &mut written)?;
+    Ok(written)
+}
+
+/// Spectral cascades (amplitude over speed × order) from a `spectra.csv` file. The speed
+/// and the other parameters of each `point_id` are read from `points.csv` in the same
+/// directory when it exists; without it no figure is drawn.
+pub fn plot_spectra(
+    spectra_csv: &Path,
+    out_dir: &Path,
+    opts: &PlotOptions,
+) -> Result<Vec<PathBuf>, PlotError> {
+    let spectra = data::load_spectra(spectra_csv)?;
+    let points_csv = spectra_csv
+        .parent()
+        .unwrap_or_else(|| Path::new("."))
+        .join(POINTS_CSV);
+    let mut written = Vec::new();
+    if !points_csv.is_file() {
+        return Ok(written);
+    }
+    let points = data::load_points(&points_csv)?;
+    style::ensure_dir(out_dir)?;
+    heatmap::spectrum_maps(&points, &spectra, out_dir, opts, &mut written)?;
+    Ok(written)
+}
+
+/// Time-history and spectrum figures from a `trace.csv` file.
+pub fn plot_trace(
+    trace_csv: &Path,
+    out_dir: &Path,
+    opts: &PlotOptions,
+) -> Result<Vec<PathBuf>, PlotError> {
+    let rows = data::load_trace(trace_csv)?;
+    let mut written = Vec::new();
+    style::ensure_dir(out_dir)?;
+    trace::trace_figures(&rows, out_dir, opts, &mut written)?;
+    Ok(written)
+}
+
+/// Static figures (paper Figs. 3 and 4) from the tables of the `static` command; either
+/// may be `None`.
+pub fn plot_static(
+    force_deformation_csv: Option<&Path>,
+    stiffness_force_csv: Option<&Path>,
+    out_dir: &Path,
+    opts: &PlotOptions,
+) -> Result<Vec<PathBuf>, PlotError> {
+    let mut written = Vec::new();
+    style::ensure_dir(out_dir)?;
+    if let Some(p) = force_deformation_csv {
+        let rows = data::load_fig3(p)?;
+        statics::force_deformation(&rows, out_dir, opts, &mut written)?;
+    }
+    if let Some(p) = stiffness_force_csv {
+        let rows = data::load_fig4(p)?;
+        statics::stiffness_force(&rows, out_dir, opts, &mut written)?;
+    }
+    Ok(written)
+}
+
+/// Amplitude spectrum of a uniformly sampled signal, as used by the trace figure:
+/// returns `(order, amplitude)` pairs for bins 1.. (DC excluded), where order is the bin
+/// frequency divided by the shaft frequency `speed_rad_s / 2π`. The FFT covers the last
+/// whole number of shaft revolutions in `samples` (all of them if less than one), the
+/// mean is removed and the scaling is `2|X_k|/n`, so `A cos(k ω t)` shows as `A`.
+pub fn amplitude_spectrum(samples: &[f64], dt_s: f64, speed_rad_s: f64) -> Vec<(f64, f64)> {
+    trace::amplitude_spectrum(samples, dt_s, speed_rad_s)
+}

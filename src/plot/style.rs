@@ -1,0 +1,514 @@
+//! Shared drawing machinery: embedded font, colours and colour maps, number formatting,
+//! titles, the legend column, and atomic PNG/SVG output of a [`Figure`].
+
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::colors::colormaps::ViridisRGB;
+
+use super::{PlotError, PlotOptions};
+
+/// DejaVu Sans, embedded so that text renders the same without system fonts.
+static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+/// Family name under which the embedded font is registered.
+pub(crate) const FAMILY: &str = "sans-serif";
+
+static FONT_INIT: Once = Once::new();
+
+/// Registers the embedded font with plotters (idempotent).
+pub(crate) fn init_font() {
+    FONT_INIT.call_once(|| {
+        for style in [
+            FontStyle::Normal,
+            FontStyle::Bold,
+            FontStyle::Italic,
+            FontStyle::Oblique,
+        ] {
+            // The font is a valid TrueType file compiled in: failure is impossible
+            // short of a corrupted build, and then text simply would not render.
+            let _ = plotters::style::register_font(FAMILY, style, FONT);
+        }
+    });
+}
+
+pub(crate) fn font(size: f64) -> TextStyle<'static> {
+    (FAMILY, size).into_font().color(&BLACK)
+}
+
+pub(crate) const TITLE_PX: f64 = 26.0;
+pub(crate) const SUBTITLE_PX: f64 = 19.0;
+pub(crate) const LABEL_PX: f64 = 18.0;
+pub(crate) const DESC_PX: f64 = 21.0;
+pub(crate) const LEGEND_PX: f64 = 17.0;
+/// Width of the legend column to the right of a chart.
+pub(crate) const LEGEND_W: u32 = 270;
+
+// Okabe–Ito colour-blind-safe palette.
+pub(crate) const OI_BLUE: RGBColor = RGBColor(0, 114, 178);
+pub(crate) const OI_VERMILION: RGBColor = RGBColor(213, 94, 0);
+pub(crate) const OI_GREEN: RGBColor = RGBColor(0, 158, 115);
+pub(crate) const OI_ORANGE: RGBColor = RGBColor(230, 159, 0);
+pub(crate) const OI_SKY: RGBColor = RGBColor(86, 180, 233);
+pub(crate) const OI_PURPLE: RGBColor = RGBColor(204, 121, 167);
+pub(crate) const OI_YELLOW: RGBColor = RGBColor(240, 228, 66);
+pub(crate) const GREY: RGBColor = RGBColor(110, 110, 110);
+pub(crate) const LIGHT_GREY: RGBColor = RGBColor(200, 200, 200);
+
+/// Colour of a contact law wherever laws are overlaid.
+pub(crate) fn law_color(law: &str) -> RGBColor {
+    match law {
+        "hertz" => OI_BLUE,
+        "cubic" => OI_VERMILION,
+        "power" => OI_GREEN,
+        _ => OI_PURPLE,
+    }
+}
+
+/// Colour of a continuation direction in bifurcation diagrams.
+pub(crate) fn direction_color(dir: &str) -> RGBColor {
+    match dir {
+        "up" => OI_BLUE,
+        "down" => OI_VERMILION,
+        _ => BLACK,
+    }
+}
+
+/// `n` distinct colours for the values of a grouping axis: Okabe–Ito for up to 6,
+/// otherwise evenly spaced samples of viridis (dark to green-yellow).
+pub(crate) fn group_colors(n: usize) -> Vec<RGBColor> {
+    let oi = [
+        OI_BLUE,
+        OI_VERMILION,
+        OI_GREEN,
+        OI_PURPLE,
+        OI_ORANGE,
+        OI_SKY,
+    ];
+    if n <= oi.len() {
+        oi[..n].to_vec()
+    } else {
+        (0..n)
+            .map(|i| viridis(0.9 * i as f64 / (n - 1) as f64))
+            .collect()
+    }
+}
+
+/// Viridis at `t` ∈ [0, 1].
+pub(crate) fn viridis(t: f64) -> RGBColor {
+    ViridisRGB::get_color(t.clamp(0.0, 1.0) as f32)
+}
+
+/// ColorBrewer RdBu (reversed: blue for negative, red for positive), a perceptually
+/// ordered diverging map with a neutral white centre.
+const RDBU: [(u8, u8, u8); 11] = [
+    (5, 48, 97),
+    (33, 102, 172),
+    (67, 147, 195),
+    (146, 197, 222),
+    (209, 229, 240),
+    (247, 247, 247),
+    (253, 219, 199),
+    (244, 165, 130),
+    (214, 96, 77),
+    (178, 24, 43),
+    (103, 0, 31),
+];
+
+/// Diverging colour at `t` ∈ [−1, 1] (0 = white).
+pub(crate) fn diverging(t: f64) -> RGBColor {
+    let u = (t.clamp(-1.0, 1.0) + 1.0) / 2.0 * (RDBU.len() - 1) as f64;
+    let i = (u.floor() as usize).min(RDBU.len() - 2);
+    let f = u - i as f64;
+    let (a, b) = (RDBU[i], RDBU[i + 1]);
+    let mix = |x: u8, y: u8| (x as f64 + (y as f64 - x as f64) * f).round() as u8;
+    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+/// Fixed categorical colour of a motion type (same in every figure).
+pub(crate) fn motion_color(m: &str) -> RGBColor {
+    match m {
+        "P1" => RGBColor(0, 114, 178),
+        "P2" => RGBColor(86, 180, 233),
+        "P3" => RGBColor(0, 158, 115),
+        "P4" => RGBColor(153, 204, 102),
+        "P5" => RGBColor(240, 228, 66),
+        "P6" => RGBColor(230, 159, 0),
+        "P7" => RGBColor(170, 110, 40),
+        "P8" => RGBColor(120, 80, 160),
+        "QP" => RGBColor(204, 121, 167),
+        "irregular" => RGBColor(213, 94, 0),
+        "undetermined" => RGBColor(160, 160, 160),
+        _ => RGBColor(60, 60, 60), // P9 and above
+    }
+}
+
+/// Display order of motion types.
+pub(crate) fn motion_rank(m: &str) -> (usize, usize) {
+    if let Some(n) = m.strip_prefix('P').and_then(|s| s.parse::<usize>().ok()) {
+        return (0, n);
+    }
+    match m {
+        "QP" => (1, 0),
+        "irregular" => (2, 0),
+        _ => (3, 0),
+    }
+}
+
+/// A number for tick labels and titles: up to 4 significant digits, no trailing zeros,
+/// scientific notation outside [1e-3, 1e6).
+pub(crate) fn fmt_num(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return if v.is_finite() {
+            "0".into()
+        } else {
+            format!("{v}")
+        };
+    }
+    let a = v.abs();
+    if !(1e-3..1e6).contains(&a) {
+        let s = format!("{:.3e}", v);
+        // trim mantissa zeros: 1.500e5 -> 1.5e5
+        if let Some((m, e)) = s.split_once('e') {
+            let m = if m.contains('.') {
+                m.trim_end_matches('0').trim_end_matches('.')
+            } else {
+                m
+            };
+            return format!("{m}e{e}");
+        }
+        return s;
+    }
+    let digits = (4 - 1 - a.log10().floor() as i32).max(0) as usize;
+    let s = format!("{:.*}", digits, v);
+    let s = if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    };
+    if s == "-0" {
+        "0".into()
+    } else {
+        s
+    }
+}
+
+/// A value as it appears in a file name: `12.5` → `12p5`, `-3` → `m3`.
+pub(crate) fn fmt_file(v: f64) -> String {
+    let s = if v.fract() == 0.0 && v.abs() < 1e15 {
+        format!("{}", v as i64)
+    } else {
+        let s = format!("{:.6}", v);
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    };
+    s.replace('-', "m").replace('.', "p")
+}
+
+/// Error raised inside drawing code; converted from any plotters error.
+pub(crate) struct DrawErr(pub String);
+
+impl<E: std::error::Error> From<E> for DrawErr {
+    fn from(e: E) -> Self {
+        DrawErr(e.to_string())
+    }
+}
+
+pub(crate) type DResult<T = ()> = Result<T, DrawErr>;
+
+/// A figure that can be drawn on any plotters backend.
+pub(crate) trait Figure {
+    fn size(&self) -> (u32, u32) {
+        super::FIGURE_SIZE
+    }
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DResult;
+}
+
+pub(crate) fn ensure_dir(dir: &Path) -> Result<(), PlotError> {
+    std::fs::create_dir_all(dir).map_err(|e| PlotError::Io {
+        file: dir.to_path_buf(),
+        source: e,
+    })
+}
+
+fn tmp_name(dir: &Path, stem: &str, ext: &str) -> PathBuf {
+    dir.join(format!(".{stem}.tmp{}.{ext}", std::process::id()))
+}
+
+fn commit(tmp: &Path, dest: &Path) -> Result<(), PlotError> {
+    std::fs::rename(tmp, dest).map_err(|e| {
+        let _ = std::fs::remove_file(tmp);
+        PlotError::Io {
+            file: dest.to_path_buf(),
+            source: e,
+        }
+    })
+}
+
+/// Draws `fig` to `dir/stem.png` (and `dir/stem.svg` when `opts.svg`), each written to a
+/// temporary name in `dir` first and renamed into place; pushes the paths to `written`.
+pub(crate) fn render<F: Figure>(
+    fig: &F,
+    dir: &Path,
+    stem: &str,
+    opts: &PlotOptions,
+    written: &mut Vec<PathBuf>,
+) -> Result<(), PlotError> {
+    init_font();
+    let size = fig.size();
+    let png = dir.join(format!("{stem}.png"));
+    let tmp = tmp_name(dir, stem, "png");
+    let res = (|| -> DResult {
+        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+        root.fill(&WHITE)?;
+        fig.draw(&root)?;
+        root.present()?;
+        Ok(())
+    })();
+    if let Err(DrawErr(message)) = res {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(PlotError::Draw { file: png, message });
+    }
+    commit(&tmp, &png)?;
+    written.push(png);
+
+    if opts.svg {
+        let svg = dir.join(format!("{stem}.svg"));
+        let mut text = String::new();
+        let res = (|| -> DResult {
+            let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
+            root.fill(&WHITE)?;
+            fig.draw(&root)?;
+            root.present()?;
+            Ok(())
+        })();
+        if let Err(DrawErr(message)) = res {
+            return Err(PlotError::Draw { file: svg, message });
+        }
+        let tmp = tmp_name(dir, stem, "svg");
+        std::fs::write(&tmp, text.as_bytes()).map_err(|e| PlotError::Io {
+            file: tmp.clone(),
+            source: e,
+        })?;
+        commit(&tmp, &svg)?;
+        written.push(svg);
+    }
+    Ok(())
+}
+
+/// Largest font size ≤ `px` at which `text` fits in `width` pixels.
+pub(crate) fn fit_font<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    text: &str,
+    px: f64,
+    width: u32,
+) -> TextStyle<'static> {
+    let mut size = px;
+    while size > 9.0 {
+        let f = font(size);
+        match area.estimate_text_size(text, &f) {
+            Ok((w, _)) if w <= width => return f,
+            Err(_) => return f,
+            _ => size -= 1.0,
+        }
+    }
+    font(size)
+}
+
+/// Draws a centred title and an optional subtitle on top of `root`; returns the area
+/// below them.
+pub(crate) fn titled<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    subtitle: &str,
+) -> DResult<DrawingArea<DB, Shift>> {
+    let (w, _) = root.dim_in_pixel();
+    let avail = w.saturating_sub(40);
+    let tf = fit_font(root, title, TITLE_PX, avail);
+    let mut y = 12;
+    root.draw_text(
+        title,
+        &tf.clone().pos(text_anchor::Pos::new(
+            text_anchor::HPos::Center,
+            text_anchor::VPos::Top,
+        )),
+        (w as i32 / 2, y),
+    )?;
+    y += TITLE_PX as i32 + 8;
+    if !subtitle.is_empty() {
+        let sf = fit_font(root, subtitle, SUBTITLE_PX, avail).color(&RGBColor(60, 60, 60));
+        root.draw_text(
+            subtitle,
+            &sf.pos(text_anchor::Pos::new(
+                text_anchor::HPos::Center,
+                text_anchor::VPos::Top,
+            )),
+            (w as i32 / 2, y),
+        )?;
+        y += SUBTITLE_PX as i32 + 8;
+    }
+    let (_, rest) = root.split_vertically(y + 4);
+    Ok(rest)
+}
+
+/// A legend entry drawn in the legend column.
+pub(crate) enum Legend {
+    /// Bold-ish heading line.
+    Heading(String),
+    /// A line sample: colour, width, dash (None = solid, Some((dash, gap))).
+    Line(RGBColor, u32, Option<(u32, u32)>, String),
+    /// A marker sample.
+    Marker(Marker, RGBColor, String),
+    /// A filled square.
+    Swatch(RGBColor, String),
+    /// A hatched grey square (failed runs).
+    Hatch(String),
+    /// A white square with a grey border (no data).
+    Empty(String),
+    /// A free line of text.
+    Note(String),
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub(crate) enum Marker {
+    Circle,
+    Triangle,
+    Square,
+    Cross,
+    Dot,
+}
+
+/// Draws `m` centred at `c` (pixel coordinates of `area`).
+pub(crate) fn draw_marker<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    m: Marker,
+    c: (i32, i32),
+    size: i32,
+    color: RGBColor,
+) -> DResult {
+    match m {
+        Marker::Circle => {
+            area.draw(&Circle::new(c, size, color.filled()))?;
+        }
+        Marker::Dot => {
+            area.draw(&Circle::new(c, 2, color.filled()))?;
+        }
+        Marker::Triangle => {
+            area.draw(&TriangleMarker::new(c, size + 1, color.filled()))?;
+        }
+        Marker::Square => {
+            area.draw(&Rectangle::new(
+                [(c.0 - size, c.1 - size), (c.0 + size, c.1 + size)],
+                color.filled(),
+            ))?;
+        }
+        Marker::Cross => {
+            area.draw(&Cross::new(c, size, color.stroke_width(2)))?;
+        }
+    }
+    Ok(())
+}
+
+/// Draws a vertical legend column into `area`, starting `top` px from its top.
+pub(crate) fn draw_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[Legend],
+    top: i32,
+) -> DResult {
+    let (w, _) = area.dim_in_pixel();
+    let x0 = 10;
+    let sym_w = 36;
+    let tx = x0 + sym_w + 10;
+    let avail = (w as i32 - tx - 6).max(40) as u32;
+    let row = 27;
+    let mut y = top;
+    let left = text_anchor::Pos::new(text_anchor::HPos::Left, text_anchor::VPos::Center);
+    for e in entries {
+        let cy = y + row / 2;
+        match e {
+            Legend::Heading(t) => {
+                let f = fit_font(area, t, LEGEND_PX + 1.0, w - 2 * x0 as u32);
+                area.draw_text(t, &f.pos(left), (x0, cy))?;
+            }
+            Legend::Note(t) => {
+                let f = fit_font(area, t, LEGEND_PX - 2.0, w - 2 * x0 as u32)
+                    .color(&RGBColor(70, 70, 70));
+                area.draw_text(t, &f.pos(left), (x0, cy))?;
+            }
+            Legend::Line(c, width, dash, t) => {
+                let pts = vec![(x0, cy), (x0 + sym_w, cy)];
+                match dash {
+                    None => {
+                        area.draw(&PathElement::new(pts, c.stroke_width(*width)))?;
+                    }
+                    Some((d, g)) => {
+                        area.draw(&DashedPathElement::new(
+                            pts.into_iter(),
+                            *d,
+                            *g,
+                            c.stroke_width(*width),
+                        ))?;
+                    }
+                }
+                area.draw_text(t, &fit_font(area, t, LEGEND_PX, avail).pos(left), (tx, cy))?;
+            }
+            Legend::Marker(m, c, t) => {
+                draw_marker(area, *m, (x0 + sym_w / 2, cy), 5, *c)?;
+                area.draw_text(t, &fit_font(area, t, LEGEND_PX, avail).pos(left), (tx, cy))?;
+            }
+            Legend::Swatch(c, t) => {
+                area.draw(&Rectangle::new(
+                    [(x0 + 6, cy - 9), (x0 + sym_w - 6, cy + 9)],
+                    c.filled(),
+                ))?;
+                area.draw(&Rectangle::new(
+                    [(x0 + 6, cy - 9), (x0 + sym_w - 6, cy + 9)],
+                    GREY.stroke_width(1),
+                ))?;
+                area.draw_text(t, &fit_font(area, t, LEGEND_PX, avail).pos(left), (tx, cy))?;
+            }
+            Legend::Hatch(t) => {
+                let r = (x0 + 6, cy - 9, x0 + sym_w - 6, cy + 9);
+                draw_hatch(area, r)?;
+                area.draw(&Rectangle::new([(r.0, r.1), (r.2, r.3)], GREY.stroke_width(1)))?;
+                area.draw_text(t, &fit_font(area, t, LEGEND_PX, avail).pos(left), (tx, cy))?;
+            }
+            Legend::Empty(t) => {
+                area.draw(&Rectangle::new(
+                    [(x0 + 6, cy - 9), (x0 + sym_w - 6, cy + 9)],
+                    GREY.stroke_width(1),
+                ))?;
+                area.draw_text(t, &fit_font(area, t, LEGEND_PX, avail).pos(left), (tx, cy))?;
+            }
+        }
+        y += row;
+    }
+    Ok(())
+}
+
+/// Fills pixel rectangle `(x0, y0, x1, y1)` of `area` light grey with dark diagonal
+/// hatching (the mark of a failed run).
+pub(crate) fn draw_hatch<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    (x0, y0, x1, y1): (i32, i32, i32, i32),
+) -> DResult {
+    area.draw(&Rectangle::new(
+        [(x0, y0), (x1, y1)],
+        RGBColor(225, 225, 225).filled(),
+    ))?;
+    let spacing = 7;
+    let (w, h) = (x1 - x0, y1 - y0);
+    // lines x - x0 + (y - y0) = s, i.e. going up-right
+    let mut s = spacing / 2;
+    while s < w + h {
+        // start on left edge or bottom... parametrise by u = x - x0, v = y - y0, u + v = s
+        let (ua, va) = if s <= h { (0, s) } else { (s - h, h) };
+        let (ub, vb) = if s <= w { (s, 0) } else { (w, s - w) };
+        area.draw(&PathElement::new(
+            vec![(x0 + ua, y0 + va), (x0 + ub, y0 + vb)],
+            RGBColor(90, 90, 90).stroke_width(1),
+        ))?;
+        s += spacing;
+    }
+    Ok(())
+}

@@ -1,0 +1,204 @@
+//! Statics (paper §2, MODEL.md §3): bearing-level fits to per-ball laws, the Aeroengine Design
+//! Manual stiffness (paper Eq. 3), and the static equilibrium of the shaft.
+
+use crate::model::{Coeffs, ContactLaw, System};
+use nalgebra::{Matrix2, SymmetricEigen, Vector2};
+
+/// Paper Eq. (1): bearing-level Hertz fit `Fr = Cb δr^1.5`, `Cb` in N/m^1.5.
+pub const PAPER_BEARING_HERTZ: ContactLaw = ContactLaw::Hertz { cb: 13.26e9 };
+/// Paper Eq. (2): bearing-level cubic fit `Fr = a δr³ + b δr² + c δr` (N/m³, N/m², N/m).
+pub const PAPER_BEARING_CUBIC: ContactLaw = ContactLaw::Cubic {
+    a: -2.38e14,
+    b: 5.86e11,
+    c: 6.73e7,
+};
+
+/// Load-share factor `S(p) = Σ cos^(p+1)(iθ)` over the balls with `|iθ| < 90°`, θ = 2π/Nb,
+/// one ball on the load line: a per-ball term `k δ^p` sums to a bearing-level `S(p) k δr^p`.
+pub fn load_share_factor(n_balls: u32, p: f64) -> f64 {
+    let theta = std::f64::consts::TAU / n_balls as f64;
+    (0..n_balls)
+        .map(|i| (i as f64 * theta).cos())
+        .filter(|c| *c > 1e-12)
+        .map(|c| c.powf(p + 1.0))
+        .sum()
+}
+
+/// Per-ball law whose zero-clearance bearing-level sum is `bearing_law` (each power term
+/// divided by its own `S(p)`).
+pub fn per_ball_law(bearing_law: &ContactLaw, n_balls: u32) -> ContactLaw {
+    let s = |p| load_share_factor(n_balls, p);
+    match *bearing_law {
+        ContactLaw::Hertz { cb } => ContactLaw::Hertz { cb: cb / s(1.5) },
+        ContactLaw::Cubic { a, b, c } => ContactLaw::Cubic {
+            a: a / s(3.0),
+            b: b / s(2.0),
+            c: c / s(1.0),
+        },
+        ContactLaw::Power { k, n } => ContactLaw::Power { k: k / s(n), n },
+    }
+}
+
+/// Aeroengine Design Manual radial stiffness (paper Eq. 3) in N/mm:
+/// `Krr = 0.117e4 (Fr n² d cos⁵β)^(1/3)` with `Fr` in N, `n` balls, `d` in mm, `β` in rad.
+pub fn adm_radial_stiffness_n_per_mm(
+    force_n: f64,
+    n_balls: f64,
+    ball_diameter_mm: f64,
+    contact_angle_rad: f64,
+) -> f64 {
+    0.117e4
+        * (force_n * n_balls * n_balls * ball_diameter_mm * contact_angle_rad.cos().powi(5)).cbrt()
+}
+
+/// Deformation `δr` in m at which a bearing-level law carries `force_n`, on its rising branch
+/// (bisection; `None` if the law never reaches that force before its stiffness vanishes).
+pub fn deformation_for_force_m(law: &ContactLaw, force_n: f64) -> Option<f64> {
+    if force_n <= 0.0 {
+        return Some(0.0);
+    }
+    // Upper end of the rising branch: where the stiffness first turns non-positive (cubic),
+    // or a deformation large enough for any practical force (1 m).
+    let mut hi = 1.0;
+    if let ContactLaw::Cubic { .. } = law {
+        let (mut a, mut b) = (0.0, 1.0);
+        if law.stiffness(b) < 0.0 {
+            for _ in 0..200 {
+                let m = 0.5 * (a + b);
+                if law.stiffness(m) > 0.0 {
+                    a = m
+                } else {
+                    b = m
+                }
+            }
+            hi = a;
+        }
+    }
+    if law.force(hi) < force_n {
+        return None;
+    }
+    let mut lo = 0.0;
+    for _ in 0..200 {
+        let m = 0.5 * (lo + hi);
+        if law.force(m) < force_n {
+            lo = m
+        } else {
+            hi = m
+        }
+    }
+    Some(0.5 * (lo + hi))
+}
+
+/// Static equilibrium of the shaft and its linearisation there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Equilibrium {
+    /// Shaft centre, m (y positive downward).
+    pub x_m: f64,
+    pub y_m: f64,
+    /// Bearing stiffness matrix there, N/m.
+    pub stiffness_n_per_m: [[f64; 2]; 2],
+    /// Undamped linearised natural frequencies `√(λ(K)/m)`, rad/s, ascending.
+    pub natural_freq_rad_s: [f64; 2],
+    /// Norm of the force residual at the solution, N.
+    pub residual_n: f64,
+    /// Newton iterations used.
+    pub iterations: u32,
+}
+
+/// Equilibrium could not be found.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("static equilibrium did not converge after {iterations} iterations (residual {residual_n:.3e} N of load {load_n:.3e} N)")]
+pub struct EquilibriumError {
+    pub iterations: u32,
+    pub residual_n: f64,
+    pub load_n: f64,
+}
+
+/// Relative force residual at which Newton's method stops.
+pub const EQUILIBRIUM_REL_TOL: f64 = 1e-12;
+
+/// Static equilibrium under gravity `m g` along +y, at cage angle `cage_angle_rad`.
+pub fn equilibrium(system: &System, cage_angle_rad: f64) -> Result<Equilibrium, EquilibriumError> {
+    let load = [0.0, system.rotor.mass_kg * system.rotor.gravity_m_s2];
+    equilibrium_under(system, cage_angle_rad, load)
+}
+
+/// Position where the bearing force balances the external force `load_n` = (Fx, Fy) in N.
+///
+/// Damped Newton on nalgebra. A cold start inside the clearance (no ball touches, zero
+/// stiffness) is first moved along the load to the clearance circle; each Newton step is
+/// halved until the residual falls, which handles the vanishing Hertz stiffness at first touch.
+pub fn equilibrium_under(
+    system: &System,
+    cage_angle_rad: f64,
+    load_n: [f64; 2],
+) -> Result<Equilibrium, EquilibriumError> {
+    let co = Coeffs::new(system, 0.0);
+    let cage = (cage_angle_rad.cos(), cage_angle_rad.sin());
+    let load = Vector2::new(load_n[0], load_n[1]);
+    let load_norm = load.norm();
+    let residual = |p: &Vector2<f64>| {
+        let (fx, fy, _) = co.bearing_force(p.x, p.y, cage);
+        Vector2::new(fx, fy) - load
+    };
+    let stiffness = |p: &Vector2<f64>| {
+        let k = co.stiffness_matrix(p.x, p.y, cage);
+        Matrix2::new(k[0][0], k[0][1], k[1][0], k[1][1])
+    };
+    let finish = |p: Vector2<f64>, iterations: u32| {
+        let k = stiffness(&p);
+        let eig = SymmetricEigen::new(k).eigenvalues;
+        let (l0, l1) = (eig[0].min(eig[1]).max(0.0), eig[0].max(eig[1]).max(0.0));
+        Equilibrium {
+            x_m: p.x,
+            y_m: p.y,
+            stiffness_n_per_m: [[k[(0, 0)], k[(0, 1)]], [k[(1, 0)], k[(1, 1)]]],
+            natural_freq_rad_s: [
+                (l0 / system.rotor.mass_kg).sqrt(),
+                (l1 / system.rotor.mass_kg).sqrt(),
+            ],
+            residual_n: residual(&p).norm(),
+            iterations,
+        }
+    };
+    if load_norm == 0.0 {
+        return Ok(finish(Vector2::zeros(), 0));
+    }
+    // A shaft at the centre, or anywhere inside the clearance, starts on the clearance circle
+    // along the load direction with a small penetration.
+    let dir = load / load_norm;
+    let mut p = dir * (co.half_clearance + 1e-9);
+    let tol = EQUILIBRIUM_REL_TOL * load_norm;
+    let mut r = residual(&p);
+    for it in 1..=200 {
+        if r.norm() <= tol {
+            return Ok(finish(p, it - 1));
+        }
+        let k = stiffness(&p);
+        // Regularise a (near-)singular stiffness: one ball touching, or none.
+        let scale = k.norm().max(1.0);
+        let step = (k + Matrix2::identity() * scale * 1e-9)
+            .lu()
+            .solve(&r)
+            .unwrap_or_else(|| -dir * 1e-7);
+        let mut t = 1.0;
+        loop {
+            let trial = p - step * t;
+            let rt = residual(&trial);
+            if rt.norm() < r.norm() || t < 1e-12 {
+                p = trial;
+                r = rt;
+                break;
+            }
+            t *= 0.5;
+        }
+    }
+    if r.norm() <= tol {
+        return Ok(finish(p, 200));
+    }
+    Err(EquilibriumError {
+        iterations: 200,
+        residual_n: r.norm(),
+        load_n: load_norm,
+    })
+}

@@ -1,0 +1,76 @@
+//! The `trace` job: one trajectory per law from static equilibrium through a transient, with
+//! the steady-state time history kept (the data behind paper Figs. 6–8).
+
+use crate::integrate::{min_steps_per_rev, Failure, Trajectory};
+use crate::model::System;
+use crate::statics::{equilibrium, EquilibriumError};
+use std::f64::consts::TAU;
+
+/// Integration settings of a trace.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TraceSettings {
+    /// Shaft speed ω, rad/s.
+    pub speed_rad_s: f64,
+    /// Requested steps per revolution (raised to the stability floor if below it).
+    pub steps_per_rev: u32,
+    /// Revolutions discarded before recording.
+    pub transient_revs: u64,
+    /// Revolutions recorded.
+    pub record_revs: u64,
+}
+
+/// One sample of the recorded history: time in s since the recording started, state in SI.
+pub type Sample = (f64, [f64; 4]);
+
+/// A recorded steady state.
+#[derive(Debug, Clone)]
+pub struct Trace {
+    /// Steps per revolution actually used.
+    pub steps_per_rev: u32,
+    /// One sample per step of the recording window.
+    pub samples: Vec<Sample>,
+}
+
+impl Trace {
+    /// Half peak-to-peak `(max − min)/2` of coordinate `i` (0 = x, 1 = y), m.
+    pub fn half_peak_to_peak(&self, i: usize) -> f64 {
+        let (lo, hi) = self
+            .samples
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (_, s)| {
+                (lo.min(s[i]), hi.max(s[i]))
+            });
+        0.5 * (hi - lo)
+    }
+}
+
+/// Why a trace could not be produced.
+#[derive(Debug, thiserror::Error)]
+pub enum TraceError {
+    #[error(transparent)]
+    Equilibrium(#[from] EquilibriumError),
+    #[error(transparent)]
+    Integration(#[from] Failure),
+}
+
+/// Integrates `system` from its static equilibrium (cage angle 0, at rest) and records.
+pub fn trace(system: &System, s: &TraceSettings) -> Result<Trace, TraceError> {
+    let eq = equilibrium(system, 0.0)?;
+    let steps = s
+        .steps_per_rev
+        .max(min_steps_per_rev(system, s.speed_rad_s));
+    let mut traj = Trajectory::new(system, s.speed_rad_s, steps, [eq.x_m, eq.y_m, 0.0, 0.0]);
+    traj.run(s.transient_revs, |_| {})?;
+    let h = traj.step_s();
+    let rev_s = TAU / s.speed_rad_s;
+    let start = s.transient_revs;
+    let mut samples = Vec::with_capacity((s.record_revs * steps as u64) as usize);
+    traj.run(s.record_revs, |v| {
+        let t = (v.rev - start) as f64 * rev_s + v.step as f64 * h;
+        samples.push((t, *v.state));
+    })?;
+    Ok(Trace {
+        steps_per_rev: steps,
+        samples,
+    })
+}
