@@ -133,6 +133,16 @@ pub fn equilibrium_under(
     cage_angle_rad: f64,
     load_n: [f64; 2],
 ) -> Result<Equilibrium, EquilibriumError> {
+    equilibrium_from(system, cage_angle_rad, load_n, [0.0, 0.0])
+}
+
+/// As [`equilibrium_under`], from the start position `start_m` (x, y) in m.
+pub fn equilibrium_from(
+    system: &System,
+    cage_angle_rad: f64,
+    load_n: [f64; 2],
+    start_m: [f64; 2],
+) -> Result<Equilibrium, EquilibriumError> {
     let co = Coeffs::new(system, 0.0);
     let cage = (cage_angle_rad.cos(), cage_angle_rad.sin());
     let load = Vector2::new(load_n[0], load_n[1]);
@@ -164,10 +174,29 @@ pub fn equilibrium_under(
     if load_norm == 0.0 {
         return Ok(finish(Vector2::zeros(), 0));
     }
-    // A shaft at the centre, or anywhere inside the clearance, starts on the clearance circle
-    // along the load direction with a small penetration.
+    // A start where no ball touches (inside the clearance) first moves along the load until
+    // the first ball is 1 nm into contact.
     let dir = load / load_norm;
-    let mut p = dir * (co.half_clearance + 1e-9);
+    let mut p = Vector2::new(start_m[0], start_m[1]);
+    let (_, _, max_d) = co.bearing_force(p.x, p.y, cage);
+    if !(max_d > 0.0) {
+        let step = std::f64::consts::TAU / system.bearing.n_balls as f64;
+        p += dir
+            * (0..system.bearing.n_balls)
+                .map(|j| {
+                    let n = Vector2::new(
+                        (cage_angle_rad + j as f64 * step).cos(),
+                        (cage_angle_rad + j as f64 * step).sin(),
+                    );
+                    let along = dir.dot(&n);
+                    if along > 1e-12 {
+                        (co.half_clearance + 1e-9 - p.dot(&n)) / along
+                    } else {
+                        f64::INFINITY
+                    }
+                })
+                .fold(f64::INFINITY, f64::min);
+    }
     let tol = EQUILIBRIUM_REL_TOL * load_norm;
     let mut r = residual(&p);
     for it in 1..=200 {

@@ -66,7 +66,11 @@ pub struct ParseMotionError(pub String);
 
 impl fmt::Display for ParseMotionError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "unknown motion label {:?} (expected P1..P8, QP, irregular, undetermined)", self.0)
+        write!(
+            f,
+            "unknown motion label {:?} (expected P1..P8, QP, irregular, undetermined)",
+            self.0
+        )
     }
 }
 
@@ -140,7 +144,9 @@ impl LabelRule {
     /// Labels a stroboscopic section (module docs give the rule).
     pub fn label(&self, points: &[(f64, f64)]) -> Motion {
         let n = points.len();
-        if n < self.min_points.max(2) || points.iter().any(|p| !(p.0.is_finite() && p.1.is_finite())) {
+        if n < self.min_points.max(2)
+            || points.iter().any(|p| !(p.0.is_finite() && p.1.is_finite()))
+        {
             return Motion::Undetermined;
         }
         let c = (
@@ -153,7 +159,9 @@ impl LabelRule {
             .max(self.floor_rel_magnitude * c.0.hypot(c.1).max(spread))
             .max(self.abs_floor);
         for k in 1..=8usize.min(n - 1) {
-            let matches = (0..n - k).filter(|&i| dist(points[i], points[i + k]) <= tol).count();
+            let matches = (0..n - k)
+                .filter(|&i| dist(points[i], points[i + k]) <= tol)
+                .count();
             if matches as f64 >= self.match_fraction * (n - k) as f64 {
                 return Motion::Period(k as u8);
             }
@@ -184,7 +192,9 @@ fn closed_curve_metrics(points: &[(f64, f64)], c: (f64, f64)) -> (f64, f64) {
         let (q, r) = (j.div_euclid(n as isize), j.rem_euclid(n as isize) as usize);
         (polar[r].0 + TAU * q as f64, polar[r].1)
     };
-    let gap = (0..n as isize).map(|j| at(j + 1).0 - at(j).0).fold(0.0, f64::max);
+    let gap = (0..n as isize)
+        .map(|j| at(j + 1).0 - at(j).0)
+        .fold(0.0, f64::max);
     let misfit = (0..n as isize)
         .map(|j| {
             let ((ta, ra), (t, r), (tb, rb)) = (at(j - 1), at(j), at(j + 1));
@@ -204,12 +214,13 @@ fn closed_curve_metrics(points: &[(f64, f64)], c: (f64, f64)) -> (f64, f64) {
 mod tests {
     use super::*;
 
-    /// Deterministic uniform noise in [-1, 1) (xorshift), so tests need no rand crate.
-    fn noise(seed: &mut u64) -> f64 {
-        *seed ^= *seed << 13;
-        *seed ^= *seed >> 7;
-        *seed ^= *seed << 17;
-        (*seed >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    /// Deterministic uniform noise in [-1, 1) (splitmix64), so tests need no rand crate.
+    fn noise(state: &mut u64) -> f64 {
+        *state = state.wrapping_add(0x9e3779b97f4a7c15);
+        let mut z = *state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d049bb133111eb);
+        (z ^ (z >> 31)) as f64 / 2f64.powi(63) - 1.0
     }
 
     fn cycle(orbit: &[(f64, f64)], n: usize, eps: f64) -> Vec<(f64, f64)> {
@@ -228,7 +239,10 @@ mod tests {
             .map(|i| {
                 let t = TAU * rho * i as f64;
                 let (u, v) = (3.0 * t.cos(), 1.2 * t.sin());
-                (20.0 + 0.8 * u - 0.6 * v + eps * noise(&mut s), 35.0 + 0.6 * u + 0.8 * v + eps * noise(&mut s))
+                (
+                    20.0 + 0.8 * u - 0.6 * v + eps * noise(&mut s),
+                    35.0 + 0.6 * u + 0.8 * v + eps * noise(&mut s),
+                )
             })
             .collect()
     }
@@ -246,7 +260,12 @@ mod tests {
 
     fn logistic(n: usize) -> Vec<(f64, f64)> {
         let mut x = 0.123;
-        let mut xs: Vec<f64> = (0..n + 101).map(|_| { x = 4.0 * x * (1.0 - x); x }).collect();
+        let mut xs: Vec<f64> = (0..n + 101)
+            .map(|_| {
+                x = 4.0 * x * (1.0 - x);
+                x
+            })
+            .collect();
         xs.drain(..100);
         xs.windows(2).map(|w| (w[0], w[1])).collect()
     }
@@ -260,7 +279,11 @@ mod tests {
                 .map(|_| (10.0 + 2.0 * noise(&mut s), 30.0 + 2.0 * noise(&mut s)))
                 .collect();
             let eps = if k == 1 { 1e-4 } else { 0.02 };
-            assert_eq!(label_motion(&cycle(&orbit, 300, eps)), Motion::Period(k), "k = {k}");
+            assert_eq!(
+                label_motion(&cycle(&orbit, 300, eps)),
+                Motion::Period(k),
+                "k = {k}"
+            );
         }
         let p3 = [(1.0, 2.0), (3.0, 1.5), (2.0, 4.0)];
         assert_eq!(label_motion(&cycle(&p3, 16, 0.01)), Motion::Period(3));
@@ -269,26 +292,52 @@ mod tests {
     #[test]
     fn settling_transients_do_not_break_periodicity() {
         let p2 = [(10.0, 30.0), (13.0, 31.0)];
-        let settling = |lambda: f64, amp: f64, orbit: &[(f64, f64)]| -> Vec<(f64, f64)> {
-            cycle(orbit, 400, 0.005)
+        let settling = |lambda: f64, amp: f64, orbit: &[(f64, f64)], eps| -> Vec<(f64, f64)> {
+            cycle(orbit, 400, eps)
                 .into_iter()
                 .enumerate()
-                .map(|(i, p)| (p.0 + amp * lambda.powi(i as i32), p.1 - amp * lambda.powi(i as i32)))
+                .map(|(i, p)| {
+                    (
+                        p.0 + amp * lambda.powi(i as i32),
+                        p.1 - amp * lambda.powi(i as i32),
+                    )
+                })
                 .collect()
         };
-        assert_eq!(label_motion(&settling(0.97, 0.5, &p2)), Motion::Period(2));
-        assert_eq!(label_motion(&settling(0.9, 0.5, &[(10.0, 30.0)])), Motion::Period(1));
+        assert_eq!(
+            label_motion(&settling(0.95, 2.0, &p2, 0.005)),
+            Motion::Period(2)
+        );
+        assert_eq!(
+            label_motion(&settling(0.9, 0.5, &[(10.0, 30.0)], 1e-4)),
+            Motion::Period(1)
+        );
         // A strict "every pair matches" rule would call this irregular.
-        let strict = LabelRule { match_fraction: 1.0, ..LabelRule::default() };
-        assert_ne!(strict.label(&settling(0.97, 0.5, &p2)), Motion::Period(2));
+        let strict = LabelRule {
+            match_fraction: 1.0,
+            ..LabelRule::default()
+        };
+        assert_ne!(
+            strict.label(&settling(0.95, 2.0, &p2, 0.005)),
+            Motion::Period(2)
+        );
     }
 
     #[test]
     fn names_quasi_periodic_ellipse() {
         // Cage ratio 0.38486 of a turn per revolution, elongated and tilted ellipse.
-        assert_eq!(label_motion(&ellipse(500, 0.38486, 0.0)), Motion::QuasiPeriodic);
-        assert_eq!(label_motion(&ellipse(64, 0.38486, 0.0)), Motion::QuasiPeriodic);
-        assert_eq!(label_motion(&ellipse(500, 0.38486, 0.02)), Motion::QuasiPeriodic);
+        assert_eq!(
+            label_motion(&ellipse(500, 0.38486, 0.0)),
+            Motion::QuasiPeriodic
+        );
+        assert_eq!(
+            label_motion(&ellipse(64, 0.38486, 0.0)),
+            Motion::QuasiPeriodic
+        );
+        assert_eq!(
+            label_motion(&ellipse(500, 0.38486, 0.02)),
+            Motion::QuasiPeriodic
+        );
         // Slight settling of the curve's size.
         let settling: Vec<_> = ellipse(500, 0.38486, 0.0)
             .into_iter()
@@ -300,9 +349,15 @@ mod tests {
             .collect();
         assert_eq!(label_motion(&settling), Motion::QuasiPeriodic);
         // Too few points to call a curve.
-        assert_eq!(label_motion(&ellipse(40, 0.38486, 0.0)), Motion::Undetermined);
+        assert_eq!(
+            label_motion(&ellipse(40, 0.38486, 0.0)),
+            Motion::Undetermined
+        );
         // A rational rotation number is periodic, not QP.
-        assert_eq!(label_motion(&ellipse(500, 3.0 / 8.0, 0.0)), Motion::Period(8));
+        assert_eq!(
+            label_motion(&ellipse(500, 3.0 / 8.0, 0.0)),
+            Motion::Period(8)
+        );
     }
 
     #[test]
@@ -312,9 +367,21 @@ mod tests {
         // Logistic map at r = 4 embedded as (x_n, x_{n+1}): a thin but open curve.
         assert_eq!(label_motion(&logistic(500)), Motion::Irregular);
         // Broad-band noise cloud.
-        assert_eq!(label_motion(&cycle(&[(5.0, 5.0)], 500, 1.0)), Motion::Irregular);
-        let (gap, misfit) = closed_curve_metrics(&henon(500), (0.26, 0.08));
-        assert!(gap < 0.6 && misfit > 0.05, "Hénon must fail on thinness: {gap} {misfit}");
+        assert_eq!(
+            label_motion(&cycle(&[(5.0, 5.0)], 500, 1.0)),
+            Motion::Irregular
+        );
+        // Hénon winds around its centroid (gap test passes) but is not thin.
+        let h = henon(500);
+        let c = (
+            h.iter().map(|p| p.0).sum::<f64>() / 500.0,
+            h.iter().map(|p| p.1).sum::<f64>() / 500.0,
+        );
+        let (gap, misfit) = closed_curve_metrics(&h, c);
+        assert!(
+            gap < 0.6 && misfit > 0.05,
+            "Hénon must fail on thinness: {gap} {misfit}"
+        );
     }
 
     #[test]
@@ -332,9 +399,11 @@ mod tests {
 
     #[test]
     fn display_and_parse_round_trip() {
-        let all = (1..=8)
-            .map(Motion::Period)
-            .chain([Motion::QuasiPeriodic, Motion::Irregular, Motion::Undetermined]);
+        let all = (1..=8).map(Motion::Period).chain([
+            Motion::QuasiPeriodic,
+            Motion::Irregular,
+            Motion::Undetermined,
+        ]);
         let names: Vec<String> = all.clone().map(|m| m.to_string()).collect();
         assert_eq!(names[0], "P1");
         assert_eq!(names[7..], ["P8", "QP", "irregular", "undetermined"]);

@@ -143,7 +143,10 @@ impl SpectrumAnalyzer {
     }
 
     /// Spectrum of one record (f32 or f64 samples, any length unit).
-    pub fn analyze<T: Copy + Into<f64>>(&mut self, signal: &[T]) -> Result<Spectrum, SpectrumError> {
+    pub fn analyze<T: Copy + Into<f64>>(
+        &mut self,
+        signal: &[T],
+    ) -> Result<Spectrum, SpectrumError> {
         let n = self.len();
         if signal.len() != n {
             return Err(SpectrumError::LengthMismatch {
@@ -284,7 +287,11 @@ mod tests {
         (0..spr * revs)
             .map(|i| {
                 let t = i as f64 / spr as f64;
-                offset + parts.iter().map(|&(a, o, p)| a * (TAU * o * t + p).cos()).sum::<f64>()
+                offset
+                    + parts
+                        .iter()
+                        .map(|&(a, o, p)| a * (TAU * o * t + p).cos())
+                        .sum::<f64>()
             })
             .collect()
     }
@@ -335,7 +342,10 @@ mod tests {
                 .map(|v| v as f32)
                 .collect();
             let p = an.analyze(&x).unwrap().largest_peak().unwrap();
-            assert!(rel(p.amplitude, 1.0) < 0.01 && (p.order - order).abs() < 1e-3, "{p:?}");
+            assert!(
+                rel(p.amplitude, 1.0) < 0.01 && (p.order - order).abs() < 1e-3,
+                "{p:?}"
+            );
         }
     }
 
@@ -347,11 +357,17 @@ mod tests {
         let mut an = SpectrumAnalyzer::new(8, 4).unwrap();
         assert_eq!(
             an.analyze(&[0.0f64; 31]).unwrap_err(),
-            SpectrumError::LengthMismatch { expected: 32, got: 31 }
+            SpectrumError::LengthMismatch {
+                expected: 32,
+                got: 31
+            }
         );
         let mut x = vec![1.0f64; 32];
         x[5] = f64::NAN;
-        assert_eq!(an.analyze(&x).unwrap_err(), SpectrumError::NonFinite { index: 5 });
+        assert_eq!(
+            an.analyze(&x).unwrap_err(),
+            SpectrumError::NonFinite { index: 5 }
+        );
         // Constant signal: no peak, zero spectrum, amplitude_at defined.
         let s = an.analyze(&[0.1f64; 32]).unwrap();
         assert_eq!(s.largest_peak(), None);
@@ -365,6 +381,10 @@ mod tests {
         assert!(rel(p.amplitude, 2.0) < 1e-9 && p.order == 4.0, "{p:?}");
         // Smallest layout does not panic.
         let mut tiny = SpectrumAnalyzer::new(2, 1).unwrap();
-        assert!(tiny.analyze(&[1.0f64, -1.0]).unwrap().largest_peak().is_some());
+        assert!(tiny
+            .analyze(&[1.0f64, -1.0])
+            .unwrap()
+            .largest_peak()
+            .is_some());
     }
 }

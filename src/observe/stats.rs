@@ -196,7 +196,10 @@ mod tests {
     fn non_finite_is_flagged_not_absorbed() {
         let mut e: Extremes = [1.0, f64::NAN, 3.0, f64::INFINITY].into_iter().collect();
         assert_eq!(e.non_finite, 2);
-        assert_eq!((e.min(), e.max(), e.mean()), (Some(1.0), Some(3.0), Some(2.0)));
+        assert_eq!(
+            (e.min(), e.max(), e.mean()),
+            (Some(1.0), Some(3.0), Some(2.0))
+        );
         e.merge(&Extremes::from_parts(f64::NAN, 1.0, 0.0, 5));
         assert_eq!(e.non_finite, 3);
         assert_eq!(e.count, 2);

@@ -128,7 +128,7 @@ impl Panel {
             pad(x0, x1, 0.02)
         };
         let (mut y0, y1) = pad(y0, y1, 0.06);
-        if self.y_zero && y0 < 0.0 && self.lines.iter().chain([].iter()).all(|_| true) {
+        if self.y_zero && y0 < 0.0 {
             // keep a zero baseline flush when all data are non-negative
             let all_nonneg = self
                 .lines

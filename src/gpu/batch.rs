@@ -1,0 +1,901 @@
+//! `GpuBatch`: thousands-to-millions of rotor instances integrated on the device (one lane each), split into sub-batches and dispatches that respect adapter limits and llvmpipe's loop cap; returns per-lane steady-state observables.
+
+use std::ops::Range;
+use std::sync::Arc;
+
+use bytemuck::Zeroable;
+
+use super::context::{GpuContext, GpuError};
+use super::layout::{Ctrl, LaneAccum, LaneParams, LaneState, Real};
+use super::shader::{assemble, validate, Precision, WORKGROUP_SIZE};
+
+/// Default bound on RK4 steps (= loop iterations) per invocation per dispatch. llvmpipe stops
+/// every loop of an invocation after 65535 iterations in total; the kernel's only loop is the
+/// step loop (the ball loop is unrolled), so 16384 leaves a 4x margin.
+pub const DEFAULT_MAX_STEPS_PER_DISPATCH: u32 = 16384;
+/// Largest number of revolutions one dispatch integrates (bounds the phase table).
+pub const MAX_REVS_PER_DISPATCH: u32 = 4096;
+/// Default byte budget of each record buffer (Poincaré, decimated) of a sub-batch.
+pub const DEFAULT_RECORD_BUDGET_BYTES: u64 = 64 << 20;
+/// |x| or |y| beyond this freezes a lane as diverged [m].
+pub const DIVERGENCE_BOUND_M: f64 = 1e-2;
+
+/// Per-ball contact law `Fe(δ)`, δ in m, force in N.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ContactLaw {
+    /// `Fe = cb δ^1.5` (code 0).
+    Hertz { cb_n_per_m1_5: f64 },
+    /// `Fe = a δ³ + b δ² + c δ` (code 1).
+    Cubic {
+        a_n_per_m3: f64,
+        b_n_per_m2: f64,
+        c_n_per_m: f64,
+    },
+    /// `Fe = k δ^n` (code 2, f32 kernel only).
+    Power { k_n_per_m_n: f64, n: f64 },
+}
+
+impl ContactLaw {
+    /// WGSL law code.
+    pub fn code(&self) -> u32 {
+        match self {
+            ContactLaw::Hertz { .. } => 0,
+            ContactLaw::Cubic { .. } => 1,
+            ContactLaw::Power { .. } => 2,
+        }
+    }
+    /// (c0, c1, c2) for a length unit `l` [m], force divided by `l`.
+    fn scaled_coefficients(&self, l: f64) -> [f64; 3] {
+        match *self {
+            ContactLaw::Hertz { cb_n_per_m1_5 } => [cb_n_per_m1_5 * l.sqrt(), 0.0, 0.0],
+            ContactLaw::Cubic {
+                a_n_per_m3,
+                b_n_per_m2,
+                c_n_per_m,
+            } => [a_n_per_m3 * l * l, b_n_per_m2 * l, c_n_per_m],
+            ContactLaw::Power { k_n_per_m_n, n } => [k_n_per_m_n * l.powf(n - 1.0), n, 0.0],
+        }
+    }
+}
+
+/// One rotor/bearing instance (SI units).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GpuInstance {
+    pub law: ContactLaw,
+    pub mass_kg: f64,
+    pub damping_n_s_per_m: f64,
+    pub eccentricity_m: f64,
+    pub gravity_m_s2: f64,
+    /// δ0, half the radial internal clearance.
+    pub half_clearance_m: f64,
+    /// ω > 0.
+    pub speed_rad_s: f64,
+    /// Nb ≥ 3.
+    pub n_balls: u32,
+    /// N, a multiple of the batch's `record_samples_per_rev`.
+    pub steps_per_rev: u32,
+}
+
+/// Batch-wide settings.
+#[derive(Clone, Debug)]
+pub struct BatchConfig {
+    pub precision: Precision,
+    /// κ = ri/(ri+ro) (0.38486 for SKF 6312).
+    pub cage_ratio: f64,
+    /// S: decimated x, y samples per recording revolution (0 = none). Divides every N.
+    pub record_samples_per_rev: u32,
+    /// Test/tuning hook: cap on lanes per sub-batch (None = adapter limits only).
+    pub max_lanes_per_sub_batch: Option<usize>,
+    /// Bound on steps per invocation per dispatch (see [`DEFAULT_MAX_STEPS_PER_DISPATCH`]).
+    pub max_steps_per_dispatch: u32,
+    /// Byte budget of each record buffer.
+    pub record_budget_bytes: u64,
+    /// Length unit L of the device state [m] (1.0 = SI metres). See the module report on scaling.
+    pub length_unit_m: f64,
+    /// Test hook: the device step counter under-reports by this many steps per dispatch.
+    pub debug_drop_steps: u32,
+}
+
+impl BatchConfig {
+    /// Defaults for a precision, κ and S.
+    pub fn new(precision: Precision, cage_ratio: f64, record_samples_per_rev: u32) -> Self {
+        BatchConfig {
+            precision,
+            cage_ratio,
+            record_samples_per_rev,
+            max_lanes_per_sub_batch: None,
+            max_steps_per_dispatch: DEFAULT_MAX_STEPS_PER_DISPATCH,
+            record_budget_bytes: DEFAULT_RECORD_BUDGET_BYTES,
+            length_unit_m: 1.0,
+            debug_drop_steps: 0,
+        }
+    }
+}
+
+/// Statistics of one coordinate over the step-start states of the recording revolutions.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CoordStats {
+    pub min_m: f64,
+    pub max_m: f64,
+    pub sum_m: f64,
+    pub count: u64,
+}
+
+impl CoordStats {
+    /// Mean [m].
+    pub fn mean_m(&self) -> f64 {
+        self.sum_m / self.count as f64
+    }
+    /// Half peak-to-peak (max − min)/2 [m].
+    pub fn half_peak_to_peak_m(&self) -> f64 {
+        0.5 * (self.max_m - self.min_m)
+    }
+}
+
+/// Lane health.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Health {
+    /// The lane froze (non-finite state or |x|, |y| > 1e-2 m); its observables are not valid.
+    pub diverged: bool,
+    /// The freezing state was non-finite (else: out of bounds).
+    pub non_finite: bool,
+    /// (revolution counted from the start of the run that froze it, step) of the freeze.
+    pub frozen_at: Option<(u64, u32)>,
+}
+
+/// What one lane returns from [`GpuBatch::run`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LaneResult {
+    /// (x [m], y [m], vx [m/s], vy [m/s]) after the run (last healthy state if diverged).
+    pub final_state: [f64; 4],
+    pub x: CoordStats,
+    pub y: CoordStats,
+    /// Largest ball deformation δ > 0 at stage-1 evaluations while recording [m] (0: no contact).
+    pub max_deformation_m: f64,
+    /// Full state at k = 0 of every recording revolution (m, m/s).
+    pub poincare: Vec<[f64; 4]>,
+    /// (x, y) [m] at k = j·N/S, j = 0..S, of every recording revolution, revolution-major.
+    pub record: Vec<[f64; 2]>,
+    pub health: Health,
+    /// RK4 step slots the device counted for this lane in this run (checked = (transient+record)·N).
+    pub device_steps: u64,
+}
+
+/// Sizing chosen for a batch (exposed for tests and logs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Sizing {
+    pub lanes_per_sub_batch: usize,
+    pub sub_batches: usize,
+    pub revs_per_dispatch: u32,
+    pub record_buffer_bytes: u64,
+}
+
+/// Thousands to millions of instances integrated on the GPU; state persists between runs.
+pub struct GpuBatch {
+    engine: Box<dyn Engine>,
+}
+
+impl std::fmt::Debug for GpuBatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GpuBatch")
+            .field("sizing", &self.engine.sizing())
+            .finish()
+    }
+}
+
+impl GpuBatch {
+    /// Uploads instances and initial states ((x, y, vx, vy) in m, m/s) and builds the kernel.
+    pub fn new(
+        ctx: Arc<GpuContext>,
+        instances: &[GpuInstance],
+        initial_states: &[[f64; 4]],
+        config: BatchConfig,
+    ) -> Result<Self, GpuError> {
+        let engine: Box<dyn Engine> = match config.precision {
+            Precision::F32 => Box::new(EngineT::<f32>::new(ctx, instances, initial_states, config)?),
+            Precision::F64 => {
+                if !ctx.has_f64() {
+                    return Err(GpuError::NoF64(ctx.summary.name.clone()));
+                }
+                Box::new(EngineT::<f64>::new(ctx, instances, initial_states, config)?)
+            }
+        };
+        Ok(GpuBatch { engine })
+    }
+
+    /// Number of lanes.
+    pub fn len(&self) -> usize {
+        self.engine.instances().len()
+    }
+
+    /// True when the batch has no lanes.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The instances as currently set.
+    pub fn instances(&self) -> &[GpuInstance] {
+        self.engine.instances()
+    }
+
+    /// Sub-batch and dispatch sizing.
+    pub fn sizing(&self) -> Sizing {
+        self.engine.sizing()
+    }
+
+    /// Sets every lane's shaft speed ω [rad/s] (continuation: states are kept).
+    pub fn set_speeds(&mut self, speeds_rad_s: &[f64]) -> Result<(), GpuError> {
+        if speeds_rad_s.len() != self.len() {
+            return Err(GpuError::InvalidInput(format!(
+                "{} speeds for {} lanes",
+                speeds_rad_s.len(),
+                self.len()
+            )));
+        }
+        let mut inst = self.engine.instances().to_vec();
+        for (i, w) in inst.iter_mut().zip(speeds_rad_s) {
+            i.speed_rad_s = *w;
+        }
+        self.engine.set_instances(&inst)
+    }
+
+    /// Replaces the instances (same count; states are kept).
+    pub fn set_instances(&mut self, instances: &[GpuInstance]) -> Result<(), GpuError> {
+        self.engine.set_instances(instances)
+    }
+
+    /// Replaces the states ((x, y, vx, vy) in m, m/s) and clears health flags.
+    pub fn set_states(&mut self, states: &[[f64; 4]]) -> Result<(), GpuError> {
+        self.engine.set_states(states)
+    }
+
+    /// Integrates `transient_revs` then `record_revs` revolutions and returns per-lane results
+    /// (observables over the recording revolutions only), in instance order.
+    pub fn run(&mut self, transient_revs: u64, record_revs: u64) -> Result<Vec<LaneResult>, GpuError> {
+        self.engine.run(transient_revs, record_revs)
+    }
+
+    /// Revolutions integrated since creation (the absolute revolution count r of the cage phase).
+    pub fn revolutions_done(&self) -> u64 {
+        self.engine.revolutions_done()
+    }
+}
+
+trait Engine {
+    fn instances(&self) -> &[GpuInstance];
+    fn sizing(&self) -> Sizing;
+    fn set_instances(&mut self, instances: &[GpuInstance]) -> Result<(), GpuError>;
+    fn set_states(&mut self, states: &[[f64; 4]]) -> Result<(), GpuError>;
+    fn run(&mut self, transient: u64, record: u64) -> Result<Vec<LaneResult>, GpuError>;
+    fn revolutions_done(&self) -> u64;
+}
+
+struct SubBatch {
+    lanes: Range<usize>,
+    params: wgpu::Buffer,
+    states: wgpu::Buffer,
+    accums: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+}
+
+struct EngineT<R: Real> {
+    ctx: Arc<GpuContext>,
+    config: BatchConfig,
+    instances: Vec<GpuInstance>,
+    pipeline: wgpu::ComputePipeline,
+    ctrl: wgpu::Buffer,
+    phases: wgpu::Buffer,
+    poincare: wgpu::Buffer,
+    decimated: wgpu::Buffer,
+    subs: Vec<SubBatch>,
+    sizing: Sizing,
+    rev_abs: u64,
+    _r: std::marker::PhantomData<R>,
+}
+
+fn validate_instances(
+    instances: &[GpuInstance],
+    config: &BatchConfig,
+) -> Result<(), GpuError> {
+    let bad = |i: usize, what: String| GpuError::InvalidInput(format!("instance {i}: {what}"));
+    for (i, p) in instances.iter().enumerate() {
+        if p.n_balls < 3 {
+            return Err(bad(i, format!("n_balls = {} (must be >= 3)", p.n_balls)));
+        }
+        if p.steps_per_rev == 0 {
+            return Err(bad(i, "steps_per_rev = 0".into()));
+        }
+        let s = config.record_samples_per_rev;
+        if s > 0 && p.steps_per_rev % s != 0 {
+            return Err(bad(
+                i,
+                format!(
+                    "steps_per_rev {} is not a multiple of record_samples_per_rev {s}",
+                    p.steps_per_rev
+                ),
+            ));
+        }
+        if p.steps_per_rev > config.max_steps_per_dispatch {
+            return Err(bad(
+                i,
+                format!(
+                    "steps_per_rev {} exceeds the {} steps one dispatch may run",
+                    p.steps_per_rev, config.max_steps_per_dispatch
+                ),
+            ));
+        }
+        if !(p.speed_rad_s > 0.0 && p.speed_rad_s.is_finite()) {
+            return Err(bad(i, format!("speed {} rad/s (must be > 0)", p.speed_rad_s)));
+        }
+        if !(p.mass_kg > 0.0 && p.mass_kg.is_finite()) {
+            return Err(bad(i, format!("mass {} kg (must be > 0)", p.mass_kg)));
+        }
+        let vals = [
+            p.damping_n_s_per_m,
+            p.eccentricity_m,
+            p.gravity_m_s2,
+            p.half_clearance_m,
+        ];
+        if vals.iter().any(|v| !v.is_finite()) {
+            return Err(bad(i, "non-finite parameter".into()));
+        }
+        if let ContactLaw::Power { .. } = p.law {
+            if config.precision == Precision::F64 {
+                return Err(bad(
+                    i,
+                    "the power law k δ^n needs pow(), which f64 WGSL lacks: use f32".into(),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn lane_params<R: Real>(p: &GpuInstance, config: &BatchConfig) -> LaneParams<R> {
+    let l = config.length_unit_m;
+    let n = p.steps_per_rev as f64;
+    let kappa = config.cage_ratio;
+    let [c0, c1, c2] = p.law.scaled_coefficients(l);
+    let tau = std::f64::consts::TAU;
+    let pi = std::f64::consts::PI;
+    let ball = tau / p.n_balls as f64;
+    let r = R::from_f64;
+    LaneParams {
+        c0: r(c0),
+        c1: r(c1),
+        c2: r(c2),
+        mass_kg: r(p.mass_kg),
+        damping_n_s_per_m: r(p.damping_n_s_per_m),
+        eccentricity: r(p.eccentricity_m / l),
+        gravity: r(p.gravity_m_s2 / l),
+        half_clearance: r(p.half_clearance_m / l),
+        speed_rad_s: r(p.speed_rad_s),
+        step_s: r(tau / (p.speed_rad_s * n)),
+        bound: r(DIVERGENCE_BOUND_M / l),
+        cos_ball: r(ball.cos()),
+        sin_ball: r(ball.sin()),
+        shaft_half_cos: r((pi / n).cos()),
+        shaft_half_sin: r((pi / n).sin()),
+        cage_half_cos: r((pi * kappa / n).cos()),
+        cage_half_sin: r((pi * kappa / n).sin()),
+        cage_half_rev: r(kappa / (2.0 * n)),
+        law: p.law.code(),
+        n_balls: p.n_balls,
+        steps_per_rev: p.steps_per_rev,
+        record_stride: if config.record_samples_per_rev > 0 {
+            p.steps_per_rev / config.record_samples_per_rev
+        } else {
+            0
+        },
+    }
+}
+
+fn lane_state<R: Real>(s: &[f64; 4], l: f64) -> LaneState<R> {
+    LaneState {
+        x: R::from_f64(s[0] / l),
+        y: R::from_f64(s[1] / l),
+        vx: R::from_f64(s[2] / l),
+        vy: R::from_f64(s[3] / l),
+        ..LaneState::zeroed()
+    }
+}
+
+fn fresh_accum<R: Real>() -> LaneAccum<R>
+where
+    LaneAccum<R>: Zeroable,
+{
+    let mut a = LaneAccum::<R>::zeroed();
+    a.min_x = R::MAX;
+    a.min_y = R::MAX;
+    a.max_x = R::from_f64(-R::MAX.to_f64());
+    a.max_y = a.max_x;
+    a
+}
+
+fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+/// Copies `size` bytes of `src` into a fresh staging buffer and reads them on the host.
+pub(crate) fn read_back(ctx: &GpuContext, src: &wgpu::Buffer, size: u64) -> Result<Vec<u8>, GpuError> {
+    if size == 0 {
+        return Ok(Vec::new());
+    }
+    let staging = ctx.scoped(|| {
+        ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("sweep-gpu staging"),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        })
+    })?;
+    let mut enc = ctx
+        .device
+        .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
+    enc.copy_buffer_to_buffer(src, 0, &staging, 0, size);
+    ctx.queue.submit([enc.finish()]);
+    let (tx, rx) = std::sync::mpsc::channel();
+    staging
+        .slice(..)
+        .map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+    ctx.wait()?;
+    rx.recv()
+        .map_err(|_| GpuError::Readback("map callback never ran".into()))?
+        .map_err(|e| GpuError::Readback(e.to_string()))?;
+    let data = staging
+        .slice(..)
+        .get_mapped_range()
+        .map_err(|e| GpuError::Readback(e.to_string()))?
+        .to_vec();
+    staging.unmap();
+    Ok(data)
+}
+
+impl<R: Real> EngineT<R>
+where
+    LaneParams<R>: bytemuck::Pod,
+    LaneState<R>: bytemuck::Pod,
+    LaneAccum<R>: bytemuck::Pod,
+{
+    fn new(
+        ctx: Arc<GpuContext>,
+        instances: &[GpuInstance],
+        initial_states: &[[f64; 4]],
+        config: BatchConfig,
+    ) -> Result<Self, GpuError> {
+        if instances.is_empty() {
+            return Err(GpuError::InvalidInput("no instances".into()));
+        }
+        if initial_states.len() != instances.len() {
+            return Err(GpuError::InvalidInput(format!(
+                "{} initial states for {} instances",
+                initial_states.len(),
+                instances.len()
+            )));
+        }
+        if !(config.length_unit_m > 0.0 && config.length_unit_m.is_finite()) {
+            return Err(GpuError::InvalidInput("length unit must be > 0".into()));
+        }
+        validate_instances(instances, &config)?;
+        let precision = config.precision;
+        let rb = precision.bytes() as u64;
+        let limits = ctx.device.limits();
+        let max_balls = instances.iter().map(|p| p.n_balls).max().unwrap_or(3);
+        let max_n = instances.iter().map(|p| p.steps_per_rev).max().unwrap_or(1);
+
+        // ---- sizing ----
+        let bind_cap = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        let per_lane_max = [
+            std::mem::size_of::<LaneParams<R>>(),
+            std::mem::size_of::<LaneState<R>>(),
+            std::mem::size_of::<LaneAccum<R>>(),
+        ]
+        .into_iter()
+        .max()
+        .unwrap() as u64;
+        let record_bytes = config.record_budget_bytes.min(bind_cap).max(64);
+        let s = config.record_samples_per_rev as u64;
+        let rec_per_lane_slot = (4 * rb).max(2 * s * rb);
+        let mut lanes = (limits.max_compute_workgroups_per_dimension as u64 * WORKGROUP_SIZE as u64)
+            .min(bind_cap / per_lane_max)
+            .min(record_bytes / rec_per_lane_slot);
+        if let Some(m) = config.max_lanes_per_sub_batch {
+            lanes = lanes.min(m as u64);
+        }
+        let lanes = (lanes.max(1) as usize).min(instances.len());
+        if lanes == 0 {
+            return Err(GpuError::Limits("not even one lane fits the adapter limits".into()));
+        }
+        let revs_per_dispatch = (config.max_steps_per_dispatch / max_n).clamp(1, MAX_REVS_PER_DISPATCH);
+        let n_subs = instances.len().div_ceil(lanes);
+        let sizing = Sizing {
+            lanes_per_sub_batch: lanes,
+            sub_batches: n_subs,
+            revs_per_dispatch,
+            record_buffer_bytes: record_bytes,
+        };
+
+        // ---- shader + pipeline ----
+        let src = assemble(precision, WORKGROUP_SIZE, max_balls)?;
+        let label = format!("rotor.wgsl ({})", precision.wgsl());
+        validate(&src, &label)?;
+        let dev = &ctx.device;
+        let module = ctx.scoped(|| {
+            dev.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(&label),
+                source: wgpu::ShaderSource::Wgsl(src.clone().into()),
+            })
+        })?;
+        let bgl_entries = [
+            wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            },
+            storage_entry(1, true),
+            storage_entry(2, false),
+            storage_entry(3, false),
+            storage_entry(4, true),
+            storage_entry(5, false),
+            storage_entry(6, false),
+        ];
+        let (pipeline, bgl) = ctx.scoped(|| {
+            let bgl = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("rotor bgl"),
+                entries: &bgl_entries,
+            });
+            let layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("rotor layout"),
+                bind_group_layouts: &[Some(&bgl)],
+                immediate_size: 0,
+            });
+            let pipeline = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some("rotor pipeline"),
+                layout: Some(&layout),
+                module: &module,
+                entry_point: Some("main"),
+                compilation_options: Default::default(),
+                cache: None,
+            });
+            (pipeline, bgl)
+        })?;
+
+        // ---- buffers ----
+        let mk = |label: &str, size: u64, usage: wgpu::BufferUsages| {
+            dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: size.max(16).next_multiple_of(16),
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        use wgpu::BufferUsages as U;
+        let st = U::STORAGE | U::COPY_DST | U::COPY_SRC;
+        let (ctrl, phases, poincare, decimated) = ctx.scoped(|| {
+            (
+                mk("ctrl", std::mem::size_of::<Ctrl>() as u64, U::UNIFORM | U::COPY_DST),
+                mk("rev phases", 2 * rb * revs_per_dispatch as u64, U::STORAGE | U::COPY_DST),
+                mk("poincare", record_bytes, st),
+                mk("decimated", if s > 0 { record_bytes } else { 16 }, st),
+            )
+        })?;
+        let mut subs = Vec::with_capacity(n_subs);
+        for b in 0..n_subs {
+            let range = b * lanes..((b + 1) * lanes).min(instances.len());
+            let m = range.len() as u64;
+            let sub = ctx.scoped(|| {
+                let params = mk("params", m * std::mem::size_of::<LaneParams<R>>() as u64, st);
+                let states = mk("states", m * std::mem::size_of::<LaneState<R>>() as u64, st);
+                let accums = mk("accums", m * std::mem::size_of::<LaneAccum<R>>() as u64, st);
+                let bind_group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("rotor bind group"),
+                    layout: &bgl,
+                    entries: &[
+                        wgpu::BindGroupEntry { binding: 0, resource: ctrl.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 1, resource: params.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 2, resource: states.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 3, resource: accums.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 4, resource: phases.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 5, resource: poincare.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 6, resource: decimated.as_entire_binding() },
+                    ],
+                });
+                SubBatch {
+                    lanes: range.clone(),
+                    params,
+                    states,
+                    accums,
+                    bind_group,
+                }
+            })?;
+            subs.push(sub);
+        }
+        let mut e = EngineT {
+            ctx,
+            config,
+            instances: instances.to_vec(),
+            pipeline,
+            ctrl,
+            phases,
+            poincare,
+            decimated,
+            subs,
+            sizing,
+            rev_abs: 0,
+            _r: std::marker::PhantomData,
+        };
+        e.upload_params()?;
+        e.set_states(initial_states)?;
+        Ok(e)
+    }
+
+    fn upload_params(&mut self) -> Result<(), GpuError> {
+        for sub in &self.subs {
+            let p: Vec<LaneParams<R>> = self.instances[sub.lanes.clone()]
+                .iter()
+                .map(|i| lane_params::<R>(i, &self.config))
+                .collect();
+            self.ctx
+                .queue
+                .write_buffer(&sub.params, 0, bytemuck::cast_slice(&p));
+        }
+        self.ctx.take_error()
+    }
+
+    fn run_sub(
+        &self,
+        sub: &SubBatch,
+        transient: u64,
+        record: u64,
+        out: &mut [LaneResult],
+    ) -> Result<(), GpuError> {
+        let ctx = &*self.ctx;
+        let m = sub.lanes.len();
+        let rb = self.config.precision.bytes() as u64;
+        let s = self.config.record_samples_per_rev as u64;
+        let accs = vec![fresh_accum::<R>(); m];
+        ctx.queue
+            .write_buffer(&sub.accums, 0, bytemuck::cast_slice(&accs));
+        // Record slots per lane that fit the record buffers.
+        let per_slot = (4 * rb).max(2 * s * rb) * m as u64;
+        let rec_cap = (self.sizing.record_buffer_bytes / per_slot).clamp(1, record.max(1)) as u32;
+        let total = transient + record;
+        let rpd = self.sizing.revs_per_dispatch as u64;
+        let workgroups = (m as u32).div_ceil(WORKGROUP_SIZE);
+        let kappa = self.config.cage_ratio;
+        let mut rev = 0u64;
+        let mut slots_used = 0u32;
+        let mut phase_buf: Vec<R> = Vec::with_capacity(2 * rpd as usize);
+        while rev < total {
+            let mut n = rpd.min(total - rev);
+            let mut record_from = n as u32;
+            let rec_slot0 = slots_used;
+            if rev + n > transient {
+                let first_local = transient.saturating_sub(rev);
+                n = n.min(first_local + (rec_cap - slots_used) as u64);
+                record_from = first_local as u32;
+                slots_used += (n - first_local) as u32;
+            }
+            phase_buf.clear();
+            for j in 0..n {
+                let r_abs = self.rev_abs + rev + j;
+                let f = (kappa * r_abs as f64).fract();
+                match self.config.precision {
+                    Precision::F64 => {
+                        let a = std::f64::consts::TAU * f;
+                        phase_buf.push(R::from_f64(a.cos()));
+                        phase_buf.push(R::from_f64(a.sin()));
+                    }
+                    Precision::F32 => {
+                        phase_buf.push(R::from_f64(f));
+                        phase_buf.push(R::from_f64(0.0));
+                    }
+                }
+            }
+            let c = Ctrl {
+                lane_count: m as u32,
+                n_revs: n as u32,
+                record_from,
+                rec_slot0,
+                rec_cap,
+                samples_per_rev: s as u32,
+                debug_drop_steps: self.config.debug_drop_steps,
+                rev_base: rev as u32,
+            };
+            ctx.queue
+                .write_buffer(&self.ctrl, 0, bytemuck::bytes_of(&c));
+            ctx.queue
+                .write_buffer(&self.phases, 0, bytemuck::cast_slice(&phase_buf));
+            let mut enc = ctx
+                .device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("rotor rk4"),
+                    timestamp_writes: None,
+                });
+                pass.set_pipeline(&self.pipeline);
+                pass.set_bind_group(0, &sub.bind_group, &[]);
+                pass.dispatch_workgroups(workgroups, 1, 1);
+            }
+            ctx.queue.submit([enc.finish()]);
+            ctx.take_error()?;
+            rev += n;
+            if slots_used > 0 && (slots_used == rec_cap || rev == total) {
+                self.flush_records(m, rec_cap, slots_used, out)?;
+                slots_used = 0;
+            }
+        }
+        // Final state and observables.
+        let st_bytes = read_back(ctx, &sub.states, (m * std::mem::size_of::<LaneState<R>>()) as u64)?;
+        let ac_bytes = read_back(ctx, &sub.accums, (m * std::mem::size_of::<LaneAccum<R>>()) as u64)?;
+        let states: &[LaneState<R>] = bytemuck::cast_slice(&st_bytes);
+        let accs: &[LaneAccum<R>] = bytemuck::cast_slice(&ac_bytes);
+        let l = self.config.length_unit_m;
+        for (i, o) in out.iter_mut().enumerate() {
+            let st = &states[i];
+            let ac = &accs[i];
+            let n_steps = self.instances[sub.lanes.start + i].steps_per_rev as u64;
+            let expected = total * n_steps;
+            let got = ac.steps_lo as u64 | (ac.steps_hi as u64) << 32;
+            if got != expected {
+                return Err(GpuError::StepCountMismatch {
+                    lane: sub.lanes.start + i,
+                    expected,
+                    got,
+                });
+            }
+            o.device_steps = got;
+            o.final_state = [st.x, st.y, st.vx, st.vy].map(|v| v.to_f64() * l);
+            let count = ac.samples as u64;
+            o.x = CoordStats {
+                min_m: ac.min_x.to_f64() * l,
+                max_m: ac.max_x.to_f64() * l,
+                sum_m: (ac.sum_x.to_f64() - ac.comp_x.to_f64()) * l,
+                count,
+            };
+            o.y = CoordStats {
+                min_m: ac.min_y.to_f64() * l,
+                max_m: ac.max_y.to_f64() * l,
+                sum_m: (ac.sum_y.to_f64() - ac.comp_y.to_f64()) * l,
+                count,
+            };
+            o.max_deformation_m = ac.max_deformation.to_f64() * l;
+            o.health = Health {
+                diverged: st.health != 0,
+                non_finite: st.health & 1 != 0,
+                frozen_at: (st.health != 0).then_some((st.fail_rev as u64, st.fail_step)),
+            };
+            if !o.health.diverged && count != record * n_steps {
+                return Err(GpuError::StepCountMismatch {
+                    lane: sub.lanes.start + i,
+                    expected: record * n_steps,
+                    got: count,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn flush_records(
+        &self,
+        m: usize,
+        rec_cap: u32,
+        used: u32,
+        out: &mut [LaneResult],
+    ) -> Result<(), GpuError> {
+        let l = self.config.length_unit_m;
+        let rb = self.config.precision.bytes() as u64;
+        let cap = rec_cap as usize;
+        let used = used as usize;
+        let pb = read_back(&self.ctx, &self.poincare, m as u64 * cap as u64 * 4 * rb)?;
+        let p: &[R] = bytemuck::cast_slice(&pb);
+        for (i, o) in out.iter_mut().enumerate() {
+            for slot in 0..used {
+                let b = (i * cap + slot) * 4;
+                o.poincare.push([0, 1, 2, 3].map(|q| p[b + q].to_f64() * l));
+            }
+        }
+        let s = self.config.record_samples_per_rev as usize;
+        if s > 0 {
+            let db = read_back(&self.ctx, &self.decimated, (m * cap * s * 2) as u64 * rb)?;
+            let d: &[R] = bytemuck::cast_slice(&db);
+            for (i, o) in out.iter_mut().enumerate() {
+                for slot in 0..used {
+                    for j in 0..s {
+                        let b = ((i * cap + slot) * s + j) * 2;
+                        o.record.push([d[b].to_f64() * l, d[b + 1].to_f64() * l]);
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl<R: Real> Engine for EngineT<R>
+where
+    LaneParams<R>: bytemuck::Pod,
+    LaneState<R>: bytemuck::Pod,
+    LaneAccum<R>: bytemuck::Pod,
+{
+    fn instances(&self) -> &[GpuInstance] {
+        &self.instances
+    }
+
+    fn sizing(&self) -> Sizing {
+        self.sizing
+    }
+
+    fn set_instances(&mut self, instances: &[GpuInstance]) -> Result<(), GpuError> {
+        if instances.len() != self.instances.len() {
+            return Err(GpuError::InvalidInput(format!(
+                "{} instances for a batch of {}",
+                instances.len(),
+                self.instances.len()
+            )));
+        }
+        let old_max_balls = self.instances.iter().map(|p| p.n_balls).max();
+        let old_max_n = self.instances.iter().map(|p| p.steps_per_rev).max();
+        validate_instances(instances, &self.config)?;
+        if instances.iter().map(|p| p.n_balls).max() > old_max_balls
+            || instances.iter().map(|p| p.steps_per_rev).max() > old_max_n
+        {
+            return Err(GpuError::InvalidInput(
+                "new instances exceed the batch's ball count or steps per revolution; create a new batch".into(),
+            ));
+        }
+        self.instances = instances.to_vec();
+        self.upload_params()
+    }
+
+    fn set_states(&mut self, states: &[[f64; 4]]) -> Result<(), GpuError> {
+        if states.len() != self.instances.len() {
+            return Err(GpuError::InvalidInput(format!(
+                "{} states for {} lanes",
+                states.len(),
+                self.instances.len()
+            )));
+        }
+        let l = self.config.length_unit_m;
+        for sub in &self.subs {
+            let s: Vec<LaneState<R>> = states[sub.lanes.clone()]
+                .iter()
+                .map(|s| lane_state::<R>(s, l))
+                .collect();
+            self.ctx
+                .queue
+                .write_buffer(&sub.states, 0, bytemuck::cast_slice(&s));
+        }
+        self.ctx.take_error()
+    }
+
+    fn run(&mut self, transient: u64, record: u64) -> Result<Vec<LaneResult>, GpuError> {
+        let mut results = vec![LaneResult::default(); self.instances.len()];
+        for sub in &self.subs {
+            self.run_sub(sub, transient, record, &mut results[sub.lanes.clone()])?;
+        }
+        self.rev_abs += transient + record;
+        Ok(results)
+    }
+
+    fn revolutions_done(&self) -> u64 {
+        self.rev_abs
+    }
+}

@@ -1,0 +1,23 @@
+//! GPU compute core: wgpu context, WGSL RK4 kernel (f32/f64), host/device layout, batched runs with on-device observables.
+//!
+//! * [`context`]: adapters, device, [`GpuError`].
+//! * [`layout`]: `#[repr(C)]` structs shared with `shaders/rotor.wgsl` (WGSL text generated from them).
+//! * [`shader`]: kernel assembly (precision, ball-loop unrolling) and naga validation.
+//! * [`batch`]: [`GpuBatch`], sub-batching and dispatch sizing, [`LaneResult`].
+//! * [`throughput`]: benchmark helper.
+
+pub mod batch;
+pub mod context;
+pub mod layout;
+pub mod shader;
+pub mod throughput;
+
+#[cfg(test)]
+mod tests;
+
+pub use batch::{
+    BatchConfig, ContactLaw, CoordStats, GpuBatch, GpuInstance, Health, LaneResult, Sizing,
+};
+pub use context::{list_adapters, AdapterChoice, AdapterSummary, GpuContext, GpuError};
+pub use shader::Precision;
+pub use throughput::{measure_throughput, Throughput};

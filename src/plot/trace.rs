@@ -1,0 +1,203 @@
+//! Trace figures (paper Figs. 6–8): x and y time histories and their FFT amplitude
+//! spectra in orders of shaft speed, all laws of `trace.csv` overlaid.
+
+use std::path::{Path, PathBuf};
+
+use rustfft::{num_complex::Complex, FftPlanner};
+
+use super::curves::{Line, Panel, PanelFig};
+use super::data::{distinct, law_name, same, sorted_laws, Coord, TraceRow};
+use super::style::{self, fmt_file, fmt_num, law_color, Legend};
+use super::{PlotError, PlotOptions, TALL_FIGURE_SIZE};
+
+/// See [`super::amplitude_spectrum`].
+pub(crate) fn amplitude_spectrum(samples: &[f64], dt: f64, speed: f64) -> Vec<(f64, f64)> {
+    let (m, _) = window_len(samples.len(), dt, speed);
+    if m < 2 || !(dt > 0.0) || !(speed > 0.0) {
+        return Vec::new();
+    }
+    let s = &samples[samples.len() - m..];
+    let mean = s.iter().sum::<f64>() / m as f64;
+    let mut buf: Vec<Complex<f64>> = s.iter().map(|v| Complex::new(v - mean, 0.0)).collect();
+    FftPlanner::<f64>::new().plan_fft_forward(m).process(&mut buf);
+    let shaft_hz = speed / (2.0 * std::f64::consts::PI);
+    (1..=m / 2)
+        .map(|k| {
+            // Nyquist bin (even m) has no mirror image: scale 1/m, not 2/m.
+            let scale = if 2 * k == m { 1.0 } else { 2.0 };
+            let f = k as f64 / (m as f64 * dt);
+            (f / shaft_hz, scale * buf[k].norm() / m as f64)
+        })
+        .collect()
+}
+
+/// Number of trailing samples covering the largest whole number of revolutions, and that
+/// number of revolutions (0 if the record is shorter than one revolution: then all).
+fn window_len(n: usize, dt: f64, speed: f64) -> (usize, usize) {
+    if n < 2 || !(dt > 0.0) || !(speed > 0.0) {
+        return (n, 0);
+    }
+    let period = 2.0 * std::f64::consts::PI / speed;
+    let revs = ((n as f64 * dt) / period + 1e-6).floor() as usize;
+    if revs == 0 {
+        return (n, 0);
+    }
+    let m = ((revs as f64 * period / dt).round() as usize).clamp(2, n);
+    (m, revs)
+}
+
+/// Min/max decimation to about `buckets` buckets, keeping the envelope.
+fn decimate(pts: &[(f64, f64)], buckets: usize) -> Vec<(f64, f64)> {
+    if pts.len() <= 2 * buckets {
+        return pts.to_vec();
+    }
+    let per = pts.len().div_ceil(buckets);
+    let mut out = Vec::with_capacity(2 * buckets + 2);
+    for chunk in pts.chunks(per) {
+        let (mut lo, mut hi) = (chunk[0], chunk[0]);
+        for p in chunk {
+            if p.1 < lo.1 {
+                lo = *p;
+            }
+            if p.1 > hi.1 {
+                hi = *p;
+            }
+        }
+        if lo.0 <= hi.0 {
+            out.push(lo);
+            out.push(hi);
+        } else {
+            out.push(hi);
+            out.push(lo);
+        }
+    }
+    out
+}
+
+/// Line width for a law when laws are overlaid: the first drawn widest, so that
+/// coinciding curves stay visible.
+fn width_for(i: usize) -> u32 {
+    match i {
+        0 => 4,
+        1 => 2,
+        _ => 1,
+    }
+}
+
+pub(crate) fn trace_figures(
+    rows: &[TraceRow],
+    out: &Path,
+    opts: &PlotOptions,
+    written: &mut Vec<PathBuf>,
+) -> Result<(), PlotError> {
+    let speeds = distinct(rows.iter().map(|r| r.speed));
+    for &speed in &speeds {
+        let at: Vec<&TraceRow> = rows.iter().filter(|r| same(r.speed, speed)).collect();
+        let laws = sorted_laws(at.iter().map(|r| r.law.as_str()));
+        let names: Vec<String> = laws.iter().map(|l| law_name(l)).collect();
+        let laws_txt = names.join(" and ");
+        let speed_key = format!("{}rad_s", fmt_file(speed));
+
+        let mut time_panels = vec![
+            Panel::new("time t [s]", "horizontal displacement x [µm]"),
+            Panel::new("time t [s]", "vertical displacement y [µm]"),
+        ];
+        let mut spec_panels = vec![
+            Panel::new(
+                "frequency / shaft speed [order]",
+                "x spectral amplitude [µm]",
+            ),
+            Panel::new(
+                "frequency / shaft speed [order]",
+                "y spectral amplitude [µm]",
+            ),
+        ];
+        for p in &mut spec_panels {
+            p.x_range = Some((0.0, opts.max_order.max(0.5)));
+            p.y_zero = true;
+        }
+        let mut legend_time = vec![Legend::Heading("contact law".into())];
+        let mut legend_spec = vec![Legend::Heading("contact law".into())];
+        let mut peaks = Vec::new();
+        let mut window_note = String::new();
+        for (li, law) in laws.iter().enumerate() {
+            let mut pts: Vec<&TraceRow> = at.iter().copied().filter(|r| &r.law == law).collect();
+            pts.sort_by(|a, b| a.t.total_cmp(&b.t));
+            let n = pts.len();
+            let color = law_color(law);
+            let w = width_for(li);
+            legend_time.push(Legend::Line(color, w, None, law_name(law)));
+            legend_spec.push(Legend::Line(color, w, None, law_name(law)));
+            if n < 2 {
+                continue;
+            }
+            let dt = (pts[n - 1].t - pts[0].t) / (n - 1) as f64;
+            let (m, revs) = window_len(n, dt, speed);
+            if window_note.is_empty() {
+                window_note = if revs > 0 {
+                    format!("FFT over the last {revs} revolutions ({m} samples, Δt = {} s)", fmt_num(dt))
+                } else {
+                    format!("FFT over all {m} samples (less than one revolution)")
+                };
+            }
+            for (k, c) in Coord::both().into_iter().enumerate() {
+                let get = |r: &TraceRow| match c {
+                    Coord::X => r.x,
+                    Coord::Y => r.y,
+                };
+                let series: Vec<(f64, f64)> = pts.iter().map(|r| (r.t, get(r))).collect();
+                time_panels[k]
+                    .lines
+                    .push(Line::solid(decimate(&series, 2500), color, w));
+                let samples: Vec<f64> = pts.iter().map(|r| get(r)).collect();
+                let spec = amplitude_spectrum(&samples, dt, speed);
+                let shown: Vec<(f64, f64)> = spec
+                    .iter()
+                    .copied()
+                    .filter(|p| p.0 <= opts.max_order.max(0.5) * 1.02)
+                    .collect();
+                if let Some(pk) = spec.iter().copied().max_by(|a, b| a.1.total_cmp(&b.1)) {
+                    peaks.push(format!(
+                        "{} {}: {} µm at {}×",
+                        c.key(),
+                        law_name(law),
+                        fmt_num(pk.1),
+                        fmt_num(pk.0)
+                    ));
+                }
+                let mut line = Line::solid(shown, color, w);
+                line.segments.retain(|s| s.len() >= 2);
+                spec_panels[k].lines.push(line);
+            }
+        }
+        let fixed = format!("ω = {} rad/s", fmt_num(speed));
+        let fig = PanelFig {
+            title: format!(
+                "Displacement response in x and y at {fixed} — {laws_txt}"
+            ),
+            subtitle: "x horizontal, y vertical (positive downward); mean (static sag) included"
+                .into(),
+            panels: time_panels,
+            legend: legend_time,
+            size: TALL_FIGURE_SIZE,
+        };
+        style::render(&fig, out, &format!("trace-time_{speed_key}"), opts, written)?;
+        legend_spec.push(Legend::Heading("largest peak".into()));
+        legend_spec.extend(peaks.into_iter().map(Legend::Note));
+        let fig = PanelFig {
+            title: format!("Amplitude spectra of x and y at {fixed} — {laws_txt}"),
+            subtitle: format!("{window_note}; mean removed; A cos(kωt) shows as A"),
+            panels: spec_panels,
+            legend: legend_spec,
+            size: TALL_FIGURE_SIZE,
+        };
+        style::render(
+            &fig,
+            out,
+            &format!("trace-spectrum_{speed_key}"),
+            opts,
+            written,
+        )?;
+    }
+    Ok(())
+}
