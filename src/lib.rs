@@ -1,10 +1,15 @@
 //! `sweep-gpu`: steady-state dynamics of a rigid rotor on nonlinear ball bearings, swept over
 //! parameter grids on the GPU (WGSL) with an f64 CPU reference.
 
+pub mod engine;
 pub mod error;
 pub mod integrate;
 pub mod model;
+pub mod observe;
 pub mod output;
 pub mod report;
+pub mod results;
+pub mod spec;
 pub mod statics;
+pub mod sweep;
 pub mod trace;

@@ -7,6 +7,7 @@ use std::process::ExitCode;
 use sweep_gpu::error::{positive, InputError};
 use sweep_gpu::model::{Bearing, ContactLaw, Rotor, System};
 use sweep_gpu::output::{ensure_dir, num, write_csv};
+use sweep_gpu::spec::{BackendChoice, Spec, SpecError};
 
 #[derive(Parser)]
 #[command(
@@ -29,6 +30,25 @@ enum Command {
     },
     /// Integrate one rotor per law at one speed and write its steady-state time history.
     Trace(TraceArgs),
+    /// Run a sweep spec: integrate every point and write CSV tables, manifest and figures.
+    Run {
+        /// The sweep spec (TOML), e.g. sweeps/quick.toml.
+        spec: PathBuf,
+        /// Backend; overrides the spec's `backend`.
+        #[arg(long, value_enum)]
+        backend: Option<BackendChoice>,
+        /// Output directory; overrides the spec's `output.dir`.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Validate a sweep spec and print its plan (points, steps, estimated time and output size).
+    Check {
+        /// The sweep spec (TOML).
+        spec: PathBuf,
+    },
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -78,7 +98,9 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            if e.chain().any(|c| c.downcast_ref::<InputError>().is_some()) {
+            let bad_input =
+                |c: &(dyn std::error::Error + 'static)| c.is::<InputError>() || c.is::<SpecError>();
+            if e.chain().any(bad_input) {
                 ExitCode::from(2)
             } else {
                 ExitCode::FAILURE
@@ -98,7 +120,33 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Trace(a) => trace_cmd(&a),
+        Command::Run {
+            spec,
+            backend,
+            out,
+            quiet,
+        } => {
+            let mut spec = load_spec(&spec)?;
+            if let Some(b) = backend {
+                spec.backend = b;
+            }
+            if let Some(o) = out {
+                spec.output.dir = o;
+            }
+            let summary = sweep_gpu::sweep::run(&spec, quiet)?;
+            println!("{summary}");
+            Ok(())
+        }
+        Command::Check { spec } => {
+            let spec = load_spec(&spec)?;
+            print!("{}", sweep_gpu::sweep::check(&spec));
+            Ok(())
+        }
     }
+}
+
+fn load_spec(path: &std::path::Path) -> Result<Spec> {
+    Ok(sweep_gpu::spec::load(path)?)
 }
 
 fn trace_cmd(a: &TraceArgs) -> Result<()> {

@@ -64,17 +64,17 @@ impl ContactLaw<f64> {
     /// Rejects coefficients that do not give a restoring contact.
     pub fn validate(&self, prefix: &str) -> Result<(), InputError> {
         match *self {
-            ContactLaw::Hertz { cb } => positive(&format!("{prefix}cb_n_per_m1_5"), cb),
+            ContactLaw::Hertz { cb } => positive(&format!("{prefix}hertz_cb_n_per_m1_5"), cb),
             ContactLaw::Cubic { a, b, c } => {
-                finite(&format!("{prefix}a_n_per_m3"), a)?;
-                finite(&format!("{prefix}b_n_per_m2"), b)?;
-                positive(&format!("{prefix}c_n_per_m"), c)
+                finite(&format!("{prefix}cubic_a_n_per_m3"), a)?;
+                finite(&format!("{prefix}cubic_b_n_per_m2"), b)?;
+                positive(&format!("{prefix}cubic_c_n_per_m"), c)
             }
             ContactLaw::Power { k, n } => {
-                positive(&format!("{prefix}k"), k)?;
+                positive(&format!("{prefix}power_k_n_per_m_pow_n"), k)?;
                 if !(n.is_finite() && (1.0..=4.0).contains(&n)) {
                     return Err(InputError::new(
-                        format!("{prefix}exponent"),
+                        format!("{prefix}power_exponent"),
                         n,
                         "must be in [1, 4]",
                     ));

@@ -18,7 +18,9 @@
 //!    "every pair", tolerates a slowly settling transient at the head of the record and
 //!    isolated glitches.
 //! 3. **QuasiPeriodic** (needs ≥ `qp_min_points` = 64 points, else Undetermined): the points
-//!    lie on one closed curve around `c`. Sorted by polar angle about `c`, (a) no angular
+//!    lie on one closed curve around `c`. The points are first whitened (mapped by the
+//!    inverse square root of their covariance, so an elongated curve becomes round; `S`
+//!    below is then the whitened spread). Sorted by polar angle about `c`, (a) no angular
 //!    gap exceeds `qp_max_gap_rad` (π/3), so the curve winds around `c`, and (b) the curve is
 //!    thin: the radius of each point, compared with the radius interpolated linearly in
 //!    angle between its two angular neighbours, differs on average by at most
@@ -169,13 +171,45 @@ impl LabelRule {
         if n < self.qp_min_points {
             return Motion::Undetermined;
         }
-        let (gap, roughness) = closed_curve_metrics(points, c);
-        if gap <= self.qp_max_gap_rad && roughness <= self.qp_roughness * spread {
+        // Whiten first, so that a strongly elongated curve (a thin torus section, common at
+        // low speed) is judged as the circle it is an affine image of.
+        let white = whiten(points, c);
+        let white_spread =
+            (white.iter().map(|p| p.0 * p.0 + p.1 * p.1).sum::<f64>() / n as f64).sqrt();
+        let (gap, roughness) = closed_curve_metrics(&white, (0.0, 0.0));
+        if gap <= self.qp_max_gap_rad && roughness <= self.qp_roughness * white_spread {
             Motion::QuasiPeriodic
         } else {
             Motion::Irregular
         }
     }
+}
+
+/// The points centred on `c` and mapped by `Σ^(-1/2)` (Σ their covariance) so that their
+/// covariance becomes the identity; unchanged (only centred) when Σ is singular.
+fn whiten(points: &[(f64, f64)], c: (f64, f64)) -> Vec<(f64, f64)> {
+    let n = points.len() as f64;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in points {
+        let (u, v) = (p.0 - c.0, p.1 - c.1);
+        sxx += u * u / n;
+        sxy += u * v / n;
+        syy += v * v / n;
+    }
+    // Eigen-decomposition of the symmetric 2×2 covariance.
+    let half_tr = 0.5 * (sxx + syy);
+    let disc = (0.25 * (sxx - syy).powi(2) + sxy * sxy).sqrt();
+    let (l1, l2) = (half_tr + disc, half_tr - disc);
+    let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    let (cs, sn) = (theta.cos(), theta.sin());
+    let centred = points.iter().map(|p| (p.0 - c.0, p.1 - c.1));
+    if !(l2 > 1e-12 * l1) {
+        return centred.collect();
+    }
+    let (a, b) = (l1.sqrt(), l2.sqrt());
+    centred
+        .map(|(u, v)| ((cs * u + sn * v) / a, (-sn * u + cs * v) / b))
+        .collect()
 }
 
 /// Largest angular gap (rad) about `c`, and the mean absolute radial misfit (points' unit)
@@ -358,6 +392,19 @@ mod tests {
             label_motion(&ellipse(500, 3.0 / 8.0, 0.0)),
             Motion::Period(8)
         );
+    }
+
+    #[test]
+    fn names_a_thin_elongated_torus_section_quasi_periodic() {
+        // 60:1 aspect, tilted, as seen at low speed where the VC response dominates.
+        let pts: Vec<(f64, f64)> = (0..64)
+            .map(|i| {
+                let t = TAU * 0.0789 * i as f64;
+                let (u, v) = (3.0 * t.cos(), 0.05 * t.sin());
+                (0.2 + 0.99 * u - 0.14 * v, 57.0 + 0.14 * u + 0.99 * v)
+            })
+            .collect();
+        assert_eq!(label_motion(&pts), Motion::QuasiPeriodic);
     }
 
     #[test]

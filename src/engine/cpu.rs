@@ -1,0 +1,107 @@
+//! The CPU backend: the f64 reference integrator over lanes, in parallel with rayon.
+
+use super::{Backend, FailureKind, Job, Lane, Raw, Schedule};
+use crate::integrate::{Failure, StepView, Trajectory};
+use crate::observe::Extremes;
+use crate::statics::equilibrium;
+use rayon::prelude::*;
+
+/// Integrates lanes on the CPU in f64, one lane per rayon task.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct CpuBackend;
+
+impl Backend for CpuBackend {
+    fn describe(&self) -> String {
+        format!(
+            "cpu (f64 reference, {} threads)",
+            rayon::current_num_threads()
+        )
+    }
+
+    fn run(
+        &self,
+        lanes: &[Lane],
+        s: &Schedule,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> anyhow::Result<Vec<Vec<Raw>>> {
+        Ok(lanes
+            .par_iter()
+            .map(|lane| {
+                let mut traj: Option<Trajectory> = None;
+                lane.jobs
+                    .iter()
+                    .map(|job| {
+                        let raw = run_job(&mut traj, job, s);
+                        progress(1);
+                        raw
+                    })
+                    .collect()
+            })
+            .collect())
+    }
+}
+
+/// The static equilibrium at cage angle 0 and rest, the start of every lane.
+pub fn start_state(job: &Job) -> [f64; 4] {
+    match equilibrium(&job.system, 0.0) {
+        Ok(eq) => [eq.x_m, eq.y_m, 0.0, 0.0],
+        // No equilibrium (cannot happen for a validated system): start centred.
+        Err(_) => [0.0; 4],
+    }
+}
+
+/// Integrates one job, continuing `traj` if there is one; a failure drops it so the next job
+/// restarts from equilibrium with a full transient.
+fn run_job(traj: &mut Option<Trajectory>, job: &Job, s: &Schedule) -> Raw {
+    let speed = job.point.speed_rad_s;
+    let pre = match traj {
+        Some(t) => {
+            t.set_speed(&job.system, speed, job.steps_per_rev);
+            s.settle_revs
+        }
+        None => {
+            *traj = Some(Trajectory::new(
+                &job.system,
+                speed,
+                job.steps_per_rev,
+                start_state(job),
+            ));
+            s.transient_revs
+        }
+    };
+    let t = traj.as_mut().expect("set above");
+    let mut raw = Raw {
+        x: Extremes::new(),
+        y: Extremes::new(),
+        max_deformation_m: f64::NEG_INFINITY,
+        strobe: Vec::with_capacity(s.record_revs as usize),
+        record_x: Vec::with_capacity((s.record_revs * s.record_samples_per_rev) as usize),
+        record_y: Vec::with_capacity((s.record_revs * s.record_samples_per_rev) as usize),
+        failure: None,
+        backend: "cpu".into(),
+    };
+    let decimation = job.steps_per_rev / s.record_samples_per_rev;
+    let result = t.run(pre as u64, |_| {}).and_then(|()| {
+        t.run(s.record_revs as u64, |v: StepView<'_>| {
+            let st = v.state;
+            raw.x.push(st[0]);
+            raw.y.push(st[1]);
+            raw.max_deformation_m = raw.max_deformation_m.max(v.max_deformation_m);
+            if v.step == 0 {
+                raw.strobe.push(*st);
+            }
+            if v.step % decimation == 0 {
+                raw.record_x.push(st[0]);
+                raw.record_y.push(st[1]);
+            }
+        })
+    });
+    if let Err(f) = result {
+        raw.failure = Some(match f {
+            Failure::NonFinite { .. } => FailureKind::NonFinite,
+            Failure::Diverged { .. } => FailureKind::Diverged,
+        });
+        *traj = None;
+    }
+    raw
+}

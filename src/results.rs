@@ -1,0 +1,276 @@
+//! The files a sweep writes: `points.csv`, `poincare.csv`, `spectra.csv` and `manifest.json`
+//! (each written atomically; columns carry their units).
+
+use crate::engine::PointResult;
+use crate::observe::AxisObservables;
+use crate::output::{num, write_atomic, write_csv};
+use crate::spec::Spec;
+use anyhow::Result;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// Columns of `points.csv`, in order.
+pub const POINTS_COLUMNS: &[&str] = &[
+    "point_id",
+    "law",
+    "direction",
+    "speed_rad_s",
+    "clearance_um",
+    "eccentricity_um",
+    "mass_kg",
+    "damping_n_s_per_m",
+    "steps_per_rev",
+    "status",
+    "motion",
+    "x_half_p2p_um",
+    "y_half_p2p_um",
+    "x_max_dev_um",
+    "y_max_dev_um",
+    "x_mean_um",
+    "y_mean_um",
+    "x_peak_amp_um",
+    "x_peak_order",
+    "y_peak_amp_um",
+    "y_peak_order",
+    "x_amp_1x_um",
+    "y_amp_1x_um",
+    "x_amp_vc_um",
+    "y_amp_vc_um",
+    "max_deformation_um",
+    "validity_exceeded",
+    "backend",
+];
+
+/// Columns of `poincare.csv`.
+pub const POINCARE_COLUMNS: &[&str] = &[
+    "point_id",
+    "law",
+    "direction",
+    "speed_rad_s",
+    "clearance_um",
+    "eccentricity_um",
+    "mass_kg",
+    "rev",
+    "x_um",
+    "y_um",
+    "vx_mm_s",
+    "vy_mm_s",
+];
+
+/// Columns of `spectra.csv`.
+pub const SPECTRA_COLUMNS: &[&str] = &[
+    "point_id",
+    "law",
+    "direction",
+    "coord",
+    "order",
+    "amplitude_um",
+];
+
+const UM: f64 = 1e6;
+
+fn um(v: Option<f64>) -> String {
+    v.map_or(String::new(), |v| num(v * UM))
+}
+
+fn axis_fields(a: Option<&AxisObservables>) -> [String; 7] {
+    let Some(a) = a else {
+        return Default::default();
+    };
+    [
+        um(a.half_peak_to_peak),
+        um(a.max_deviation_from_mean),
+        um(a.mean),
+        um(a.peak.map(|p| p.amplitude)),
+        a.peak.map_or(String::new(), |p| num(p.order)),
+        um(a.amplitude_1x),
+        um(a.amplitude_vc),
+    ]
+}
+
+/// The identifying columns shared by every file.
+fn id_fields(id: usize, r: &PointResult) -> [String; 7] {
+    let p = &r.job.point;
+    [
+        id.to_string(),
+        r.job.system.law.name().to_string(),
+        r.direction.name().to_string(),
+        num(p.speed_rad_s),
+        num(p.clearance_um),
+        num(p.eccentricity_um),
+        num(p.mass_kg),
+    ]
+}
+
+/// Writes `points.csv` (and `poincare.csv`, `spectra.csv` when asked) into `dir`.
+pub fn write_tables(dir: &Path, spec: &Spec, results: &[PointResult]) -> Result<Vec<PathBuf>> {
+    let mut written = Vec::new();
+    let path = dir.join("points.csv");
+    write_csv(
+        &path,
+        POINTS_COLUMNS,
+        results.iter().enumerate().map(|(id, r)| {
+            let ids = id_fields(id, r);
+            let x = axis_fields(r.steady.as_ref().map(|s| &s.x));
+            let y = axis_fields(r.steady.as_ref().map(|s| &s.y));
+            let mut row: Vec<String> = ids.to_vec();
+            row.push(num(r.job.system.rotor.damping_n_s_per_m));
+            row.push(r.job.steps_per_rev.to_string());
+            row.push(r.status().to_string());
+            row.push(r.motion().map_or("failed".to_string(), |m| m.to_string()));
+            for i in 0..7 {
+                row.push(x[i].clone());
+                row.push(y[i].clone());
+            }
+            // x/y interleaved above gives half_p2p, max_dev, mean pairs; the peak columns are
+            // grouped per coordinate, so reorder those four.
+            let (xa, xo, ya, yo) = (x[3].clone(), x[4].clone(), y[3].clone(), y[4].clone());
+            row.splice(17..21, [xa, xo, ya, yo]);
+            row.push(if r.max_deformation_m.is_finite() {
+                num(r.max_deformation_m * UM)
+            } else {
+                String::new()
+            });
+            row.push(r.validity_exceeded.to_string());
+            row.push(r.backend.clone());
+            row
+        }),
+    )?;
+    written.push(path);
+    if spec.output.poincare {
+        let path = dir.join("poincare.csv");
+        write_csv(
+            &path,
+            POINCARE_COLUMNS,
+            results.iter().enumerate().flat_map(|(id, r)| {
+                r.strobe.iter().enumerate().map(move |(rev, s)| {
+                    let mut row = id_fields(id, r).to_vec();
+                    row.extend([
+                        rev.to_string(),
+                        num(s[0] * UM),
+                        num(s[1] * UM),
+                        num(s[2] * 1e3),
+                        num(s[3] * 1e3),
+                    ]);
+                    row
+                })
+            }),
+        )?;
+        written.push(path);
+    }
+    if spec.output.spectra {
+        let path = dir.join("spectra.csv");
+        write_csv(
+            &path,
+            SPECTRA_COLUMNS,
+            results.iter().enumerate().flat_map(|(id, r)| {
+                let ids = id_fields(id, r);
+                r.spectra.iter().flat_map(move |(sx, sy)| {
+                    let ids = ids.clone();
+                    [("x", sx), ("y", sy)]
+                        .into_iter()
+                        .flat_map(move |(coord, sp)| {
+                            let ids = ids.clone();
+                            sp.iter().map(move |(order, amp)| {
+                                vec![
+                                    ids[0].clone(),
+                                    ids[1].clone(),
+                                    ids[2].clone(),
+                                    coord.to_string(),
+                                    num(*order),
+                                    num(amp * UM),
+                                ]
+                            })
+                        })
+                })
+            }),
+        )?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+/// A failed point, as listed in the manifest.
+#[derive(Debug, Serialize)]
+pub struct FailedPoint {
+    pub point_id: usize,
+    pub law: &'static str,
+    pub direction: &'static str,
+    pub speed_rad_s: f64,
+    pub clearance_um: f64,
+    pub eccentricity_um: f64,
+    pub mass_kg: f64,
+    pub status: &'static str,
+}
+
+/// `manifest.json`: the spec as run, the backend, timing and failures.
+#[derive(Debug, Serialize)]
+pub struct Manifest<'a> {
+    pub tool: &'static str,
+    pub version: &'static str,
+    pub spec: &'a Spec,
+    pub backend: String,
+    /// Number of points integrated by each backend label (e.g. `cpu`, `gpu:…`).
+    pub points_by_backend: std::collections::BTreeMap<String, usize>,
+    pub rows: usize,
+    pub total_rk4_steps: u64,
+    pub wall_time_s: f64,
+    pub failures: Vec<FailedPoint>,
+    /// Rows whose deformation left the law's declared validity range.
+    pub validity_exceeded_rows: usize,
+    pub notes: Vec<String>,
+}
+
+impl<'a> Manifest<'a> {
+    pub fn new(
+        spec: &'a Spec,
+        backend: String,
+        results: &[PointResult],
+        total_rk4_steps: u64,
+        wall_time_s: f64,
+    ) -> Self {
+        let mut points_by_backend = std::collections::BTreeMap::new();
+        for r in results {
+            *points_by_backend.entry(r.backend.clone()).or_insert(0) += 1;
+        }
+        let failures = results
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| r.failure.is_some())
+            .map(|(id, r)| FailedPoint {
+                point_id: id,
+                law: r.job.system.law.name(),
+                direction: r.direction.name(),
+                speed_rad_s: r.job.point.speed_rad_s,
+                clearance_um: r.job.point.clearance_um,
+                eccentricity_um: r.job.point.eccentricity_um,
+                mass_kg: r.job.point.mass_kg,
+                status: r.status(),
+            })
+            .collect();
+        Manifest {
+            tool: "sweep-gpu",
+            version: env!("CARGO_PKG_VERSION"),
+            spec,
+            backend,
+            points_by_backend,
+            rows: results.len(),
+            total_rk4_steps,
+            wall_time_s,
+            failures,
+            validity_exceeded_rows: results.iter().filter(|r| r.validity_exceeded).count(),
+            notes: Vec::new(),
+        }
+    }
+
+    /// Writes `manifest.json` into `dir`.
+    pub fn write(&self, dir: &Path) -> Result<PathBuf> {
+        let path = dir.join("manifest.json");
+        write_atomic(&path, |w| {
+            serde_json::to_writer_pretty(&mut *w, self)?;
+            writeln!(w)?;
+            Ok(())
+        })?;
+        Ok(path)
+    }
+}

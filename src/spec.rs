@@ -1,0 +1,803 @@
+//! The sweep spec (TOML): parse, validate with errors that name key, value and range, and
+//! expand into the list of rotor instances to integrate. `sweeps/README.md` documents each key.
+
+use crate::error::{finite, non_negative, positive, InputError};
+use crate::model::law::{PAPER_CUBIC, PAPER_HERTZ_CB};
+use crate::model::{Bearing, ContactLaw, Rotor, System};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use toml::{Table, Value};
+
+/// How the points of a sweep are started.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Every point from the static equilibrium at its own parameters.
+    Independent,
+    /// Along speed, each point from the state the previous one ended in.
+    Continuation,
+}
+
+/// Direction(s) of a continuation along speed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Direction {
+    /// Independent mode (no direction).
+    None,
+    /// Run-up: increasing speed.
+    Up,
+    /// Run-down: decreasing speed.
+    Down,
+}
+
+impl Direction {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Direction::None => "none",
+            Direction::Up => "up",
+            Direction::Down => "down",
+        }
+    }
+}
+
+/// Which engine integrates the sweep.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum BackendChoice {
+    /// A usable GPU adapter if there is one, else the CPU.
+    Auto,
+    /// WGSL compute shaders; an error if no adapter is usable.
+    Gpu,
+    /// The f64 CPU reference.
+    Cpu,
+}
+
+/// Floating-point precision of the GPU kernel (the CPU path is always f64).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    F32,
+    F64,
+}
+
+/// Integration settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Integration {
+    /// Requested RK4 steps per shaft revolution; raised per point to the stability floor and
+    /// rounded up to a multiple of `record_samples_per_rev`.
+    pub steps_per_rev: u32,
+    /// Revolutions discarded before recording (the first speed of a continuation too).
+    pub transient_revs: u32,
+    /// Continuation: revolutions to settle after each speed step before recording.
+    pub settle_revs: u32,
+    /// Revolutions recorded for the observables.
+    pub record_revs: u32,
+    /// Samples per revolution kept for the spectrum.
+    pub record_samples_per_rev: u32,
+}
+
+/// What to write besides `points.csv` and `manifest.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Output {
+    /// Output directory (relative paths are relative to the working directory).
+    pub dir: PathBuf,
+    /// Write `poincare.csv`.
+    pub poincare: bool,
+    /// Write `spectra.csv`.
+    pub spectra: bool,
+    /// Draw figures at the end of the run.
+    pub figures: bool,
+}
+
+/// A validated sweep.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Spec {
+    pub name: String,
+    pub description: String,
+    pub mode: Mode,
+    /// Continuation directions run (empty in independent mode).
+    pub directions: Vec<Direction>,
+    pub backend: BackendChoice,
+    pub precision: Precision,
+    pub bearing: Bearing,
+    pub laws: Vec<NamedLaw>,
+    pub damping_n_s_per_m: f64,
+    pub gravity_m_s2: f64,
+    /// Axis values, in sweep order.
+    pub speed_rad_s: Vec<f64>,
+    pub clearance_um: Vec<f64>,
+    pub eccentricity_um: Vec<f64>,
+    pub mass_kg: Vec<f64>,
+    pub integration: Integration,
+    pub output: Output,
+}
+
+/// A contact law with the coefficients used (for the manifest).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct NamedLaw {
+    pub name: &'static str,
+    #[serde(skip)]
+    pub law: ContactLaw,
+    /// Coefficients in SI units, in the order of [`ContactLaw::coefficients`].
+    pub coefficients: [f64; 3],
+}
+
+impl NamedLaw {
+    fn new(law: ContactLaw) -> Self {
+        let mut coefficients = [0.0; 3];
+        for (slot, (_, v)) in coefficients.iter_mut().zip(law.coefficients()) {
+            *slot = v;
+        }
+        NamedLaw {
+            name: law.name(),
+            law,
+            coefficients,
+        }
+    }
+}
+
+/// One rotor instance of the sweep (before the direction is applied).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Point {
+    pub law_index: usize,
+    pub speed_rad_s: f64,
+    pub clearance_um: f64,
+    pub eccentricity_um: f64,
+    pub mass_kg: f64,
+}
+
+impl Spec {
+    /// The physical system of `point`.
+    pub fn system(&self, p: &Point) -> System {
+        System {
+            bearing: self.bearing,
+            law: self.laws[p.law_index].law,
+            rotor: Rotor {
+                mass_kg: p.mass_kg,
+                damping_n_s_per_m: self.damping_n_s_per_m,
+                eccentricity_m: p.eccentricity_um * 1e-6,
+                gravity_m_s2: self.gravity_m_s2,
+            },
+            radial_clearance_m: p.clearance_um * 1e-6,
+        }
+    }
+
+    /// Continuation lanes: every (law, clearance, eccentricity, mass), speeds in sweep order;
+    /// in independent mode each point is its own lane of one speed. Order: law, mass,
+    /// eccentricity, clearance, speed (speed fastest).
+    pub fn lanes(&self) -> Vec<Vec<Point>> {
+        let mut lanes = Vec::new();
+        for law_index in 0..self.laws.len() {
+            for &mass_kg in &self.mass_kg {
+                for &eccentricity_um in &self.eccentricity_um {
+                    for &clearance_um in &self.clearance_um {
+                        let lane = self.speed_rad_s.iter().map(|&speed_rad_s| Point {
+                            law_index,
+                            speed_rad_s,
+                            clearance_um,
+                            eccentricity_um,
+                            mass_kg,
+                        });
+                        match self.mode {
+                            Mode::Continuation => lanes.push(lane.collect()),
+                            Mode::Independent => lanes.extend(lane.map(|p| vec![p])),
+                        }
+                    }
+                }
+            }
+        }
+        lanes
+    }
+
+    /// Number of parameter points (all laws, one direction).
+    pub fn n_points(&self) -> usize {
+        self.laws.len()
+            * self.speed_rad_s.len()
+            * self.clearance_um.len()
+            * self.eccentricity_um.len()
+            * self.mass_kg.len()
+    }
+}
+
+/// A spec error: an invalid value, or a TOML syntax error with its line.
+#[derive(Debug, thiserror::Error)]
+pub enum SpecError {
+    #[error("{path}: {source}")]
+    Input { path: String, source: InputError },
+    #[error("{path}: unknown key `{key}` (line {line}){hint}")]
+    UnknownKey {
+        path: String,
+        key: String,
+        line: usize,
+        hint: String,
+    },
+    #[error("{path}: malformed TOML: {message}")]
+    Syntax { path: String, message: String },
+    #[error("cannot read spec {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+}
+
+const TOP_KEYS: &[&str] = &[
+    "name",
+    "description",
+    "mode",
+    "direction",
+    "backend",
+    "precision",
+    "bearing",
+    "laws",
+    "rotor",
+    "axes",
+    "integration",
+    "output",
+];
+const BEARING_KEYS: &[&str] = &[
+    "preset",
+    "n_balls",
+    "ball_diameter_mm",
+    "inner_race_radius_mm",
+    "outer_race_radius_mm",
+];
+const LAW_KEYS: &[&str] = &[
+    "enabled",
+    "hertz_cb_n_per_m1_5",
+    "cubic_a_n_per_m3",
+    "cubic_b_n_per_m2",
+    "cubic_c_n_per_m",
+    "power_k_n_per_m_pow_n",
+    "power_exponent",
+];
+const ROTOR_KEYS: &[&str] = &["damping_n_s_per_m", "gravity_m_s2"];
+const AXIS_KEYS: &[&str] = &["speed_rad_s", "clearance_um", "eccentricity_um", "mass_kg"];
+const RANGE_KEYS: &[&str] = &["from", "to", "steps", "scale"];
+const INTEGRATION_KEYS: &[&str] = &[
+    "steps_per_rev",
+    "transient_revs",
+    "settle_revs",
+    "record_revs",
+    "record_samples_per_rev",
+];
+const OUTPUT_KEYS: &[&str] = &["dir", "poincare", "spectra", "figures"];
+
+/// Largest number of points a spec may expand to (a guard against typos like `steps = 1e9`).
+pub const MAX_POINTS: usize = 50_000_000;
+
+/// Reads, parses and validates a spec file.
+pub fn load(path: &Path) -> Result<Spec, SpecError> {
+    let text = std::fs::read_to_string(path).map_err(|source| SpecError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    parse(&text, &path.display().to_string())
+}
+
+/// Parses and validates spec text; `path` is used in messages only.
+pub fn parse(text: &str, path: &str) -> Result<Spec, SpecError> {
+    let table: Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| SpecError::Syntax {
+            path: path.to_string(),
+            message: e.to_string().trim_end().replace('\n', "\n  "),
+        })?;
+    let p = Parser { text, path };
+    p.spec(&table)
+}
+
+struct Parser<'a> {
+    text: &'a str,
+    path: &'a str,
+}
+
+impl Parser<'_> {
+    fn err(&self, e: InputError) -> SpecError {
+        SpecError::Input {
+            path: self.path.to_string(),
+            source: e,
+        }
+    }
+
+    fn bad(&self, key: &str, v: impl std::fmt::Display, allowed: impl Into<String>) -> SpecError {
+        self.err(InputError::new(key, v, allowed))
+    }
+
+    /// Rejects keys not in `allowed`, suggesting the closest one.
+    fn check_keys(&self, t: &Table, section: &str, allowed: &[&str]) -> Result<(), SpecError> {
+        for key in t.keys() {
+            if !allowed.contains(&key.as_str()) {
+                let best = allowed
+                    .iter()
+                    .map(|a| (strsim::jaro_winkler(a, key), *a))
+                    .max_by(|a, b| a.0.total_cmp(&b.0));
+                let hint = match best {
+                    Some((score, a)) if score > 0.7 => {
+                        format!("; did you mean `{}`?", qualified(section, a))
+                    }
+                    _ => format!("; allowed keys: {}", allowed.join(", ")),
+                };
+                let line = self
+                    .text
+                    .lines()
+                    .position(|l| {
+                        let l = l.trim_start();
+                        l.strip_prefix(key.as_str())
+                            .is_some_and(|r| r.trim_start().starts_with('='))
+                            || l.trim_start_matches('[').trim_end_matches(']')
+                                == qualified(section, key)
+                    })
+                    .map_or(0, |i| i + 1);
+                return Err(SpecError::UnknownKey {
+                    path: self.path.to_string(),
+                    key: qualified(section, key),
+                    line,
+                    hint,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn section<'t>(
+        &self,
+        t: &'t Table,
+        key: &str,
+        allowed: &[&str],
+    ) -> Result<Option<&'t Table>, SpecError> {
+        match t.get(key) {
+            None => Ok(None),
+            Some(Value::Table(s)) => {
+                self.check_keys(s, key, allowed)?;
+                Ok(Some(s))
+            }
+            Some(v) => Err(self.bad(key, v, "must be a table ([section])")),
+        }
+    }
+
+    fn f64_or(
+        &self,
+        t: Option<&Table>,
+        section: &str,
+        key: &str,
+        default: f64,
+    ) -> Result<f64, SpecError> {
+        match t.and_then(|t| t.get(key)) {
+            None => Ok(default),
+            Some(v) => {
+                number(v).ok_or_else(|| self.bad(&qualified(section, key), v, "must be a number"))
+            }
+        }
+    }
+
+    fn u32_or(
+        &self,
+        t: Option<&Table>,
+        section: &str,
+        key: &str,
+        default: u32,
+        min: u32,
+        max: u32,
+    ) -> Result<u32, SpecError> {
+        match t.and_then(|t| t.get(key)) {
+            None => Ok(default),
+            Some(Value::Integer(i)) if (min as i64..=max as i64).contains(i) => Ok(*i as u32),
+            Some(v) => Err(self.bad(
+                &qualified(section, key),
+                v,
+                format!("must be an integer from {min} to {max}"),
+            )),
+        }
+    }
+
+    fn bool_or(
+        &self,
+        t: Option<&Table>,
+        section: &str,
+        key: &str,
+        default: bool,
+    ) -> Result<bool, SpecError> {
+        match t.and_then(|t| t.get(key)) {
+            None => Ok(default),
+            Some(Value::Boolean(b)) => Ok(*b),
+            Some(v) => Err(self.bad(&qualified(section, key), v, "must be true or false")),
+        }
+    }
+
+    fn str_or<'t>(&self, t: &'t Table, key: &str, default: &'t str) -> Result<&'t str, SpecError> {
+        match t.get(key) {
+            None => Ok(default),
+            Some(Value::String(s)) => Ok(s),
+            Some(v) => Err(self.bad(key, v, "must be a string")),
+        }
+    }
+
+    fn choice<'t>(
+        &self,
+        t: &'t Table,
+        key: &str,
+        default: &'t str,
+        allowed: &[&str],
+    ) -> Result<&'t str, SpecError> {
+        let v = self.str_or(t, key, default)?;
+        if allowed.contains(&v) {
+            Ok(v)
+        } else {
+            Err(self.bad(
+                key,
+                format!("\"{v}\""),
+                format!("must be one of {}", allowed.join(", ")),
+            ))
+        }
+    }
+
+    fn spec(&self, t: &Table) -> Result<Spec, SpecError> {
+        self.check_keys(t, "", TOP_KEYS)?;
+        let name = self.str_or(t, "name", "sweep")?.to_string();
+        let description = self.str_or(t, "description", "")?.to_string();
+        let mode = match self.choice(t, "mode", "independent", &["independent", "continuation"])? {
+            "continuation" => Mode::Continuation,
+            _ => Mode::Independent,
+        };
+        let directions = match (mode, t.get("direction")) {
+            (Mode::Independent, None) => vec![Direction::None],
+            (Mode::Independent, Some(v)) => {
+                return Err(self.bad(
+                    "direction",
+                    v,
+                    "is only allowed with mode = \"continuation\"",
+                ))
+            }
+            (Mode::Continuation, _) => {
+                match self.choice(t, "direction", "both", &["up", "down", "both"])? {
+                    "up" => vec![Direction::Up],
+                    "down" => vec![Direction::Down],
+                    _ => vec![Direction::Up, Direction::Down],
+                }
+            }
+        };
+        let backend = match self.choice(t, "backend", "auto", &["auto", "gpu", "cpu"])? {
+            "gpu" => BackendChoice::Gpu,
+            "cpu" => BackendChoice::Cpu,
+            _ => BackendChoice::Auto,
+        };
+        let precision = match self.choice(t, "precision", "f32", &["f32", "f64"])? {
+            "f64" => Precision::F64,
+            _ => Precision::F32,
+        };
+        let bearing = self.bearing(self.section(t, "bearing", BEARING_KEYS)?)?;
+        let laws = self.laws(self.section(t, "laws", LAW_KEYS)?)?;
+        let rotor = self.section(t, "rotor", ROTOR_KEYS)?;
+        let damping_n_s_per_m = self.f64_or(
+            rotor,
+            "rotor",
+            "damping_n_s_per_m",
+            Rotor::default().damping_n_s_per_m,
+        )?;
+        non_negative("rotor.damping_n_s_per_m", damping_n_s_per_m).map_err(|e| self.err(e))?;
+        let gravity_m_s2 = self.f64_or(
+            rotor,
+            "rotor",
+            "gravity_m_s2",
+            Rotor::default().gravity_m_s2,
+        )?;
+        finite("rotor.gravity_m_s2", gravity_m_s2).map_err(|e| self.err(e))?;
+
+        let axes = self.section(t, "axes", AXIS_KEYS)?.ok_or_else(|| {
+            self.bad(
+                "axes",
+                "(missing)",
+                "a table [axes] with at least speed_rad_s is required",
+            )
+        })?;
+        let speed_rad_s = self.axis(axes, "speed_rad_s", None, 1e-3, 1e5)?;
+        let clearance_um = self.axis(axes, "clearance_um", Some(20.0), 0.0, 1e4)?;
+        let eccentricity_um = self.axis(axes, "eccentricity_um", Some(20.0), 0.0, 1e4)?;
+        let mass_kg = self.axis(axes, "mass_kg", Some(500.0), 1e-6, 1e7)?;
+
+        let it = self.section(t, "integration", INTEGRATION_KEYS)?;
+        let record_samples_per_rev =
+            self.u32_or(it, "integration", "record_samples_per_rev", 32, 8, 1024)?;
+        let integration = Integration {
+            steps_per_rev: self.u32_or(it, "integration", "steps_per_rev", 256, 8, 1 << 20)?,
+            transient_revs: self.u32_or(it, "integration", "transient_revs", 300, 0, 10_000_000)?,
+            settle_revs: self.u32_or(it, "integration", "settle_revs", 100, 0, 10_000_000)?,
+            record_revs: self.u32_or(it, "integration", "record_revs", 64, 4, 1_000_000)?,
+            record_samples_per_rev,
+        };
+        let out = self.section(t, "output", OUTPUT_KEYS)?;
+        let dir = match out.and_then(|o| o.get("dir")) {
+            None => PathBuf::from("out").join(&name),
+            Some(Value::String(s)) if !s.is_empty() => PathBuf::from(s),
+            Some(v) => return Err(self.bad("output.dir", v, "must be a non-empty path string")),
+        };
+        let output = Output {
+            dir,
+            poincare: self.bool_or(out, "output", "poincare", true)?,
+            spectra: self.bool_or(out, "output", "spectra", false)?,
+            figures: self.bool_or(out, "output", "figures", true)?,
+        };
+        let spec = Spec {
+            name,
+            description,
+            mode,
+            directions,
+            backend,
+            precision,
+            bearing,
+            laws,
+            damping_n_s_per_m,
+            gravity_m_s2,
+            speed_rad_s,
+            clearance_um,
+            eccentricity_um,
+            mass_kg,
+            integration,
+            output,
+        };
+        if spec.n_points() > MAX_POINTS {
+            return Err(self.bad(
+                "axes",
+                spec.n_points(),
+                format!("the grid may hold at most {MAX_POINTS} points"),
+            ));
+        }
+        Ok(spec)
+    }
+
+    fn bearing(&self, t: Option<&Table>) -> Result<Bearing, SpecError> {
+        let Some(t) = t else {
+            return Ok(Bearing::SKF_6312);
+        };
+        let base = match t.get("preset") {
+            None => None,
+            Some(Value::String(s))
+                if s.eq_ignore_ascii_case("skf6312") || s.eq_ignore_ascii_case("skf 6312") =>
+            {
+                Some(Bearing::SKF_6312)
+            }
+            Some(v) => return Err(self.bad("bearing.preset", v, "must be \"skf6312\"")),
+        };
+        let explicit = BEARING_KEYS[1..].iter().any(|k| t.contains_key(*k));
+        let b = match (base, explicit) {
+            (Some(b), false) => b,
+            (Some(_), true) => {
+                return Err(self.bad(
+                    "bearing.preset",
+                    "with explicit geometry",
+                    "give either a preset or all four geometry keys",
+                ))
+            }
+            (None, _) => {
+                let get = |k: &str| match t.get(k) {
+                    Some(v) => number(v)
+                        .ok_or_else(|| self.bad(&format!("bearing.{k}"), v, "must be a number")),
+                    None => Err(self.bad(
+                        &format!("bearing.{k}"),
+                        "(missing)",
+                        "required when no preset is given",
+                    )),
+                };
+                let n = get("n_balls")?;
+                if n.fract() != 0.0 || !(3.0..=64.0).contains(&n) {
+                    return Err(self.bad("bearing.n_balls", n, "must be an integer from 3 to 64"));
+                }
+                Bearing {
+                    n_balls: n as u32,
+                    ball_diameter_mm: get("ball_diameter_mm")?,
+                    inner_race_radius_mm: get("inner_race_radius_mm")?,
+                    outer_race_radius_mm: get("outer_race_radius_mm")?,
+                }
+            }
+        };
+        b.validate("bearing.").map_err(|e| self.err(e))?;
+        Ok(b)
+    }
+
+    fn laws(&self, t: Option<&Table>) -> Result<Vec<NamedLaw>, SpecError> {
+        let names: Vec<String> = match t.and_then(|t| t.get("enabled")) {
+            None => vec!["hertz".into(), "cubic".into()],
+            Some(Value::Array(a)) if !a.is_empty() => a
+                .iter()
+                .map(|v| match v {
+                    Value::String(s) if ["hertz", "cubic", "power"].contains(&s.as_str()) => {
+                        Ok(s.clone())
+                    }
+                    v => Err(self.bad(
+                        "laws.enabled",
+                        v,
+                        "entries must be \"hertz\", \"cubic\" or \"power\"",
+                    )),
+                })
+                .collect::<Result<_, _>>()?,
+            Some(v) => {
+                return Err(self.bad(
+                    "laws.enabled",
+                    v,
+                    "must be a non-empty list of \"hertz\", \"cubic\", \"power\"",
+                ))
+            }
+        };
+        let mut out: Vec<NamedLaw> = Vec::new();
+        for n in names {
+            if out.iter().any(|l| l.name == n) {
+                return Err(self.bad(
+                    "laws.enabled",
+                    format!("\"{n}\""),
+                    "each law may appear once",
+                ));
+            }
+            let law = match n.as_str() {
+                "hertz" => ContactLaw::Hertz {
+                    cb: self.f64_or(t, "laws", "hertz_cb_n_per_m1_5", PAPER_HERTZ_CB)?,
+                },
+                "cubic" => ContactLaw::Cubic {
+                    a: self.f64_or(t, "laws", "cubic_a_n_per_m3", PAPER_CUBIC[0])?,
+                    b: self.f64_or(t, "laws", "cubic_b_n_per_m2", PAPER_CUBIC[1])?,
+                    c: self.f64_or(t, "laws", "cubic_c_n_per_m", PAPER_CUBIC[2])?,
+                },
+                _ => {
+                    let need = |k: &str| match t.and_then(|t| t.get(k)) {
+                        Some(v) => number(v)
+                            .ok_or_else(|| self.bad(&format!("laws.{k}"), v, "must be a number")),
+                        None => Err(self.bad(
+                            &format!("laws.{k}"),
+                            "(missing)",
+                            "required when \"power\" is enabled",
+                        )),
+                    };
+                    ContactLaw::Power {
+                        k: need("power_k_n_per_m_pow_n")?,
+                        n: need("power_exponent")?,
+                    }
+                }
+            };
+            law.validate("laws.").map_err(|e| self.err(e))?;
+            out.push(NamedLaw::new(law));
+        }
+        Ok(out)
+    }
+
+    /// An axis: a number, a list of numbers, or `{ from, to, steps, scale = "linear"|"log" }`.
+    fn axis(
+        &self,
+        t: &Table,
+        key: &str,
+        default: Option<f64>,
+        min: f64,
+        max: f64,
+    ) -> Result<Vec<f64>, SpecError> {
+        let k = format!("axes.{key}");
+        let range_msg = format!("values must be numbers from {min} to {max}");
+        let check = |v: f64| -> Result<f64, SpecError> {
+            if v.is_finite() && v >= min && v <= max {
+                Ok(v)
+            } else {
+                Err(self.bad(&k, v, range_msg.clone()))
+            }
+        };
+        let values: Vec<f64> = match t.get(key) {
+            None => match default {
+                Some(d) => vec![d],
+                None => {
+                    return Err(self.bad(
+                        &k,
+                        "(missing)",
+                        "is required: a number, a list, or { from, to, steps }",
+                    ))
+                }
+            },
+            Some(Value::Array(a)) if !a.is_empty() => a
+                .iter()
+                .map(|v| {
+                    number(v)
+                        .ok_or_else(|| self.bad(&k, v, range_msg.clone()))
+                        .and_then(check)
+                })
+                .collect::<Result<_, _>>()?,
+            Some(Value::Table(r)) => {
+                self.check_keys(r, &k, RANGE_KEYS)?;
+                let get = |f: &str| match r.get(f) {
+                    Some(v) => number(v)
+                        .ok_or_else(|| self.bad(&format!("{k}.{f}"), v, "must be a number")),
+                    None => Err(self.bad(
+                        &format!("{k}.{f}"),
+                        "(missing)",
+                        "a range needs from, to and steps",
+                    )),
+                };
+                let (from, to) = (check(get("from")?)?, check(get("to")?)?);
+                let steps = match r.get("steps") {
+                    Some(Value::Integer(n)) if *n >= 1 && *n <= 10_000_000 => *n as usize,
+                    Some(v) => {
+                        return Err(self.bad(
+                            &format!("{k}.steps"),
+                            v,
+                            "must be an integer from 1 to 10000000",
+                        ))
+                    }
+                    None => {
+                        return Err(self.bad(
+                            &format!("{k}.steps"),
+                            "(missing)",
+                            "a range needs from, to and steps",
+                        ))
+                    }
+                };
+                let log = match r.get("scale") {
+                    None => false,
+                    Some(Value::String(s)) if s == "linear" => false,
+                    Some(Value::String(s)) if s == "log" => true,
+                    Some(v) => {
+                        return Err(self.bad(
+                            &format!("{k}.scale"),
+                            v,
+                            "must be \"linear\" or \"log\"",
+                        ))
+                    }
+                };
+                if log && from.min(to) <= 0.0 {
+                    return Err(self.bad(
+                        &format!("{k}.from"),
+                        from.min(to),
+                        "a log range needs from > 0 and to > 0",
+                    ));
+                }
+                if steps == 1 && from != to {
+                    return Err(self.bad(&format!("{k}.steps"), 1, "must be >= 2 when from != to"));
+                }
+                (0..steps)
+                    .map(|i| {
+                        let f = if steps == 1 {
+                            0.0
+                        } else {
+                            i as f64 / (steps - 1) as f64
+                        };
+                        if log {
+                            (from.ln() + f * (to.ln() - from.ln())).exp()
+                        } else {
+                            from + f * (to - from)
+                        }
+                    })
+                    .collect()
+            }
+            Some(v) => match number(v) {
+                Some(x) => vec![check(x)?],
+                None => {
+                    return Err(self.bad(
+                        &k,
+                        v,
+                        "must be a number, a non-empty list, or { from, to, steps }",
+                    ))
+                }
+            },
+        };
+        if key == "speed_rad_s" {
+            for &v in &values {
+                positive(&k, v).map_err(|e| self.err(e))?;
+            }
+        }
+        let mut sorted = values.clone();
+        sorted.sort_by(f64::total_cmp);
+        if sorted.windows(2).any(|w| w[0] == w[1]) {
+            return Err(self.bad(&k, format!("{values:?}"), "values must be distinct"));
+        }
+        Ok(values)
+    }
+}
+
+fn qualified(section: &str, key: &str) -> String {
+    if section.is_empty() {
+        key.to_string()
+    } else {
+        format!("{section}.{key}")
+    }
+}
+
+fn number(v: &Value) -> Option<f64> {
+    match v {
+        Value::Float(f) => Some(*f),
+        Value::Integer(i) => Some(*i as f64),
+        _ => None,
+    }
+}
