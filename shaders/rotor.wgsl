@@ -2,9 +2,9 @@
 // (instance). Owned by src/gpu/ (assembled by src/gpu/shader.rs). The host substitutes:
 //   * the `alias real = ...;` line                  (precision: f32 or f64)
 //   * the `const WG_SIZE` line                      (workgroup size)
-//   * `//@STRUCTS`  with the structs generated from src/gpu/layout.rs
-//   * `//@PHASE`    with shaders/rotor_phase_f32.wgsl or shaders/rotor_phase_f64.wgsl
-//   * `//@BALLS`    with the ball loop, unrolled for the batch's largest ball count
+//   * the STRUCTS marker with the structs generated from src/gpu/layout.rs
+//   * the PHASE marker   with shaders/rotor_phase_f32.wgsl or shaders/rotor_phase_f64.wgsl
+//   * the BALLS marker   with the ball loop, unrolled for the batch's largest ball count
 // Units: lengths in the batch's length unit L, forces in N/L, times in s (see layout.rs).
 // The ball loop is unrolled and the step loop is the only loop, so an invocation runs
 // exactly n_revs * N loop iterations per dispatch (llvmpipe stops loops after 65535).

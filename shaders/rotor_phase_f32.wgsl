@@ -28,7 +28,9 @@ fn phase_first(lp: LaneParams, rev: u32) -> Phase {
     return phase_at(lp, 0u, rev);
 }
 
-// Phase at half step `half` (the previous half step's phase `p` is not needed in f32).
+// Phase at half step `half`. Computed directly; the previous half step's phase `p` is not
+// used. (Rotating `p` by π/N for the mid-step phase halves the sin/cos calls, ~1.4x faster on
+// llvmpipe, but measured 1.5-2.5x larger f32 errors against f64, so it is not done.)
 fn phase_next(lp: LaneParams, p: Phase, half: u32, rev: u32) -> Phase {
     return phase_at(lp, half, rev);
 }

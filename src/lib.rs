@@ -3,10 +3,12 @@
 
 pub mod engine;
 pub mod error;
+pub mod gpu;
 pub mod integrate;
 pub mod model;
 pub mod observe;
 pub mod output;
+pub mod plot;
 pub mod report;
 pub mod results;
 pub mod spec;

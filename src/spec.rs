@@ -2,6 +2,7 @@
 //! expand into the list of rotor instances to integrate. `sweeps/README.md` documents each key.
 
 use crate::error::{finite, non_negative, positive, InputError};
+pub use crate::gpu::Precision;
 use crate::model::law::{PAPER_CUBIC, PAPER_HERTZ_CB};
 use crate::model::{Bearing, ContactLaw, Rotor, System};
 use serde::Serialize;
@@ -50,14 +51,6 @@ pub enum BackendChoice {
     Gpu,
     /// The f64 CPU reference.
     Cpu,
-}
-
-/// Floating-point precision of the GPU kernel (the CPU path is always f64).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Precision {
-    F32,
-    F64,
 }
 
 /// Integration settings.
@@ -187,6 +180,74 @@ impl Spec {
             }
         }
         lanes
+    }
+
+    /// The spec as TOML, defaults resolved: parsing it gives this spec back.
+    pub fn to_toml(&self) -> String {
+        let list = |v: &[f64]| format!("[{}]", v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(", "));
+        let quoted = |v: &[&str]| format!("[{}]", v.iter().map(|x| format!("\"{x}\"")).collect::<Vec<_>>().join(", "));
+        let mut t = String::new();
+        let mut line = |l: String| {
+            t.push_str(&l);
+            t.push('\n');
+        };
+        line(format!("name = {:?}", self.name));
+        line(format!("description = {:?}", self.description));
+        line(format!("mode = \"{}\"", if self.mode == Mode::Continuation { "continuation" } else { "independent" }));
+        if self.mode == Mode::Continuation {
+            let d = match self.directions.as_slice() {
+                [Direction::Up] => "up",
+                [Direction::Down] => "down",
+                _ => "both",
+            };
+            line(format!("direction = \"{d}\""));
+        }
+        line(format!("backend = \"{}\"", enum_name(&self.backend)));
+        line(format!("precision = \"{}\"", enum_name(&self.precision)));
+        let b = &self.bearing;
+        line("\n[bearing]".into());
+        line(format!("n_balls = {}", b.n_balls));
+        line(format!("ball_diameter_mm = {:?}", b.ball_diameter_mm));
+        line(format!("inner_race_radius_mm = {:?}", b.inner_race_radius_mm));
+        line(format!("outer_race_radius_mm = {:?}", b.outer_race_radius_mm));
+        line("\n[laws]".into());
+        line(format!("enabled = {}", quoted(&self.laws.iter().map(|l| l.name).collect::<Vec<_>>())));
+        for l in &self.laws {
+            match l.law {
+                ContactLaw::Hertz { cb } => line(format!("hertz_cb_n_per_m1_5 = {cb:?}")),
+                ContactLaw::Cubic { a, b, c } => {
+                    line(format!("cubic_a_n_per_m3 = {a:?}"));
+                    line(format!("cubic_b_n_per_m2 = {b:?}"));
+                    line(format!("cubic_c_n_per_m = {c:?}"));
+                }
+                ContactLaw::Power { k, n } => {
+                    line(format!("power_k_n_per_m_pow_n = {k:?}"));
+                    line(format!("power_exponent = {n:?}"));
+                }
+            }
+        }
+        line("\n[rotor]".into());
+        line(format!("damping_n_s_per_m = {:?}", self.damping_n_s_per_m));
+        line(format!("gravity_m_s2 = {:?}", self.gravity_m_s2));
+        line("\n[axes]".into());
+        line(format!("speed_rad_s = {}", list(&self.speed_rad_s)));
+        line(format!("clearance_um = {}", list(&self.clearance_um)));
+        line(format!("eccentricity_um = {}", list(&self.eccentricity_um)));
+        line(format!("mass_kg = {}", list(&self.mass_kg)));
+        let i = &self.integration;
+        line("\n[integration]".into());
+        line(format!("steps_per_rev = {}", i.steps_per_rev));
+        line(format!("transient_revs = {}", i.transient_revs));
+        line(format!("settle_revs = {}", i.settle_revs));
+        line(format!("record_revs = {}", i.record_revs));
+        line(format!("record_samples_per_rev = {}", i.record_samples_per_rev));
+        let o = &self.output;
+        line("\n[output]".into());
+        line(format!("dir = {:?}", o.dir.display().to_string()));
+        line(format!("poincare = {}", o.poincare));
+        line(format!("spectra = {}", o.spectra));
+        line(format!("figures = {}", o.figures));
+        t
     }
 
     /// Number of parameter points (all laws, one direction).
@@ -784,6 +845,11 @@ impl Parser<'_> {
         }
         Ok(values)
     }
+}
+
+/// The serde (lowercase) name of a unit enum value.
+fn enum_name<T: Serialize>(v: &T) -> String {
+    serde_json::to_value(v).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default()
 }
 
 fn qualified(section: &str, key: &str) -> String {

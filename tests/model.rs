@@ -344,7 +344,7 @@ fn invalid_parameters_are_rejected_with_name_value_and_range() {
                 law: ContactLaw::Hertz { cb: 0.0 },
                 ..base
             },
-            "law.cb_n_per_m1_5",
+            "law.hertz_cb_n_per_m1_5",
             "0",
         ),
     ];

@@ -3,9 +3,8 @@
 use std::ops::Range;
 use std::sync::Arc;
 
-use bytemuck::Zeroable;
-
 use super::context::{GpuContext, GpuError};
+use crate::model::{ContactLaw, System};
 use super::layout::{Ctrl, LaneAccum, LaneParams, LaneState, Real};
 use super::shader::{assemble, validate, Precision, WORKGROUP_SIZE};
 
@@ -20,41 +19,21 @@ pub const DEFAULT_RECORD_BUDGET_BYTES: u64 = 64 << 20;
 /// |x| or |y| beyond this freezes a lane as diverged [m].
 pub const DIVERGENCE_BOUND_M: f64 = 1e-2;
 
-/// Per-ball contact law `Fe(δ)`, δ in m, force in N.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum ContactLaw {
-    /// `Fe = cb δ^1.5` (code 0).
-    Hertz { cb_n_per_m1_5: f64 },
-    /// `Fe = a δ³ + b δ² + c δ` (code 1).
-    Cubic {
-        a_n_per_m3: f64,
-        b_n_per_m2: f64,
-        c_n_per_m: f64,
-    },
-    /// `Fe = k δ^n` (code 2, f32 kernel only).
-    Power { k_n_per_m_n: f64, n: f64 },
+/// WGSL law code of a contact law (the `law` branch in `shaders/rotor.wgsl`).
+pub fn law_code(law: &ContactLaw) -> u32 {
+    match law {
+        ContactLaw::Hertz { .. } => 0,
+        ContactLaw::Cubic { .. } => 1,
+        ContactLaw::Power { .. } => 2,
+    }
 }
 
-impl ContactLaw {
-    /// WGSL law code.
-    pub fn code(&self) -> u32 {
-        match self {
-            ContactLaw::Hertz { .. } => 0,
-            ContactLaw::Cubic { .. } => 1,
-            ContactLaw::Power { .. } => 2,
-        }
-    }
-    /// (c0, c1, c2) for a length unit `l` [m], force divided by `l`.
-    fn scaled_coefficients(&self, l: f64) -> [f64; 3] {
-        match *self {
-            ContactLaw::Hertz { cb_n_per_m1_5 } => [cb_n_per_m1_5 * l.sqrt(), 0.0, 0.0],
-            ContactLaw::Cubic {
-                a_n_per_m3,
-                b_n_per_m2,
-                c_n_per_m,
-            } => [a_n_per_m3 * l * l, b_n_per_m2 * l, c_n_per_m],
-            ContactLaw::Power { k_n_per_m_n, n } => [k_n_per_m_n * l.powf(n - 1.0), n, 0.0],
-        }
+/// Kernel coefficients (c0, c1, c2) for a length unit `l` m: the force divided by `l`.
+fn scaled_coefficients(law: &ContactLaw, l: f64) -> [f64; 3] {
+    match *law {
+        ContactLaw::Hertz { cb } => [cb * l.sqrt(), 0.0, 0.0],
+        ContactLaw::Cubic { a, b, c } => [a * l * l, b * l, c],
+        ContactLaw::Power { k, n } => [k * l.powf(n - 1.0), n, 0.0],
     }
 }
 
@@ -74,6 +53,23 @@ pub struct GpuInstance {
     pub n_balls: u32,
     /// N, a multiple of the batch's `record_samples_per_rev`.
     pub steps_per_rev: u32,
+}
+
+impl GpuInstance {
+    /// The instance of `system` turning at `speed_rad_s` with `steps_per_rev` steps.
+    pub fn new(system: &System, speed_rad_s: f64, steps_per_rev: u32) -> Self {
+        GpuInstance {
+            law: system.law,
+            mass_kg: system.rotor.mass_kg,
+            damping_n_s_per_m: system.rotor.damping_n_s_per_m,
+            eccentricity_m: system.rotor.eccentricity_m,
+            gravity_m_s2: system.rotor.gravity_m_s2,
+            half_clearance_m: system.half_clearance_m(),
+            speed_rad_s,
+            n_balls: system.bearing.n_balls,
+            steps_per_rev,
+        }
+    }
 }
 
 /// Batch-wide settings.
@@ -192,7 +188,9 @@ impl GpuBatch {
         config: BatchConfig,
     ) -> Result<Self, GpuError> {
         let engine: Box<dyn Engine> = match config.precision {
-            Precision::F32 => Box::new(EngineT::<f32>::new(ctx, instances, initial_states, config)?),
+            Precision::F32 => {
+                Box::new(EngineT::<f32>::new(ctx, instances, initial_states, config)?)
+            }
             Precision::F64 => {
                 if !ctx.has_f64() {
                     return Err(GpuError::NoF64(ctx.summary.name.clone()));
@@ -251,7 +249,11 @@ impl GpuBatch {
 
     /// Integrates `transient_revs` then `record_revs` revolutions and returns per-lane results
     /// (observables over the recording revolutions only), in instance order.
-    pub fn run(&mut self, transient_revs: u64, record_revs: u64) -> Result<Vec<LaneResult>, GpuError> {
+    pub fn run(
+        &mut self,
+        transient_revs: u64,
+        record_revs: u64,
+    ) -> Result<Vec<LaneResult>, GpuError> {
         self.engine.run(transient_revs, record_revs)
     }
 
@@ -293,10 +295,7 @@ struct EngineT<R: Real> {
     _r: std::marker::PhantomData<R>,
 }
 
-fn validate_instances(
-    instances: &[GpuInstance],
-    config: &BatchConfig,
-) -> Result<(), GpuError> {
+fn validate_instances(instances: &[GpuInstance], config: &BatchConfig) -> Result<(), GpuError> {
     let bad = |i: usize, what: String| GpuError::InvalidInput(format!("instance {i}: {what}"));
     for (i, p) in instances.iter().enumerate() {
         if p.n_balls < 3 {
@@ -325,7 +324,10 @@ fn validate_instances(
             ));
         }
         if !(p.speed_rad_s > 0.0 && p.speed_rad_s.is_finite()) {
-            return Err(bad(i, format!("speed {} rad/s (must be > 0)", p.speed_rad_s)));
+            return Err(bad(
+                i,
+                format!("speed {} rad/s (must be > 0)", p.speed_rad_s),
+            ));
         }
         if !(p.mass_kg > 0.0 && p.mass_kg.is_finite()) {
             return Err(bad(i, format!("mass {} kg (must be > 0)", p.mass_kg)));
@@ -351,11 +353,61 @@ fn validate_instances(
     Ok(())
 }
 
+/// Sub-batch and dispatch sizing for `n_instances` lanes under the device `limits`.
+///
+/// Lanes per sub-batch = the largest count such that (a) one 1-D dispatch covers it
+/// (`max_compute_workgroups_per_dimension × WORKGROUP_SIZE`), (b) every per-lane buffer
+/// (`lane_struct_bytes`) fits `max_storage_buffer_binding_size` and `max_buffer_size`, (c) one
+/// record slot per lane fits the record budget, (d) the optional forced cap. Revolutions per
+/// dispatch = `max_steps_per_dispatch / max N`, clamped to 1..=MAX_REVS_PER_DISPATCH, so no
+/// invocation runs more than `max_steps_per_dispatch` loop iterations in one dispatch.
+pub fn plan_sizing(
+    limits: &wgpu::Limits,
+    n_instances: usize,
+    config: &BatchConfig,
+    max_steps_per_rev: u32,
+    lane_struct_bytes: [usize; 3],
+) -> Result<Sizing, GpuError> {
+    if max_steps_per_rev == 0 || max_steps_per_rev > config.max_steps_per_dispatch {
+        return Err(GpuError::Limits(format!(
+            "steps_per_rev {max_steps_per_rev} must be in 1..={}",
+            config.max_steps_per_dispatch
+        )));
+    }
+    let rb = config.precision.bytes() as u64;
+    let bind_cap = limits
+        .max_storage_buffer_binding_size
+        .min(limits.max_buffer_size);
+    let per_lane_max = lane_struct_bytes.into_iter().max().unwrap_or(1) as u64;
+    let record_bytes = config.record_budget_bytes.min(bind_cap).max(64);
+    let s = config.record_samples_per_rev as u64;
+    let rec_per_lane_slot = (4 * rb).max(2 * s * rb);
+    let mut lanes = (limits.max_compute_workgroups_per_dimension as u64 * WORKGROUP_SIZE as u64)
+        .min(bind_cap / per_lane_max)
+        .min(record_bytes / rec_per_lane_slot);
+    if let Some(m) = config.max_lanes_per_sub_batch {
+        lanes = lanes.min(m as u64);
+    }
+    if lanes == 0 {
+        return Err(GpuError::Limits(format!(
+            "not even one lane fits: storage binding {bind_cap} B, record budget {record_bytes} B"
+        )));
+    }
+    let lanes = (lanes as usize).min(n_instances.max(1));
+    Ok(Sizing {
+        lanes_per_sub_batch: lanes,
+        sub_batches: n_instances.div_ceil(lanes),
+        revs_per_dispatch: (config.max_steps_per_dispatch / max_steps_per_rev)
+            .clamp(1, MAX_REVS_PER_DISPATCH),
+        record_buffer_bytes: record_bytes,
+    })
+}
+
 fn lane_params<R: Real>(p: &GpuInstance, config: &BatchConfig) -> LaneParams<R> {
     let l = config.length_unit_m;
     let n = p.steps_per_rev as f64;
     let kappa = config.cage_ratio;
-    let [c0, c1, c2] = p.law.scaled_coefficients(l);
+    let [c0, c1, c2] = scaled_coefficients(&p.law, l);
     let tau = std::f64::consts::TAU;
     let pi = std::f64::consts::PI;
     let ball = tau / p.n_balls as f64;
@@ -379,14 +431,13 @@ fn lane_params<R: Real>(p: &GpuInstance, config: &BatchConfig) -> LaneParams<R> 
         cage_half_cos: r((pi * kappa / n).cos()),
         cage_half_sin: r((pi * kappa / n).sin()),
         cage_half_rev: r(kappa / (2.0 * n)),
-        law: p.law.code(),
+        law: law_code(&p.law),
         n_balls: p.n_balls,
         steps_per_rev: p.steps_per_rev,
-        record_stride: if config.record_samples_per_rev > 0 {
-            p.steps_per_rev / config.record_samples_per_rev
-        } else {
-            0
-        },
+        record_stride: p
+            .steps_per_rev
+            .checked_div(config.record_samples_per_rev)
+            .unwrap_or(0),
     }
 }
 
@@ -396,15 +447,12 @@ fn lane_state<R: Real>(s: &[f64; 4], l: f64) -> LaneState<R> {
         y: R::from_f64(s[1] / l),
         vx: R::from_f64(s[2] / l),
         vy: R::from_f64(s[3] / l),
-        ..LaneState::zeroed()
+        ..Default::default()
     }
 }
 
-fn fresh_accum<R: Real>() -> LaneAccum<R>
-where
-    LaneAccum<R>: Zeroable,
-{
-    let mut a = LaneAccum::<R>::zeroed();
+fn fresh_accum<R: Real>() -> LaneAccum<R> {
+    let mut a = LaneAccum::<R>::default();
     a.min_x = R::MAX;
     a.min_y = R::MAX;
     a.max_x = R::from_f64(-R::MAX.to_f64());
@@ -426,7 +474,11 @@ fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
 }
 
 /// Copies `size` bytes of `src` into a fresh staging buffer and reads them on the host.
-pub(crate) fn read_back(ctx: &GpuContext, src: &wgpu::Buffer, size: u64) -> Result<Vec<u8>, GpuError> {
+pub(crate) fn read_back(
+    ctx: &GpuContext,
+    src: &wgpu::Buffer,
+    size: u64,
+) -> Result<Vec<u8>, GpuError> {
     if size == 0 {
         return Ok(Vec::new());
     }
@@ -444,11 +496,9 @@ pub(crate) fn read_back(ctx: &GpuContext, src: &wgpu::Buffer, size: u64) -> Resu
     enc.copy_buffer_to_buffer(src, 0, &staging, 0, size);
     ctx.queue.submit([enc.finish()]);
     let (tx, rx) = std::sync::mpsc::channel();
-    staging
-        .slice(..)
-        .map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
+    staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
     ctx.wait()?;
     rx.recv()
         .map_err(|_| GpuError::Readback("map callback never ran".into()))?
@@ -494,37 +544,24 @@ where
         let max_balls = instances.iter().map(|p| p.n_balls).max().unwrap_or(3);
         let max_n = instances.iter().map(|p| p.steps_per_rev).max().unwrap_or(1);
 
-        // ---- sizing ----
-        let bind_cap = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
-        let per_lane_max = [
-            std::mem::size_of::<LaneParams<R>>(),
-            std::mem::size_of::<LaneState<R>>(),
-            std::mem::size_of::<LaneAccum<R>>(),
-        ]
-        .into_iter()
-        .max()
-        .unwrap() as u64;
-        let record_bytes = config.record_budget_bytes.min(bind_cap).max(64);
+        let sizing = plan_sizing(
+            &limits,
+            instances.len(),
+            &config,
+            max_n,
+            [
+                std::mem::size_of::<LaneParams<R>>(),
+                std::mem::size_of::<LaneState<R>>(),
+                std::mem::size_of::<LaneAccum<R>>(),
+            ],
+        )?;
+        let (lanes, n_subs, revs_per_dispatch, record_bytes) = (
+            sizing.lanes_per_sub_batch,
+            sizing.sub_batches,
+            sizing.revs_per_dispatch,
+            sizing.record_buffer_bytes,
+        );
         let s = config.record_samples_per_rev as u64;
-        let rec_per_lane_slot = (4 * rb).max(2 * s * rb);
-        let mut lanes = (limits.max_compute_workgroups_per_dimension as u64 * WORKGROUP_SIZE as u64)
-            .min(bind_cap / per_lane_max)
-            .min(record_bytes / rec_per_lane_slot);
-        if let Some(m) = config.max_lanes_per_sub_batch {
-            lanes = lanes.min(m as u64);
-        }
-        let lanes = (lanes.max(1) as usize).min(instances.len());
-        if lanes == 0 {
-            return Err(GpuError::Limits("not even one lane fits the adapter limits".into()));
-        }
-        let revs_per_dispatch = (config.max_steps_per_dispatch / max_n).clamp(1, MAX_REVS_PER_DISPATCH);
-        let n_subs = instances.len().div_ceil(lanes);
-        let sizing = Sizing {
-            lanes_per_sub_batch: lanes,
-            sub_batches: n_subs,
-            revs_per_dispatch,
-            record_buffer_bytes: record_bytes,
-        };
 
         // ---- shader + pipeline ----
         let src = assemble(precision, WORKGROUP_SIZE, max_balls)?;
@@ -589,8 +626,16 @@ where
         let st = U::STORAGE | U::COPY_DST | U::COPY_SRC;
         let (ctrl, phases, poincare, decimated) = ctx.scoped(|| {
             (
-                mk("ctrl", std::mem::size_of::<Ctrl>() as u64, U::UNIFORM | U::COPY_DST),
-                mk("rev phases", 2 * rb * revs_per_dispatch as u64, U::STORAGE | U::COPY_DST),
+                mk(
+                    "ctrl",
+                    std::mem::size_of::<Ctrl>() as u64,
+                    U::UNIFORM | U::COPY_DST,
+                ),
+                mk(
+                    "rev phases",
+                    2 * rb * revs_per_dispatch as u64,
+                    U::STORAGE | U::COPY_DST,
+                ),
                 mk("poincare", record_bytes, st),
                 mk("decimated", if s > 0 { record_bytes } else { 16 }, st),
             )
@@ -600,20 +645,45 @@ where
             let range = b * lanes..((b + 1) * lanes).min(instances.len());
             let m = range.len() as u64;
             let sub = ctx.scoped(|| {
-                let params = mk("params", m * std::mem::size_of::<LaneParams<R>>() as u64, st);
+                let params = mk(
+                    "params",
+                    m * std::mem::size_of::<LaneParams<R>>() as u64,
+                    st,
+                );
                 let states = mk("states", m * std::mem::size_of::<LaneState<R>>() as u64, st);
                 let accums = mk("accums", m * std::mem::size_of::<LaneAccum<R>>() as u64, st);
                 let bind_group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("rotor bind group"),
                     layout: &bgl,
                     entries: &[
-                        wgpu::BindGroupEntry { binding: 0, resource: ctrl.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 1, resource: params.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 2, resource: states.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 3, resource: accums.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 4, resource: phases.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 5, resource: poincare.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 6, resource: decimated.as_entire_binding() },
+                        wgpu::BindGroupEntry {
+                            binding: 0,
+                            resource: ctrl.as_entire_binding(),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 1,
+                            resource: params.as_entire_binding(),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 2,
+                            resource: states.as_entire_binding(),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 3,
+                            resource: accums.as_entire_binding(),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 4,
+                            resource: phases.as_entire_binding(),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 5,
+                            resource: poincare.as_entire_binding(),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 6,
+                            resource: decimated.as_entire_binding(),
+                        },
                     ],
                 });
                 SubBatch {
@@ -743,8 +813,16 @@ where
             }
         }
         // Final state and observables.
-        let st_bytes = read_back(ctx, &sub.states, (m * std::mem::size_of::<LaneState<R>>()) as u64)?;
-        let ac_bytes = read_back(ctx, &sub.accums, (m * std::mem::size_of::<LaneAccum<R>>()) as u64)?;
+        let st_bytes = read_back(
+            ctx,
+            &sub.states,
+            (m * std::mem::size_of::<LaneState<R>>()) as u64,
+        )?;
+        let ac_bytes = read_back(
+            ctx,
+            &sub.accums,
+            (m * std::mem::size_of::<LaneAccum<R>>()) as u64,
+        )?;
         let states: &[LaneState<R>] = bytemuck::cast_slice(&st_bytes);
         let accs: &[LaneAccum<R>] = bytemuck::cast_slice(&ac_bytes);
         let l = self.config.length_unit_m;

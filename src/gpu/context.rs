@@ -7,7 +7,9 @@ use std::sync::{Arc, Mutex};
 pub enum GpuError {
     #[error("no GPU adapter found: {0}")]
     NoAdapter(String),
-    #[error("adapter `{0}` does not support 64-bit floats (SHADER_F64); use f32 or another adapter")]
+    #[error(
+        "adapter `{0}` does not support 64-bit floats (SHADER_F64); use f32 or another adapter"
+    )]
     NoF64(String),
     #[error("could not open a device on adapter `{adapter}`: {reason}")]
     DeviceRequest { adapter: String, reason: String },
@@ -31,15 +33,41 @@ pub enum GpuError {
         "device step counter of lane {lane} is {got}, expected {expected}: the driver cut the \
          kernel's loops short (llvmpipe stops them after 65535 iterations); results discarded"
     )]
-    StepCountMismatch { lane: usize, expected: u64, got: u64 },
+    StepCountMismatch {
+        lane: usize,
+        expected: u64,
+        got: u64,
+    },
 }
 
 impl GpuError {
     fn from_wgpu(e: wgpu::Error) -> Self {
+        // The description is often just "Validation Error"; the cause chain has the words.
+        fn chain(top: String, source: &(dyn std::error::Error + 'static)) -> String {
+            let mut s = top;
+            let mut cur: Option<&(dyn std::error::Error + 'static)> = Some(source);
+            while let Some(c) = cur {
+                let t = c.to_string();
+                if !s.contains(&t) {
+                    s.push_str(": ");
+                    s.push_str(&t);
+                }
+                cur = c.source();
+            }
+            s
+        }
         match e {
-            wgpu::Error::OutOfMemory { source } => GpuError::OutOfMemory(source.to_string()),
-            wgpu::Error::Validation { description, .. } => GpuError::Validation(description),
-            wgpu::Error::Internal { description, .. } => GpuError::Internal(description),
+            wgpu::Error::OutOfMemory { source } => {
+                GpuError::OutOfMemory(chain(String::new(), source.as_ref()))
+            }
+            wgpu::Error::Validation {
+                description,
+                source,
+            } => GpuError::Validation(chain(description, source.as_ref())),
+            wgpu::Error::Internal {
+                description,
+                source,
+            } => GpuError::Internal(chain(description, source.as_ref())),
         }
     }
 }
@@ -189,11 +217,7 @@ impl GpuContext {
             .into_iter()
             .filter(compute_capable)
             .filter(|a| match &choice.name_contains {
-                Some(n) => a
-                    .get_info()
-                    .name
-                    .to_lowercase()
-                    .contains(&n.to_lowercase()),
+                Some(n) => a.get_info().name.to_lowercase().contains(&n.to_lowercase()),
                 None => true,
             })
             .collect();
@@ -202,7 +226,10 @@ impl GpuContext {
             cands.retain(|a| a.features().contains(wgpu::Features::SHADER_F64));
             if before > 0 && cands.is_empty() {
                 return Err(GpuError::NoF64(
-                    choice.name_contains.clone().unwrap_or_else(|| names.join(", ")),
+                    choice
+                        .name_contains
+                        .clone()
+                        .unwrap_or_else(|| names.join(", ")),
                 ));
             }
         }
@@ -243,13 +270,12 @@ impl GpuContext {
             memory_hints: wgpu::MemoryHints::Performance,
             trace: wgpu::Trace::Off,
         };
-        let (device, queue) =
-            pollster::block_on(adapter.request_device(&desc)).map_err(|e| {
-                GpuError::DeviceRequest {
-                    adapter: summary.name.clone(),
-                    reason: e.to_string(),
-                }
-            })?;
+        let (device, queue) = pollster::block_on(adapter.request_device(&desc)).map_err(|e| {
+            GpuError::DeviceRequest {
+                adapter: summary.name.clone(),
+                reason: e.to_string(),
+            }
+        })?;
         let errors: Arc<Mutex<Vec<GpuError>>> = Arc::default();
         let sink = errors.clone();
         device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
@@ -286,9 +312,10 @@ impl GpuContext {
 
     /// Returns the first error reported asynchronously (uncaptured error, device loss), if any.
     pub fn take_error(&self) -> Result<(), GpuError> {
-        let mut v = self.errors.lock().map_err(|_| {
-            GpuError::Internal("error sink poisoned".into())
-        })?;
+        let mut v = self
+            .errors
+            .lock()
+            .map_err(|_| GpuError::Internal("error sink poisoned".into()))?;
         if v.is_empty() {
             Ok(())
         } else {

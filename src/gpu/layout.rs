@@ -72,6 +72,10 @@ pub trait GpuStruct {
             })
             .collect()
     }
+    /// Byte offsets of the members in the Rust struct (`offset_of!`), same order as `FIELDS`.
+    fn rust_offsets() -> Vec<usize>;
+    /// Size of the Rust struct in bytes.
+    fn rust_size() -> usize;
     /// The WGSL declaration of this struct.
     fn wgsl_struct() -> String {
         let mut s = format!("struct {} {{\n", Self::NAME);
@@ -126,6 +130,12 @@ macro_rules! gpu_struct {
         impl<R: Real> GpuStruct for $name<R> {
             const NAME: &'static str = stringify!($name);
             const FIELDS: &'static [(&'static str, FieldKind)] = &[ $( (stringify!($f), field_kind!($t)) ),* ];
+            fn rust_offsets() -> Vec<usize> {
+                vec![ $( core::mem::offset_of!(Self, $f) ),* ]
+            }
+            fn rust_size() -> usize {
+                core::mem::size_of::<Self>()
+            }
         }
     };
     ($(#[$meta:meta])* pub struct $name:ident { $( $(#[$fm:meta])* pub $f:ident : u32 ),* $(,)? }) => {
@@ -137,6 +147,12 @@ macro_rules! gpu_struct {
         impl GpuStruct for $name {
             const NAME: &'static str = stringify!($name);
             const FIELDS: &'static [(&'static str, FieldKind)] = &[ $( (stringify!($f), FieldKind::U32) ),* ];
+            fn rust_offsets() -> Vec<usize> {
+                vec![ $( core::mem::offset_of!(Self, $f) ),* ]
+            }
+            fn rust_size() -> usize {
+                core::mem::size_of::<Self>()
+            }
         }
     };
 }

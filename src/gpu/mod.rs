@@ -16,7 +16,7 @@ pub mod throughput;
 mod tests;
 
 pub use batch::{
-    BatchConfig, ContactLaw, CoordStats, GpuBatch, GpuInstance, Health, LaneResult, Sizing,
+    BatchConfig, CoordStats, GpuBatch, GpuInstance, Health, LaneResult, Sizing,
 };
 pub use context::{list_adapters, AdapterChoice, AdapterSummary, GpuContext, GpuError};
 pub use shader::Precision;

@@ -10,8 +10,9 @@ pub const PHASE_F32_WGSL: &str = include_str!("../../shaders/rotor_phase_f32.wgs
 /// Phase snippet of the f64 kernel.
 pub const PHASE_F64_WGSL: &str = include_str!("../../shaders/rotor_phase_f64.wgsl");
 
-/// Floating-point precision of a kernel.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+/// Floating-point precision of a kernel (the CPU reference is always f64).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
 pub enum Precision {
     F32,
     F64,
@@ -89,7 +90,11 @@ fn replace_once(src: &str, marker: &str, with: &str) -> Result<String, GpuError>
 }
 
 /// Assembles the kernel for a precision, a workgroup size and a largest ball count.
-pub fn assemble(precision: Precision, workgroup_size: u32, max_balls: u32) -> Result<String, GpuError> {
+pub fn assemble(
+    precision: Precision,
+    workgroup_size: u32,
+    max_balls: u32,
+) -> Result<String, GpuError> {
     if max_balls < 3 {
         return Err(GpuError::InvalidInput(format!(
             "n_balls must be >= 3, got {max_balls}"

@@ -1,1 +1,711 @@
+//! Tests of the GPU core against a small plain-Rust f64 reference of the integration contract (to be replaced by the crate's CPU reference), plus layout, validation, sizing and health checks.
 
+use std::sync::{Arc, OnceLock};
+
+use super::batch::*;
+use super::context::{GpuContext, GpuError};
+use super::layout::*;
+use super::shader::*;
+
+use crate::model::ContactLaw;
+
+const KAPPA: f64 = 36.81 / (36.81 + 58.835);
+const HERTZ: ContactLaw = ContactLaw::PAPER_HERTZ;
+const CUBIC: ContactLaw = ContactLaw::PAPER_CUBIC;
+
+// ---------------------------------------------------------------- reference
+
+/// The crate's f64 reference integrator ([`crate::integrate::Trajectory`]) collecting what
+/// the device collects.
+mod reference {
+    use super::super::batch::{CoordStats, GpuInstance};
+    use crate::integrate::Trajectory;
+    use crate::model::{Bearing, Rotor, System};
+
+    #[derive(Clone, Debug, Default)]
+    pub struct RefResult {
+        pub final_state: [f64; 4],
+        pub x: CoordStats,
+        pub y: CoordStats,
+        pub max_deformation_m: f64,
+        pub poincare: Vec<[f64; 4]>,
+        pub record: Vec<[f64; 2]>,
+        pub diverged: bool,
+    }
+
+    /// Integrates from revolution `r0` (absolute), `transient` + `record` revolutions.
+    pub fn run(
+        p: &GpuInstance,
+        kappa: f64,
+        samples_per_rev: u32,
+        state: [f64; 4],
+        r0: u64,
+        transient: u64,
+        record: u64,
+    ) -> RefResult {
+        let bearing = Bearing { n_balls: p.n_balls, ..Bearing::SKF_6312 };
+        assert_eq!(kappa, bearing.cage_ratio(), "the reference uses the SKF 6312 cage ratio");
+        let system = System {
+            bearing,
+            law: p.law,
+            rotor: Rotor {
+                mass_kg: p.mass_kg,
+                damping_n_s_per_m: p.damping_n_s_per_m,
+                eccentricity_m: p.eccentricity_m,
+                gravity_m_s2: p.gravity_m_s2,
+            },
+            radial_clearance_m: 2.0 * p.half_clearance_m,
+        };
+        let mut t = Trajectory::new(&system, p.speed_rad_s, p.steps_per_rev, state);
+        t.rev = r0;
+        let empty = CoordStats { min_m: f64::MAX, max_m: -f64::MAX, ..Default::default() };
+        let mut out = RefResult { x: empty, y: empty, ..Default::default() };
+        let stride = if samples_per_rev > 0 { p.steps_per_rev / samples_per_rev } else { 0 };
+        let result = t.run(transient, |_| {}).and_then(|()| {
+            t.run(record, |v| {
+                let st = *v.state;
+                if v.step == 0 {
+                    out.poincare.push(st);
+                }
+                if stride > 0 && v.step % stride == 0 {
+                    out.record.push([st[0], st[1]]);
+                }
+                for (c, x) in [(&mut out.x, st[0]), (&mut out.y, st[1])] {
+                    c.min_m = c.min_m.min(x);
+                    c.max_m = c.max_m.max(x);
+                    c.sum_m += x;
+                    c.count += 1;
+                }
+                out.max_deformation_m = out.max_deformation_m.max(v.max_deformation_m);
+            })
+        });
+        out.diverged = result.is_err();
+        out.final_state = t.state;
+        out
+    }
+}
+
+// ---------------------------------------------------------------- helpers
+
+fn required() -> bool {
+    std::env::var("SWEEP_GPU_REQUIRE_ADAPTER").as_deref() == Ok("1")
+}
+
+/// The shared test device, or None (test skipped) when there is no adapter.
+fn ctx() -> Option<Arc<GpuContext>> {
+    static CTX: OnceLock<Result<Arc<GpuContext>, String>> = OnceLock::new();
+    match CTX.get_or_init(|| {
+        GpuContext::from_env()
+            .map(Arc::new)
+            .map_err(|e| e.to_string())
+    }) {
+        Ok(c) => Some(c.clone()),
+        Err(e) => {
+            if required() {
+                panic!("SWEEP_GPU_REQUIRE_ADAPTER=1 but no adapter: {e}");
+            }
+            eprintln!("skipping GPU test: {e}");
+            None
+        }
+    }
+}
+
+fn ctx_f64() -> Option<Arc<GpuContext>> {
+    let c = ctx()?;
+    if !c.has_f64() {
+        if required() {
+            panic!("adapter {} lacks SHADER_F64", c.summary.name);
+        }
+        eprintln!("skipping f64 GPU test: {} lacks SHADER_F64", c.summary.name);
+        return None;
+    }
+    Some(c)
+}
+
+fn instance(law: ContactLaw, w: f64) -> GpuInstance {
+    GpuInstance {
+        law,
+        mass_kg: 500.0,
+        damping_n_s_per_m: 5000.0,
+        eccentricity_m: 20e-6,
+        gravity_m_s2: 9.81,
+        half_clearance_m: 10e-6,
+        speed_rad_s: w,
+        n_balls: 8,
+        steps_per_rev: 256,
+    }
+}
+
+/// `count` instances alternating Hertz / cubic over 200–900 rad/s.
+fn sweep(count: usize) -> Vec<GpuInstance> {
+    (0..count)
+        .map(|i| {
+            let w = 200.0 + 700.0 * i as f64 / (count - 1).max(1) as f64;
+            instance(if i % 2 == 0 { HERTZ } else { CUBIC }, w)
+        })
+        .collect()
+}
+
+fn start_states(n: usize) -> Vec<[f64; 4]> {
+    vec![[0.0, 10e-6, 0.0, 0.0]; n]
+}
+
+fn config(p: Precision, s: u32) -> BatchConfig {
+    BatchConfig::new(p, KAPPA, s)
+}
+
+/// |a − b| / max(|b|, scale).
+fn rel(a: f64, b: f64, scale: f64) -> f64 {
+    (a - b).abs() / b.abs().max(scale).max(1e-300)
+}
+
+struct Worst {
+    minmax: f64,
+    mean: f64,
+    hpp: f64,
+    poincare: f64,
+}
+
+/// Worst relative deviations of GPU observables from the reference; the scale of a coordinate
+/// is max(|min|, |max|) (so means near zero are judged against the motion's size).
+fn compare(gpu: &LaneResult, r: &reference::RefResult) -> Worst {
+    let mut w = Worst {
+        minmax: 0.0,
+        mean: 0.0,
+        hpp: 0.0,
+        poincare: 0.0,
+    };
+    for (g, c) in [(&gpu.x, &r.x), (&gpu.y, &r.y)] {
+        assert_eq!(g.count, c.count, "sample count");
+        let scale = c.min_m.abs().max(c.max_m.abs());
+        w.minmax = w
+            .minmax
+            .max(rel(g.min_m, c.min_m, scale))
+            .max(rel(g.max_m, c.max_m, scale));
+        w.mean = w.mean.max(rel(g.mean_m(), c.mean_m(), scale));
+        w.hpp = w
+            .hpp
+            .max(rel(g.half_peak_to_peak_m(), c.half_peak_to_peak_m(), 0.0));
+    }
+    let scale = r.x.max_m.abs().max(r.y.max_m.abs());
+    for (a, b) in gpu.poincare.iter().zip(&r.poincare) {
+        for q in 0..2 {
+            w.poincare = w.poincare.max(rel(a[q], b[q], scale));
+        }
+    }
+    w
+}
+
+// ---------------------------------------------------------------- pure (no adapter)
+
+#[test]
+fn naga_validates_every_shader_variant() {
+    for p in [Precision::F32, Precision::F64] {
+        for nb in [3, 8, 13] {
+            let src = assemble(p, WORKGROUP_SIZE, nb).unwrap();
+            validate(&src, "rotor.wgsl").unwrap_or_else(|e| panic!("{p:?} nb={nb}: {e}"));
+        }
+    }
+    // The snippets alone are not modules; the template must still carry every marker.
+    assert!(ROTOR_WGSL.contains("//@STRUCTS") && ROTOR_WGSL.contains("//@BALLS"));
+}
+
+#[test]
+fn wgsl_errors_are_readable_with_line() {
+    let bad = "alias real = f32;\nfn f() -> real {\n    return undefined_name;\n}\n";
+    let e = validate(bad, "bad.wgsl").unwrap_err().to_string();
+    assert!(e.contains("undefined_name"), "{e}");
+    assert!(
+        e.contains("bad.wgsl:3"),
+        "error should point at line 3: {e}"
+    );
+}
+
+#[test]
+fn layout_matches_naga_reflection() {
+    fn check<T: GpuStruct>(module: &naga::Module, real_bytes: usize) {
+        let (_, ty) = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some(T::NAME))
+            .unwrap_or_else(|| panic!("struct {} not in shader", T::NAME));
+        let naga::TypeInner::Struct { members, span } = &ty.inner else {
+            panic!("{} is not a struct", T::NAME)
+        };
+        assert_eq!(*span as usize, T::rust_size(), "{} size", T::NAME);
+        let rust = T::rust_offsets();
+        assert_eq!(members.len(), T::FIELDS.len(), "{} member count", T::NAME);
+        for ((m, (name, _)), off) in members.iter().zip(T::FIELDS).zip(rust.iter()) {
+            assert_eq!(m.name.as_deref(), Some(*name));
+            assert_eq!(m.offset as usize, *off, "{}.{} offset", T::NAME, name);
+            let w = match module.types[m.ty].inner {
+                naga::TypeInner::Scalar(s) => s.width as usize,
+                _ => panic!("non-scalar member"),
+            };
+            let want = if T::FIELDS.iter().find(|f| f.0 == *name).unwrap().1 == FieldKind::Real {
+                real_bytes
+            } else {
+                4
+            };
+            assert_eq!(w, want, "{}.{} width", T::NAME, name);
+        }
+        assert_eq!(
+            T::offsets(real_bytes),
+            rust,
+            "{} generated offsets",
+            T::NAME
+        );
+    }
+    let m32 = validate(&assemble(Precision::F32, 64, 8).unwrap(), "f32").unwrap();
+    check::<LaneParams<f32>>(&m32, 4);
+    check::<LaneState<f32>>(&m32, 4);
+    check::<LaneAccum<f32>>(&m32, 4);
+    check::<Ctrl>(&m32, 4);
+    let m64 = validate(&assemble(Precision::F64, 64, 8).unwrap(), "f64").unwrap();
+    check::<LaneParams<f64>>(&m64, 8);
+    check::<LaneState<f64>>(&m64, 8);
+    check::<LaneAccum<f64>>(&m64, 8);
+    check::<Ctrl>(&m64, 8);
+    // Uniform blocks need a 16-byte multiple.
+    assert_eq!(std::mem::size_of::<Ctrl>() % 16, 0);
+}
+
+// ---------------------------------------------------------------- device
+
+#[test]
+fn adapter_listing_and_context() {
+    let Some(c) = ctx() else { return };
+    let all = super::context::list_adapters();
+    for a in &all {
+        eprintln!("adapter: {a}");
+    }
+    assert!(!all.is_empty());
+    assert!(all.iter().any(|a| a.name == c.summary.name));
+    let none = GpuContext::new(&super::context::AdapterChoice {
+        name_contains: Some("no-such-adapter-xyz".into()),
+        require_f64: false,
+    });
+    assert!(matches!(none, Err(GpuError::NoAdapter(_))));
+}
+
+#[test]
+fn shader_validation_error_is_returned_not_panicked() {
+    let Some(c) = ctx() else { return };
+    let r = c.scoped(|| {
+        c.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("broken"),
+            source: wgpu::ShaderSource::Wgsl("fn main( { nope".into()),
+        })
+    });
+    match r {
+        Err(GpuError::Validation(msg)) => eprintln!("got validation error: {msg}"),
+        other => panic!("expected a validation error, got {other:?}"),
+    }
+}
+
+#[test]
+fn f64_matches_reference() {
+    let Some(c) = ctx_f64() else { return };
+    let inst = sweep(24);
+    let st = start_states(inst.len());
+    let (tr, rec, s) = (60, 12, 8);
+    let mut b = GpuBatch::new(c, &inst, &st, config(Precision::F64, s)).unwrap();
+    let g = b.run(tr, rec).unwrap();
+    let mut worst = 0.0f64;
+    for (i, p) in inst.iter().enumerate() {
+        let r = reference::run(p, KAPPA, s, st[i], 0, tr, rec);
+        assert!(!g[i].health.diverged && !r.diverged);
+        let w = compare(&g[i], &r);
+        let dscale = r.max_deformation_m.max(1e-12);
+        let wd = rel(g[i].max_deformation_m, r.max_deformation_m, dscale);
+        let scale = r.x.max_m.abs().max(r.y.max_m.abs());
+        let wr = g[i]
+            .record
+            .iter()
+            .zip(&r.record)
+            .map(|(a, b)| rel(a[0], b[0], scale).max(rel(a[1], b[1], scale)))
+            .fold(0.0, f64::max);
+        assert_eq!(g[i].record.len(), r.record.len());
+        assert_eq!(g[i].poincare.len(), rec as usize);
+        let m = w.minmax.max(w.mean).max(w.poincare).max(wd).max(wr);
+        assert!(m < 1e-9, "lane {i} ({p:?}): rel dev {m:e}");
+        worst = worst.max(m);
+    }
+    eprintln!("f64 vs reference: worst relative deviation {worst:e}");
+}
+
+#[test]
+fn f32_matches_reference() {
+    let Some(c) = ctx() else { return };
+    let inst = sweep(24);
+    let st = start_states(inst.len());
+    let (tr, rec) = (60, 12);
+    let mut b = GpuBatch::new(c, &inst, &st, config(Precision::F32, 4)).unwrap();
+    let g = b.run(tr, rec).unwrap();
+    let (mut wh, mut wm) = (0.0f64, 0.0f64);
+    for (i, p) in inst.iter().enumerate() {
+        let r = reference::run(p, KAPPA, 4, st[i], 0, tr, rec);
+        let w = compare(&g[i], &r);
+        assert!(
+            w.hpp < 1e-3 && w.mean < 1e-3,
+            "lane {i}: hpp {:e} mean {:e}",
+            w.hpp,
+            w.mean
+        );
+        wh = wh.max(w.hpp);
+        wm = wm.max(w.mean);
+    }
+    eprintln!("f32 vs reference: worst half-pp rel {wh:e}, worst mean rel {wm:e}");
+}
+
+#[test]
+fn f32_long_run_has_no_phase_drift() {
+    let Some(c) = ctx() else { return };
+    let inst: Vec<GpuInstance> = [250.0, 480.0, 700.0, 880.0]
+        .iter()
+        .enumerate()
+        .map(|(i, w)| instance(if i % 2 == 0 { HERTZ } else { CUBIC }, *w))
+        .collect();
+    let st = start_states(inst.len());
+    let (tr, rec) = (2000, 40);
+    let mut b = GpuBatch::new(c, &inst, &st, config(Precision::F32, 0)).unwrap();
+    let g = b.run(tr, rec).unwrap();
+    for (i, p) in inst.iter().enumerate() {
+        let r = reference::run(p, KAPPA, 0, st[i], 0, tr, rec);
+        let w = compare(&g[i], &r);
+        eprintln!(
+            "long f32 lane {i}: hpp {:.2e} mean {:.2e} poincare {:.2e}",
+            w.hpp, w.mean, w.poincare
+        );
+        // Poincaré samples depend on the absolute phase: an f32 phase carried in absolute
+        // revolutions (ulp(2000) = 1.2e-4 rev) gives ~4e-4 here; the reduced phases give ~4e-6.
+        assert!(
+            w.hpp < 1e-3 && w.mean < 1e-3 && w.poincare < 1e-4,
+            "lane {i}"
+        );
+    }
+}
+
+#[test]
+fn continuation_and_set_speeds_follow_the_reference() {
+    let Some(c) = ctx_f64() else { return };
+    let inst = sweep(6);
+    let st = start_states(inst.len());
+    let mut one = GpuBatch::new(c.clone(), &inst, &st, config(Precision::F64, 0)).unwrap();
+    let a = one.run(40, 10).unwrap();
+    let mut two = GpuBatch::new(c, &inst, &st, config(Precision::F64, 0)).unwrap();
+    two.run(40, 0).unwrap();
+    let b = two.run(0, 10).unwrap();
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.x, y.x);
+        assert_eq!(x.poincare, y.poincare);
+        assert_eq!(x.final_state, y.final_state);
+    }
+    // Speed step: continue from where the lanes ended at new speeds.
+    let new_w: Vec<f64> = inst.iter().map(|p| p.speed_rad_s + 37.0).collect();
+    two.set_speeds(&new_w).unwrap();
+    let g = two.run(10, 5).unwrap();
+    for (i, p) in inst.iter().enumerate() {
+        let q = GpuInstance {
+            speed_rad_s: new_w[i],
+            ..*p
+        };
+        let r = reference::run(&q, KAPPA, 0, b[i].final_state, 50, 10, 5);
+        let w = compare(&g[i], &r);
+        assert!(w.minmax.max(w.mean) < 1e-9, "lane {i}: {:e}", w.minmax);
+    }
+    assert_eq!(two.revolutions_done(), 65);
+}
+
+#[test]
+fn split_batches_equal_one_batch() {
+    let Some(c) = ctx() else { return };
+    let inst = sweep(11);
+    let st = start_states(inst.len());
+    let (tr, rec) = (20, 9);
+    let mut one = GpuBatch::new(c.clone(), &inst, &st, config(Precision::F32, 8)).unwrap();
+    assert_eq!(one.sizing().sub_batches, 1);
+    let a = one.run(tr, rec).unwrap();
+    let mut cfg = config(Precision::F32, 8);
+    cfg.max_lanes_per_sub_batch = Some(3);
+    // Record buffers too small for one run: forces several record flushes per sub-batch.
+    cfg.record_budget_bytes = 3 * 4 * 2 * 8 * 4;
+    let mut split = GpuBatch::new(c, &inst, &st, cfg).unwrap();
+    let sz = split.sizing();
+    assert_eq!(sz.sub_batches, 4, "{sz:?}");
+    let b = split.run(tr, rec).unwrap();
+    assert_eq!(a, b);
+}
+
+#[test]
+fn small_dispatches_equal_large_dispatches() {
+    let Some(c) = ctx() else { return };
+    let inst = sweep(5);
+    let st = start_states(inst.len());
+    let mut big = GpuBatch::new(c.clone(), &inst, &st, config(Precision::F32, 4)).unwrap();
+    let a = big.run(30, 7).unwrap();
+    let mut cfg = config(Precision::F32, 4);
+    cfg.max_steps_per_dispatch = 3 * 256;
+    let mut small = GpuBatch::new(c, &inst, &st, cfg).unwrap();
+    assert_eq!(small.sizing().revs_per_dispatch, 3);
+    let b = small.run(30, 7).unwrap();
+    assert_eq!(a, b);
+}
+
+#[test]
+fn step_counter_mismatch_is_an_error() {
+    let Some(c) = ctx() else { return };
+    let inst = sweep(3);
+    let st = start_states(inst.len());
+    let mut cfg = config(Precision::F32, 0);
+    cfg.debug_drop_steps = 1;
+    let mut b = GpuBatch::new(c, &inst, &st, cfg).unwrap();
+    match b.run(2, 1) {
+        Err(GpuError::StepCountMismatch { expected, got, .. }) => {
+            assert_eq!(expected, 3 * 256);
+            assert_eq!(got, 3 * 256 - 1);
+        }
+        other => panic!("expected a step-count mismatch, got {other:?}"),
+    }
+}
+
+#[test]
+fn llvmpipe_loop_truncation_is_caught() {
+    let Some(c) = ctx() else { return };
+    let inst = sweep(2);
+    let st = start_states(inst.len());
+    let mut cfg = config(Precision::F32, 0);
+    // 273 revolutions x 256 steps = 69888 iterations in one dispatch: past llvmpipe's 65535.
+    cfg.max_steps_per_dispatch = 70_000;
+    let mut b = GpuBatch::new(c.clone(), &inst, &st, cfg).unwrap();
+    assert_eq!(b.sizing().revs_per_dispatch, 273);
+    let r = b.run(273, 0);
+    let llvmpipe = c.summary.name.to_lowercase().contains("llvmpipe");
+    eprintln!("adapter {}: {:?}", c.summary.name, r.as_ref().map(|_| "ok"));
+    if llvmpipe {
+        match r {
+            Err(GpuError::StepCountMismatch { expected, got, .. }) => {
+                assert_eq!(expected, 69888);
+                assert!(got < expected);
+            }
+            other => panic!("llvmpipe truncation went unnoticed: {other:?}"),
+        }
+    } else {
+        r.unwrap();
+    }
+}
+
+#[test]
+fn diverging_lane_is_frozen_and_others_carry_on() {
+    let Some(c) = ctx() else { return };
+    let mut inst = sweep(4);
+    let bad = GpuInstance {
+        eccentricity_m: 1.0,
+        damping_n_s_per_m: -1e6,
+        ..inst[1]
+    };
+    let st = start_states(inst.len());
+    let mut b0 = GpuBatch::new(c.clone(), &inst, &st, config(Precision::F32, 0)).unwrap();
+    let a = b0.run(5, 5).unwrap();
+    inst[1] = bad;
+    let mut b1 = GpuBatch::new(c, &inst, &st, config(Precision::F32, 0)).unwrap();
+    let g = b1.run(5, 5).unwrap();
+    assert!(g[1].health.diverged, "{:?}", g[1].health);
+    assert!(g[1].health.frozen_at.is_some());
+    assert!(g[1].final_state.iter().all(|v| v.is_finite()));
+    for i in [0, 2, 3] {
+        assert!(!g[i].health.diverged);
+        assert_eq!(g[i], a[i]);
+    }
+    // Still frozen (and still counted) in the next run.
+    let g2 = b1.run(1, 1).unwrap();
+    assert!(g2[1].health.diverged);
+}
+
+#[test]
+fn invalid_input_is_an_error() {
+    let Some(c) = ctx() else { return };
+    let mut p = instance(
+        ContactLaw::Power {
+            k: 7.2e9,
+            n: 1.5,
+        },
+        500.0,
+    );
+    let st = start_states(1);
+    if c.has_f64() {
+        let e = GpuBatch::new(c.clone(), &[p], &st, config(Precision::F64, 0)).unwrap_err();
+        assert!(matches!(e, GpuError::InvalidInput(_)), "{e}");
+    }
+    p.n_balls = 2;
+    assert!(GpuBatch::new(c.clone(), &[p], &st, config(Precision::F32, 0)).is_err());
+    p.n_balls = 8;
+    assert!(GpuBatch::new(c, &[p], &st, config(Precision::F32, 3)).is_err()); // 256 % 3 != 0
+}
+
+#[test]
+fn power_law_f32_equals_hertz_for_n_1_5() {
+    let Some(c) = ctx() else { return };
+    let h = instance(HERTZ, 600.0);
+    let p = GpuInstance {
+        law: ContactLaw::Power {
+            k: 7.2e9,
+            n: 1.5,
+        },
+        ..h
+    };
+    let st = start_states(2);
+    let mut b = GpuBatch::new(c, &[h, p], &st, config(Precision::F32, 0)).unwrap();
+    let g = b.run(40, 10).unwrap();
+    let r = reference::run(&h, KAPPA, 0, st[0], 0, 40, 10);
+    let w = compare(&g[1], &r);
+    assert!(
+        w.hpp < 1e-3 && w.mean < 1e-3,
+        "hpp {:e} mean {:e}",
+        w.hpp,
+        w.mean
+    );
+}
+
+/// Measurement behind the f32 scaling decision: f32 error against the f64 reference for
+/// several length units. `cargo test -- --ignored --nocapture f32_scaling`.
+#[test]
+#[ignore]
+fn f32_scaling_measurement() {
+    let Some(c) = ctx() else { return };
+    let inst = sweep(24);
+    let st = start_states(inst.len());
+    let (tr, rec) = (100, 20);
+    let refs: Vec<_> = inst
+        .iter()
+        .enumerate()
+        .map(|(i, p)| reference::run(p, KAPPA, 0, st[i], 0, tr, rec))
+        .collect();
+    for l in [1.0, 1e-6, 10e-6, 2f64.powi(-17)] {
+        let mut cfg = config(Precision::F32, 0);
+        cfg.length_unit_m = l;
+        let mut b = GpuBatch::new(c.clone(), &inst, &st, cfg).unwrap();
+        let g = b.run(tr, rec).unwrap();
+        let (mut hpp, mut mean, mut pc) = (Vec::new(), Vec::new(), Vec::new());
+        for i in 0..inst.len() {
+            let w = compare(&g[i], &refs[i]);
+            hpp.push(w.hpp);
+            mean.push(w.mean);
+            pc.push(w.poincare);
+        }
+        let stats = |v: &Vec<f64>| {
+            let mx = v.iter().cloned().fold(0.0, f64::max);
+            let avg = v.iter().sum::<f64>() / v.len() as f64;
+            format!("max {mx:.2e} mean {avg:.2e}")
+        };
+        eprintln!(
+            "L = {l:e} m: half-pp rel [{}], mean rel [{}], poincare rel [{}]",
+            stats(&hpp),
+            stats(&mean),
+            stats(&pc)
+        );
+    }
+}
+
+/// Throughput on the present adapter (`cargo test -- --ignored --nocapture throughput_report`;
+/// the test profile is already optimized, and on llvmpipe the time is in the JIT-compiled kernel).
+/// `SWEEP_GPU_BENCH_LANES` sets the lane count (default 16384).
+#[test]
+#[ignore]
+fn throughput_report() {
+    let Some(c) = ctx() else { return };
+    let n = std::env::var("SWEEP_GPU_BENCH_LANES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(16384);
+    for (p, revs) in [
+        (Precision::F32, 10),
+        (Precision::F64, 10),
+        (Precision::F32, 10),
+        (Precision::F64, 10),
+    ] {
+        if p == Precision::F64 && !c.has_f64() {
+            continue;
+        }
+        let t = super::throughput::measure_throughput(c.clone(), p, n, revs, 256).unwrap();
+        eprintln!(
+            "{} {:?}: {} instances x {} revs x 256 steps in {:.3} s = {:.3e} steps*instances/s",
+            c.summary.name, p, t.instances, t.revolutions, t.seconds, t.steps_instances_per_s
+        );
+    }
+}
+
+#[test]
+fn sizing_respects_limits_for_millions_of_lanes() {
+    let limits = wgpu::Limits::default(); // 128 MiB storage bindings, 65535 workgroups
+    for (p, s) in [
+        (Precision::F32, 0),
+        (Precision::F64, 16),
+        (Precision::F64, 0),
+    ] {
+        let rb = p.bytes();
+        let sizes = match p {
+            Precision::F32 => [
+                std::mem::size_of::<LaneParams<f32>>(),
+                std::mem::size_of::<LaneState<f32>>(),
+                std::mem::size_of::<LaneAccum<f32>>(),
+            ],
+            Precision::F64 => [
+                std::mem::size_of::<LaneParams<f64>>(),
+                std::mem::size_of::<LaneState<f64>>(),
+                std::mem::size_of::<LaneAccum<f64>>(),
+            ],
+        };
+        let n = 3_000_000;
+        let cfg = config(p, s);
+        let z = plan_sizing(&limits, n, &cfg, 256, sizes).unwrap();
+        let lanes = z.lanes_per_sub_batch as u64;
+        assert!(z.sub_batches * z.lanes_per_sub_batch >= n);
+        assert!((z.sub_batches - 1) * z.lanes_per_sub_batch < n);
+        for b in sizes {
+            assert!(lanes * b as u64 <= limits.max_storage_buffer_binding_size);
+        }
+        assert!(
+            lanes.div_ceil(WORKGROUP_SIZE as u64)
+                <= limits.max_compute_workgroups_per_dimension as u64
+        );
+        let slot = (4 * rb as u64).max(2 * s as u64 * rb as u64);
+        assert!(lanes * slot <= z.record_buffer_bytes);
+        assert!(z.revs_per_dispatch as u64 * 256 <= DEFAULT_MAX_STEPS_PER_DISPATCH as u64);
+        eprintln!("{p:?} S={s}: {z:?}");
+    }
+    // Forced cap and the steps-per-dispatch bound.
+    let mut cfg = config(Precision::F32, 0);
+    cfg.max_lanes_per_sub_batch = Some(1000);
+    let z = plan_sizing(&limits, 2500, &cfg, 1000, [88, 48, 56]).unwrap();
+    assert_eq!(
+        (z.lanes_per_sub_batch, z.sub_batches, z.revs_per_dispatch),
+        (1000, 3, 16)
+    );
+    assert!(plan_sizing(&limits, 10, &cfg, 20000, [88, 48, 56]).is_err());
+}
+
+#[test]
+fn a_million_lanes_run_in_sub_batches() {
+    let Some(c) = ctx_f64() else { return };
+    let n = 1_000_000;
+    let p = GpuInstance {
+        steps_per_rev: 4,
+        ..instance(HERTZ, 500.0)
+    };
+    let inst = vec![p; n];
+    let st = start_states(n);
+    let mut b = GpuBatch::new(c, &inst, &st, config(Precision::F64, 0)).unwrap();
+    let z = b.sizing();
+    eprintln!("1e6 f64 lanes: {z:?}");
+    assert!(z.sub_batches >= 2, "{z:?}");
+    let g = b.run(1, 1).unwrap();
+    let r = reference::run(&p, KAPPA, 0, st[0], 0, 1, 1);
+    for i in [0, z.lanes_per_sub_batch - 1, z.lanes_per_sub_batch, n - 1] {
+        assert_eq!(g[i].device_steps, 8);
+        assert!(
+            rel(g[i].final_state[1], r.final_state[1], 1e-6) < 1e-9,
+            "lane {i}"
+        );
+    }
+}

@@ -3,7 +3,8 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use super::batch::{BatchConfig, ContactLaw, GpuBatch, GpuInstance};
+use super::batch::{BatchConfig, GpuBatch, GpuInstance};
+use crate::model::{Bearing, ContactLaw, System};
 use super::context::{GpuContext, GpuError};
 use super::shader::Precision;
 
@@ -20,19 +21,9 @@ pub struct Throughput {
     pub steps_instances_per_s: f64,
 }
 
-/// A SKF-6312-like instance (m = 500 kg, c = 5000 N·s/m, e = 20 µm, δ0 = 10 µm, Nb = 8).
+/// The paper's SKF 6312 rotor (MODEL.md §4 defaults, 2δ0 = 20 µm) with `law`.
 pub fn reference_instance(law: ContactLaw, speed_rad_s: f64, steps_per_rev: u32) -> GpuInstance {
-    GpuInstance {
-        law,
-        mass_kg: 500.0,
-        damping_n_s_per_m: 5000.0,
-        eccentricity_m: 20e-6,
-        gravity_m_s2: 9.81,
-        half_clearance_m: 10e-6,
-        speed_rad_s,
-        n_balls: 8,
-        steps_per_rev,
-    }
+    GpuInstance::new(&System::paper_default(law), speed_rad_s, steps_per_rev)
 }
 
 /// Integrates `instances` lanes (Hertz, speeds spread over 200–900 rad/s) for `revolutions`
@@ -44,7 +35,7 @@ pub fn measure_throughput(
     revolutions: u64,
     steps_per_rev: u32,
 ) -> Result<Throughput, GpuError> {
-    let law = ContactLaw::Hertz { cb_n_per_m1_5: 7.2e9 };
+    let law = ContactLaw::PAPER_HERTZ;
     let inst: Vec<GpuInstance> = (0..instances)
         .map(|i| {
             let w = 200.0 + 700.0 * i as f64 / instances.max(2) as f64;
@@ -52,7 +43,7 @@ pub fn measure_throughput(
         })
         .collect();
     let states = vec![[0.0, 10e-6, 0.0, 0.0]; instances];
-    let mut batch = GpuBatch::new(ctx, &inst, &states, BatchConfig::new(precision, 0.38486, 0))?;
+    let mut batch = GpuBatch::new(ctx, &inst, &states, BatchConfig::new(precision, Bearing::SKF_6312.cage_ratio(), 0))?;
     batch.run(1, 0)?;
     let t0 = Instant::now();
     batch.run(revolutions, 0)?;

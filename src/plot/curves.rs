@@ -7,12 +7,12 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::data::{
-    axis_values, direction_words, fixed_text, law_name, same, sorted_laws, swept, Axis, Coord,
-    PointRow, PoincareRow, DIRECTIONS, SPEED,
+    axis_values, direction_words, fixed_text, index_of, law_name, same, sorted_laws, swept, Axis,
+    Coord, PoincareRow, PointRow, DIRECTIONS, SPEED,
 };
 use super::style::{
-    self, direction_color, draw_legend, draw_marker, fmt_file, fmt_num, font, group_colors,
-    titled, DResult, Figure, Legend, Marker, DESC_PX, LABEL_PX, LEGEND_W,
+    self, direction_color, draw_legend, draw_marker, fmt_file, fmt_num, font, group_colors, titled,
+    DResult, Figure, Legend, Marker, DESC_PX, LABEL_PX, LEGEND_W,
 };
 use super::{PlotError, PlotOptions};
 
@@ -48,6 +48,8 @@ pub(crate) struct Scatter {
     pub points: Vec<(f64, f64)>,
     pub color: RGBColor,
     pub radius: i32,
+    /// Filled disc, or a ring of stroke width 2.
+    pub filled: bool,
 }
 
 /// One chart inside a figure.
@@ -198,13 +200,13 @@ fn draw_panel<DB: DrawingBackend>(
         .y_labels(8)
         .draw()?;
     for s in &p.scatter {
-        let c = s.color;
         let r = s.radius;
-        chart.draw_series(
-            s.points
-                .iter()
-                .map(move |&pt| Circle::new(pt, r, c.mix(0.75).filled())),
-        )?;
+        let style = if s.filled {
+            s.color.mix(0.85).filled()
+        } else {
+            s.color.stroke_width(2)
+        };
+        chart.draw_series(s.points.iter().map(move |&pt| Circle::new(pt, r, style)))?;
     }
     for l in &p.lines {
         for seg in &l.segments {
@@ -284,10 +286,7 @@ fn fixed_parts(values: &[Vec<f64>; 4], shown: &[Axis]) -> Vec<String> {
         .map(|a| {
             let n = values[a.0].len();
             if n > 1 {
-                format!(
-                    "{} (first of {n} values)",
-                    fixed_text(a, values[a.0][0])
-                )
+                format!("{} (first of {n} values)", fixed_text(a, values[a.0][0]))
             } else {
                 fixed_text(a, values[a.0][0])
             }
@@ -308,7 +307,11 @@ pub(crate) fn freq_amp(
     }
     let sw = swept(&values);
     let groups: Vec<Option<Axis>> = {
-        let g: Vec<Option<Axis>> = sw.iter().filter(|a| **a != SPEED).map(|a| Some(*a)).collect();
+        let g: Vec<Option<Axis>> = sw
+            .iter()
+            .filter(|a| **a != SPEED)
+            .map(|a| Some(*a))
+            .collect();
         if g.is_empty() {
             vec![None]
         } else {
@@ -361,8 +364,17 @@ pub(crate) fn freq_amp(
                             continue;
                         }
                         pts.sort_by(|a, b| a.p[SPEED.0].total_cmp(&b.p[SPEED.0]));
+                        // Break the curve at failed runs and at speeds with no row.
                         let mut segments = vec![Vec::new()];
+                        let mut last_idx: Option<usize> = None;
                         for r in &pts {
+                            let idx = index_of(&values[SPEED.0], r.p[SPEED.0]);
+                            if let (Some(a), Some(b)) = (last_idx, idx) {
+                                if b > a + 1 {
+                                    segments.push(Vec::new());
+                                }
+                            }
+                            last_idx = idx;
                             match r.amp(c).filter(|_| r.ok) {
                                 Some(v) => {
                                     segments.last_mut().unwrap().push((r.p[SPEED.0], v));
@@ -440,7 +452,7 @@ pub(crate) fn freq_amp(
             }
             let mut sub = Vec::new();
             if let Some(a) = g {
-                sub.push(format!("one curve per {}", a.info().label));
+                sub.push(format!("one colour per value of {}", a.info().label));
             }
             let fixed = fixed_parts(&values, &shown);
             if !fixed.is_empty() {
@@ -480,10 +492,7 @@ pub(crate) fn bifurcation(
     if values[SPEED.0].len() < 2 {
         return Ok(());
     }
-    let others: Vec<Axis> = swept(&values)
-        .into_iter()
-        .filter(|a| *a != SPEED)
-        .collect();
+    let others: Vec<Axis> = swept(&values).into_iter().filter(|a| *a != SPEED).collect();
     // Distinct combinations of the other swept axes, sorted.
     let mut combos: Vec<Vec<f64>> = rows
         .iter()
@@ -529,10 +538,16 @@ pub(crate) fn bifurcation(
                     SPEED.info().label,
                     format!("stroboscopic {} (once per revolution) [µm]", c.key()),
                 );
-                panel.x_range = Some((values[SPEED.0][0], *values[SPEED.0].last().unwrap()));
                 let mut legend = vec![Legend::Heading("speed sweep".into())];
-                // up: larger marks, down: smaller on top, so coinciding branches show both.
-                for (dir, radius) in [("none", 2), ("up", 3), ("down", 1)] {
+                // up: rings, down: dots drawn on top, so coinciding branches show both.
+                // Dense sections (many revolutions per speed) get smaller marks.
+                let per_speed = sel.len() / values[SPEED.0].len().max(1);
+                let (big, small) = if per_speed > 150 { (3, 1) } else { (4, 2) };
+                for (dir, radius, filled) in [
+                    ("none", small, true),
+                    ("up", big, false),
+                    ("down", small, true),
+                ] {
                     let pts: Vec<(f64, f64)> = sel
                         .iter()
                         .filter(|r| r.direction == dir)
@@ -550,7 +565,7 @@ pub(crate) fn bifurcation(
                         continue;
                     }
                     legend.push(Legend::Marker(
-                        if radius == 1 { Marker::Dot } else { Marker::Circle },
+                        if filled { Marker::Dot } else { Marker::Ring },
                         direction_color(dir),
                         direction_words(dir).to_string(),
                     ));
@@ -558,6 +573,7 @@ pub(crate) fn bifurcation(
                         points: pts,
                         color: direction_color(dir),
                         radius,
+                        filled,
                     });
                 }
                 let mut subtitle = if fixed.is_empty() {
@@ -572,11 +588,7 @@ pub(crate) fn bifurcation(
                     ));
                 }
                 let fig = PanelFig {
-                    title: format!(
-                        "Bifurcation diagram, {} — {} law",
-                        c.words(),
-                        law_name(law)
-                    ),
+                    title: format!("Bifurcation diagram, {} — {} law", c.words(), law_name(law)),
                     subtitle,
                     panels: vec![panel],
                     legend,

@@ -1,6 +1,5 @@
 //! Typed rows of the input CSV files, the swept-axis metadata and small grouping helpers.
 
-use std::collections::BTreeMap;
 use std::path::Path;
 
 use super::csvio::Table;
@@ -37,8 +36,8 @@ pub(crate) const AXES: [AxisInfo; 4] = [
     AxisInfo {
         key: "clearance",
         column: "clearance_um",
-        label: "radial clearance 2δ0 [µm]",
-        sym: "2δ0",
+        label: "radial clearance 2δ₀ [µm]",
+        sym: "2δ₀",
         unit: "µm",
     },
     AxisInfo {
@@ -75,7 +74,6 @@ pub(crate) struct PointRow {
     /// speed, clearance, eccentricity, mass.
     pub p: [f64; 4],
     pub ok: bool,
-    pub status: String,
     pub motion: String,
     pub x_amp: Option<f64>,
     pub y_amp: Option<f64>,
@@ -207,7 +205,6 @@ pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
             direction: t.word(line, rec, c_dir, &DIRECTIONS, "none, up or down")?,
             p,
             ok,
-            status,
             motion,
             x_amp,
             y_amp,
@@ -413,13 +410,4 @@ pub(crate) fn fixed_text(a: Axis, v: f64) -> String {
         super::style::fmt_num(v),
         a.info().unit
     )
-}
-
-/// Groups items by a key, keeping keys sorted.
-pub(crate) fn group_by<K: Ord, T, F: Fn(&T) -> K>(items: &[T], key: F) -> BTreeMap<K, Vec<&T>> {
-    let mut m: BTreeMap<K, Vec<&T>> = BTreeMap::new();
-    for it in items {
-        m.entry(key(it)).or_default().push(it);
-    }
-    m
 }

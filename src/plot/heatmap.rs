@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor;
 
 use super::data::{
     self, axis_values, direction_words, fixed_text, index_of, law_name, sorted_laws, swept, Axis,
@@ -117,8 +118,21 @@ impl Figure for HeatmapFig {
         let body = titled(root, &self.title, &self.subtitle)?;
         let (w, _) = body.dim_in_pixel();
         let (main, side) = body.split_horizontally(w - LEGEND_W);
-        let xe = edges(&self.xs);
-        let ye = edges(&self.ys);
+        // Few values: equal-width cells labelled with the values (the paper's sweeps are
+        // often geometric, e.g. 10, 20, 40, 80 µm); many values: true coordinates.
+        let index = |v: &[f64]| (0..v.len()).map(|i| i as f64).collect::<Vec<f64>>();
+        let xc = if self.centre_ticks.0 {
+            index(&self.xs)
+        } else {
+            self.xs.clone()
+        };
+        let yc = if self.centre_ticks.1 {
+            index(&self.ys)
+        } else {
+            self.ys.clone()
+        };
+        let xe = edges(&xc);
+        let ye = edges(&yc);
         let nx = self.xs.len();
         let mut chart = ChartBuilder::on(&main)
             .margin(12)
@@ -189,16 +203,17 @@ impl Figure for HeatmapFig {
             let (a, b) = (px(r[0]), px(r[1]));
             let c = ((a.0 + b.0) / 2, (a.1 + b.1) / 2);
             let s = ((a.0 - b.0).abs().min((a.1 - b.1).abs()) / 3).clamp(2, 6);
+            root.draw(&Cross::new(c, s, WHITE.stroke_width(5)))?;
             root.draw(&Cross::new(c, s, BLACK.stroke_width(2)))?;
         }
         // Custom centre ticks.
         let tick = font(LABEL_PX);
         if self.centre_ticks.0 {
-            for &x in &self.xs {
+            for (&x, &label) in xc.iter().zip(&self.xs) {
                 let (cx, cy) = px((x, ye[0]));
                 root.draw(&PathElement::new(vec![(cx, cy), (cx, cy + 6)], BLACK))?;
                 root.draw_text(
-                    &fmt_num(x),
+                    &fmt_num(label),
                     &tick.clone().pos(text_anchor::Pos::new(
                         text_anchor::HPos::Center,
                         text_anchor::VPos::Top,
@@ -208,11 +223,11 @@ impl Figure for HeatmapFig {
             }
         }
         if self.centre_ticks.1 {
-            for &y in &self.ys {
+            for (&y, &label) in yc.iter().zip(&self.ys) {
                 let (cx, cy) = px((xe[0], y));
                 root.draw(&PathElement::new(vec![(cx - 6, cy), (cx, cy)], BLACK))?;
                 root.draw_text(
-                    &fmt_num(y),
+                    &fmt_num(label),
                     &tick.clone().pos(text_anchor::Pos::new(
                         text_anchor::HPos::Right,
                         text_anchor::VPos::Center,
@@ -278,60 +293,93 @@ fn draw_colorbar<DB: DrawingBackend>(
     label: &str,
 ) -> DResult {
     let steps = 200;
+    // The bar is drawn in "position" space: the value itself (linear, diverging) or its
+    // log10 (log), with hand-placed 1-2-5 ticks for the log case.
+    let (lo, hi, log) = match *scale {
+        Scale::Linear { min, max } => (min, max, false),
+        Scale::Diverging { absmax } => (-absmax, absmax, false),
+        Scale::Log { min, max } => (min.log10(), max.log10(), true),
+        Scale::Categorical(_) => return Ok(()),
+    };
+    let value = |p: f64| if log { 10f64.powf(p) } else { p };
     let fmt = |v: &f64| fmt_num(*v);
-    macro_rules! bar {
-        ($yrange:expr, $ys:expr) => {{
-            let mut c = ChartBuilder::on(area)
-                .margin_top(12)
-                .margin_bottom(82)
-                .margin_left(70)
-                .margin_right(8)
-                .set_label_area_size(LabelAreaPosition::Right, 115)
-                .build_cartesian_2d(0f64..1f64, $yrange)?;
-            c.configure_mesh()
-                .disable_mesh()
-                .disable_x_axis()
-                .y_desc(label)
-                .label_style(font(LABEL_PX))
-                .axis_desc_style(font(DESC_PX))
-                .y_label_formatter(&fmt)
-                .y_labels(8)
-                .draw()?;
-            let ys: Vec<f64> = $ys;
-            c.draw_series(ys.windows(2).map(|w| {
-                Rectangle::new(
-                    [(0.0, w[0]), (1.0, w[1])],
-                    scale.color((w[0] + w[1]) / 2.0).filled(),
-                )
-            }))?;
-            c.draw_series(std::iter::once(Rectangle::new(
-                [(0.0, ys[0]), (1.0, ys[ys.len() - 1])],
-                BLACK.stroke_width(1),
-            )))?;
-        }};
-    }
-    match *scale {
-        Scale::Linear { min, max } => bar!(
-            min..max,
-            (0..=steps)
-                .map(|i| min + (max - min) * i as f64 / steps as f64)
-                .collect()
-        ),
-        Scale::Diverging { absmax } => bar!(
-            -absmax..absmax,
-            (0..=steps)
-                .map(|i| -absmax + 2.0 * absmax * i as f64 / steps as f64)
-                .collect()
-        ),
-        Scale::Log { min, max } => bar!(
-            (min..max).log_scale(),
-            (0..=steps)
-                .map(|i| min * (max / min).powf(i as f64 / steps as f64))
-                .collect()
-        ),
-        Scale::Categorical(_) => {}
+    let mut c = ChartBuilder::on(area)
+        .margin_top(12)
+        .margin_bottom(82)
+        .margin_left(70)
+        .margin_right(8)
+        .set_label_area_size(LabelAreaPosition::Right, 115)
+        .build_cartesian_2d(0f64..1f64, lo..hi)?;
+    c.configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_desc(label)
+        .label_style(font(LABEL_PX))
+        .axis_desc_style(font(DESC_PX))
+        .y_label_formatter(&fmt)
+        .y_labels(if log { 0 } else { 8 })
+        .draw()?;
+    let ps: Vec<f64> = (0..=steps)
+        .map(|i| lo + (hi - lo) * i as f64 / steps as f64)
+        .collect();
+    c.draw_series(ps.windows(2).map(|w| {
+        Rectangle::new(
+            [(0.0, w[0]), (1.0, w[1])],
+            scale.color(value((w[0] + w[1]) / 2.0)).filled(),
+        )
+    }))?;
+    c.draw_series(std::iter::once(Rectangle::new(
+        [(0.0, lo), (1.0, hi)],
+        BLACK.stroke_width(1),
+    )))?;
+    if log {
+        let base = area.get_base_pixel();
+        let tick = font(LABEL_PX).pos(text_anchor::Pos::new(
+            text_anchor::HPos::Left,
+            text_anchor::VPos::Center,
+        ));
+        for v in log_ticks(value(lo), value(hi)) {
+            let (x, y) = c.backend_coord(&(1.0, v.log10()));
+            let (x, y) = (x - base.0, y - base.1);
+            area.draw(&PathElement::new(vec![(x, y), (x + 6, y)], BLACK))?;
+            area.draw_text(&fmt_num(v), &tick, (x + 9, y))?;
+        }
     }
     Ok(())
+}
+
+/// Tick values for a log axis on [lo, hi]: powers of ten, then 1-2-5, then 1..9 steps,
+/// whichever first gives at least three ticks (at most ~12).
+pub(crate) fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    if lo.is_nan() || hi.is_nan() || lo <= 0.0 || hi <= lo {
+        return Vec::new();
+    }
+    let (k0, k1) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+    let within = |v: f64| v >= lo * (1.0 - 1e-9) && v <= hi * (1.0 + 1e-9);
+    let mut best = Vec::new();
+    for mantissas in [
+        &[1.0][..],
+        &[1.0, 2.0, 5.0][..],
+        &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0][..],
+    ] {
+        let mut v = Vec::new();
+        for k in k0..=k1 {
+            for m in mantissas {
+                let t = m * 10f64.powi(k);
+                if within(t) {
+                    v.push(t);
+                }
+            }
+        }
+        if v.len() > 12 && !best.is_empty() {
+            break;
+        }
+        best = v;
+        if best.len() >= 3 {
+            break;
+        }
+    }
+    best
 }
 
 /// The text of the parameters held fixed when showing axes `shown`.
@@ -387,8 +435,10 @@ fn grid<'a>(
     let (nx, ny) = (values[a.0].len(), values[b.0].len());
     let mut g = vec![None; nx * ny];
     for r in rows {
-        if let (Some(ix), Some(iy)) = (index_of(&values[a.0], r.p[a.0]), index_of(&values[b.0], r.p[b.0]))
-        {
+        if let (Some(ix), Some(iy)) = (
+            index_of(&values[a.0], r.p[a.0]),
+            index_of(&values[b.0], r.p[b.0]),
+        ) {
             let k = iy * nx + ix;
             if g[k].is_none() {
                 g[k] = Some(*r);
@@ -463,7 +513,7 @@ pub(crate) fn amplitude_maps(
                     let fig = HeatmapFig {
                         title: format!(
                             "{} half peak-to-peak amplitude — {} law, {}",
-                            c.words(),
+                            capitalise(c.words()),
                             law_name(law),
                             direction_words(dir)
                         ),
@@ -500,7 +550,9 @@ pub(crate) fn amplitude_maps(
                         .iter()
                         .zip(&gc)
                         .map(|(rh, rc)| match (amp_cell(*rh, c), amp_cell(*rc, c)) {
-                            (Cell::Value(x, f1), Cell::Value(y, f2)) => Cell::Value(x - y, f1 || f2),
+                            (Cell::Value(x, f1), Cell::Value(y, f2)) => {
+                                Cell::Value(x - y, f1 || f2)
+                            }
                             (Cell::Missing, _) | (_, Cell::Missing) => Cell::Missing,
                             _ => Cell::Failed,
                         })
@@ -558,10 +610,8 @@ pub(crate) fn motion_maps(
         .collect();
     names.sort_by_key(|m| motion_rank(m));
     names.dedup();
-    let cats: Vec<(String, RGBColor)> = names
-        .iter()
-        .map(|m| (m.clone(), motion_color(m)))
-        .collect();
+    let cats: Vec<(String, RGBColor)> =
+        names.iter().map(|m| (m.clone(), motion_color(m))).collect();
     let idx: HashMap<&str, usize> = names
         .iter()
         .enumerate()
@@ -665,7 +715,7 @@ pub(crate) fn spectrum_maps(
                     continue;
                 }
                 let maxv = best.values().fold(0.0f64, |a, b| a.max(*b));
-                let floor = (maxv * 1e-4).max(1e-12);
+                let floor = (maxv * 1e-3).max(1e-12);
                 let failed_cols: Vec<bool> = (0..nx)
                     .map(|ix| col.values().any(|&(i, f)| i == ix && f))
                     .collect();
@@ -706,4 +756,12 @@ pub(crate) fn spectrum_maps(
         }
     }
     Ok(())
+}
+
+fn capitalise(s: &str) -> String {
+    let mut c = s.chars();
+    match c.next() {
+        Some(f) => f.to_uppercase().collect::<String>() + c.as_str(),
+        None => String::new(),
+    }
 }

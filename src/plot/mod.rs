@@ -11,8 +11,9 @@
 //!   do one input file each (the binary calls them at the end of each command).
 //!
 //! # Figures (file names are stable: they depend only on the data, never on time or order)
-//! Sizes: single-panel figures are [`FIGURE_SIZE`] (1200 × 800 px); the two trace figures,
-//! which stack an x and a y panel, are [`TALL_FIGURE_SIZE`] (1200 × 1000 px). The SVG has
+//! Sizes: single-panel figures are [`FIGURE_SIZE`] (1200 × 800 px); the two-panel ones
+//! (the trace figures, x above y, and the stiffness figure) are [`TALL_FIGURE_SIZE`]
+//! (1200 × 1000 px). The SVG has
 //! the same size in px. `LAW` ∈ {hertz, cubic, power}, `DIR` ∈ {none, up, down} (none =
 //! independent mode, up/down = continuation run-up/run-down), `C` ∈ {x, y}, `A`, `B` are
 //! axis keys (`speed`, `clearance`, `eccentricity`, `mass`; A is the earlier one in that
@@ -30,22 +31,28 @@
 //!   fixed categorical colours and a legend.
 //! * `freq-amp_C_by-G.png`: frequency–amplitude curves (paper Figs. 9–11): C amplitude
 //!   against speed, one colour per value of the swept axis G, run-up solid, run-down
-//!   dashed, independent mode dotted; laws told apart by marker (Hertz ●, cubic ▲,
-//!   power ■). When speed is the only swept axis the file is `freq-amp_C.png`.
+//!   dashed, independent mode solid (dotted when drawn beside continuation runs); laws
+//!   told apart by marker (Hertz ●, cubic ▲, power ■); curves break at failed runs and
+//!   missing speeds; black × = validity range exceeded. When speed is the only swept
+//!   axis the file is `freq-amp_C.png` (then colour = law).
 //!
 //! From `poincare.csv` (when more than one speed is present):
-//! * `bifurcation_LAW_C[_K1-V1_K2-V2…].png`: stroboscopic C against speed, run-up, run-down
-//!   and independent mode in distinct colours. One figure per combination of the other
+//! * `bifurcation_LAW_C[_K1-V1_K2-V2…].png`: stroboscopic C against speed; run-up blue
+//!   rings, run-down vermilion dots drawn on top (coinciding branches show both),
+//!   independent mode black dots. One figure per combination of the other
 //!   swept axes (suffix `_clearance-20_mass-500`, decimal point written `p`) when there are
 //!   at most [`PlotOptions::max_groups`] combinations, otherwise only the combination at
 //!   the first (smallest) values, still with its suffix.
 //!
 //! From `spectra.csv` (optional):
-//! * `spectrum-map_LAW_DIR_C.png`: spectral cascade, amplitude (colour, µm) over speed ×
-//!   frequency order, other axes at their first value (only when ≥ 2 speeds).
+//! * `spectrum-map_LAW_DIR_C.png`: spectral cascade, amplitude (log viridis colour, µm,
+//!   floor 10⁻³ of the maximum) over speed × frequency order (160 bins up to
+//!   [`PlotOptions::max_order`], largest amplitude per bin), other axes at their first
+//!   value (only when ≥ 2 speeds; needs `points.csv` beside it for the speeds).
 //!
 //! From `trace.csv` (one figure pair per speed in the file):
-//! * `trace-time_SPEED.png`: x and y time histories, all laws overlaid (paper Figs. 6–8,
+//! * `trace-time_SPEED.png`: x and y time histories over the last
+//!   [`PlotOptions::trace_revolutions`] revolutions, all laws overlaid (paper Figs. 6–8,
 //!   left); `SPEED` is e.g. `300rad_s`.
 //! * `trace-spectrum_SPEED.png`: one-sided amplitude spectra of x and y computed here with
 //!   an FFT over the last whole number of shaft revolutions (rectangular window, mean
@@ -56,7 +63,8 @@
 //! * `static_force-deformation.png` (from `fig3_force_deformation.csv`): radial force
 //!   against radial deformation, Hertz and cubic fits (paper Fig. 3).
 //! * `static_stiffness-force.png` (from `fig4_stiffness_force.csv`): radial stiffness
-//!   against radial force, Hertz, cubic and the design-manual Eq. 3 (paper Fig. 4).
+//!   against radial force, Hertz, cubic and the design-manual Eq. 3 (paper Fig. 4), with
+//!   a lower panel of the deviation of each model from Eq. 3 in %.
 //!
 //! Text is drawn with DejaVu Sans embedded in the binary (`assets/fonts/`, licence beside
 //! it), so figures are identical on a machine without system fonts. Every file is written
@@ -110,6 +118,10 @@ pub struct PlotOptions {
     /// Most parameter combinations that get their own bifurcation diagram before only
     /// the first combination is drawn (default 8).
     pub max_groups: usize,
+    /// Revolutions shown in the trace time-history figure, counted back from the end of
+    /// the record (default 5; 0 shows the whole record). The spectrum always uses the
+    /// whole record.
+    pub trace_revolutions: usize,
 }
 
 impl Default for PlotOptions {
@@ -119,6 +131,7 @@ impl Default for PlotOptions {
             svg: true,
             max_order: 8.0,
             max_groups: 8,
+            trace_revolutions: 5,
         }
     }
 }

@@ -44,7 +44,12 @@ pub(crate) fn force_deformation(
         legend: vec![
             Legend::Heading("model".into()),
             Legend::Line(law_color("hertz"), 4, None, "Hertz  Fr = Cb δr^1.5".into()),
-            Legend::Line(law_color("cubic"), 2, Some((10, 6)), "cubic polynomial".into()),
+            Legend::Line(
+                law_color("cubic"),
+                2,
+                Some((10, 6)),
+                "cubic polynomial".into(),
+            ),
         ],
         size: FIGURE_SIZE,
     };
@@ -64,7 +69,8 @@ pub(crate) fn stiffness_force(
     let e = pairs(t, 0, 3, 1e-3, 1e-3);
     top.lines
         .push(Line::solid(h.clone(), law_color("hertz"), 4));
-    top.lines.push(Line::solid(c.clone(), law_color("cubic"), 2));
+    top.lines
+        .push(Line::solid(c.clone(), law_color("cubic"), 2));
     let mut le = Line::solid(e.clone(), EQ3_COLOR, 2);
     le.dash = Some((10, 6));
     top.lines.push(le);
@@ -87,7 +93,9 @@ pub(crate) fn stiffness_force(
     bottom
         .lines
         .push(Line::solid(rel(1), law_color("hertz"), 4));
-    bottom.lines.push(Line::solid(rel(2), law_color("cubic"), 2));
+    bottom
+        .lines
+        .push(Line::solid(rel(2), law_color("cubic"), 2));
     bottom.lines.push(Line::solid(
         vec![
             (h.first().map(|p| p.0).unwrap_or(0.0), 0.0),

@@ -5,8 +5,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Once;
 
 use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
-use plotters::style::colors::colormaps::ViridisRGB;
+use plotters::style::text_anchor;
 
 use super::{PlotError, PlotOptions};
 
@@ -52,9 +53,7 @@ pub(crate) const OI_GREEN: RGBColor = RGBColor(0, 158, 115);
 pub(crate) const OI_ORANGE: RGBColor = RGBColor(230, 159, 0);
 pub(crate) const OI_SKY: RGBColor = RGBColor(86, 180, 233);
 pub(crate) const OI_PURPLE: RGBColor = RGBColor(204, 121, 167);
-pub(crate) const OI_YELLOW: RGBColor = RGBColor(240, 228, 66);
 pub(crate) const GREY: RGBColor = RGBColor(110, 110, 110);
-pub(crate) const LIGHT_GREY: RGBColor = RGBColor(200, 200, 200);
 
 /// Colour of a contact law wherever laws are overlaid.
 pub(crate) fn law_color(law: &str) -> RGBColor {
@@ -95,9 +94,35 @@ pub(crate) fn group_colors(n: usize) -> Vec<RGBColor> {
     }
 }
 
+/// Viridis (matplotlib's default map), sampled at 10 evenly spaced points; linear
+/// interpolation between them. (plotters' own `ViridisRGB` sits behind its `colormaps`
+/// feature, which this crate does not enable.)
+const VIRIDIS: [(u8, u8, u8); 10] = [
+    (0x44, 0x01, 0x54),
+    (0x48, 0x28, 0x78),
+    (0x3e, 0x4a, 0x89),
+    (0x31, 0x68, 0x8e),
+    (0x26, 0x82, 0x8e),
+    (0x1f, 0x9e, 0x89),
+    (0x35, 0xb7, 0x79),
+    (0x6d, 0xcd, 0x59),
+    (0xb4, 0xde, 0x2c),
+    (0xfd, 0xe7, 0x25),
+];
+
+fn interpolate(table: &[(u8, u8, u8)], t: f64) -> RGBColor {
+    let t = if t.is_nan() { 0.0 } else { t.clamp(0.0, 1.0) };
+    let u = t * (table.len() - 1) as f64;
+    let i = (u.floor() as usize).min(table.len() - 2);
+    let f = u - i as f64;
+    let (a, b) = (table[i], table[i + 1]);
+    let mix = |x: u8, y: u8| (x as f64 + (y as f64 - x as f64) * f).round() as u8;
+    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
 /// Viridis at `t` ∈ [0, 1].
 pub(crate) fn viridis(t: f64) -> RGBColor {
-    ViridisRGB::get_color(t.clamp(0.0, 1.0) as f32)
+    interpolate(&VIRIDIS, t)
 }
 
 /// ColorBrewer RdBu (reversed: blue for negative, red for positive), a perceptually
@@ -118,12 +143,8 @@ const RDBU: [(u8, u8, u8); 11] = [
 
 /// Diverging colour at `t` ∈ [−1, 1] (0 = white).
 pub(crate) fn diverging(t: f64) -> RGBColor {
-    let u = (t.clamp(-1.0, 1.0) + 1.0) / 2.0 * (RDBU.len() - 1) as f64;
-    let i = (u.floor() as usize).min(RDBU.len() - 2);
-    let f = u - i as f64;
-    let (a, b) = (RDBU[i], RDBU[i + 1]);
-    let mix = |x: u8, y: u8| (x as f64 + (y as f64 - x as f64) * f).round() as u8;
-    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+    let t = if t.is_nan() { 0.0 } else { t.clamp(-1.0, 1.0) };
+    interpolate(&RDBU, (t + 1.0) / 2.0)
 }
 
 /// Fixed categorical colour of a motion type (same in every figure).
@@ -372,6 +393,8 @@ pub(crate) enum Legend {
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 pub(crate) enum Marker {
     Circle,
+    /// Hollow circle.
+    Ring,
     Triangle,
     Square,
     Cross,
@@ -390,8 +413,11 @@ pub(crate) fn draw_marker<DB: DrawingBackend>(
         Marker::Circle => {
             area.draw(&Circle::new(c, size, color.filled()))?;
         }
+        Marker::Ring => {
+            area.draw(&Circle::new(c, size, color.stroke_width(2)))?;
+        }
         Marker::Dot => {
-            area.draw(&Circle::new(c, 2, color.filled()))?;
+            area.draw(&Circle::new(c, (size / 2).max(2), color.filled()))?;
         }
         Marker::Triangle => {
             area.draw(&TriangleMarker::new(c, size + 1, color.filled()))?;
@@ -442,12 +468,7 @@ pub(crate) fn draw_legend<DB: DrawingBackend>(
                         area.draw(&PathElement::new(pts, c.stroke_width(*width)))?;
                     }
                     Some((d, g)) => {
-                        area.draw(&DashedPathElement::new(
-                            pts.into_iter(),
-                            *d,
-                            *g,
-                            c.stroke_width(*width),
-                        ))?;
+                        area.draw(&DashedPathElement::new(pts, *d, *g, c.stroke_width(*width)))?;
                     }
                 }
                 area.draw_text(t, &fit_font(area, t, LEGEND_PX, avail).pos(left), (tx, cy))?;
@@ -470,7 +491,10 @@ pub(crate) fn draw_legend<DB: DrawingBackend>(
             Legend::Hatch(t) => {
                 let r = (x0 + 6, cy - 9, x0 + sym_w - 6, cy + 9);
                 draw_hatch(area, r)?;
-                area.draw(&Rectangle::new([(r.0, r.1), (r.2, r.3)], GREY.stroke_width(1)))?;
+                area.draw(&Rectangle::new(
+                    [(r.0, r.1), (r.2, r.3)],
+                    GREY.stroke_width(1),
+                ))?;
                 area.draw_text(t, &fit_font(area, t, LEGEND_PX, avail).pos(left), (tx, cy))?;
             }
             Legend::Empty(t) => {

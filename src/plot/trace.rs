@@ -13,13 +13,15 @@ use super::{PlotError, PlotOptions, TALL_FIGURE_SIZE};
 /// See [`super::amplitude_spectrum`].
 pub(crate) fn amplitude_spectrum(samples: &[f64], dt: f64, speed: f64) -> Vec<(f64, f64)> {
     let (m, _) = window_len(samples.len(), dt, speed);
-    if m < 2 || !(dt > 0.0) || !(speed > 0.0) {
+    if m < 2 || !positive(dt) || !positive(speed) {
         return Vec::new();
     }
     let s = &samples[samples.len() - m..];
     let mean = s.iter().sum::<f64>() / m as f64;
     let mut buf: Vec<Complex<f64>> = s.iter().map(|v| Complex::new(v - mean, 0.0)).collect();
-    FftPlanner::<f64>::new().plan_fft_forward(m).process(&mut buf);
+    FftPlanner::<f64>::new()
+        .plan_fft_forward(m)
+        .process(&mut buf);
     let shaft_hz = speed / (2.0 * std::f64::consts::PI);
     (1..=m / 2)
         .map(|k| {
@@ -34,7 +36,7 @@ pub(crate) fn amplitude_spectrum(samples: &[f64], dt: f64, speed: f64) -> Vec<(f
 /// Number of trailing samples covering the largest whole number of revolutions, and that
 /// number of revolutions (0 if the record is shorter than one revolution: then all).
 fn window_len(n: usize, dt: f64, speed: f64) -> (usize, usize) {
-    if n < 2 || !(dt > 0.0) || !(speed > 0.0) {
+    if n < 2 || !positive(dt) || !positive(speed) {
         return (n, 0);
     }
     let period = 2.0 * std::f64::consts::PI / speed;
@@ -120,6 +122,24 @@ pub(crate) fn trace_figures(
         let mut legend_spec = vec![Legend::Heading("contact law".into())];
         let mut peaks = Vec::new();
         let mut window_note = String::new();
+        let t_end = at.iter().map(|r| r.t).fold(f64::NEG_INFINITY, f64::max);
+        let t_start = at.iter().map(|r| r.t).fold(f64::INFINITY, f64::min);
+        let period = 2.0 * std::f64::consts::PI / speed;
+        let shown_revs = opts.trace_revolutions;
+        let t_from = if shown_revs > 0 && speed > 0.0 {
+            (t_end - shown_revs as f64 * period).max(t_start)
+        } else {
+            t_start
+        };
+        let time_note = if t_from > t_start {
+            format!(
+                "last {shown_revs} revolutions of the record shown ({} to {} s)",
+                fmt_num(t_from),
+                fmt_num(t_end)
+            )
+        } else {
+            "whole record shown".to_string()
+        };
         for (li, law) in laws.iter().enumerate() {
             let mut pts: Vec<&TraceRow> = at.iter().copied().filter(|r| &r.law == law).collect();
             pts.sort_by(|a, b| a.t.total_cmp(&b.t));
@@ -135,7 +155,10 @@ pub(crate) fn trace_figures(
             let (m, revs) = window_len(n, dt, speed);
             if window_note.is_empty() {
                 window_note = if revs > 0 {
-                    format!("FFT over the last {revs} revolutions ({m} samples, Δt = {} s)", fmt_num(dt))
+                    format!(
+                        "FFT over the last {revs} revolutions ({m} samples, Δt = {} s)",
+                        fmt_num(dt)
+                    )
                 } else {
                     format!("FFT over all {m} samples (less than one revolution)")
                 };
@@ -145,7 +168,11 @@ pub(crate) fn trace_figures(
                     Coord::X => r.x,
                     Coord::Y => r.y,
                 };
-                let series: Vec<(f64, f64)> = pts.iter().map(|r| (r.t, get(r))).collect();
+                let series: Vec<(f64, f64)> = pts
+                    .iter()
+                    .filter(|r| r.t >= t_from - 1e-12 * t_end.abs())
+                    .map(|r| (r.t, get(r)))
+                    .collect();
                 time_panels[k]
                     .lines
                     .push(Line::solid(decimate(&series, 2500), color, w));
@@ -172,11 +199,10 @@ pub(crate) fn trace_figures(
         }
         let fixed = format!("ω = {} rad/s", fmt_num(speed));
         let fig = PanelFig {
-            title: format!(
-                "Displacement response in x and y at {fixed} — {laws_txt}"
+            title: format!("Displacement response in x and y at {fixed} — {laws_txt}"),
+            subtitle: format!(
+                "{time_note}; x horizontal, y vertical (positive downward), mean included"
             ),
-            subtitle: "x horizontal, y vertical (positive downward); mean (static sag) included"
-                .into(),
             panels: time_panels,
             legend: legend_time,
             size: TALL_FIGURE_SIZE,
@@ -200,4 +226,9 @@ pub(crate) fn trace_figures(
         )?;
     }
     Ok(())
+}
+
+/// True for a finite number > 0 (false for NaN).
+fn positive(v: f64) -> bool {
+    v.is_finite() && v > 0.0
 }
