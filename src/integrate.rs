@@ -23,9 +23,7 @@ pub fn min_steps_per_rev(system: &System, speed_rad_s: f64) -> u32 {
         Ok(eq) => eq.natural_freq_rad_s[1],
         Err(_) => return u32::MAX,
     };
-    (STEPS_PER_LINEAR_PERIOD * omega_max / speed_rad_s)
-        .ceil()
-        .max(1.0) as u32
+    (STEPS_PER_LINEAR_PERIOD * omega_max / speed_rad_s).ceil().max(1.0) as u32
 }
 
 /// Why a trajectory stopped early.
@@ -87,10 +85,7 @@ impl Trajectory {
         self.steps_per_rev = steps_per_rev;
         self.h_s = TAU / (speed_rad_s * steps_per_rev as f64);
         let n = steps_per_rev as f64;
-        self.shaft = (0..=2 * steps_per_rev)
-            .map(|i| (PI * i as f64 / n).sin_cos())
-            .map(|(s, c)| (c, s))
-            .collect();
+        self.shaft = (0..=2 * steps_per_rev).map(|i| (PI * i as f64 / n).sin_cos()).map(|(s, c)| (c, s)).collect();
     }
 
     /// Steps per revolution in use.
@@ -104,11 +99,7 @@ impl Trajectory {
     }
 
     /// Integrates `revs` revolutions, calling `observer` at the start of every step.
-    pub fn run(
-        &mut self,
-        revs: u64,
-        mut observer: impl FnMut(StepView<'_>),
-    ) -> Result<(), Failure> {
+    pub fn run(&mut self, revs: u64, mut observer: impl FnMut(StepView<'_>)) -> Result<(), Failure> {
         let n = self.steps_per_rev;
         let half_step_cage = self.cage_ratio / (2 * n) as f64;
         for _ in 0..revs {
@@ -121,37 +112,16 @@ impl Trajectory {
             let mut cage_start = cage(0);
             for k in 0..n {
                 let i = 2 * k;
-                let start = Phase {
-                    shaft: self.shaft[i as usize],
-                    cage: cage_start,
-                };
-                let mid = Phase {
-                    shaft: self.shaft[i as usize + 1],
-                    cage: cage(i + 1),
-                };
-                let end = Phase {
-                    shaft: self.shaft[i as usize + 2],
-                    cage: cage(i + 2),
-                };
-                let (next, max_d) =
-                    rk4_step(&self.coeffs, &self.state, self.h_s, &start, &mid, &end);
-                observer(StepView {
-                    rev: self.rev,
-                    step: k,
-                    state: &self.state,
-                    max_deformation_m: max_d,
-                });
+                let start = Phase { shaft: self.shaft[i as usize], cage: cage_start };
+                let mid = Phase { shaft: self.shaft[i as usize + 1], cage: cage(i + 1) };
+                let end = Phase { shaft: self.shaft[i as usize + 2], cage: cage(i + 2) };
+                let (next, max_d) = rk4_step(&self.coeffs, &self.state, self.h_s, &start, &mid, &end);
+                observer(StepView { rev: self.rev, step: k, state: &self.state, max_deformation_m: max_d });
                 if !next.iter().all(|v| v.is_finite()) {
-                    return Err(Failure::NonFinite {
-                        rev: self.rev,
-                        step: k,
-                    });
+                    return Err(Failure::NonFinite { rev: self.rev, step: k });
                 }
                 if next[0].abs() > DIVERGENCE_LIMIT_M || next[1].abs() > DIVERGENCE_LIMIT_M {
-                    return Err(Failure::Diverged {
-                        rev: self.rev,
-                        step: k,
-                    });
+                    return Err(Failure::Diverged { rev: self.rev, step: k });
                 }
                 self.state = next;
                 cage_start = end.cage;

@@ -1,6 +1,7 @@
 //! `sweep-gpu`: steady-state dynamics of a rigid rotor on nonlinear ball bearings, swept over
 //! parameter grids on the GPU (WGSL) with an f64 CPU reference.
 
+pub mod bench;
 pub mod engine;
 pub mod error;
 pub mod gpu;

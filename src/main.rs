@@ -7,14 +7,11 @@ use std::process::ExitCode;
 use sweep_gpu::error::{positive, InputError};
 use sweep_gpu::model::{Bearing, ContactLaw, Rotor, System};
 use sweep_gpu::output::{ensure_dir, num, write_csv};
+use sweep_gpu::plot::{PlotError, PlotOptions};
 use sweep_gpu::spec::{BackendChoice, Spec, SpecError};
 
 #[derive(Parser)]
-#[command(
-    name = "sweep-gpu",
-    version,
-    about = "Nonlinear rotor–ball-bearing dynamics over whole parameter grids"
-)]
+#[command(name = "sweep-gpu", version, about = "Nonlinear rotor–ball-bearing dynamics over whole parameter grids")]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -43,6 +40,31 @@ enum Command {
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
+    },
+    /// Redraw every figure of an output directory from its CSV files alone.
+    Plot {
+        /// A directory written by `run`, `trace` or `static`.
+        dir: PathBuf,
+        /// Logarithmic colour scale for amplitude heatmaps.
+        #[arg(long)]
+        log_color: bool,
+    },
+    /// List the GPU adapters wgpu can see, with type, backend, driver, limits and SHADER_F64.
+    Info,
+    /// Measure RK4 steps·instances/s and points/s of each backend on the 8-ball rotor.
+    Bench {
+        /// Instance counts to measure (comma-separated).
+        #[arg(long, value_delimiter = ',', default_values_t = [1024usize, 16384])]
+        instances: Vec<usize>,
+        /// Revolutions per measurement.
+        #[arg(long, default_value_t = 20)]
+        revs: u32,
+        /// Steps per revolution.
+        #[arg(long, default_value_t = 256)]
+        steps_per_rev: u32,
+        /// Which backends: cpu, gpu or all.
+        #[arg(long, default_value = "all")]
+        backend: String,
     },
     /// Validate a sweep spec and print its plan (points, steps, estimated time and output size).
     Check {
@@ -94,12 +116,23 @@ struct TraceArgs {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Mesa's Vulkan loader complains on stderr when XDG_RUNTIME_DIR is unset (headless
+    // machines, CI); point it at a private temporary directory.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        let dir = std::env::temp_dir().join(format!("sweep-gpu-xdg-{}", std::process::id()));
+        if std::fs::create_dir_all(&dir).is_ok() {
+            std::env::set_var("XDG_RUNTIME_DIR", &dir);
+        }
+    }
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            let bad_input =
-                |c: &(dyn std::error::Error + 'static)| c.is::<InputError>() || c.is::<SpecError>();
+            let bad_input = |c: &(dyn std::error::Error + 'static)| {
+                c.is::<InputError>()
+                    || c.is::<SpecError>()
+                    || c.downcast_ref::<PlotError>().is_some_and(PlotError::is_input_error)
+            };
             if e.chain().any(bad_input) {
                 ExitCode::from(2)
             } else {
@@ -113,19 +146,11 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Static { out } => {
             ensure_dir(&out)?;
-            print!(
-                "{}",
-                sweep_gpu::report::static_report(&Bearing::SKF_6312, &out)?
-            );
-            Ok(())
+            print!("{}", sweep_gpu::report::static_report(&Bearing::SKF_6312, &out)?);
+            figures(&out)
         }
         Command::Trace(a) => trace_cmd(&a),
-        Command::Run {
-            spec,
-            backend,
-            out,
-            quiet,
-        } => {
+        Command::Run { spec, backend, out, quiet } => {
             let mut spec = load_spec(&spec)?;
             if let Some(b) = backend {
                 spec.backend = b;
@@ -137,12 +162,89 @@ fn run(cli: Cli) -> Result<()> {
             println!("{summary}");
             Ok(())
         }
+        Command::Plot { dir, log_color } => {
+            let opts = PlotOptions { log_color, ..PlotOptions::default() };
+            let files = sweep_gpu::plot::plot_dir(&dir, &opts)?;
+            if files.is_empty() {
+                return Err(InputError::new(
+                    "DIR",
+                    dir.display(),
+                    "must hold points.csv, trace.csv or the static CSV files",
+                )
+                .into());
+            }
+            println!("wrote {} figures into {}", files.len(), dir.join("figures").display());
+            Ok(())
+        }
+        Command::Info => {
+            let adapters = sweep_gpu::gpu::list_adapters();
+            if adapters.is_empty() {
+                println!("no GPU adapters (install a Vulkan driver; mesa-vulkan-drivers gives llvmpipe)");
+            }
+            for a in adapters {
+                println!("{a}");
+            }
+            Ok(())
+        }
+        Command::Bench { instances, revs, steps_per_rev, backend } => {
+            bench_cmd(&instances, revs, steps_per_rev, &backend)
+        }
         Command::Check { spec } => {
             let spec = load_spec(&spec)?;
             print!("{}", sweep_gpu::sweep::check(&spec));
             Ok(())
         }
     }
+}
+
+fn bench_cmd(instances: &[usize], revs: u32, steps_per_rev: u32, which: &str) -> Result<()> {
+    use sweep_gpu::bench;
+    if !["cpu", "gpu", "all"].contains(&which) {
+        return Err(InputError::new("--backend", which, "must be cpu, gpu or all").into());
+    }
+    if revs < 2 || steps_per_rev < 8 || instances.contains(&0) {
+        return Err(InputError::new(
+            "--revs/--steps-per-rev/--instances",
+            format!("{revs}/{steps_per_rev}/{instances:?}"),
+            "need revs >= 2, steps >= 8, instances >= 1",
+        )
+        .into());
+    }
+    println!(
+        "machine: {} logical CPUs; sweep-gpu {}",
+        std::thread::available_parallelism().map_or(1, |n| n.get()),
+        env!("CARGO_PKG_VERSION")
+    );
+    println!("{}", bench::header());
+    if which != "gpu" {
+        let cpu = bench::default_cpu();
+        for law in [ContactLaw::PAPER_HERTZ, ContactLaw::PAPER_CUBIC] {
+            for &n in instances {
+                println!("{}", bench::row(&bench::cpu(cpu.as_ref(), law, n, revs, steps_per_rev)?));
+            }
+        }
+    }
+    if which != "cpu" {
+        match sweep_gpu::gpu::GpuContext::from_env() {
+            Ok(ctx) => {
+                let ctx = std::sync::Arc::new(ctx);
+                let mut precisions = vec![sweep_gpu::gpu::Precision::F32];
+                if ctx.has_f64() {
+                    precisions.push(sweep_gpu::gpu::Precision::F64);
+                }
+                for p in precisions {
+                    for &n in instances {
+                        println!("{}", bench::row(&bench::gpu(ctx.clone(), p, n, revs as u64, steps_per_rev)?));
+                    }
+                }
+            }
+            Err(e) if which == "gpu" => {
+                return Err(InputError::new("--backend", "gpu", format!("needs an adapter: {e}")).into())
+            }
+            Err(e) => println!("(no GPU measured: {e})"),
+        }
+    }
+    Ok(())
 }
 
 fn load_spec(path: &std::path::Path) -> Result<Spec> {
@@ -152,9 +254,7 @@ fn load_spec(path: &std::path::Path) -> Result<Spec> {
 fn trace_cmd(a: &TraceArgs) -> Result<()> {
     positive("speed_rad_s", a.speed_rad_s)?;
     if a.steps_per_rev < 4 {
-        return Err(
-            InputError::new("steps_per_rev", a.steps_per_rev, "must be an integer >= 4").into(),
-        );
+        return Err(InputError::new("steps_per_rev", a.steps_per_rev, "must be an integer >= 4").into());
     }
     let laws = match a.law {
         LawChoice::Hertz => vec![ContactLaw::PAPER_HERTZ],
@@ -182,8 +282,8 @@ fn trace_cmd(a: &TraceArgs) -> Result<()> {
             radial_clearance_m: a.clearance_um * 1e-6,
         };
         system.validate()?;
-        let tr = sweep_gpu::trace::trace(&system, &settings)
-            .with_context(|| format!("tracing the {} law", law.name()))?;
+        let tr =
+            sweep_gpu::trace::trace(&system, &settings).with_context(|| format!("tracing the {} law", law.name()))?;
         println!(
             "{:<6} ω = {} rad/s, {} steps/rev: half peak-to-peak x = {:.4} µm, y = {:.4} µm",
             law.name(),
@@ -205,19 +305,14 @@ fn trace_cmd(a: &TraceArgs) -> Result<()> {
         }
     }
     let path = a.out.join("trace.csv");
-    write_csv(
-        &path,
-        &[
-            "law",
-            "speed_rad_s",
-            "t_s",
-            "x_um",
-            "y_um",
-            "vx_mm_s",
-            "vy_mm_s",
-        ],
-        rows,
-    )?;
+    write_csv(&path, &["law", "speed_rad_s", "t_s", "x_um", "y_um", "vx_mm_s", "vy_mm_s"], rows)?;
     println!("Wrote {}", path.display());
+    figures(&a.out)
+}
+
+/// Draws the figures of an output directory and says where they are.
+fn figures(dir: &std::path::Path) -> Result<()> {
+    let files = sweep_gpu::plot::plot_dir(dir, &PlotOptions::default())?;
+    println!("Wrote {} figures into {}", files.len(), dir.join(sweep_gpu::plot::FIGURES_DIR).display());
     Ok(())
 }

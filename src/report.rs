@@ -4,8 +4,8 @@
 use crate::model::{Bearing, ContactLaw, System};
 use crate::output::{num, write_csv};
 use crate::statics::{
-    adm_radial_stiffness_n_per_mm, deformation_for_force_m, equilibrium, load_share_factor,
-    per_ball_law, PAPER_BEARING_CUBIC, PAPER_BEARING_HERTZ,
+    adm_radial_stiffness_n_per_mm, deformation_for_force_m, equilibrium, load_share_factor, per_ball_law,
+    PAPER_BEARING_CUBIC, PAPER_BEARING_HERTZ,
 };
 use anyhow::Result;
 use std::fmt::Write as _;
@@ -45,12 +45,7 @@ pub fn compare_eq3(law: &ContactLaw, n_balls: f64, ball_diameter_mm: f64) -> Eq3
             (max_rel_error, max_at_force_n) = (e, f);
         }
     }
-    Eq3Comparison {
-        max_rel_error,
-        max_at_force_n,
-        rel_error_300kn: err(300e3),
-        rel_error_400kn: err(400e3),
-    }
+    Eq3Comparison { max_rel_error, max_at_force_n, rel_error_300kn: err(300e3), rel_error_400kn: err(400e3) }
 }
 
 /// Ball count `n` that makes Eq. 3 equal the Hertz fit `Cb` exactly (both scale as `Fr^(1/3)`).
@@ -66,57 +61,40 @@ pub fn static_report(bearing: &Bearing, out_dir: &Path) -> Result<String> {
     let nb = bearing.n_balls;
     let mut t = String::new();
     writeln!(t, "Statics of {nb} balls (paper §2, MODEL.md §3)")?;
-    writeln!(
-        t,
-        "\nLoad-share factors S(p) = Σ cos^(p+1)(iθ), θ = 360°/{nb}:"
-    )?;
+    writeln!(t, "\nLoad-share factors S(p) = Σ cos^(p+1)(iθ), θ = 360°/{nb}:")?;
     for p in [1.0, 1.5, 2.0, 3.0] {
         writeln!(t, "  S({p}) = {:.4}", load_share_factor(nb, p))?;
     }
     writeln!(t, "\nPer-ball coefficients derived from the bearing-level fits (Eqs. 1–2) vs printed (Eqs. 6–7):")?;
-    writeln!(
-        t,
-        "  {:<24} {:>13} {:>13} {:>13} {:>9}",
-        "coefficient", "bearing fit", "derived", "printed", "diff %"
-    )?;
+    writeln!(t, "  {:<24} {:>13} {:>13} {:>13} {:>9}", "coefficient", "bearing fit", "derived", "printed", "diff %")?;
     let mut rows = Vec::new();
-    for (fit, printed) in [
-        (PAPER_BEARING_HERTZ, ContactLaw::PAPER_HERTZ),
-        (PAPER_BEARING_CUBIC, ContactLaw::PAPER_CUBIC),
-    ] {
+    for (fit, printed) in
+        [(PAPER_BEARING_HERTZ, ContactLaw::PAPER_HERTZ), (PAPER_BEARING_CUBIC, ContactLaw::PAPER_CUBIC)]
+    {
         let derived = per_ball_law(&fit, nb);
-        for ((name, fit_v), ((_, derived_v), (_, printed_v))) in fit.coefficients().into_iter().zip(
-            derived
-                .coefficients()
-                .into_iter()
-                .zip(printed.coefficients()),
-        ) {
+        for ((name, fit_v), ((_, derived_v), (_, printed_v))) in
+            fit.coefficients().into_iter().zip(derived.coefficients().into_iter().zip(printed.coefficients()))
+        {
             rows.push((name, fit_v, derived_v, printed_v));
         }
     }
     for (name, bearing_v, derived, printed) in rows {
         let diff = 100.0 * (printed - derived) / derived;
-        writeln!(
-            t,
-            "  {name:<24} {bearing_v:>13.4e} {derived:>13.4e} {printed:>13.4e} {diff:>+9.2}"
-        )?;
+        writeln!(t, "  {name:<24} {bearing_v:>13.4e} {derived:>13.4e} {printed:>13.4e} {diff:>+9.2}")?;
     }
-    writeln!(t, "  The printed linear term ce differs from c/S(1) = c/2; the engine keeps the printed value by default.")?;
-
-    let (n, d) = (nb as f64, bearing.ball_diameter_mm);
     writeln!(
         t,
-        "\nAeroengine Design Manual stiffness (Eq. 3) with n = {n} balls, d = {d} mm, β = 0°:"
+        "  The printed linear term ce differs from c/S(1) = c/2; the engine keeps the printed value by default."
     )?;
+
+    let (n, d) = (nb as f64, bearing.ball_diameter_mm);
+    writeln!(t, "\nAeroengine Design Manual stiffness (Eq. 3) with n = {n} balls, d = {d} mm, β = 0°:")?;
     writeln!(
         t,
         "  {:<8} {:>12} {:>14} {:>14} {:>14}",
         "fit", "max |err| %", "at force kN", "err @300kN %", "err @400kN %"
     )?;
-    for (name, law) in [
-        ("hertz", PAPER_BEARING_HERTZ),
-        ("cubic", PAPER_BEARING_CUBIC),
-    ] {
+    for (name, law) in [("hertz", PAPER_BEARING_HERTZ), ("cubic", PAPER_BEARING_CUBIC)] {
         let c = compare_eq3(&law, n, d);
         writeln!(
             t,
@@ -135,7 +113,10 @@ pub fn static_report(bearing: &Bearing, out_dir: &Path) -> Result<String> {
         )?;
     }
 
-    writeln!(t, "\nStatic equilibrium under gravity (m = 500 kg, 2δ0 = 20 µm, cage angle 0, per-ball laws of Eqs. 6–7):")?;
+    writeln!(
+        t,
+        "\nStatic equilibrium under gravity (m = 500 kg, 2δ0 = 20 µm, cage angle 0, per-ball laws of Eqs. 6–7):"
+    )?;
     for law in [ContactLaw::PAPER_HERTZ, ContactLaw::PAPER_CUBIC] {
         let mut sys = System::paper_default(law);
         sys.bearing = *bearing;
@@ -159,22 +140,13 @@ pub fn static_report(bearing: &Bearing, out_dir: &Path) -> Result<String> {
         &["deformation_um", "hertz_force_n", "cubic_force_n"],
         (0..=100).map(|i| {
             let d = i as f64 * 10e-6;
-            [
-                num(d * 1e6),
-                num(PAPER_BEARING_HERTZ.force(d)),
-                num(PAPER_BEARING_CUBIC.force(d)),
-            ]
+            [num(d * 1e6), num(PAPER_BEARING_HERTZ.force(d)), num(PAPER_BEARING_CUBIC.force(d))]
         }),
     )?;
     let fig4 = out_dir.join("fig4_stiffness_force.csv");
     write_csv(
         &fig4,
-        &[
-            "force_n",
-            "hertz_stiffness_n_per_mm",
-            "cubic_stiffness_n_per_mm",
-            "eq3_stiffness_n_per_mm",
-        ],
+        &["force_n", "hertz_stiffness_n_per_mm", "cubic_stiffness_n_per_mm", "eq3_stiffness_n_per_mm"],
         comparison_forces_n().map(|f| {
             [
                 num(f),

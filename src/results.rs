@@ -58,14 +58,7 @@ pub const POINCARE_COLUMNS: &[&str] = &[
 ];
 
 /// Columns of `spectra.csv`.
-pub const SPECTRA_COLUMNS: &[&str] = &[
-    "point_id",
-    "law",
-    "direction",
-    "coord",
-    "order",
-    "amplitude_um",
-];
+pub const SPECTRA_COLUMNS: &[&str] = &["point_id", "law", "direction", "coord", "order", "amplitude_um"];
 
 const UM: f64 = 1e6;
 
@@ -126,11 +119,7 @@ pub fn write_tables(dir: &Path, spec: &Spec, results: &[PointResult]) -> Result<
             // grouped per coordinate, so reorder those four.
             let (xa, xo, ya, yo) = (x[3].clone(), x[4].clone(), y[3].clone(), y[4].clone());
             row.splice(17..21, [xa, xo, ya, yo]);
-            row.push(if r.max_deformation_m.is_finite() {
-                num(r.max_deformation_m * UM)
-            } else {
-                String::new()
-            });
+            row.push(if r.max_deformation_m.is_finite() { num(r.max_deformation_m * UM) } else { String::new() });
             row.push(r.validity_exceeded.to_string());
             row.push(r.backend.clone());
             row
@@ -145,13 +134,7 @@ pub fn write_tables(dir: &Path, spec: &Spec, results: &[PointResult]) -> Result<
             results.iter().enumerate().flat_map(|(id, r)| {
                 r.strobe.iter().enumerate().map(move |(rev, s)| {
                     let mut row = id_fields(id, r).to_vec();
-                    row.extend([
-                        rev.to_string(),
-                        num(s[0] * UM),
-                        num(s[1] * UM),
-                        num(s[2] * 1e3),
-                        num(s[3] * 1e3),
-                    ]);
+                    row.extend([rev.to_string(), num(s[0] * UM), num(s[1] * UM), num(s[2] * 1e3), num(s[3] * 1e3)]);
                     row
                 })
             }),
@@ -167,21 +150,19 @@ pub fn write_tables(dir: &Path, spec: &Spec, results: &[PointResult]) -> Result<
                 let ids = id_fields(id, r);
                 r.spectra.iter().flat_map(move |(sx, sy)| {
                     let ids = ids.clone();
-                    [("x", sx), ("y", sy)]
-                        .into_iter()
-                        .flat_map(move |(coord, sp)| {
-                            let ids = ids.clone();
-                            sp.iter().map(move |(order, amp)| {
-                                vec![
-                                    ids[0].clone(),
-                                    ids[1].clone(),
-                                    ids[2].clone(),
-                                    coord.to_string(),
-                                    num(*order),
-                                    num(amp * UM),
-                                ]
-                            })
+                    [("x", sx), ("y", sy)].into_iter().flat_map(move |(coord, sp)| {
+                        let ids = ids.clone();
+                        sp.iter().map(move |(order, amp)| {
+                            vec![
+                                ids[0].clone(),
+                                ids[1].clone(),
+                                ids[2].clone(),
+                                coord.to_string(),
+                                num(*order),
+                                num(amp * UM),
+                            ]
                         })
+                    })
                 })
             }),
         )?;

@@ -121,11 +121,7 @@ impl NamedLaw {
         for (slot, (_, v)) in coefficients.iter_mut().zip(law.coefficients()) {
             *slot = v;
         }
-        NamedLaw {
-            name: law.name(),
-            law,
-            coefficients,
-        }
+        NamedLaw { name: law.name(), law, coefficients }
     }
 }
 
@@ -266,19 +262,11 @@ pub enum SpecError {
     #[error("{path}: {source}")]
     Input { path: String, source: InputError },
     #[error("{path}: unknown key `{key}` (line {line}){hint}")]
-    UnknownKey {
-        path: String,
-        key: String,
-        line: usize,
-        hint: String,
-    },
+    UnknownKey { path: String, key: String, line: usize, hint: String },
     #[error("{path}: malformed TOML: {message}")]
     Syntax { path: String, message: String },
     #[error("cannot read spec {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    Io { path: String, source: std::io::Error },
 }
 
 const TOP_KEYS: &[&str] = &[
@@ -295,13 +283,8 @@ const TOP_KEYS: &[&str] = &[
     "integration",
     "output",
 ];
-const BEARING_KEYS: &[&str] = &[
-    "preset",
-    "n_balls",
-    "ball_diameter_mm",
-    "inner_race_radius_mm",
-    "outer_race_radius_mm",
-];
+const BEARING_KEYS: &[&str] =
+    &["preset", "n_balls", "ball_diameter_mm", "inner_race_radius_mm", "outer_race_radius_mm"];
 const LAW_KEYS: &[&str] = &[
     "enabled",
     "hertz_cb_n_per_m1_5",
@@ -314,13 +297,8 @@ const LAW_KEYS: &[&str] = &[
 const ROTOR_KEYS: &[&str] = &["damping_n_s_per_m", "gravity_m_s2"];
 const AXIS_KEYS: &[&str] = &["speed_rad_s", "clearance_um", "eccentricity_um", "mass_kg"];
 const RANGE_KEYS: &[&str] = &["from", "to", "steps", "scale"];
-const INTEGRATION_KEYS: &[&str] = &[
-    "steps_per_rev",
-    "transient_revs",
-    "settle_revs",
-    "record_revs",
-    "record_samples_per_rev",
-];
+const INTEGRATION_KEYS: &[&str] =
+    &["steps_per_rev", "transient_revs", "settle_revs", "record_revs", "record_samples_per_rev"];
 const OUTPUT_KEYS: &[&str] = &["dir", "poincare", "spectra", "figures"];
 
 /// Largest number of points a spec may expand to (a guard against typos like `steps = 1e9`).
@@ -328,21 +306,17 @@ pub const MAX_POINTS: usize = 50_000_000;
 
 /// Reads, parses and validates a spec file.
 pub fn load(path: &Path) -> Result<Spec, SpecError> {
-    let text = std::fs::read_to_string(path).map_err(|source| SpecError::Io {
-        path: path.display().to_string(),
-        source,
-    })?;
+    let text =
+        std::fs::read_to_string(path).map_err(|source| SpecError::Io { path: path.display().to_string(), source })?;
     parse(&text, &path.display().to_string())
 }
 
 /// Parses and validates spec text; `path` is used in messages only.
 pub fn parse(text: &str, path: &str) -> Result<Spec, SpecError> {
-    let table: Table = text
-        .parse()
-        .map_err(|e: toml::de::Error| SpecError::Syntax {
-            path: path.to_string(),
-            message: e.to_string().trim_end().replace('\n', "\n  "),
-        })?;
+    let table: Table = text.parse().map_err(|e: toml::de::Error| SpecError::Syntax {
+        path: path.to_string(),
+        message: e.to_string().trim_end().replace('\n', "\n  "),
+    })?;
     let p = Parser { text, path };
     p.spec(&table)
 }
@@ -354,10 +328,7 @@ struct Parser<'a> {
 
 impl Parser<'_> {
     fn err(&self, e: InputError) -> SpecError {
-        SpecError::Input {
-            path: self.path.to_string(),
-            source: e,
-        }
+        SpecError::Input { path: self.path.to_string(), source: e }
     }
 
     fn bad(&self, key: &str, v: impl std::fmt::Display, allowed: impl Into<String>) -> SpecError {
@@ -368,10 +339,8 @@ impl Parser<'_> {
     fn check_keys(&self, t: &Table, section: &str, allowed: &[&str]) -> Result<(), SpecError> {
         for key in t.keys() {
             if !allowed.contains(&key.as_str()) {
-                let best = allowed
-                    .iter()
-                    .map(|a| (strsim::jaro_winkler(a, key), *a))
-                    .max_by(|a, b| a.0.total_cmp(&b.0));
+                let best =
+                    allowed.iter().map(|a| (strsim::jaro_winkler(a, key), *a)).max_by(|a, b| a.0.total_cmp(&b.0));
                 let hint = match best {
                     Some((score, a)) if score > 0.7 => {
                         format!("; did you mean `{}`?", qualified(section, a))
@@ -383,10 +352,8 @@ impl Parser<'_> {
                     .lines()
                     .position(|l| {
                         let l = l.trim_start();
-                        l.strip_prefix(key.as_str())
-                            .is_some_and(|r| r.trim_start().starts_with('='))
-                            || l.trim_start_matches('[').trim_end_matches(']')
-                                == qualified(section, key)
+                        l.strip_prefix(key.as_str()).is_some_and(|r| r.trim_start().starts_with('='))
+                            || l.trim_start_matches('[').trim_end_matches(']') == qualified(section, key)
                     })
                     .map_or(0, |i| i + 1);
                 return Err(SpecError::UnknownKey {
@@ -400,12 +367,7 @@ impl Parser<'_> {
         Ok(())
     }
 
-    fn section<'t>(
-        &self,
-        t: &'t Table,
-        key: &str,
-        allowed: &[&str],
-    ) -> Result<Option<&'t Table>, SpecError> {
+    fn section<'t>(&self, t: &'t Table, key: &str, allowed: &[&str]) -> Result<Option<&'t Table>, SpecError> {
         match t.get(key) {
             None => Ok(None),
             Some(Value::Table(s)) => {
@@ -416,18 +378,10 @@ impl Parser<'_> {
         }
     }
 
-    fn f64_or(
-        &self,
-        t: Option<&Table>,
-        section: &str,
-        key: &str,
-        default: f64,
-    ) -> Result<f64, SpecError> {
+    fn f64_or(&self, t: Option<&Table>, section: &str, key: &str, default: f64) -> Result<f64, SpecError> {
         match t.and_then(|t| t.get(key)) {
             None => Ok(default),
-            Some(v) => {
-                number(v).ok_or_else(|| self.bad(&qualified(section, key), v, "must be a number"))
-            }
+            Some(v) => number(v).ok_or_else(|| self.bad(&qualified(section, key), v, "must be a number")),
         }
     }
 
@@ -443,21 +397,11 @@ impl Parser<'_> {
         match t.and_then(|t| t.get(key)) {
             None => Ok(default),
             Some(Value::Integer(i)) if (min as i64..=max as i64).contains(i) => Ok(*i as u32),
-            Some(v) => Err(self.bad(
-                &qualified(section, key),
-                v,
-                format!("must be an integer from {min} to {max}"),
-            )),
+            Some(v) => Err(self.bad(&qualified(section, key), v, format!("must be an integer from {min} to {max}"))),
         }
     }
 
-    fn bool_or(
-        &self,
-        t: Option<&Table>,
-        section: &str,
-        key: &str,
-        default: bool,
-    ) -> Result<bool, SpecError> {
+    fn bool_or(&self, t: Option<&Table>, section: &str, key: &str, default: bool) -> Result<bool, SpecError> {
         match t.and_then(|t| t.get(key)) {
             None => Ok(default),
             Some(Value::Boolean(b)) => Ok(*b),
@@ -473,22 +417,12 @@ impl Parser<'_> {
         }
     }
 
-    fn choice<'t>(
-        &self,
-        t: &'t Table,
-        key: &str,
-        default: &'t str,
-        allowed: &[&str],
-    ) -> Result<&'t str, SpecError> {
+    fn choice<'t>(&self, t: &'t Table, key: &str, default: &'t str, allowed: &[&str]) -> Result<&'t str, SpecError> {
         let v = self.str_or(t, key, default)?;
         if allowed.contains(&v) {
             Ok(v)
         } else {
-            Err(self.bad(
-                key,
-                format!("\"{v}\""),
-                format!("must be one of {}", allowed.join(", ")),
-            ))
+            Err(self.bad(key, format!("\"{v}\""), format!("must be one of {}", allowed.join(", "))))
         }
     }
 
@@ -503,19 +437,13 @@ impl Parser<'_> {
         let directions = match (mode, t.get("direction")) {
             (Mode::Independent, None) => vec![Direction::None],
             (Mode::Independent, Some(v)) => {
-                return Err(self.bad(
-                    "direction",
-                    v,
-                    "is only allowed with mode = \"continuation\"",
-                ))
+                return Err(self.bad("direction", v, "is only allowed with mode = \"continuation\""))
             }
-            (Mode::Continuation, _) => {
-                match self.choice(t, "direction", "both", &["up", "down", "both"])? {
-                    "up" => vec![Direction::Up],
-                    "down" => vec![Direction::Down],
-                    _ => vec![Direction::Up, Direction::Down],
-                }
-            }
+            (Mode::Continuation, _) => match self.choice(t, "direction", "both", &["up", "down", "both"])? {
+                "up" => vec![Direction::Up],
+                "down" => vec![Direction::Down],
+                _ => vec![Direction::Up, Direction::Down],
+            },
         };
         let backend = match self.choice(t, "backend", "auto", &["auto", "gpu", "cpu"])? {
             "gpu" => BackendChoice::Gpu,
@@ -529,36 +457,21 @@ impl Parser<'_> {
         let bearing = self.bearing(self.section(t, "bearing", BEARING_KEYS)?)?;
         let laws = self.laws(self.section(t, "laws", LAW_KEYS)?)?;
         let rotor = self.section(t, "rotor", ROTOR_KEYS)?;
-        let damping_n_s_per_m = self.f64_or(
-            rotor,
-            "rotor",
-            "damping_n_s_per_m",
-            Rotor::default().damping_n_s_per_m,
-        )?;
+        let damping_n_s_per_m = self.f64_or(rotor, "rotor", "damping_n_s_per_m", Rotor::default().damping_n_s_per_m)?;
         non_negative("rotor.damping_n_s_per_m", damping_n_s_per_m).map_err(|e| self.err(e))?;
-        let gravity_m_s2 = self.f64_or(
-            rotor,
-            "rotor",
-            "gravity_m_s2",
-            Rotor::default().gravity_m_s2,
-        )?;
+        let gravity_m_s2 = self.f64_or(rotor, "rotor", "gravity_m_s2", Rotor::default().gravity_m_s2)?;
         finite("rotor.gravity_m_s2", gravity_m_s2).map_err(|e| self.err(e))?;
 
-        let axes = self.section(t, "axes", AXIS_KEYS)?.ok_or_else(|| {
-            self.bad(
-                "axes",
-                "(missing)",
-                "a table [axes] with at least speed_rad_s is required",
-            )
-        })?;
+        let axes = self
+            .section(t, "axes", AXIS_KEYS)?
+            .ok_or_else(|| self.bad("axes", "(missing)", "a table [axes] with at least speed_rad_s is required"))?;
         let speed_rad_s = self.axis(axes, "speed_rad_s", None, 1e-3, 1e5)?;
         let clearance_um = self.axis(axes, "clearance_um", Some(20.0), 0.0, 1e4)?;
         let eccentricity_um = self.axis(axes, "eccentricity_um", Some(20.0), 0.0, 1e4)?;
         let mass_kg = self.axis(axes, "mass_kg", Some(500.0), 1e-6, 1e7)?;
 
         let it = self.section(t, "integration", INTEGRATION_KEYS)?;
-        let record_samples_per_rev =
-            self.u32_or(it, "integration", "record_samples_per_rev", 32, 8, 1024)?;
+        let record_samples_per_rev = self.u32_or(it, "integration", "record_samples_per_rev", 32, 8, 1024)?;
         let integration = Integration {
             steps_per_rev: self.u32_or(it, "integration", "steps_per_rev", 256, 8, 1 << 20)?,
             transient_revs: self.u32_or(it, "integration", "transient_revs", 300, 0, 10_000_000)?,
@@ -597,11 +510,7 @@ impl Parser<'_> {
             output,
         };
         if spec.n_points() > MAX_POINTS {
-            return Err(self.bad(
-                "axes",
-                spec.n_points(),
-                format!("the grid may hold at most {MAX_POINTS} points"),
-            ));
+            return Err(self.bad("axes", spec.n_points(), format!("the grid may hold at most {MAX_POINTS} points")));
         }
         Ok(spec)
     }
@@ -612,9 +521,7 @@ impl Parser<'_> {
         };
         let base = match t.get("preset") {
             None => None,
-            Some(Value::String(s))
-                if s.eq_ignore_ascii_case("skf6312") || s.eq_ignore_ascii_case("skf 6312") =>
-            {
+            Some(Value::String(s)) if s.eq_ignore_ascii_case("skf6312") || s.eq_ignore_ascii_case("skf 6312") => {
                 Some(Bearing::SKF_6312)
             }
             Some(v) => return Err(self.bad("bearing.preset", v, "must be \"skf6312\"")),
@@ -631,13 +538,8 @@ impl Parser<'_> {
             }
             (None, _) => {
                 let get = |k: &str| match t.get(k) {
-                    Some(v) => number(v)
-                        .ok_or_else(|| self.bad(&format!("bearing.{k}"), v, "must be a number")),
-                    None => Err(self.bad(
-                        &format!("bearing.{k}"),
-                        "(missing)",
-                        "required when no preset is given",
-                    )),
+                    Some(v) => number(v).ok_or_else(|| self.bad(&format!("bearing.{k}"), v, "must be a number")),
+                    None => Err(self.bad(&format!("bearing.{k}"), "(missing)", "required when no preset is given")),
                 };
                 let n = get("n_balls")?;
                 if n.fract() != 0.0 || !(3.0..=64.0).contains(&n) {
@@ -661,37 +563,21 @@ impl Parser<'_> {
             Some(Value::Array(a)) if !a.is_empty() => a
                 .iter()
                 .map(|v| match v {
-                    Value::String(s) if ["hertz", "cubic", "power"].contains(&s.as_str()) => {
-                        Ok(s.clone())
-                    }
-                    v => Err(self.bad(
-                        "laws.enabled",
-                        v,
-                        "entries must be \"hertz\", \"cubic\" or \"power\"",
-                    )),
+                    Value::String(s) if ["hertz", "cubic", "power"].contains(&s.as_str()) => Ok(s.clone()),
+                    v => Err(self.bad("laws.enabled", v, "entries must be \"hertz\", \"cubic\" or \"power\"")),
                 })
                 .collect::<Result<_, _>>()?,
             Some(v) => {
-                return Err(self.bad(
-                    "laws.enabled",
-                    v,
-                    "must be a non-empty list of \"hertz\", \"cubic\", \"power\"",
-                ))
+                return Err(self.bad("laws.enabled", v, "must be a non-empty list of \"hertz\", \"cubic\", \"power\""))
             }
         };
         let mut out: Vec<NamedLaw> = Vec::new();
         for n in names {
             if out.iter().any(|l| l.name == n) {
-                return Err(self.bad(
-                    "laws.enabled",
-                    format!("\"{n}\""),
-                    "each law may appear once",
-                ));
+                return Err(self.bad("laws.enabled", format!("\"{n}\""), "each law may appear once"));
             }
             let law = match n.as_str() {
-                "hertz" => ContactLaw::Hertz {
-                    cb: self.f64_or(t, "laws", "hertz_cb_n_per_m1_5", PAPER_HERTZ_CB)?,
-                },
+                "hertz" => ContactLaw::Hertz { cb: self.f64_or(t, "laws", "hertz_cb_n_per_m1_5", PAPER_HERTZ_CB)? },
                 "cubic" => ContactLaw::Cubic {
                     a: self.f64_or(t, "laws", "cubic_a_n_per_m3", PAPER_CUBIC[0])?,
                     b: self.f64_or(t, "laws", "cubic_b_n_per_m2", PAPER_CUBIC[1])?,
@@ -699,18 +585,10 @@ impl Parser<'_> {
                 },
                 _ => {
                     let need = |k: &str| match t.and_then(|t| t.get(k)) {
-                        Some(v) => number(v)
-                            .ok_or_else(|| self.bad(&format!("laws.{k}"), v, "must be a number")),
-                        None => Err(self.bad(
-                            &format!("laws.{k}"),
-                            "(missing)",
-                            "required when \"power\" is enabled",
-                        )),
+                        Some(v) => number(v).ok_or_else(|| self.bad(&format!("laws.{k}"), v, "must be a number")),
+                        None => Err(self.bad(&format!("laws.{k}"), "(missing)", "required when \"power\" is enabled")),
                     };
-                    ContactLaw::Power {
-                        k: need("power_k_n_per_m_pow_n")?,
-                        n: need("power_exponent")?,
-                    }
+                    ContactLaw::Power { k: need("power_k_n_per_m_pow_n")?, n: need("power_exponent")? }
                 }
             };
             law.validate("laws.").map_err(|e| self.err(e))?;
@@ -720,14 +598,7 @@ impl Parser<'_> {
     }
 
     /// An axis: a number, a list of numbers, or `{ from, to, steps, scale = "linear"|"log" }`.
-    fn axis(
-        &self,
-        t: &Table,
-        key: &str,
-        default: Option<f64>,
-        min: f64,
-        max: f64,
-    ) -> Result<Vec<f64>, SpecError> {
+    fn axis(&self, t: &Table, key: &str, default: Option<f64>, min: f64, max: f64) -> Result<Vec<f64>, SpecError> {
         let k = format!("axes.{key}");
         let range_msg = format!("values must be numbers from {min} to {max}");
         let check = |v: f64| -> Result<f64, SpecError> {
@@ -740,80 +611,41 @@ impl Parser<'_> {
         let values: Vec<f64> = match t.get(key) {
             None => match default {
                 Some(d) => vec![d],
-                None => {
-                    return Err(self.bad(
-                        &k,
-                        "(missing)",
-                        "is required: a number, a list, or { from, to, steps }",
-                    ))
-                }
+                None => return Err(self.bad(&k, "(missing)", "is required: a number, a list, or { from, to, steps }")),
             },
             Some(Value::Array(a)) if !a.is_empty() => a
                 .iter()
-                .map(|v| {
-                    number(v)
-                        .ok_or_else(|| self.bad(&k, v, range_msg.clone()))
-                        .and_then(check)
-                })
+                .map(|v| number(v).ok_or_else(|| self.bad(&k, v, range_msg.clone())).and_then(check))
                 .collect::<Result<_, _>>()?,
             Some(Value::Table(r)) => {
                 self.check_keys(r, &k, RANGE_KEYS)?;
                 let get = |f: &str| match r.get(f) {
-                    Some(v) => number(v)
-                        .ok_or_else(|| self.bad(&format!("{k}.{f}"), v, "must be a number")),
-                    None => Err(self.bad(
-                        &format!("{k}.{f}"),
-                        "(missing)",
-                        "a range needs from, to and steps",
-                    )),
+                    Some(v) => number(v).ok_or_else(|| self.bad(&format!("{k}.{f}"), v, "must be a number")),
+                    None => Err(self.bad(&format!("{k}.{f}"), "(missing)", "a range needs from, to and steps")),
                 };
                 let (from, to) = (check(get("from")?)?, check(get("to")?)?);
                 let steps = match r.get("steps") {
                     Some(Value::Integer(n)) if *n >= 1 && *n <= 10_000_000 => *n as usize,
-                    Some(v) => {
-                        return Err(self.bad(
-                            &format!("{k}.steps"),
-                            v,
-                            "must be an integer from 1 to 10000000",
-                        ))
-                    }
+                    Some(v) => return Err(self.bad(&format!("{k}.steps"), v, "must be an integer from 1 to 10000000")),
                     None => {
-                        return Err(self.bad(
-                            &format!("{k}.steps"),
-                            "(missing)",
-                            "a range needs from, to and steps",
-                        ))
+                        return Err(self.bad(&format!("{k}.steps"), "(missing)", "a range needs from, to and steps"))
                     }
                 };
                 let log = match r.get("scale") {
                     None => false,
                     Some(Value::String(s)) if s == "linear" => false,
                     Some(Value::String(s)) if s == "log" => true,
-                    Some(v) => {
-                        return Err(self.bad(
-                            &format!("{k}.scale"),
-                            v,
-                            "must be \"linear\" or \"log\"",
-                        ))
-                    }
+                    Some(v) => return Err(self.bad(&format!("{k}.scale"), v, "must be \"linear\" or \"log\"")),
                 };
                 if log && from.min(to) <= 0.0 {
-                    return Err(self.bad(
-                        &format!("{k}.from"),
-                        from.min(to),
-                        "a log range needs from > 0 and to > 0",
-                    ));
+                    return Err(self.bad(&format!("{k}.from"), from.min(to), "a log range needs from > 0 and to > 0"));
                 }
                 if steps == 1 && from != to {
                     return Err(self.bad(&format!("{k}.steps"), 1, "must be >= 2 when from != to"));
                 }
                 (0..steps)
                     .map(|i| {
-                        let f = if steps == 1 {
-                            0.0
-                        } else {
-                            i as f64 / (steps - 1) as f64
-                        };
+                        let f = if steps == 1 { 0.0 } else { i as f64 / (steps - 1) as f64 };
                         if log {
                             (from.ln() + f * (to.ln() - from.ln())).exp()
                         } else {
@@ -824,13 +656,7 @@ impl Parser<'_> {
             }
             Some(v) => match number(v) {
                 Some(x) => vec![check(x)?],
-                None => {
-                    return Err(self.bad(
-                        &k,
-                        v,
-                        "must be a number, a non-empty list, or { from, to, steps }",
-                    ))
-                }
+                None => return Err(self.bad(&k, v, "must be a number, a non-empty list, or { from, to, steps }")),
             },
         };
         if key == "speed_rad_s" {

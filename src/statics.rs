@@ -7,21 +7,13 @@ use nalgebra::{Matrix2, SymmetricEigen, Vector2};
 /// Paper Eq. (1): bearing-level Hertz fit `Fr = Cb δr^1.5`, `Cb` in N/m^1.5.
 pub const PAPER_BEARING_HERTZ: ContactLaw = ContactLaw::Hertz { cb: 13.26e9 };
 /// Paper Eq. (2): bearing-level cubic fit `Fr = a δr³ + b δr² + c δr` (N/m³, N/m², N/m).
-pub const PAPER_BEARING_CUBIC: ContactLaw = ContactLaw::Cubic {
-    a: -2.38e14,
-    b: 5.86e11,
-    c: 6.73e7,
-};
+pub const PAPER_BEARING_CUBIC: ContactLaw = ContactLaw::Cubic { a: -2.38e14, b: 5.86e11, c: 6.73e7 };
 
 /// Load-share factor `S(p) = Σ cos^(p+1)(iθ)` over the balls with `|iθ| < 90°`, θ = 2π/Nb,
 /// one ball on the load line: a per-ball term `k δ^p` sums to a bearing-level `S(p) k δr^p`.
 pub fn load_share_factor(n_balls: u32, p: f64) -> f64 {
     let theta = std::f64::consts::TAU / n_balls as f64;
-    (0..n_balls)
-        .map(|i| (i as f64 * theta).cos())
-        .filter(|c| *c > 1e-12)
-        .map(|c| c.powf(p + 1.0))
-        .sum()
+    (0..n_balls).map(|i| (i as f64 * theta).cos()).filter(|c| *c > 1e-12).map(|c| c.powf(p + 1.0)).sum()
 }
 
 /// Per-ball law whose zero-clearance bearing-level sum is `bearing_law` (each power term
@@ -30,25 +22,15 @@ pub fn per_ball_law(bearing_law: &ContactLaw, n_balls: u32) -> ContactLaw {
     let s = |p| load_share_factor(n_balls, p);
     match *bearing_law {
         ContactLaw::Hertz { cb } => ContactLaw::Hertz { cb: cb / s(1.5) },
-        ContactLaw::Cubic { a, b, c } => ContactLaw::Cubic {
-            a: a / s(3.0),
-            b: b / s(2.0),
-            c: c / s(1.0),
-        },
+        ContactLaw::Cubic { a, b, c } => ContactLaw::Cubic { a: a / s(3.0), b: b / s(2.0), c: c / s(1.0) },
         ContactLaw::Power { k, n } => ContactLaw::Power { k: k / s(n), n },
     }
 }
 
 /// Aeroengine Design Manual radial stiffness (paper Eq. 3) in N/mm:
 /// `Krr = 0.117e4 (Fr n² d cos⁵β)^(1/3)` with `Fr` in N, `n` balls, `d` in mm, `β` in rad.
-pub fn adm_radial_stiffness_n_per_mm(
-    force_n: f64,
-    n_balls: f64,
-    ball_diameter_mm: f64,
-    contact_angle_rad: f64,
-) -> f64 {
-    0.117e4
-        * (force_n * n_balls * n_balls * ball_diameter_mm * contact_angle_rad.cos().powi(5)).cbrt()
+pub fn adm_radial_stiffness_n_per_mm(force_n: f64, n_balls: f64, ball_diameter_mm: f64, contact_angle_rad: f64) -> f64 {
+    0.117e4 * (force_n * n_balls * n_balls * ball_diameter_mm * contact_angle_rad.cos().powi(5)).cbrt()
 }
 
 /// Deformation `δr` in m at which a bearing-level law carries `force_n`, on its rising branch
@@ -163,10 +145,7 @@ pub fn equilibrium_from(
             x_m: p.x,
             y_m: p.y,
             stiffness_n_per_m: [[k[(0, 0)], k[(0, 1)]], [k[(1, 0)], k[(1, 1)]]],
-            natural_freq_rad_s: [
-                (l0 / system.rotor.mass_kg).sqrt(),
-                (l1 / system.rotor.mass_kg).sqrt(),
-            ],
+            natural_freq_rad_s: [(l0 / system.rotor.mass_kg).sqrt(), (l1 / system.rotor.mass_kg).sqrt()],
             residual_n: residual(&p).norm(),
             iterations,
         }
@@ -206,10 +185,7 @@ pub fn equilibrium_from(
         let k = stiffness(&p);
         // Regularise a (near-)singular stiffness: one ball touching, or none.
         let scale = k.norm().max(1.0);
-        let step = (k + Matrix2::identity() * scale * 1e-9)
-            .lu()
-            .solve(&r)
-            .unwrap_or_else(|| -dir * 1e-7);
+        let step = (k + Matrix2::identity() * scale * 1e-9).lu().solve(&r).unwrap_or_else(|| -dir * 1e-7);
         let mut t = 1.0;
         loop {
             let trial = p - step * t;
@@ -225,9 +201,5 @@ pub fn equilibrium_from(
     if r.norm() <= tol {
         return Ok(finish(p, 200));
     }
-    Err(EquilibriumError {
-        iterations: 200,
-        residual_n: r.norm(),
-        load_n: load_norm,
-    })
+    Err(EquilibriumError { iterations: 200, residual_n: r.norm(), load_n: load_norm })
 }

@@ -1,12 +1,17 @@
 //! The `run` and `check` jobs: spec → plan → backend → observables → files and figures.
 
-use crate::engine::{self, cpu::CpuBackend, Backend};
+use crate::engine::{self, cpu::CpuBackend, gpu::GpuBackend, Backend};
+use crate::error::InputError;
+use crate::gpu::{AdapterChoice, GpuContext};
+use crate::model::ContactLaw;
 use crate::output::ensure_dir;
 use crate::results::{write_tables, Manifest};
 use crate::spec::Spec;
+use crate::spec::{BackendChoice, Precision};
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::fmt::Write as _;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Measured throughput of the CPU reference per core, RK4 steps·instances/s (8-ball model;
@@ -18,55 +23,83 @@ const POINT_ROW_BYTES: u64 = 400;
 const POINCARE_ROW_BYTES: u64 = 110;
 const SPECTRUM_ROW_BYTES: u64 = 40;
 
-/// The backend a spec asks for.
-pub fn select_backend(spec: &Spec) -> Result<Box<dyn Backend>> {
-    let _ = spec.backend;
-    Ok(Box::new(CpuBackend))
+/// The backend a spec asks for, and notes on how it was chosen.
+///
+/// `auto` takes a hardware GPU adapter (discrete, integrated or virtual) when one is usable
+/// for the spec's precision and laws, else the CPU; a software adapter such as llvmpipe is
+/// used only when named (`--backend gpu`, or `WGPU_ADAPTER_NAME`), since the CPU path is as
+/// fast there. `gpu` with no usable adapter is an input error (exit code 2).
+pub fn select_backend(spec: &Spec) -> Result<(Box<dyn Backend>, Vec<String>)> {
+    let mut notes = Vec::new();
+    if spec.backend == BackendChoice::Cpu {
+        return Ok((Box::new(CpuBackend), notes));
+    }
+    let choice = AdapterChoice { require_f64: spec.precision == Precision::F64, ..AdapterChoice::from_env() };
+    let refusal = |why: String| -> Result<(Box<dyn Backend>, Vec<String>)> {
+        match spec.backend {
+            BackendChoice::Gpu => Err(InputError::new(
+                "backend",
+                "\"gpu\"",
+                format!("needs a usable GPU adapter: {why}; use \"cpu\" or \"auto\""),
+            )
+            .into()),
+            _ => Ok((Box::new(CpuBackend), vec![format!("auto: using the CPU ({why})")])),
+        }
+    };
+    if spec.precision == Precision::F64 && spec.laws.iter().any(|l| matches!(l.law, ContactLaw::Power { .. })) {
+        return refusal("the f64 kernel has no pow for the power law; use precision = \"f32\"".into());
+    }
+    let ctx = match GpuContext::new(&choice) {
+        Ok(c) => c,
+        Err(e) => return refusal(format!("no usable GPU adapter: {e}")),
+    };
+    if spec.backend == BackendChoice::Auto && ctx.summary.device_type == "Cpu" && choice.name_contains.is_none() {
+        return refusal(format!("only the software adapter `{}` was found", ctx.summary.name));
+    }
+    notes.push(format!("adapter: {}", ctx.summary.name));
+    Ok((Box::new(GpuBackend::new(Arc::new(ctx), spec.precision)), notes))
 }
 
 /// Runs a sweep and writes its files; returns a one-paragraph summary.
 pub fn run(spec: &Spec, quiet: bool) -> Result<String> {
     let started = Instant::now();
-    let backend = select_backend(spec)?;
+    let (mut backend, mut notes) = select_backend(spec)?;
     let lanes = engine::plan(spec);
     let schedule = engine::schedule(spec);
     let total_steps = engine::total_steps(&lanes, &schedule);
     let n_jobs: u64 = lanes.iter().map(|l| l.jobs.len() as u64).sum();
     if !quiet {
-        eprintln!(
-            "sweep `{}`: {n_jobs} points on {}",
-            spec.name,
-            backend.describe()
-        );
+        eprintln!("sweep `{}`: {n_jobs} points on {}", spec.name, backend.describe());
     }
     let bar = ProgressBar::with_draw_target(
         Some(n_jobs),
-        if quiet {
-            ProgressDrawTarget::hidden()
-        } else {
-            ProgressDrawTarget::stderr()
-        },
+        if quiet { ProgressDrawTarget::hidden() } else { ProgressDrawTarget::stderr() },
     );
     bar.set_style(
-        ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} points  {elapsed_precise} elapsed, ETA {eta}",
-        )
-        .expect("static template"),
+        ProgressStyle::with_template("{bar:40} {pos}/{len} points  {elapsed_precise} elapsed, ETA {eta}")
+            .expect("static template"),
     );
-    let raws = backend.run(&lanes, &schedule, &|n| bar.inc(n))?;
+    let raws = match backend.run(&lanes, &schedule, &|n| bar.inc(n)) {
+        Ok(r) => r,
+        // Under `auto` a GPU fault (validation, out of memory, lost device) does not lose the
+        // sweep: the CPU integrates it instead and the manifest says so.
+        Err(e) if spec.backend == BackendChoice::Auto => {
+            let note = format!("GPU run failed ({e:#}); the CPU integrated every point instead");
+            eprintln!("warning: {note}");
+            notes.push(note);
+            backend = Box::new(CpuBackend);
+            bar.set_position(0);
+            backend.run(&lanes, &schedule, &|n| bar.inc(n))?
+        }
+        Err(e) => return Err(e),
+    };
     bar.finish_and_clear();
     let results = engine::summarize(&lanes, raws, &schedule, spec.output.spectra)?;
 
     let dir = &spec.output.dir;
     ensure_dir(dir)?;
     let mut files = write_tables(dir, spec, &results)?;
-    let mut manifest = Manifest::new(
-        spec,
-        backend.describe(),
-        &results,
-        total_steps,
-        started.elapsed().as_secs_f64(),
-    );
+    let mut manifest = Manifest::new(spec, backend.describe(), &results, total_steps, started.elapsed().as_secs_f64());
     if manifest.validity_exceeded_rows > 0 {
         let note = format!(
             "{} rows left their contact law's declared validity range (column validity_exceeded)",
@@ -76,10 +109,18 @@ pub fn run(spec: &Spec, quiet: bool) -> Result<String> {
         manifest.notes.push(note);
     }
     if !manifest.failures.is_empty() {
-        eprintln!(
-            "warning: {} points failed (NaN or divergence); see manifest.json",
-            manifest.failures.len()
-        );
+        eprintln!("warning: {} points failed (NaN or divergence); see manifest.json", manifest.failures.len());
+    }
+    let mut figures = 0;
+    if spec.output.figures {
+        match crate::plot::plot_dir(dir, &crate::plot::PlotOptions::default()) {
+            Ok(f) => figures = f.len(),
+            Err(e) => {
+                let note = format!("figures could not be drawn: {e}");
+                eprintln!("warning: {note}");
+                manifest.notes.push(note);
+            }
+        }
     }
     manifest.wall_time_s = started.elapsed().as_secs_f64();
     files.push(manifest.write(dir)?);
@@ -95,6 +136,9 @@ pub fn run(spec: &Spec, quiet: bool) -> Result<String> {
     )?;
     for f in &files {
         write!(s, "\n  {}", f.display())?;
+    }
+    if figures > 0 {
+        write!(s, "\n  {} figures in {}", figures, dir.join(crate::plot::FIGURES_DIR).display())?;
     }
     Ok(s)
 }
@@ -113,10 +157,7 @@ pub fn check(spec: &Spec) -> String {
         bytes += rows * schedule.record_revs as u64 * POINCARE_ROW_BYTES;
     }
     if spec.output.spectra {
-        bytes += rows
-            * 2
-            * (schedule.record_revs * schedule.record_samples_per_rev / 2) as u64
-            * SPECTRUM_ROW_BYTES;
+        bytes += rows * 2 * (schedule.record_revs * schedule.record_samples_per_rev / 2) as u64 * SPECTRUM_ROW_BYTES;
     }
     let cores = rayon::current_num_threads() as f64;
     let mut s = String::new();
@@ -142,11 +183,6 @@ pub fn check(spec: &Spec) -> String {
         cores,
         CPU_STEPS_PER_S_PER_CORE
     );
-    let _ = writeln!(
-        s,
-        "  estimated output size: {:.1} MB in {}",
-        bytes as f64 / 1e6,
-        spec.output.dir.display()
-    );
+    let _ = writeln!(s, "  estimated output size: {:.1} MB in {}", bytes as f64 / 1e6, spec.output.dir.display());
     s
 }

@@ -37,9 +37,7 @@ impl Trace {
         let (lo, hi) = self
             .samples
             .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (_, s)| {
-                (lo.min(s[i]), hi.max(s[i]))
-            });
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (_, s)| (lo.min(s[i]), hi.max(s[i])));
         0.5 * (hi - lo)
     }
 }
@@ -56,9 +54,7 @@ pub enum TraceError {
 /// Integrates `system` from its static equilibrium (cage angle 0, at rest) and records.
 pub fn trace(system: &System, s: &TraceSettings) -> Result<Trace, TraceError> {
     let eq = equilibrium(system, 0.0)?;
-    let steps = s
-        .steps_per_rev
-        .max(min_steps_per_rev(system, s.speed_rad_s));
+    let steps = s.steps_per_rev.max(min_steps_per_rev(system, s.speed_rad_s));
     let mut traj = Trajectory::new(system, s.speed_rad_s, steps, [eq.x_m, eq.y_m, 0.0, 0.0]);
     traj.run(s.transient_revs, |_| {})?;
     let h = traj.step_s();
@@ -69,8 +65,5 @@ pub fn trace(system: &System, s: &TraceSettings) -> Result<Trace, TraceError> {
         let t = (v.rev - start) as f64 * rev_s + v.step as f64 * h;
         samples.push((t, *v.state));
     })?;
-    Ok(Trace {
-        steps_per_rev: steps,
-        samples,
-    })
+    Ok(Trace { steps_per_rev: steps, samples })
 }

@@ -12,26 +12,19 @@ pub struct CpuBackend;
 
 impl Backend for CpuBackend {
     fn describe(&self) -> String {
-        format!(
-            "cpu (f64 reference, {} threads)",
-            rayon::current_num_threads()
-        )
+        format!("cpu (f64 reference, {} threads)", rayon::current_num_threads())
     }
 
-    fn run(
-        &self,
-        lanes: &[Lane],
-        s: &Schedule,
-        progress: &(dyn Fn(u64) + Sync),
-    ) -> anyhow::Result<Vec<Vec<Raw>>> {
+    fn run(&self, lanes: &[Lane], s: &Schedule, progress: &(dyn Fn(u64) + Sync)) -> anyhow::Result<Vec<Vec<Raw>>> {
         Ok(lanes
             .par_iter()
             .map(|lane| {
                 let mut traj: Option<Trajectory> = None;
                 lane.jobs
                     .iter()
-                    .map(|job| {
-                        let raw = run_job(&mut traj, job, s);
+                    .enumerate()
+                    .map(|(i, job)| {
+                        let raw = run_job(&mut traj, job, i == 0, s);
                         progress(1);
                         raw
                     })
@@ -50,9 +43,10 @@ pub fn start_state(job: &Job) -> [f64; 4] {
     }
 }
 
-/// Integrates one job, continuing `traj` if there is one; a failure drops it so the next job
-/// restarts from equilibrium with a full transient.
-fn run_job(traj: &mut Option<Trajectory>, job: &Job, s: &Schedule) -> Raw {
+/// Integrates one job, continuing `traj` if there is one. A failure drops it, so the next job
+/// restarts from its static equilibrium (settling for `settle_revs`, like any later job; only
+/// a lane's `first` job gets `transient_revs`).
+fn run_job(traj: &mut Option<Trajectory>, job: &Job, first: bool, s: &Schedule) -> Raw {
     let speed = job.point.speed_rad_s;
     let pre = match traj {
         Some(t) => {
@@ -60,23 +54,23 @@ fn run_job(traj: &mut Option<Trajectory>, job: &Job, s: &Schedule) -> Raw {
             s.settle_revs
         }
         None => {
-            *traj = Some(Trajectory::new(
-                &job.system,
-                speed,
-                job.steps_per_rev,
-                start_state(job),
-            ));
-            s.transient_revs
+            *traj = Some(Trajectory::new(&job.system, speed, job.steps_per_rev, start_state(job)));
+            if first {
+                s.transient_revs
+            } else {
+                s.settle_revs
+            }
         }
     };
     let t = traj.as_mut().expect("set above");
     let mut raw = Raw {
         x: Extremes::new(),
         y: Extremes::new(),
-        max_deformation_m: f64::NEG_INFINITY,
+        max_deformation_m: 0.0,
         strobe: Vec::with_capacity(s.record_revs as usize),
         record_x: Vec::with_capacity((s.record_revs * s.record_samples_per_rev) as usize),
         record_y: Vec::with_capacity((s.record_revs * s.record_samples_per_rev) as usize),
+        final_state: [0.0; 4],
         failure: None,
         backend: "cpu".into(),
     };
@@ -96,6 +90,7 @@ fn run_job(traj: &mut Option<Trajectory>, job: &Job, s: &Schedule) -> Raw {
             }
         })
     });
+    raw.final_state = t.state;
     if let Err(f) = result {
         raw.failure = Some(match f {
             Failure::NonFinite { .. } => FailureKind::NonFinite,

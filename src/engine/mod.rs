@@ -2,6 +2,7 @@
 //! (CPU or GPU) and turns what comes back into steady-state observables per point.
 
 pub mod cpu;
+pub mod gpu;
 
 use crate::integrate::min_steps_per_rev;
 use crate::model::System;
@@ -44,13 +45,15 @@ pub struct Schedule {
 pub struct Raw {
     pub x: Extremes,
     pub y: Extremes,
-    /// Largest ball deformation seen at step starts, m (negative: never in contact).
+    /// Largest ball deformation seen at step starts, m (0: never in contact).
     pub max_deformation_m: f64,
     /// State `[x, y, vx, vy]` (m, m/s) at the start of every recorded revolution.
     pub strobe: Vec<[f64; 4]>,
     /// `x`, `y` in m at `record_samples_per_rev` evenly spaced steps of every recorded revolution.
     pub record_x: Vec<f64>,
     pub record_y: Vec<f64>,
+    /// State at the end of the point's run (m, m/s).
+    pub final_state: [f64; 4],
     /// Why the point failed, if it did (its observables are then empty).
     pub failure: Option<FailureKind>,
     /// Which backend integrated it (e.g. `cpu`, `gpu:llvmpipe:f32`).
@@ -88,15 +91,9 @@ pub trait Backend: Sync {
 
 /// Steps per revolution at a point: at least `requested` and the stability floor, rounded up
 /// to a multiple of `record_samples_per_rev`.
-pub fn resolve_steps_per_rev(
-    system: &System,
-    speed_rad_s: f64,
-    requested: u32,
-    record_samples_per_rev: u32,
-) -> u32 {
+pub fn resolve_steps_per_rev(system: &System, speed_rad_s: f64, requested: u32, record_samples_per_rev: u32) -> u32 {
     let n = requested.max(min_steps_per_rev(system, speed_rad_s));
-    n.div_ceil(record_samples_per_rev)
-        .saturating_mul(record_samples_per_rev)
+    n.div_ceil(record_samples_per_rev).saturating_mul(record_samples_per_rev)
 }
 
 /// The lanes of a spec, for every continuation direction (run-down reverses the speeds).
@@ -110,17 +107,9 @@ pub fn plan(spec: &Spec) -> Vec<Lane> {
                 .into_iter()
                 .map(|point| {
                     let system = spec.system(&point);
-                    let steps_per_rev = resolve_steps_per_rev(
-                        &system,
-                        point.speed_rad_s,
-                        it.steps_per_rev,
-                        it.record_samples_per_rev,
-                    );
-                    Job {
-                        point,
-                        system,
-                        steps_per_rev,
-                    }
+                    let steps_per_rev =
+                        resolve_steps_per_rev(&system, point.speed_rad_s, it.steps_per_rev, it.record_samples_per_rev);
+                    Job { point, system, steps_per_rev }
                 })
                 .collect()
         })
@@ -158,11 +147,7 @@ pub fn total_steps(lanes: &[Lane], s: &Schedule) -> u64 {
                 .iter()
                 .enumerate()
                 .map(|(i, j)| {
-                    let pre = if i == 0 {
-                        s.transient_revs
-                    } else {
-                        s.settle_revs
-                    };
+                    let pre = if i == 0 { s.transient_revs } else { s.settle_revs };
                     (pre + s.record_revs) as u64 * j.steps_per_rev as u64
                 })
                 .sum::<u64>()
@@ -209,12 +194,7 @@ pub fn summarize(
     let pairs: Vec<(&Lane, &Job, Raw)> = lanes
         .iter()
         .zip(raws)
-        .flat_map(|(lane, raws)| {
-            lane.jobs
-                .iter()
-                .zip(raws)
-                .map(move |(job, raw)| (lane, job, raw))
-        })
+        .flat_map(|(lane, raws)| lane.jobs.iter().zip(raws).map(move |(job, raw)| (lane, job, raw)))
         .collect();
     let rule = LabelRule::default();
     pairs
@@ -222,15 +202,12 @@ pub fn summarize(
         .map_init(
             || SpectrumAnalyzer::new(s.record_samples_per_rev as usize, s.record_revs as usize),
             |analyzer, (lane, job, raw)| {
-                let analyzer = analyzer
-                    .as_mut()
-                    .map_err(|e| anyhow::anyhow!("spectrum setup: {e}"))?;
+                let analyzer = analyzer.as_mut().map_err(|e| anyhow::anyhow!("spectrum setup: {e}"))?;
                 let vc = job.system.bearing.vc_order();
                 let steady = match raw.failure {
                     Some(_) => None,
                     None => {
-                        let strobe: Vec<(f64, f64)> =
-                            raw.strobe.iter().map(|s| (s[0], s[1])).collect();
+                        let strobe: Vec<(f64, f64)> = raw.strobe.iter().map(|s| (s[0], s[1])).collect();
                         Some(SteadyState::compute(
                             analyzer,
                             vc,

@@ -4,9 +4,9 @@ use std::ops::Range;
 use std::sync::Arc;
 
 use super::context::{GpuContext, GpuError};
-use crate::model::{ContactLaw, System};
 use super::layout::{Ctrl, LaneAccum, LaneParams, LaneState, Real};
 use super::shader::{assemble, validate, Precision, WORKGROUP_SIZE};
+use crate::model::{ContactLaw, System};
 
 /// Default bound on RK4 steps (= loop iterations) per invocation per dispatch. llvmpipe stops
 /// every loop of an invocation after 65535 iterations in total; the kernel's only loop is the
@@ -173,9 +173,7 @@ pub struct GpuBatch {
 
 impl std::fmt::Debug for GpuBatch {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("GpuBatch")
-            .field("sizing", &self.engine.sizing())
-            .finish()
+        f.debug_struct("GpuBatch").field("sizing", &self.engine.sizing()).finish()
     }
 }
 
@@ -188,9 +186,7 @@ impl GpuBatch {
         config: BatchConfig,
     ) -> Result<Self, GpuError> {
         let engine: Box<dyn Engine> = match config.precision {
-            Precision::F32 => {
-                Box::new(EngineT::<f32>::new(ctx, instances, initial_states, config)?)
-            }
+            Precision::F32 => Box::new(EngineT::<f32>::new(ctx, instances, initial_states, config)?),
             Precision::F64 => {
                 if !ctx.has_f64() {
                     return Err(GpuError::NoF64(ctx.summary.name.clone()));
@@ -224,11 +220,7 @@ impl GpuBatch {
     /// Sets every lane's shaft speed ω [rad/s] (continuation: states are kept).
     pub fn set_speeds(&mut self, speeds_rad_s: &[f64]) -> Result<(), GpuError> {
         if speeds_rad_s.len() != self.len() {
-            return Err(GpuError::InvalidInput(format!(
-                "{} speeds for {} lanes",
-                speeds_rad_s.len(),
-                self.len()
-            )));
+            return Err(GpuError::InvalidInput(format!("{} speeds for {} lanes", speeds_rad_s.len(), self.len())));
         }
         let mut inst = self.engine.instances().to_vec();
         for (i, w) in inst.iter_mut().zip(speeds_rad_s) {
@@ -249,11 +241,7 @@ impl GpuBatch {
 
     /// Integrates `transient_revs` then `record_revs` revolutions and returns per-lane results
     /// (observables over the recording revolutions only), in instance order.
-    pub fn run(
-        &mut self,
-        transient_revs: u64,
-        record_revs: u64,
-    ) -> Result<Vec<LaneResult>, GpuError> {
+    pub fn run(&mut self, transient_revs: u64, record_revs: u64) -> Result<Vec<LaneResult>, GpuError> {
         self.engine.run(transient_revs, record_revs)
     }
 
@@ -308,10 +296,7 @@ fn validate_instances(instances: &[GpuInstance], config: &BatchConfig) -> Result
         if s > 0 && p.steps_per_rev % s != 0 {
             return Err(bad(
                 i,
-                format!(
-                    "steps_per_rev {} is not a multiple of record_samples_per_rev {s}",
-                    p.steps_per_rev
-                ),
+                format!("steps_per_rev {} is not a multiple of record_samples_per_rev {s}", p.steps_per_rev),
             ));
         }
         if p.steps_per_rev > config.max_steps_per_dispatch {
@@ -324,29 +309,18 @@ fn validate_instances(instances: &[GpuInstance], config: &BatchConfig) -> Result
             ));
         }
         if !(p.speed_rad_s > 0.0 && p.speed_rad_s.is_finite()) {
-            return Err(bad(
-                i,
-                format!("speed {} rad/s (must be > 0)", p.speed_rad_s),
-            ));
+            return Err(bad(i, format!("speed {} rad/s (must be > 0)", p.speed_rad_s)));
         }
         if !(p.mass_kg > 0.0 && p.mass_kg.is_finite()) {
             return Err(bad(i, format!("mass {} kg (must be > 0)", p.mass_kg)));
         }
-        let vals = [
-            p.damping_n_s_per_m,
-            p.eccentricity_m,
-            p.gravity_m_s2,
-            p.half_clearance_m,
-        ];
+        let vals = [p.damping_n_s_per_m, p.eccentricity_m, p.gravity_m_s2, p.half_clearance_m];
         if vals.iter().any(|v| !v.is_finite()) {
             return Err(bad(i, "non-finite parameter".into()));
         }
         if let ContactLaw::Power { .. } = p.law {
             if config.precision == Precision::F64 {
-                return Err(bad(
-                    i,
-                    "the power law k δ^n needs pow(), which f64 WGSL lacks: use f32".into(),
-                ));
+                return Err(bad(i, "the power law k δ^n needs pow(), which f64 WGSL lacks: use f32".into()));
             }
         }
     }
@@ -375,9 +349,7 @@ pub fn plan_sizing(
         )));
     }
     let rb = config.precision.bytes() as u64;
-    let bind_cap = limits
-        .max_storage_buffer_binding_size
-        .min(limits.max_buffer_size);
+    let bind_cap = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
     let per_lane_max = lane_struct_bytes.into_iter().max().unwrap_or(1) as u64;
     let record_bytes = config.record_budget_bytes.min(bind_cap).max(64);
     let s = config.record_samples_per_rev as u64;
@@ -397,8 +369,7 @@ pub fn plan_sizing(
     Ok(Sizing {
         lanes_per_sub_batch: lanes,
         sub_batches: n_instances.div_ceil(lanes),
-        revs_per_dispatch: (config.max_steps_per_dispatch / max_steps_per_rev)
-            .clamp(1, MAX_REVS_PER_DISPATCH),
+        revs_per_dispatch: (config.max_steps_per_dispatch / max_steps_per_rev).clamp(1, MAX_REVS_PER_DISPATCH),
         record_buffer_bytes: record_bytes,
     })
 }
@@ -434,10 +405,7 @@ fn lane_params<R: Real>(p: &GpuInstance, config: &BatchConfig) -> LaneParams<R> 
         law: law_code(&p.law),
         n_balls: p.n_balls,
         steps_per_rev: p.steps_per_rev,
-        record_stride: p
-            .steps_per_rev
-            .checked_div(config.record_samples_per_rev)
-            .unwrap_or(0),
+        record_stride: p.steps_per_rev.checked_div(config.record_samples_per_rev).unwrap_or(0),
     }
 }
 
@@ -474,11 +442,7 @@ fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
 }
 
 /// Copies `size` bytes of `src` into a fresh staging buffer and reads them on the host.
-pub(crate) fn read_back(
-    ctx: &GpuContext,
-    src: &wgpu::Buffer,
-    size: u64,
-) -> Result<Vec<u8>, GpuError> {
+pub(crate) fn read_back(ctx: &GpuContext, src: &wgpu::Buffer, size: u64) -> Result<Vec<u8>, GpuError> {
     if size == 0 {
         return Ok(Vec::new());
     }
@@ -490,9 +454,7 @@ pub(crate) fn read_back(
             mapped_at_creation: false,
         })
     })?;
-    let mut enc = ctx
-        .device
-        .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
+    let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
     enc.copy_buffer_to_buffer(src, 0, &staging, 0, size);
     ctx.queue.submit([enc.finish()]);
     let (tx, rx) = std::sync::mpsc::channel();
@@ -503,11 +465,7 @@ pub(crate) fn read_back(
     rx.recv()
         .map_err(|_| GpuError::Readback("map callback never ran".into()))?
         .map_err(|e| GpuError::Readback(e.to_string()))?;
-    let data = staging
-        .slice(..)
-        .get_mapped_range()
-        .map_err(|e| GpuError::Readback(e.to_string()))?
-        .to_vec();
+    let data = staging.slice(..).get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?.to_vec();
     staging.unmap();
     Ok(data)
 }
@@ -555,12 +513,8 @@ where
                 std::mem::size_of::<LaneAccum<R>>(),
             ],
         )?;
-        let (lanes, n_subs, revs_per_dispatch, record_bytes) = (
-            sizing.lanes_per_sub_batch,
-            sizing.sub_batches,
-            sizing.revs_per_dispatch,
-            sizing.record_buffer_bytes,
-        );
+        let (lanes, n_subs, revs_per_dispatch, record_bytes) =
+            (sizing.lanes_per_sub_batch, sizing.sub_batches, sizing.revs_per_dispatch, sizing.record_buffer_bytes);
         let s = config.record_samples_per_rev as u64;
 
         // ---- shader + pipeline ----
@@ -626,16 +580,8 @@ where
         let st = U::STORAGE | U::COPY_DST | U::COPY_SRC;
         let (ctrl, phases, poincare, decimated) = ctx.scoped(|| {
             (
-                mk(
-                    "ctrl",
-                    std::mem::size_of::<Ctrl>() as u64,
-                    U::UNIFORM | U::COPY_DST,
-                ),
-                mk(
-                    "rev phases",
-                    2 * rb * revs_per_dispatch as u64,
-                    U::STORAGE | U::COPY_DST,
-                ),
+                mk("ctrl", std::mem::size_of::<Ctrl>() as u64, U::UNIFORM | U::COPY_DST),
+                mk("rev phases", 2 * rb * revs_per_dispatch as u64, U::STORAGE | U::COPY_DST),
                 mk("poincare", record_bytes, st),
                 mk("decimated", if s > 0 { record_bytes } else { 16 }, st),
             )
@@ -645,54 +591,23 @@ where
             let range = b * lanes..((b + 1) * lanes).min(instances.len());
             let m = range.len() as u64;
             let sub = ctx.scoped(|| {
-                let params = mk(
-                    "params",
-                    m * std::mem::size_of::<LaneParams<R>>() as u64,
-                    st,
-                );
+                let params = mk("params", m * std::mem::size_of::<LaneParams<R>>() as u64, st);
                 let states = mk("states", m * std::mem::size_of::<LaneState<R>>() as u64, st);
                 let accums = mk("accums", m * std::mem::size_of::<LaneAccum<R>>() as u64, st);
                 let bind_group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("rotor bind group"),
                     layout: &bgl,
                     entries: &[
-                        wgpu::BindGroupEntry {
-                            binding: 0,
-                            resource: ctrl.as_entire_binding(),
-                        },
-                        wgpu::BindGroupEntry {
-                            binding: 1,
-                            resource: params.as_entire_binding(),
-                        },
-                        wgpu::BindGroupEntry {
-                            binding: 2,
-                            resource: states.as_entire_binding(),
-                        },
-                        wgpu::BindGroupEntry {
-                            binding: 3,
-                            resource: accums.as_entire_binding(),
-                        },
-                        wgpu::BindGroupEntry {
-                            binding: 4,
-                            resource: phases.as_entire_binding(),
-                        },
-                        wgpu::BindGroupEntry {
-                            binding: 5,
-                            resource: poincare.as_entire_binding(),
-                        },
-                        wgpu::BindGroupEntry {
-                            binding: 6,
-                            resource: decimated.as_entire_binding(),
-                        },
+                        wgpu::BindGroupEntry { binding: 0, resource: ctrl.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 1, resource: params.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 2, resource: states.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 3, resource: accums.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 4, resource: phases.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 5, resource: poincare.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 6, resource: decimated.as_entire_binding() },
                     ],
                 });
-                SubBatch {
-                    lanes: range.clone(),
-                    params,
-                    states,
-                    accums,
-                    bind_group,
-                }
+                SubBatch { lanes: range.clone(), params, states, accums, bind_group }
             })?;
             subs.push(sub);
         }
@@ -717,31 +632,20 @@ where
 
     fn upload_params(&mut self) -> Result<(), GpuError> {
         for sub in &self.subs {
-            let p: Vec<LaneParams<R>> = self.instances[sub.lanes.clone()]
-                .iter()
-                .map(|i| lane_params::<R>(i, &self.config))
-                .collect();
-            self.ctx
-                .queue
-                .write_buffer(&sub.params, 0, bytemuck::cast_slice(&p));
+            let p: Vec<LaneParams<R>> =
+                self.instances[sub.lanes.clone()].iter().map(|i| lane_params::<R>(i, &self.config)).collect();
+            self.ctx.queue.write_buffer(&sub.params, 0, bytemuck::cast_slice(&p));
         }
         self.ctx.take_error()
     }
 
-    fn run_sub(
-        &self,
-        sub: &SubBatch,
-        transient: u64,
-        record: u64,
-        out: &mut [LaneResult],
-    ) -> Result<(), GpuError> {
+    fn run_sub(&self, sub: &SubBatch, transient: u64, record: u64, out: &mut [LaneResult]) -> Result<(), GpuError> {
         let ctx = &*self.ctx;
         let m = sub.lanes.len();
         let rb = self.config.precision.bytes() as u64;
         let s = self.config.record_samples_per_rev as u64;
         let accs = vec![fresh_accum::<R>(); m];
-        ctx.queue
-            .write_buffer(&sub.accums, 0, bytemuck::cast_slice(&accs));
+        ctx.queue.write_buffer(&sub.accums, 0, bytemuck::cast_slice(&accs));
         // Record slots per lane that fit the record buffers.
         let per_slot = (4 * rb).max(2 * s * rb) * m as u64;
         let rec_cap = (self.sizing.record_buffer_bytes / per_slot).clamp(1, record.max(1)) as u32;
@@ -788,13 +692,9 @@ where
                 debug_drop_steps: self.config.debug_drop_steps,
                 rev_base: rev as u32,
             };
-            ctx.queue
-                .write_buffer(&self.ctrl, 0, bytemuck::bytes_of(&c));
-            ctx.queue
-                .write_buffer(&self.phases, 0, bytemuck::cast_slice(&phase_buf));
-            let mut enc = ctx
-                .device
-                .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
+            ctx.queue.write_buffer(&self.ctrl, 0, bytemuck::bytes_of(&c));
+            ctx.queue.write_buffer(&self.phases, 0, bytemuck::cast_slice(&phase_buf));
+            let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
             {
                 let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                     label: Some("rotor rk4"),
@@ -813,16 +713,8 @@ where
             }
         }
         // Final state and observables.
-        let st_bytes = read_back(
-            ctx,
-            &sub.states,
-            (m * std::mem::size_of::<LaneState<R>>()) as u64,
-        )?;
-        let ac_bytes = read_back(
-            ctx,
-            &sub.accums,
-            (m * std::mem::size_of::<LaneAccum<R>>()) as u64,
-        )?;
+        let st_bytes = read_back(ctx, &sub.states, (m * std::mem::size_of::<LaneState<R>>()) as u64)?;
+        let ac_bytes = read_back(ctx, &sub.accums, (m * std::mem::size_of::<LaneAccum<R>>()) as u64)?;
         let states: &[LaneState<R>] = bytemuck::cast_slice(&st_bytes);
         let accs: &[LaneAccum<R>] = bytemuck::cast_slice(&ac_bytes);
         let l = self.config.length_unit_m;
@@ -833,11 +725,7 @@ where
             let expected = total * n_steps;
             let got = ac.steps_lo as u64 | (ac.steps_hi as u64) << 32;
             if got != expected {
-                return Err(GpuError::StepCountMismatch {
-                    lane: sub.lanes.start + i,
-                    expected,
-                    got,
-                });
+                return Err(GpuError::StepCountMismatch { lane: sub.lanes.start + i, expected, got });
             }
             o.device_steps = got;
             o.final_state = [st.x, st.y, st.vx, st.vy].map(|v| v.to_f64() * l);
@@ -871,13 +759,7 @@ where
         Ok(())
     }
 
-    fn flush_records(
-        &self,
-        m: usize,
-        rec_cap: u32,
-        used: u32,
-        out: &mut [LaneResult],
-    ) -> Result<(), GpuError> {
+    fn flush_records(&self, m: usize, rec_cap: u32, used: u32, out: &mut [LaneResult]) -> Result<(), GpuError> {
         let l = self.config.length_unit_m;
         let rb = self.config.precision.bytes() as u64;
         let cap = rec_cap as usize;
@@ -945,21 +827,12 @@ where
 
     fn set_states(&mut self, states: &[[f64; 4]]) -> Result<(), GpuError> {
         if states.len() != self.instances.len() {
-            return Err(GpuError::InvalidInput(format!(
-                "{} states for {} lanes",
-                states.len(),
-                self.instances.len()
-            )));
+            return Err(GpuError::InvalidInput(format!("{} states for {} lanes", states.len(), self.instances.len())));
         }
         let l = self.config.length_unit_m;
         for sub in &self.subs {
-            let s: Vec<LaneState<R>> = states[sub.lanes.clone()]
-                .iter()
-                .map(|s| lane_state::<R>(s, l))
-                .collect();
-            self.ctx
-                .queue
-                .write_buffer(&sub.states, 0, bytemuck::cast_slice(&s));
+            let s: Vec<LaneState<R>> = states[sub.lanes.clone()].iter().map(|s| lane_state::<R>(s, l)).collect();
+            self.ctx.queue.write_buffer(&sub.states, 0, bytemuck::cast_slice(&s));
         }
         self.ctx.take_error()
     }

@@ -7,9 +7,7 @@ use std::sync::{Arc, Mutex};
 pub enum GpuError {
     #[error("no GPU adapter found: {0}")]
     NoAdapter(String),
-    #[error(
-        "adapter `{0}` does not support 64-bit floats (SHADER_F64); use f32 or another adapter"
-    )]
+    #[error("adapter `{0}` does not support 64-bit floats (SHADER_F64); use f32 or another adapter")]
     NoF64(String),
     #[error("could not open a device on adapter `{adapter}`: {reason}")]
     DeviceRequest { adapter: String, reason: String },
@@ -33,11 +31,7 @@ pub enum GpuError {
         "device step counter of lane {lane} is {got}, expected {expected}: the driver cut the \
          kernel's loops short (llvmpipe stops them after 65535 iterations); results discarded"
     )]
-    StepCountMismatch {
-        lane: usize,
-        expected: u64,
-        got: u64,
-    },
+    StepCountMismatch { lane: usize, expected: u64, got: u64 },
 }
 
 impl GpuError {
@@ -57,17 +51,11 @@ impl GpuError {
             s
         }
         match e {
-            wgpu::Error::OutOfMemory { source } => {
-                GpuError::OutOfMemory(chain(String::new(), source.as_ref()))
+            wgpu::Error::OutOfMemory { source } => GpuError::OutOfMemory(chain(String::new(), source.as_ref())),
+            wgpu::Error::Validation { description, source } => {
+                GpuError::Validation(chain(description, source.as_ref()))
             }
-            wgpu::Error::Validation {
-                description,
-                source,
-            } => GpuError::Validation(chain(description, source.as_ref())),
-            wgpu::Error::Internal {
-                description,
-                source,
-            } => GpuError::Internal(chain(description, source.as_ref())),
+            wgpu::Error::Internal { description, source } => GpuError::Internal(chain(description, source.as_ref())),
         }
     }
 }
@@ -137,18 +125,13 @@ fn instance() -> wgpu::Instance {
 }
 
 fn compute_capable(a: &wgpu::Adapter) -> bool {
-    a.get_downlevel_capabilities()
-        .flags
-        .contains(wgpu::DownlevelFlags::COMPUTE_SHADERS)
+    a.get_downlevel_capabilities().flags.contains(wgpu::DownlevelFlags::COMPUTE_SHADERS)
 }
 
 /// All adapters wgpu can see (for an `info` listing), compute-capable or not.
 pub fn list_adapters() -> Vec<AdapterSummary> {
     let inst = instance();
-    pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()))
-        .iter()
-        .map(AdapterSummary::of)
-        .collect()
+    pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all())).iter().map(AdapterSummary::of).collect()
 }
 
 /// How to pick an adapter.
@@ -164,9 +147,7 @@ impl AdapterChoice {
     /// Name filter from the `WGPU_ADAPTER_NAME` environment variable, if set.
     pub fn from_env() -> Self {
         AdapterChoice {
-            name_contains: std::env::var("WGPU_ADAPTER_NAME")
-                .ok()
-                .filter(|s| !s.is_empty()),
+            name_contains: std::env::var("WGPU_ADAPTER_NAME").ok().filter(|s| !s.is_empty()),
             require_f64: false,
         }
     }
@@ -183,9 +164,7 @@ pub struct GpuContext {
 
 impl std::fmt::Debug for GpuContext {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("GpuContext")
-            .field("adapter", &self.summary.name)
-            .finish()
+        f.debug_struct("GpuContext").field("adapter", &self.summary.name).finish()
     }
 }
 
@@ -225,12 +204,7 @@ impl GpuContext {
             let before = cands.len();
             cands.retain(|a| a.features().contains(wgpu::Features::SHADER_F64));
             if before > 0 && cands.is_empty() {
-                return Err(GpuError::NoF64(
-                    choice
-                        .name_contains
-                        .clone()
-                        .unwrap_or_else(|| names.join(", ")),
-                ));
+                return Err(GpuError::NoF64(choice.name_contains.clone().unwrap_or_else(|| names.join(", "))));
             }
         }
         cands.sort_by_key(|a| {
@@ -243,11 +217,7 @@ impl GpuContext {
         let Some(adapter) = cands.into_iter().next() else {
             return Err(GpuError::NoAdapter(format!(
                 "no compute-capable adapter matches{}; adapters seen: {}",
-                choice
-                    .name_contains
-                    .as_ref()
-                    .map(|n| format!(" name `{n}`"))
-                    .unwrap_or_default(),
+                choice.name_contains.as_ref().map(|n| format!(" name `{n}`")).unwrap_or_default(),
                 names.join(", ")
             )));
         };
@@ -257,11 +227,7 @@ impl GpuContext {
     /// Opens a device on a given adapter.
     pub fn with_adapter(adapter: wgpu::Adapter) -> Result<Self, GpuError> {
         let summary = AdapterSummary::of(&adapter);
-        let features = if summary.shader_f64 {
-            wgpu::Features::SHADER_F64
-        } else {
-            wgpu::Features::empty()
-        };
+        let features = if summary.shader_f64 { wgpu::Features::SHADER_F64 } else { wgpu::Features::empty() };
         let desc = wgpu::DeviceDescriptor {
             label: Some("sweep-gpu"),
             required_features: features,
@@ -270,12 +236,8 @@ impl GpuContext {
             memory_hints: wgpu::MemoryHints::Performance,
             trace: wgpu::Trace::Off,
         };
-        let (device, queue) = pollster::block_on(adapter.request_device(&desc)).map_err(|e| {
-            GpuError::DeviceRequest {
-                adapter: summary.name.clone(),
-                reason: e.to_string(),
-            }
-        })?;
+        let (device, queue) = pollster::block_on(adapter.request_device(&desc))
+            .map_err(|e| GpuError::DeviceRequest { adapter: summary.name.clone(), reason: e.to_string() })?;
         let errors: Arc<Mutex<Vec<GpuError>>> = Arc::default();
         let sink = errors.clone();
         device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
@@ -291,13 +253,7 @@ impl GpuContext {
                 }
             }
         });
-        Ok(GpuContext {
-            adapter,
-            device,
-            queue,
-            summary,
-            errors,
-        })
+        Ok(GpuContext { adapter, device, queue, summary, errors })
     }
 
     /// Adapter from `WGPU_ADAPTER_NAME` (if set), else the best one.
@@ -312,10 +268,7 @@ impl GpuContext {
 
     /// Returns the first error reported asynchronously (uncaptured error, device loss), if any.
     pub fn take_error(&self) -> Result<(), GpuError> {
-        let mut v = self
-            .errors
-            .lock()
-            .map_err(|_| GpuError::Internal("error sink poisoned".into()))?;
+        let mut v = self.errors.lock().map_err(|_| GpuError::Internal("error sink poisoned".into()))?;
         if v.is_empty() {
             Ok(())
         } else {
@@ -339,9 +292,7 @@ impl GpuContext {
 
     /// Blocks until all submitted work is done.
     pub fn wait(&self) -> Result<(), GpuError> {
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| GpuError::DeviceLost(e.to_string()))?;
+        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::DeviceLost(e.to_string()))?;
         self.take_error()
     }
 }

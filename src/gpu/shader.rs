@@ -49,9 +49,7 @@ fn ball_code(max_balls: u32) -> String {
         s.push_str(&format!("{ind}{{ // ball {j}\n"));
         s.push_str(&format!("{ind}    let d = x * c + y * s - d0;\n"));
         s.push_str(&format!("{ind}    if (d > real(0.0)) {{\n"));
-        s.push_str(&format!(
-            "{ind}        let f = contact_force(law, d, lp.c0, lp.c1, lp.c2);\n"
-        ));
+        s.push_str(&format!("{ind}        let f = contact_force(law, d, lp.c0, lp.c1, lp.c2);\n"));
         s.push_str(&format!("{ind}        fx = fx + f * c;\n"));
         s.push_str(&format!("{ind}        fy = fy + f * s;\n"));
         s.push_str(&format!("{ind}        dmax = max(dmax, d);\n"));
@@ -82,34 +80,18 @@ pub fn wgsl_structs() -> String {
 
 fn replace_once(src: &str, marker: &str, with: &str) -> Result<String, GpuError> {
     if src.matches(marker).count() != 1 {
-        return Err(GpuError::Shader(format!(
-            "kernel template must contain `{marker}` exactly once"
-        )));
+        return Err(GpuError::Shader(format!("kernel template must contain `{marker}` exactly once")));
     }
     Ok(src.replacen(marker, with, 1))
 }
 
 /// Assembles the kernel for a precision, a workgroup size and a largest ball count.
-pub fn assemble(
-    precision: Precision,
-    workgroup_size: u32,
-    max_balls: u32,
-) -> Result<String, GpuError> {
+pub fn assemble(precision: Precision, workgroup_size: u32, max_balls: u32) -> Result<String, GpuError> {
     if max_balls < 3 {
-        return Err(GpuError::InvalidInput(format!(
-            "n_balls must be >= 3, got {max_balls}"
-        )));
+        return Err(GpuError::InvalidInput(format!("n_balls must be >= 3, got {max_balls}")));
     }
-    let src = replace_once(
-        ROTOR_WGSL,
-        "alias real = f32;",
-        &format!("alias real = {};", precision.wgsl()),
-    )?;
-    let src = replace_once(
-        &src,
-        "const WG_SIZE: u32 = 64u;",
-        &format!("const WG_SIZE: u32 = {workgroup_size}u;"),
-    )?;
+    let src = replace_once(ROTOR_WGSL, "alias real = f32;", &format!("alias real = {};", precision.wgsl()))?;
+    let src = replace_once(&src, "const WG_SIZE: u32 = 64u;", &format!("const WG_SIZE: u32 = {workgroup_size}u;"))?;
     let src = replace_once(&src, "//@STRUCTS", &wgsl_structs())?;
     let phase = match precision {
         Precision::F32 => PHASE_F32_WGSL,
@@ -121,14 +103,10 @@ pub fn assemble(
 
 /// Parses and validates WGSL with naga (FLOAT64 enabled); errors quote the offending line.
 pub fn validate(src: &str, label: &str) -> Result<naga::Module, GpuError> {
-    let module = naga::front::wgsl::parse_str(src)
-        .map_err(|e| GpuError::Shader(e.emit_to_string_with_path(src, label)))?;
-    let mut validator = naga::valid::Validator::new(
-        naga::valid::ValidationFlags::all(),
-        naga::valid::Capabilities::FLOAT64,
-    );
-    validator
-        .validate(&module)
-        .map_err(|e| GpuError::Shader(e.emit_to_string_with_path(src, label)))?;
+    let module =
+        naga::front::wgsl::parse_str(src).map_err(|e| GpuError::Shader(e.emit_to_string_with_path(src, label)))?;
+    let mut validator =
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::FLOAT64);
+    validator.validate(&module).map_err(|e| GpuError::Shader(e.emit_to_string_with_path(src, label)))?;
     Ok(module)
 }

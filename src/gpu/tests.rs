@@ -94,11 +94,7 @@ fn required() -> bool {
 /// The shared test device, or None (test skipped) when there is no adapter.
 fn ctx() -> Option<Arc<GpuContext>> {
     static CTX: OnceLock<Result<Arc<GpuContext>, String>> = OnceLock::new();
-    match CTX.get_or_init(|| {
-        GpuContext::from_env()
-            .map(Arc::new)
-            .map_err(|e| e.to_string())
-    }) {
+    match CTX.get_or_init(|| GpuContext::from_env().map(Arc::new).map_err(|e| e.to_string())) {
         Ok(c) => Some(c.clone()),
         Err(e) => {
             if required() {
@@ -169,23 +165,13 @@ struct Worst {
 /// Worst relative deviations of GPU observables from the reference; the scale of a coordinate
 /// is max(|min|, |max|) (so means near zero are judged against the motion's size).
 fn compare(gpu: &LaneResult, r: &reference::RefResult) -> Worst {
-    let mut w = Worst {
-        minmax: 0.0,
-        mean: 0.0,
-        hpp: 0.0,
-        poincare: 0.0,
-    };
+    let mut w = Worst { minmax: 0.0, mean: 0.0, hpp: 0.0, poincare: 0.0 };
     for (g, c) in [(&gpu.x, &r.x), (&gpu.y, &r.y)] {
         assert_eq!(g.count, c.count, "sample count");
         let scale = c.min_m.abs().max(c.max_m.abs());
-        w.minmax = w
-            .minmax
-            .max(rel(g.min_m, c.min_m, scale))
-            .max(rel(g.max_m, c.max_m, scale));
+        w.minmax = w.minmax.max(rel(g.min_m, c.min_m, scale)).max(rel(g.max_m, c.max_m, scale));
         w.mean = w.mean.max(rel(g.mean_m(), c.mean_m(), scale));
-        w.hpp = w
-            .hpp
-            .max(rel(g.half_peak_to_peak_m(), c.half_peak_to_peak_m(), 0.0));
+        w.hpp = w.hpp.max(rel(g.half_peak_to_peak_m(), c.half_peak_to_peak_m(), 0.0));
     }
     let scale = r.x.max_m.abs().max(r.y.max_m.abs());
     for (a, b) in gpu.poincare.iter().zip(&r.poincare) {
@@ -215,10 +201,7 @@ fn wgsl_errors_are_readable_with_line() {
     let bad = "alias real = f32;\nfn f() -> real {\n    return undefined_name;\n}\n";
     let e = validate(bad, "bad.wgsl").unwrap_err().to_string();
     assert!(e.contains("undefined_name"), "{e}");
-    assert!(
-        e.contains("bad.wgsl:3"),
-        "error should point at line 3: {e}"
-    );
+    assert!(e.contains("bad.wgsl:3"), "error should point at line 3: {e}");
 }
 
 #[test]
@@ -229,9 +212,7 @@ fn layout_matches_naga_reflection() {
             .iter()
             .find(|(_, t)| t.name.as_deref() == Some(T::NAME))
             .unwrap_or_else(|| panic!("struct {} not in shader", T::NAME));
-        let naga::TypeInner::Struct { members, span } = &ty.inner else {
-            panic!("{} is not a struct", T::NAME)
-        };
+        let naga::TypeInner::Struct { members, span } = &ty.inner else { panic!("{} is not a struct", T::NAME) };
         assert_eq!(*span as usize, T::rust_size(), "{} size", T::NAME);
         let rust = T::rust_offsets();
         assert_eq!(members.len(), T::FIELDS.len(), "{} member count", T::NAME);
@@ -242,19 +223,11 @@ fn layout_matches_naga_reflection() {
                 naga::TypeInner::Scalar(s) => s.width as usize,
                 _ => panic!("non-scalar member"),
             };
-            let want = if T::FIELDS.iter().find(|f| f.0 == *name).unwrap().1 == FieldKind::Real {
-                real_bytes
-            } else {
-                4
-            };
+            let want =
+                if T::FIELDS.iter().find(|f| f.0 == *name).unwrap().1 == FieldKind::Real { real_bytes } else { 4 };
             assert_eq!(w, want, "{}.{} width", T::NAME, name);
         }
-        assert_eq!(
-            T::offsets(real_bytes),
-            rust,
-            "{} generated offsets",
-            T::NAME
-        );
+        assert_eq!(T::offsets(real_bytes), rust, "{} generated offsets", T::NAME);
     }
     let m32 = validate(&assemble(Precision::F32, 64, 8).unwrap(), "f32").unwrap();
     check::<LaneParams<f32>>(&m32, 4);
@@ -346,12 +319,7 @@ fn f32_matches_reference() {
     for (i, p) in inst.iter().enumerate() {
         let r = reference::run(p, KAPPA, 4, st[i], 0, tr, rec);
         let w = compare(&g[i], &r);
-        assert!(
-            w.hpp < 1e-3 && w.mean < 1e-3,
-            "lane {i}: hpp {:e} mean {:e}",
-            w.hpp,
-            w.mean
-        );
+        assert!(w.hpp < 1e-3 && w.mean < 1e-3, "lane {i}: hpp {:e} mean {:e}", w.hpp, w.mean);
         wh = wh.max(w.hpp);
         wm = wm.max(w.mean);
     }
@@ -373,16 +341,10 @@ fn f32_long_run_has_no_phase_drift() {
     for (i, p) in inst.iter().enumerate() {
         let r = reference::run(p, KAPPA, 0, st[i], 0, tr, rec);
         let w = compare(&g[i], &r);
-        eprintln!(
-            "long f32 lane {i}: hpp {:.2e} mean {:.2e} poincare {:.2e}",
-            w.hpp, w.mean, w.poincare
-        );
+        eprintln!("long f32 lane {i}: hpp {:.2e} mean {:.2e} poincare {:.2e}", w.hpp, w.mean, w.poincare);
         // Poincaré samples depend on the absolute phase: an f32 phase carried in absolute
         // revolutions (ulp(2000) = 1.2e-4 rev) gives ~4e-4 here; the reduced phases give ~4e-6.
-        assert!(
-            w.hpp < 1e-3 && w.mean < 1e-3 && w.poincare < 1e-4,
-            "lane {i}"
-        );
+        assert!(w.hpp < 1e-3 && w.mean < 1e-3 && w.poincare < 1e-4, "lane {i}");
     }
 }
 
@@ -406,10 +368,7 @@ fn continuation_and_set_speeds_follow_the_reference() {
     two.set_speeds(&new_w).unwrap();
     let g = two.run(10, 5).unwrap();
     for (i, p) in inst.iter().enumerate() {
-        let q = GpuInstance {
-            speed_rad_s: new_w[i],
-            ..*p
-        };
+        let q = GpuInstance { speed_rad_s: new_w[i], ..*p };
         let r = reference::run(&q, KAPPA, 0, b[i].final_state, 50, 10, 5);
         let w = compare(&g[i], &r);
         assert!(w.minmax.max(w.mean) < 1e-9, "lane {i}: {:e}", w.minmax);
@@ -499,11 +458,7 @@ fn llvmpipe_loop_truncation_is_caught() {
 fn diverging_lane_is_frozen_and_others_carry_on() {
     let Some(c) = ctx() else { return };
     let mut inst = sweep(4);
-    let bad = GpuInstance {
-        eccentricity_m: 1.0,
-        damping_n_s_per_m: -1e6,
-        ..inst[1]
-    };
+    let bad = GpuInstance { eccentricity_m: 1.0, damping_n_s_per_m: -1e6, ..inst[1] };
     let st = start_states(inst.len());
     let mut b0 = GpuBatch::new(c.clone(), &inst, &st, config(Precision::F32, 0)).unwrap();
     let a = b0.run(5, 5).unwrap();
@@ -525,13 +480,7 @@ fn diverging_lane_is_frozen_and_others_carry_on() {
 #[test]
 fn invalid_input_is_an_error() {
     let Some(c) = ctx() else { return };
-    let mut p = instance(
-        ContactLaw::Power {
-            k: 7.2e9,
-            n: 1.5,
-        },
-        500.0,
-    );
+    let mut p = instance(ContactLaw::Power { k: 7.2e9, n: 1.5 }, 500.0);
     let st = start_states(1);
     if c.has_f64() {
         let e = GpuBatch::new(c.clone(), &[p], &st, config(Precision::F64, 0)).unwrap_err();
@@ -547,24 +496,13 @@ fn invalid_input_is_an_error() {
 fn power_law_f32_equals_hertz_for_n_1_5() {
     let Some(c) = ctx() else { return };
     let h = instance(HERTZ, 600.0);
-    let p = GpuInstance {
-        law: ContactLaw::Power {
-            k: 7.2e9,
-            n: 1.5,
-        },
-        ..h
-    };
+    let p = GpuInstance { law: ContactLaw::Power { k: 7.2e9, n: 1.5 }, ..h };
     let st = start_states(2);
     let mut b = GpuBatch::new(c, &[h, p], &st, config(Precision::F32, 0)).unwrap();
     let g = b.run(40, 10).unwrap();
     let r = reference::run(&h, KAPPA, 0, st[0], 0, 40, 10);
     let w = compare(&g[1], &r);
-    assert!(
-        w.hpp < 1e-3 && w.mean < 1e-3,
-        "hpp {:e} mean {:e}",
-        w.hpp,
-        w.mean
-    );
+    assert!(w.hpp < 1e-3 && w.mean < 1e-3, "hpp {:e} mean {:e}", w.hpp, w.mean);
 }
 
 /// Measurement behind the f32 scaling decision: f32 error against the f64 reference for
@@ -576,11 +514,7 @@ fn f32_scaling_measurement() {
     let inst = sweep(24);
     let st = start_states(inst.len());
     let (tr, rec) = (100, 20);
-    let refs: Vec<_> = inst
-        .iter()
-        .enumerate()
-        .map(|(i, p)| reference::run(p, KAPPA, 0, st[i], 0, tr, rec))
-        .collect();
+    let refs: Vec<_> = inst.iter().enumerate().map(|(i, p)| reference::run(p, KAPPA, 0, st[i], 0, tr, rec)).collect();
     for l in [1.0, 1e-6, 10e-6, 2f64.powi(-17)] {
         let mut cfg = config(Precision::F32, 0);
         cfg.length_unit_m = l;
@@ -614,16 +548,8 @@ fn f32_scaling_measurement() {
 #[ignore]
 fn throughput_report() {
     let Some(c) = ctx() else { return };
-    let n = std::env::var("SWEEP_GPU_BENCH_LANES")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(16384);
-    for (p, revs) in [
-        (Precision::F32, 10),
-        (Precision::F64, 10),
-        (Precision::F32, 10),
-        (Precision::F64, 10),
-    ] {
+    let n = std::env::var("SWEEP_GPU_BENCH_LANES").ok().and_then(|s| s.parse().ok()).unwrap_or(16384);
+    for (p, revs) in [(Precision::F32, 10), (Precision::F64, 10), (Precision::F32, 10), (Precision::F64, 10)] {
         if p == Precision::F64 && !c.has_f64() {
             continue;
         }
@@ -638,11 +564,7 @@ fn throughput_report() {
 #[test]
 fn sizing_respects_limits_for_millions_of_lanes() {
     let limits = wgpu::Limits::default(); // 128 MiB storage bindings, 65535 workgroups
-    for (p, s) in [
-        (Precision::F32, 0),
-        (Precision::F64, 16),
-        (Precision::F64, 0),
-    ] {
+    for (p, s) in [(Precision::F32, 0), (Precision::F64, 16), (Precision::F64, 0)] {
         let rb = p.bytes();
         let sizes = match p {
             Precision::F32 => [
@@ -665,10 +587,7 @@ fn sizing_respects_limits_for_millions_of_lanes() {
         for b in sizes {
             assert!(lanes * b as u64 <= limits.max_storage_buffer_binding_size);
         }
-        assert!(
-            lanes.div_ceil(WORKGROUP_SIZE as u64)
-                <= limits.max_compute_workgroups_per_dimension as u64
-        );
+        assert!(lanes.div_ceil(WORKGROUP_SIZE as u64) <= limits.max_compute_workgroups_per_dimension as u64);
         let slot = (4 * rb as u64).max(2 * s as u64 * rb as u64);
         assert!(lanes * slot <= z.record_buffer_bytes);
         assert!(z.revs_per_dispatch as u64 * 256 <= DEFAULT_MAX_STEPS_PER_DISPATCH as u64);
@@ -678,10 +597,7 @@ fn sizing_respects_limits_for_millions_of_lanes() {
     let mut cfg = config(Precision::F32, 0);
     cfg.max_lanes_per_sub_batch = Some(1000);
     let z = plan_sizing(&limits, 2500, &cfg, 1000, [88, 48, 56]).unwrap();
-    assert_eq!(
-        (z.lanes_per_sub_batch, z.sub_batches, z.revs_per_dispatch),
-        (1000, 3, 16)
-    );
+    assert_eq!((z.lanes_per_sub_batch, z.sub_batches, z.revs_per_dispatch), (1000, 3, 16));
     assert!(plan_sizing(&limits, 10, &cfg, 20000, [88, 48, 56]).is_err());
 }
 
@@ -689,10 +605,7 @@ fn sizing_respects_limits_for_millions_of_lanes() {
 fn a_million_lanes_run_in_sub_batches() {
     let Some(c) = ctx_f64() else { return };
     let n = 1_000_000;
-    let p = GpuInstance {
-        steps_per_rev: 4,
-        ..instance(HERTZ, 500.0)
-    };
+    let p = GpuInstance { steps_per_rev: 4, ..instance(HERTZ, 500.0) };
     let inst = vec![p; n];
     let st = start_states(n);
     let mut b = GpuBatch::new(c, &inst, &st, config(Precision::F64, 0)).unwrap();
@@ -703,9 +616,6 @@ fn a_million_lanes_run_in_sub_batches() {
     let r = reference::run(&p, KAPPA, 0, st[0], 0, 1, 1);
     for i in [0, z.lanes_per_sub_batch - 1, z.lanes_per_sub_batch, n - 1] {
         assert_eq!(g[i].device_steps, 8);
-        assert!(
-            rel(g[i].final_state[1], r.final_state[1], 1e-6) < 1e-9,
-            "lane {i}"
-        );
+        assert!(rel(g[i].final_state[1], r.final_state[1], 1e-6) < 1e-9, "lane {i}");
     }
 }

@@ -4,9 +4,9 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use super::batch::{BatchConfig, GpuBatch, GpuInstance};
-use crate::model::{Bearing, ContactLaw, System};
 use super::context::{GpuContext, GpuError};
 use super::shader::Precision;
+use crate::model::{Bearing, ContactLaw, System};
 
 /// One throughput measurement.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -49,12 +49,5 @@ pub fn measure_throughput(
     batch.run(revolutions, 0)?;
     let seconds = t0.elapsed().as_secs_f64();
     let steps = instances as f64 * revolutions as f64 * steps_per_rev as f64;
-    Ok(Throughput {
-        precision,
-        instances,
-        revolutions,
-        steps_per_rev,
-        seconds,
-        steps_instances_per_s: steps / seconds,
-    })
+    Ok(Throughput { precision, instances, revolutions, steps_per_rev, seconds, steps_instances_per_s: steps / seconds })
 }

@@ -19,12 +19,8 @@ pub struct Bearing {
 
 impl Bearing {
     /// SKF 6312 (paper Table 1): 8 balls of 22.02 mm, raceway diameters 73.62 / 117.67 mm.
-    pub const SKF_6312: Bearing = Bearing {
-        n_balls: 8,
-        ball_diameter_mm: 22.02,
-        inner_race_radius_mm: 36.81,
-        outer_race_radius_mm: 58.835,
-    };
+    pub const SKF_6312: Bearing =
+        Bearing { n_balls: 8, ball_diameter_mm: 22.02, inner_race_radius_mm: 36.81, outer_race_radius_mm: 58.835 };
 
     /// Cage (ball-set) speed as a fraction of shaft speed: `κ = ri / (ri + ro)` (dimensionless).
     pub fn cage_ratio(&self) -> f64 {
@@ -39,29 +35,16 @@ impl Bearing {
     /// Rejects geometry that cannot be a bearing.
     pub fn validate(&self, prefix: &str) -> Result<(), InputError> {
         if self.n_balls < 3 || self.n_balls > 64 {
-            return Err(InputError::new(
-                format!("{prefix}n_balls"),
-                self.n_balls,
-                "must be an integer from 3 to 64",
-            ));
+            return Err(InputError::new(format!("{prefix}n_balls"), self.n_balls, "must be an integer from 3 to 64"));
         }
         positive(&format!("{prefix}ball_diameter_mm"), self.ball_diameter_mm)?;
-        positive(
-            &format!("{prefix}inner_race_radius_mm"),
-            self.inner_race_radius_mm,
-        )?;
-        positive(
-            &format!("{prefix}outer_race_radius_mm"),
-            self.outer_race_radius_mm,
-        )?;
+        positive(&format!("{prefix}inner_race_radius_mm"), self.inner_race_radius_mm)?;
+        positive(&format!("{prefix}outer_race_radius_mm"), self.outer_race_radius_mm)?;
         if self.inner_race_radius_mm >= self.outer_race_radius_mm {
             return Err(InputError::new(
                 format!("{prefix}inner_race_radius_mm"),
                 self.inner_race_radius_mm,
-                format!(
-                    "must be smaller than outer_race_radius_mm = {}",
-                    self.outer_race_radius_mm
-                ),
+                format!("must be smaller than outer_race_radius_mm = {}", self.outer_race_radius_mm),
             ));
         }
         Ok(())

@@ -27,11 +27,7 @@ impl ContactLaw<f64> {
     /// The paper's Hertz law (Eq. 6).
     pub const PAPER_HERTZ: Self = ContactLaw::Hertz { cb: PAPER_HERTZ_CB };
     /// The paper's cubic law (Eq. 7).
-    pub const PAPER_CUBIC: Self = ContactLaw::Cubic {
-        a: PAPER_CUBIC[0],
-        b: PAPER_CUBIC[1],
-        c: PAPER_CUBIC[2],
-    };
+    pub const PAPER_CUBIC: Self = ContactLaw::Cubic { a: PAPER_CUBIC[0], b: PAPER_CUBIC[1], c: PAPER_CUBIC[2] };
 
     /// Short lowercase name used in files: `hertz`, `cubic`, `power`.
     pub fn name(&self) -> &'static str {
@@ -73,11 +69,7 @@ impl ContactLaw<f64> {
             ContactLaw::Power { k, n } => {
                 positive(&format!("{prefix}power_k_n_per_m_pow_n"), k)?;
                 if !(n.is_finite() && (1.0..=4.0).contains(&n)) {
-                    return Err(InputError::new(
-                        format!("{prefix}power_exponent"),
-                        n,
-                        "must be in [1, 4]",
-                    ));
+                    return Err(InputError::new(format!("{prefix}power_exponent"), n, "must be in [1, 4]"));
                 }
                 Ok(())
             }
@@ -91,11 +83,7 @@ impl<T: Real> ContactLaw<T> {
         let c = |v: T| U::of(v.to64());
         match *self {
             ContactLaw::Hertz { cb } => ContactLaw::Hertz { cb: c(cb) },
-            ContactLaw::Cubic { a, b, c: lin } => ContactLaw::Cubic {
-                a: c(a),
-                b: c(b),
-                c: c(lin),
-            },
+            ContactLaw::Cubic { a, b, c: lin } => ContactLaw::Cubic { a: c(a), b: c(b), c: c(lin) },
             ContactLaw::Power { k, n } => ContactLaw::Power { k: c(k), n: c(n) },
         }
     }
@@ -124,9 +112,7 @@ impl<T: Real> ContactLaw<T> {
     pub fn potential(&self, d: T) -> T {
         match *self {
             ContactLaw::Hertz { cb } => cb * d * d * d.sqrt() / T::of(2.5),
-            ContactLaw::Cubic { a, b, c } => {
-                ((a / T::of(4.0) * d + b / T::of(3.0)) * d + c / T::of(2.0)) * d * d
-            }
+            ContactLaw::Cubic { a, b, c } => ((a / T::of(4.0) * d + b / T::of(3.0)) * d + c / T::of(2.0)) * d * d,
             ContactLaw::Power { k, n } => k * d.powf(n + T::one()) / (n + T::one()),
         }
     }

@@ -98,8 +98,7 @@ impl<T: Real> Coeffs<T> {
         let [x, y, vx, vy] = *state;
         let (fx, fy, max_d) = self.bearing_force(x, y, ph.cage);
         let ax = self.unbalance * ph.shaft.0 - (self.damping * vx + fx) * self.inv_mass;
-        let ay =
-            self.gravity + self.unbalance * ph.shaft.1 - (self.damping * vy + fy) * self.inv_mass;
+        let ay = self.gravity + self.unbalance * ph.shaft.1 - (self.damping * vy + fy) * self.inv_mass;
         ([vx, vy, ax, ay], max_d)
     }
 
@@ -149,14 +148,7 @@ pub fn rk4_step<T: Real>(
     end: &Phase<T>,
 ) -> (State<T>, T) {
     let half = h * T::of(0.5);
-    let add = |a: &State<T>, k: &State<T>, f: T| {
-        [
-            a[0] + f * k[0],
-            a[1] + f * k[1],
-            a[2] + f * k[2],
-            a[3] + f * k[3],
-        ]
-    };
+    let add = |a: &State<T>, k: &State<T>, f: T| [a[0] + f * k[0], a[1] + f * k[1], a[2] + f * k[2], a[3] + f * k[3]];
     let (k1, max_d) = co.derivative(s, start);
     let (k2, _) = co.derivative(&add(s, &k1, half), mid);
     let (k3, _) = co.derivative(&add(s, &k2, half), mid);

@@ -131,15 +131,7 @@ mod tests {
         let (xr, yr): (Vec<f64>, Vec<f64>) = rec.into_iter().unzip();
         let strobe: Vec<_> = (0..revs).map(|i| at(i as f64)).collect();
         let mut an = SpectrumAnalyzer::new(16, 50).unwrap();
-        let ss = SteadyState::compute(
-            &mut an,
-            VC,
-            (&ex, &xr),
-            (&ey, &yr),
-            &strobe,
-            &LabelRule::default(),
-        )
-        .unwrap();
+        let ss = SteadyState::compute(&mut an, VC, (&ex, &xr), (&ey, &yr), &strobe, &LabelRule::default()).unwrap();
         for a in [ss.x, ss.y] {
             let p = a.peak.unwrap();
             assert!((p.amplitude - 12.0).abs() < 0.12 && (p.order - 1.0).abs() < 1e-3);
@@ -153,26 +145,11 @@ mod tests {
         assert!((ss.y.mean.unwrap() - 25.0).abs() < 0.01);
         assert_eq!(ss.motion, Motion::QuasiPeriodic);
         // A wrong record length is an error; a NaN record is flagged.
-        assert!(SteadyState::compute(
-            &mut an,
-            VC,
-            (&ex, &xr[1..]),
-            (&ey, &yr),
-            &strobe,
-            &LabelRule::default()
-        )
-        .is_err());
+        assert!(SteadyState::compute(&mut an, VC, (&ex, &xr[1..]), (&ey, &yr), &strobe, &LabelRule::default()).is_err());
         let mut bad = xr.clone();
         bad[3] = f64::NAN;
-        let ss = SteadyState::compute(
-            &mut an,
-            VC,
-            (&ex, &bad),
-            (&ey, &yr),
-            &strobe[..3],
-            &LabelRule::default(),
-        )
-        .unwrap();
+        let ss =
+            SteadyState::compute(&mut an, VC, (&ex, &bad), (&ey, &yr), &strobe[..3], &LabelRule::default()).unwrap();
         assert!(ss.non_finite() && ss.x.peak.is_none() && ss.y.peak.is_some());
         assert_eq!(ss.motion, Motion::Undetermined);
     }

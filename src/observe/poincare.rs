@@ -68,11 +68,7 @@ pub struct ParseMotionError(pub String);
 
 impl fmt::Display for ParseMotionError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "unknown motion label {:?} (expected P1..P8, QP, irregular, undetermined)",
-            self.0
-        )
+        write!(f, "unknown motion label {:?} (expected P1..P8, QP, irregular, undetermined)", self.0)
     }
 }
 
@@ -146,24 +142,18 @@ impl LabelRule {
     /// Labels a stroboscopic section (module docs give the rule).
     pub fn label(&self, points: &[(f64, f64)]) -> Motion {
         let n = points.len();
-        if n < self.min_points.max(2)
-            || points.iter().any(|p| !(p.0.is_finite() && p.1.is_finite()))
-        {
+        if n < self.min_points.max(2) || points.iter().any(|p| !(p.0.is_finite() && p.1.is_finite())) {
             return Motion::Undetermined;
         }
-        let c = (
-            points.iter().map(|p| p.0).sum::<f64>() / n as f64,
-            points.iter().map(|p| p.1).sum::<f64>() / n as f64,
-        );
+        let c =
+            (points.iter().map(|p| p.0).sum::<f64>() / n as f64, points.iter().map(|p| p.1).sum::<f64>() / n as f64);
         let dist = |a: (f64, f64), b: (f64, f64)| (a.0 - b.0).hypot(a.1 - b.1);
         let spread = (points.iter().map(|&p| dist(p, c).powi(2)).sum::<f64>() / n as f64).sqrt();
         let tol = (self.period_rel_tol * spread)
             .max(self.floor_rel_magnitude * c.0.hypot(c.1).max(spread))
             .max(self.abs_floor);
         for k in 1..=8usize.min(n - 1) {
-            let matches = (0..n - k)
-                .filter(|&i| dist(points[i], points[i + k]) <= tol)
-                .count();
+            let matches = (0..n - k).filter(|&i| dist(points[i], points[i + k]) <= tol).count();
             if matches as f64 >= self.match_fraction * (n - k) as f64 {
                 return Motion::Period(k as u8);
             }
@@ -174,8 +164,7 @@ impl LabelRule {
         // Whiten first, so that a strongly elongated curve (a thin torus section, common at
         // low speed) is judged as the circle it is an affine image of.
         let white = whiten(points, c);
-        let white_spread =
-            (white.iter().map(|p| p.0 * p.0 + p.1 * p.1).sum::<f64>() / n as f64).sqrt();
+        let white_spread = (white.iter().map(|p| p.0 * p.0 + p.1 * p.1).sum::<f64>() / n as f64).sqrt();
         let (gap, roughness) = closed_curve_metrics(&white, (0.0, 0.0));
         if gap <= self.qp_max_gap_rad && roughness <= self.qp_roughness * white_spread {
             Motion::QuasiPeriodic
@@ -207,18 +196,14 @@ fn whiten(points: &[(f64, f64)], c: (f64, f64)) -> Vec<(f64, f64)> {
         return centred.collect();
     }
     let (a, b) = (l1.sqrt(), l2.sqrt());
-    centred
-        .map(|(u, v)| ((cs * u + sn * v) / a, (-sn * u + cs * v) / b))
-        .collect()
+    centred.map(|(u, v)| ((cs * u + sn * v) / a, (-sn * u + cs * v) / b)).collect()
 }
 
 /// Largest angular gap (rad) about `c`, and the mean absolute radial misfit (points' unit)
 /// of each point against the linear-in-angle interpolation between its angular neighbours.
 fn closed_curve_metrics(points: &[(f64, f64)], c: (f64, f64)) -> (f64, f64) {
-    let mut polar: Vec<(f64, f64)> = points
-        .iter()
-        .map(|p| ((p.1 - c.1).atan2(p.0 - c.0), (p.0 - c.0).hypot(p.1 - c.1)))
-        .collect();
+    let mut polar: Vec<(f64, f64)> =
+        points.iter().map(|p| ((p.1 - c.1).atan2(p.0 - c.0), (p.0 - c.0).hypot(p.1 - c.1))).collect();
     polar.sort_by(|a, b| a.0.total_cmp(&b.0));
     let n = polar.len();
     // Angle of the cyclic neighbour `j` (may be < 0 or ≥ n), unwrapped by whole turns.
@@ -226,17 +211,11 @@ fn closed_curve_metrics(points: &[(f64, f64)], c: (f64, f64)) -> (f64, f64) {
         let (q, r) = (j.div_euclid(n as isize), j.rem_euclid(n as isize) as usize);
         (polar[r].0 + TAU * q as f64, polar[r].1)
     };
-    let gap = (0..n as isize)
-        .map(|j| at(j + 1).0 - at(j).0)
-        .fold(0.0, f64::max);
+    let gap = (0..n as isize).map(|j| at(j + 1).0 - at(j).0).fold(0.0, f64::max);
     let misfit = (0..n as isize)
         .map(|j| {
             let ((ta, ra), (t, r), (tb, rb)) = (at(j - 1), at(j), at(j + 1));
-            let fit = if tb > ta {
-                ra + (rb - ra) * (t - ta) / (tb - ta)
-            } else {
-                0.5 * (ra + rb)
-            };
+            let fit = if tb > ta { ra + (rb - ra) * (t - ta) / (tb - ta) } else { 0.5 * (ra + rb) };
             (r - fit).abs()
         })
         .sum::<f64>()
@@ -273,10 +252,7 @@ mod tests {
             .map(|i| {
                 let t = TAU * rho * i as f64;
                 let (u, v) = (3.0 * t.cos(), 1.2 * t.sin());
-                (
-                    20.0 + 0.8 * u - 0.6 * v + eps * noise(&mut s),
-                    35.0 + 0.6 * u + 0.8 * v + eps * noise(&mut s),
-                )
+                (20.0 + 0.8 * u - 0.6 * v + eps * noise(&mut s), 35.0 + 0.6 * u + 0.8 * v + eps * noise(&mut s))
             })
             .collect()
     }
@@ -309,15 +285,9 @@ mod tests {
         let mut s = 11;
         // A k-cycle of distinct points around (10, 30) µm, spread ~2 µm, noise 0.02 µm.
         for k in 1..=8u8 {
-            let orbit: Vec<_> = (0..k)
-                .map(|_| (10.0 + 2.0 * noise(&mut s), 30.0 + 2.0 * noise(&mut s)))
-                .collect();
+            let orbit: Vec<_> = (0..k).map(|_| (10.0 + 2.0 * noise(&mut s), 30.0 + 2.0 * noise(&mut s))).collect();
             let eps = if k == 1 { 1e-4 } else { 0.02 };
-            assert_eq!(
-                label_motion(&cycle(&orbit, 300, eps)),
-                Motion::Period(k),
-                "k = {k}"
-            );
+            assert_eq!(label_motion(&cycle(&orbit, 300, eps)), Motion::Period(k), "k = {k}");
         }
         let p3 = [(1.0, 2.0), (3.0, 1.5), (2.0, 4.0)];
         assert_eq!(label_motion(&cycle(&p3, 16, 0.01)), Motion::Period(3));
@@ -330,48 +300,22 @@ mod tests {
             cycle(orbit, 400, eps)
                 .into_iter()
                 .enumerate()
-                .map(|(i, p)| {
-                    (
-                        p.0 + amp * lambda.powi(i as i32),
-                        p.1 - amp * lambda.powi(i as i32),
-                    )
-                })
+                .map(|(i, p)| (p.0 + amp * lambda.powi(i as i32), p.1 - amp * lambda.powi(i as i32)))
                 .collect()
         };
-        assert_eq!(
-            label_motion(&settling(0.95, 2.0, &p2, 0.005)),
-            Motion::Period(2)
-        );
-        assert_eq!(
-            label_motion(&settling(0.9, 0.5, &[(10.0, 30.0)], 1e-4)),
-            Motion::Period(1)
-        );
+        assert_eq!(label_motion(&settling(0.95, 2.0, &p2, 0.005)), Motion::Period(2));
+        assert_eq!(label_motion(&settling(0.9, 0.5, &[(10.0, 30.0)], 1e-4)), Motion::Period(1));
         // A strict "every pair matches" rule would call this irregular.
-        let strict = LabelRule {
-            match_fraction: 1.0,
-            ..LabelRule::default()
-        };
-        assert_ne!(
-            strict.label(&settling(0.95, 2.0, &p2, 0.005)),
-            Motion::Period(2)
-        );
+        let strict = LabelRule { match_fraction: 1.0, ..LabelRule::default() };
+        assert_ne!(strict.label(&settling(0.95, 2.0, &p2, 0.005)), Motion::Period(2));
     }
 
     #[test]
     fn names_quasi_periodic_ellipse() {
         // Cage ratio 0.38486 of a turn per revolution, elongated and tilted ellipse.
-        assert_eq!(
-            label_motion(&ellipse(500, 0.38486, 0.0)),
-            Motion::QuasiPeriodic
-        );
-        assert_eq!(
-            label_motion(&ellipse(64, 0.38486, 0.0)),
-            Motion::QuasiPeriodic
-        );
-        assert_eq!(
-            label_motion(&ellipse(500, 0.38486, 0.02)),
-            Motion::QuasiPeriodic
-        );
+        assert_eq!(label_motion(&ellipse(500, 0.38486, 0.0)), Motion::QuasiPeriodic);
+        assert_eq!(label_motion(&ellipse(64, 0.38486, 0.0)), Motion::QuasiPeriodic);
+        assert_eq!(label_motion(&ellipse(500, 0.38486, 0.02)), Motion::QuasiPeriodic);
         // Slight settling of the curve's size.
         let settling: Vec<_> = ellipse(500, 0.38486, 0.0)
             .into_iter()
@@ -383,15 +327,9 @@ mod tests {
             .collect();
         assert_eq!(label_motion(&settling), Motion::QuasiPeriodic);
         // Too few points to call a curve.
-        assert_eq!(
-            label_motion(&ellipse(40, 0.38486, 0.0)),
-            Motion::Undetermined
-        );
+        assert_eq!(label_motion(&ellipse(40, 0.38486, 0.0)), Motion::Undetermined);
         // A rational rotation number is periodic, not QP.
-        assert_eq!(
-            label_motion(&ellipse(500, 3.0 / 8.0, 0.0)),
-            Motion::Period(8)
-        );
+        assert_eq!(label_motion(&ellipse(500, 3.0 / 8.0, 0.0)), Motion::Period(8));
     }
 
     #[test]
@@ -414,21 +352,12 @@ mod tests {
         // Logistic map at r = 4 embedded as (x_n, x_{n+1}): a thin but open curve.
         assert_eq!(label_motion(&logistic(500)), Motion::Irregular);
         // Broad-band noise cloud.
-        assert_eq!(
-            label_motion(&cycle(&[(5.0, 5.0)], 500, 1.0)),
-            Motion::Irregular
-        );
+        assert_eq!(label_motion(&cycle(&[(5.0, 5.0)], 500, 1.0)), Motion::Irregular);
         // Hénon winds around its centroid (gap test passes) but is not thin.
         let h = henon(500);
-        let c = (
-            h.iter().map(|p| p.0).sum::<f64>() / 500.0,
-            h.iter().map(|p| p.1).sum::<f64>() / 500.0,
-        );
+        let c = (h.iter().map(|p| p.0).sum::<f64>() / 500.0, h.iter().map(|p| p.1).sum::<f64>() / 500.0);
         let (gap, misfit) = closed_curve_metrics(&h, c);
-        assert!(
-            gap < 0.6 && misfit > 0.05,
-            "Hénon must fail on thinness: {gap} {misfit}"
-        );
+        assert!(gap < 0.6 && misfit > 0.05, "Hénon must fail on thinness: {gap} {misfit}");
     }
 
     #[test]
@@ -446,11 +375,7 @@ mod tests {
 
     #[test]
     fn display_and_parse_round_trip() {
-        let all = (1..=8).map(Motion::Period).chain([
-            Motion::QuasiPeriodic,
-            Motion::Irregular,
-            Motion::Undetermined,
-        ]);
+        let all = (1..=8).map(Motion::Period).chain([Motion::QuasiPeriodic, Motion::Irregular, Motion::Undetermined]);
         let names: Vec<String> = all.clone().map(|m| m.to_string()).collect();
         assert_eq!(names[0], "P1");
         assert_eq!(names[7..], ["P8", "QP", "irregular", "undetermined"]);

@@ -27,10 +27,7 @@ use std::{f64::consts::TAU, fmt, sync::Arc};
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum SpectrumError {
     /// `samples_per_rev < 2`, `revolutions == 0`, or their product overflows.
-    BadLayout {
-        samples_per_rev: usize,
-        revolutions: usize,
-    },
+    BadLayout { samples_per_rev: usize, revolutions: usize },
     /// The signal length is not the analyzer's `samples_per_rev · revolutions`.
     LengthMismatch { expected: usize, got: usize },
     /// The signal contains NaN or ±inf (first offending index).
@@ -40,13 +37,9 @@ pub enum SpectrumError {
 impl fmt::Display for SpectrumError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::BadLayout {
-                samples_per_rev,
-                revolutions,
-            } => write!(
-                f,
-                "bad spectrum layout: {samples_per_rev} samples/rev × {revolutions} revolutions"
-            ),
+            Self::BadLayout { samples_per_rev, revolutions } => {
+                write!(f, "bad spectrum layout: {samples_per_rev} samples/rev × {revolutions} revolutions")
+            }
             Self::LengthMismatch { expected, got } => {
                 write!(f, "signal has {got} samples, analyzer expects {expected}")
             }
@@ -100,18 +93,11 @@ impl SpectrumAnalyzer {
         samples_per_rev: usize,
         revolutions: usize,
     ) -> Result<Self, SpectrumError> {
-        let bad = SpectrumError::BadLayout {
-            samples_per_rev,
-            revolutions,
-        };
-        let n = samples_per_rev
-            .checked_mul(revolutions)
-            .filter(|_| samples_per_rev >= 2 && revolutions >= 1)
-            .ok_or(bad)?;
+        let bad = SpectrumError::BadLayout { samples_per_rev, revolutions };
+        let n =
+            samples_per_rev.checked_mul(revolutions).filter(|_| samples_per_rev >= 2 && revolutions >= 1).ok_or(bad)?;
         let fft = planner.plan_fft_forward(n);
-        let window: Vec<f64> = (0..n)
-            .map(|i| 0.5 * (1.0 - (TAU * i as f64 / n as f64).cos()))
-            .collect();
+        let window: Vec<f64> = (0..n).map(|i| 0.5 * (1.0 - (TAU * i as f64 / n as f64).cos())).collect();
         Ok(Self {
             samples_per_rev,
             revolutions,
@@ -143,16 +129,10 @@ impl SpectrumAnalyzer {
     }
 
     /// Spectrum of one record (f32 or f64 samples, any length unit).
-    pub fn analyze<T: Copy + Into<f64>>(
-        &mut self,
-        signal: &[T],
-    ) -> Result<Spectrum, SpectrumError> {
+    pub fn analyze<T: Copy + Into<f64>>(&mut self, signal: &[T]) -> Result<Spectrum, SpectrumError> {
         let n = self.len();
         if signal.len() != n {
-            return Err(SpectrumError::LengthMismatch {
-                expected: n,
-                got: signal.len(),
-            });
+            return Err(SpectrumError::LengthMismatch { expected: n, got: signal.len() });
         }
         if let Some(index) = signal.iter().position(|&v| !v.into().is_finite()) {
             return Err(SpectrumError::NonFinite { index });
@@ -160,21 +140,10 @@ impl SpectrumAnalyzer {
         let mut mean = signal.iter().map(|&v| v.into()).sum::<f64>() / n as f64;
         mean += signal.iter().map(|&v| v.into() - mean).sum::<f64>() / n as f64;
         let scale = signal.iter().map(|&v| v.into().abs()).fold(0.0, f64::max);
-        let windowed: Vec<f64> = signal
-            .iter()
-            .zip(&self.window)
-            .map(|(&v, w)| w * (v.into() - mean))
-            .collect();
+        let windowed: Vec<f64> = signal.iter().zip(&self.window).map(|(&v, w)| w * (v.into() - mean)).collect();
         let mut bins: Vec<Complex<f64>> = windowed.iter().map(|&v| Complex::new(v, 0.0)).collect();
         self.fft.process_with_scratch(&mut bins, &mut self.scratch);
-        Ok(Spectrum {
-            revolutions: self.revolutions,
-            mean,
-            scale,
-            window_sum: self.window_sum,
-            windowed,
-            bins,
-        })
+        Ok(Spectrum { revolutions: self.revolutions, mean, scale, window_sum: self.window_sum, windowed, bins })
     }
 }
 
@@ -230,28 +199,16 @@ impl Spectrum {
     /// the record has no non-DC content above rounding (constant signal).
     pub fn largest_peak(&self) -> Option<Peak> {
         let n = self.bins.len();
-        let k = (1..=self.nyquist_bin())
-            .max_by(|&a, &b| self.bins[a].norm().total_cmp(&self.bins[b].norm()))?;
-        let (peak, left, right) = (
-            self.bins[k].norm(),
-            self.bins[k - 1].norm(),
-            self.bins[(k + 1) % n].norm(),
-        );
+        let k = (1..=self.nyquist_bin()).max_by(|&a, &b| self.bins[a].norm().total_cmp(&self.bins[b].norm()))?;
+        let (peak, left, right) = (self.bins[k].norm(), self.bins[k - 1].norm(), self.bins[(k + 1) % n].norm());
         if self.bin_amplitude(k) <= 1e-12 * self.scale || peak == 0.0 {
             return None;
         }
         let grandke = |alpha: f64| (2.0 * alpha - 1.0) / (alpha + 1.0);
-        let delta = if right >= left {
-            grandke(right / peak)
-        } else {
-            -grandke(left / peak)
-        };
+        let delta = if right >= left { grandke(right / peak) } else { -grandke(left / peak) };
         let bin = (k as f64 + delta.clamp(-0.5, 0.5)).clamp(0.5, self.nyquist_bin() as f64);
         let order = self.order_of_bin(bin);
-        Some(Peak {
-            amplitude: self.amplitude_at(order)?,
-            order,
-        })
+        Some(Peak { amplitude: self.amplitude_at(order)?, order })
     }
 
     /// Amplitude (unit of the samples) of the component at `order` (multiple of ω), by a
@@ -287,11 +244,7 @@ mod tests {
         (0..spr * revs)
             .map(|i| {
                 let t = i as f64 / spr as f64;
-                offset
-                    + parts
-                        .iter()
-                        .map(|&(a, o, p)| a * (TAU * o * t + p).cos())
-                        .sum::<f64>()
+                offset + parts.iter().map(|&(a, o, p)| a * (TAU * o * t + p).cos()).sum::<f64>()
             })
             .collect()
     }
@@ -337,15 +290,9 @@ mod tests {
         let mut an = SpectrumAnalyzer::new(16, 10).unwrap();
         for j in 0..=20 {
             let order = 2.0 + j as f64 * 0.005;
-            let x: Vec<f32> = tones(16, 10, 0.0, &[(1.0, order, 0.7)])
-                .into_iter()
-                .map(|v| v as f32)
-                .collect();
+            let x: Vec<f32> = tones(16, 10, 0.0, &[(1.0, order, 0.7)]).into_iter().map(|v| v as f32).collect();
             let p = an.analyze(&x).unwrap().largest_peak().unwrap();
-            assert!(
-                rel(p.amplitude, 1.0) < 0.01 && (p.order - order).abs() < 1e-3,
-                "{p:?}"
-            );
+            assert!(rel(p.amplitude, 1.0) < 0.01 && (p.order - order).abs() < 1e-3, "{p:?}");
         }
     }
 
@@ -355,19 +302,10 @@ mod tests {
         assert!(SpectrumAnalyzer::new(64, 0).is_err());
         assert!(SpectrumAnalyzer::new(usize::MAX, 2).is_err());
         let mut an = SpectrumAnalyzer::new(8, 4).unwrap();
-        assert_eq!(
-            an.analyze(&[0.0f64; 31]).unwrap_err(),
-            SpectrumError::LengthMismatch {
-                expected: 32,
-                got: 31
-            }
-        );
+        assert_eq!(an.analyze(&[0.0f64; 31]).unwrap_err(), SpectrumError::LengthMismatch { expected: 32, got: 31 });
         let mut x = vec![1.0f64; 32];
         x[5] = f64::NAN;
-        assert_eq!(
-            an.analyze(&x).unwrap_err(),
-            SpectrumError::NonFinite { index: 5 }
-        );
+        assert_eq!(an.analyze(&x).unwrap_err(), SpectrumError::NonFinite { index: 5 });
         // Constant signal: no peak, zero spectrum, amplitude_at defined.
         let s = an.analyze(&[0.1f64; 32]).unwrap();
         assert_eq!(s.largest_peak(), None);
@@ -381,10 +319,6 @@ mod tests {
         assert!(rel(p.amplitude, 2.0) < 1e-9 && p.order == 4.0, "{p:?}");
         // Smallest layout does not panic.
         let mut tiny = SpectrumAnalyzer::new(2, 1).unwrap();
-        assert!(tiny
-            .analyze(&[1.0f64, -1.0])
-            .unwrap()
-            .largest_peak()
-            .is_some());
+        assert!(tiny.analyze(&[1.0f64, -1.0]).unwrap().largest_peak().is_some());
     }
 }

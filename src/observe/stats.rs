@@ -26,13 +26,7 @@ pub struct Extremes {
 
 impl Default for Extremes {
     fn default() -> Self {
-        Self {
-            count: 0,
-            sum: 0.0,
-            min: f64::INFINITY,
-            max: f64::NEG_INFINITY,
-            non_finite: 0,
-        }
+        Self { count: 0, sum: 0.0, min: f64::INFINITY, max: f64::NEG_INFINITY, non_finite: 0 }
     }
 }
 
@@ -50,18 +44,9 @@ impl Extremes {
             return Self::default();
         }
         if !(min.is_finite() && max.is_finite() && sum.is_finite()) || min > max {
-            return Self {
-                non_finite: 1,
-                ..Self::default()
-            };
+            return Self { non_finite: 1, ..Self::default() };
         }
-        Self {
-            count,
-            sum,
-            min,
-            max,
-            non_finite: 0,
-        }
+        Self { count, sum, min, max, non_finite: 0 }
     }
 
     /// Adds one sample (unit of the samples).
@@ -138,9 +123,7 @@ mod tests {
     use super::*;
 
     fn signal(n: usize) -> Vec<f64> {
-        (0..n)
-            .map(|i| 4.0e-6 + 12.0e-6 * (0.37 * i as f64).sin() + 1.0e-6 * (1.9 * i as f64).cos())
-            .collect()
+        (0..n).map(|i| 4.0e-6 + 12.0e-6 * (0.37 * i as f64).sin() + 1.0e-6 * (1.9 * i as f64).cos()).collect()
     }
 
     #[test]
@@ -185,9 +168,7 @@ mod tests {
     #[test]
     fn half_peak_to_peak_of_single_tone() {
         // 12 µm tone on a 5 µm offset, 64 samples/rev (cos hits ±1 exactly on samples).
-        let e: Extremes = (0..64 * 10)
-            .map(|i| 5.0 + 12.0 * (std::f64::consts::TAU * i as f64 / 64.0).cos())
-            .collect();
+        let e: Extremes = (0..64 * 10).map(|i| 5.0 + 12.0 * (std::f64::consts::TAU * i as f64 / 64.0).cos()).collect();
         assert!((e.half_peak_to_peak().unwrap() - 12.0).abs() < 1e-12);
         assert!((e.mean().unwrap() - 5.0).abs() < 1e-12);
     }
@@ -196,10 +177,7 @@ mod tests {
     fn non_finite_is_flagged_not_absorbed() {
         let mut e: Extremes = [1.0, f64::NAN, 3.0, f64::INFINITY].into_iter().collect();
         assert_eq!(e.non_finite, 2);
-        assert_eq!(
-            (e.min(), e.max(), e.mean()),
-            (Some(1.0), Some(3.0), Some(2.0))
-        );
+        assert_eq!((e.min(), e.max(), e.mean()), (Some(1.0), Some(3.0), Some(2.0)));
         e.merge(&Extremes::from_parts(f64::NAN, 1.0, 0.0, 5));
         assert_eq!(e.non_finite, 3);
         assert_eq!(e.count, 2);

@@ -20,9 +20,7 @@ pub(crate) struct Col {
 impl Table {
     pub fn read(path: &Path) -> Result<Table, PlotError> {
         if !path.is_file() {
-            return Err(PlotError::MissingFile {
-                file: path.to_path_buf(),
-            });
+            return Err(PlotError::MissingFile { file: path.to_path_buf() });
         }
         let mut rdr = csv::ReaderBuilder::new()
             .has_headers(true)
@@ -46,33 +44,22 @@ impl Table {
             }
             rows.push((line, rec));
         }
-        Ok(Table {
-            file: path.to_path_buf(),
-            header,
-            rows,
-        })
+        Ok(Table { file: path.to_path_buf(), header, rows })
     }
 
     /// The column called `name`, or a `MissingColumn` error.
     pub fn col(&self, name: &str) -> Result<Col, PlotError> {
-        self.header
-            .iter()
-            .position(|h| h == name)
-            .map(|idx| Col { idx })
-            .ok_or_else(|| PlotError::MissingColumn {
-                file: self.file.clone(),
-                column: name.to_string(),
-                header: self.header.join(","),
-            })
+        self.header.iter().position(|h| h == name).map(|idx| Col { idx }).ok_or_else(|| PlotError::MissingColumn {
+            file: self.file.clone(),
+            column: name.to_string(),
+            header: self.header.join(","),
+        })
     }
 
     /// The column called `name` if the header has it.
     #[allow(dead_code)]
     pub fn opt_col(&self, name: &str) -> Option<Col> {
-        self.header
-            .iter()
-            .position(|h| h == name)
-            .map(|idx| Col { idx })
+        self.header.iter().position(|h| h == name).map(|idx| Col { idx })
     }
 
     fn name(&self, c: Col) -> &str {
@@ -103,12 +90,7 @@ impl Table {
     }
 
     /// An optional number: empty, `nan`, `inf` give `None`; other text is an error.
-    pub fn opt_f64(
-        &self,
-        line: u64,
-        rec: &csv::StringRecord,
-        c: Col,
-    ) -> Result<Option<f64>, PlotError> {
+    pub fn opt_f64(&self, line: u64, rec: &csv::StringRecord, c: Col) -> Result<Option<f64>, PlotError> {
         let s = self.str(rec, c);
         if s.is_empty() {
             return Ok(None);
@@ -149,12 +131,7 @@ impl Table {
     }
 
     /// A non-empty free word (e.g. a point id or a law name).
-    pub fn nonempty(
-        &self,
-        line: u64,
-        rec: &csv::StringRecord,
-        c: Col,
-    ) -> Result<String, PlotError> {
+    pub fn nonempty(&self, line: u64, rec: &csv::StringRecord, c: Col) -> Result<String, PlotError> {
         let s = self.str(rec, c);
         if s.is_empty() {
             Err(self.bad(line, c, s, "a non-empty value"))
@@ -166,9 +143,5 @@ impl Table {
 
 fn csv_err(path: &Path, e: csv::Error) -> PlotError {
     let line = e.position().map(|p| p.line()).unwrap_or(0);
-    PlotError::Csv {
-        file: path.to_path_buf(),
-        line,
-        source: e,
-    }
+    PlotError::Csv { file: path.to_path_buf(), line, source: e }
 }

@@ -7,12 +7,12 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::data::{
-    axis_values, direction_words, fixed_text, index_of, law_name, same, sorted_laws, swept, Axis,
-    Coord, PoincareRow, PointRow, DIRECTIONS, SPEED,
+    axis_values, direction_words, fixed_text, index_of, law_name, same, sorted_laws, swept, Axis, Coord, PoincareRow,
+    PointRow, DIRECTIONS, SPEED,
 };
 use super::style::{
-    self, direction_color, draw_legend, draw_marker, fmt_file, fmt_num, font, group_colors, titled,
-    DResult, Figure, Legend, Marker, DESC_PX, LABEL_PX, LEGEND_W,
+    self, direction_color, draw_legend, draw_marker, fmt_file, fmt_num, font, group_colors, titled, DResult, Figure,
+    Legend, Marker, DESC_PX, LABEL_PX, LEGEND_W,
 };
 use super::{PlotError, PlotOptions};
 
@@ -31,15 +31,7 @@ pub(crate) struct Line {
 
 impl Line {
     pub fn solid(points: Vec<(f64, f64)>, color: RGBColor, width: u32) -> Line {
-        Line {
-            segments: vec![points],
-            color,
-            width,
-            dash: None,
-            marker: None,
-            marker_every: 1,
-            marker_offset: 0,
-        }
+        Line { segments: vec![points], color, width, dash: None, marker: None, marker_every: 1, marker_offset: 0 }
     }
 }
 
@@ -80,12 +72,7 @@ impl Panel {
     }
 
     fn ranges(&self) -> ((f64, f64), (f64, f64)) {
-        let (mut x0, mut x1, mut y0, mut y1) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
         let pts = self
             .lines
             .iter()
@@ -93,11 +80,7 @@ impl Panel {
             .chain(self.scatter.iter().flat_map(|s| s.points.iter()))
             .chain(self.crosses.iter());
         for &(x, y) in pts {
-            if self
-                .x_range
-                .map(|(a, b)| x < a.min(b) || x > a.max(b))
-                .unwrap_or(false)
-            {
+            if self.x_range.map(|(a, b)| x < a.min(b) || x > a.max(b)).unwrap_or(false) {
                 continue;
             }
             x0 = x0.min(x);
@@ -124,11 +107,7 @@ impl Panel {
                 (a - frac * d, b + frac * d)
             }
         };
-        let (x0, x1) = if self.x_range.is_some() {
-            (x0, x1)
-        } else {
-            pad(x0, x1, 0.02)
-        };
+        let (x0, x1) = if self.x_range.is_some() { (x0, x1) } else { pad(x0, x1, 0.02) };
         let (mut y0, y1) = pad(y0, y1, 0.06);
         if self.y_zero && y0 < 0.0 {
             // keep a zero baseline flush when all data are non-negative
@@ -173,11 +152,7 @@ impl Figure for PanelFig {
     }
 }
 
-fn draw_panel<DB: DrawingBackend>(
-    root: &DrawingArea<DB, Shift>,
-    area: &DrawingArea<DB, Shift>,
-    p: &Panel,
-) -> DResult {
+fn draw_panel<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, area: &DrawingArea<DB, Shift>, p: &Panel) -> DResult {
     let ((x0, x1), (y0, y1)) = p.ranges();
     let mut chart = ChartBuilder::on(area)
         .margin(12)
@@ -201,11 +176,7 @@ fn draw_panel<DB: DrawingBackend>(
         .draw()?;
     for s in &p.scatter {
         let r = s.radius;
-        let style = if s.filled {
-            s.color.mix(0.85).filled()
-        } else {
-            s.color.stroke_width(2)
-        };
+        let style = if s.filled { s.color.mix(0.85).filled() } else { s.color.stroke_width(2) };
         chart.draw_series(s.points.iter().map(move |&pt| Circle::new(pt, r, style)))?;
     }
     for l in &p.lines {
@@ -307,11 +278,7 @@ pub(crate) fn freq_amp(
     }
     let sw = swept(&values);
     let groups: Vec<Option<Axis>> = {
-        let g: Vec<Option<Axis>> = sw
-            .iter()
-            .filter(|a| **a != SPEED)
-            .map(|a| Some(*a))
-            .collect();
+        let g: Vec<Option<Axis>> = sw.iter().filter(|a| **a != SPEED).map(|a| Some(*a)).collect();
         if g.is_empty() {
             vec![None]
         } else {
@@ -319,11 +286,7 @@ pub(crate) fn freq_amp(
         }
     };
     let laws = sorted_laws(rows.iter().map(|r| r.law.as_str()));
-    let dirs: Vec<&str> = DIRECTIONS
-        .iter()
-        .copied()
-        .filter(|d| rows.iter().any(|r| r.direction == *d))
-        .collect();
+    let dirs: Vec<&str> = DIRECTIONS.iter().copied().filter(|d| rows.iter().any(|r| r.direction == *d)).collect();
     let continuation = dirs.iter().any(|d| *d != "none");
     for g in groups {
         let shown: Vec<Axis> = std::iter::once(SPEED).chain(g).collect();
@@ -334,18 +297,10 @@ pub(crate) fn freq_amp(
         let colors = group_colors(gvals.len());
         let sel: Vec<&PointRow> = rows
             .iter()
-            .filter(|r| {
-                Axis::all()
-                    .into_iter()
-                    .filter(|a| !shown.contains(a))
-                    .all(|a| same(r.p[a.0], values[a.0][0]))
-            })
+            .filter(|r| Axis::all().into_iter().filter(|a| !shown.contains(a)).all(|a| same(r.p[a.0], values[a.0][0])))
             .collect();
         for c in Coord::both() {
-            let mut panel = Panel::new(
-                SPEED.info().label,
-                format!("{} half peak-to-peak amplitude [µm]", c.key()),
-            );
+            let mut panel = Panel::new(SPEED.info().label, format!("{} half peak-to-peak amplitude [µm]", c.key()));
             panel.y_zero = true;
             let mut any_flag = false;
             for (li, law) in laws.iter().enumerate() {
@@ -389,11 +344,7 @@ pub(crate) fn freq_amp(
                         segments.retain(|s| !s.is_empty());
                         let n: usize = segments.iter().map(|s| s.len()).sum();
                         let every = (n / 12).max(1);
-                        let color = if g.is_some() {
-                            colors[gi]
-                        } else {
-                            style::law_color(law)
-                        };
+                        let color = if g.is_some() { colors[gi] } else { style::law_color(law) };
                         panel.lines.push(Line {
                             segments,
                             color,
@@ -411,12 +362,7 @@ pub(crate) fn freq_amp(
                 Some(a) => {
                     legend.push(Legend::Heading(a.info().label.to_string()));
                     for (gi, gv) in gvals.iter().enumerate() {
-                        legend.push(Legend::Line(
-                            colors[gi],
-                            4,
-                            None,
-                            fixed_text(a, gv.unwrap_or(0.0)),
-                        ));
+                        legend.push(Legend::Line(colors[gi], 4, None, fixed_text(a, gv.unwrap_or(0.0))));
                     }
                     legend.push(Legend::Heading("contact law".into()));
                     for law in &laws {
@@ -426,29 +372,16 @@ pub(crate) fn freq_amp(
                 None => {
                     legend.push(Legend::Heading("contact law".into()));
                     for law in &laws {
-                        legend.push(Legend::Marker(
-                            law_marker(law),
-                            style::law_color(law),
-                            law_name(law),
-                        ));
+                        legend.push(Legend::Marker(law_marker(law), style::law_color(law), law_name(law)));
                     }
                 }
             }
             legend.push(Legend::Heading("speed sweep".into()));
             for dir in &dirs {
-                legend.push(Legend::Line(
-                    GREY_DARK,
-                    2,
-                    dir_dash(dir, continuation),
-                    direction_words(dir).to_string(),
-                ));
+                legend.push(Legend::Line(GREY_DARK, 2, dir_dash(dir, continuation), direction_words(dir).to_string()));
             }
             if any_flag {
-                legend.push(Legend::Marker(
-                    Marker::Cross,
-                    BLACK,
-                    "validity range exceeded".into(),
-                ));
+                legend.push(Legend::Marker(Marker::Cross, BLACK, "validity range exceeded".into()));
             }
             let mut sub = Vec::new();
             if let Some(a) = g {
@@ -459,11 +392,7 @@ pub(crate) fn freq_amp(
                 sub.push(format!("fixed: {}", fixed.join(", ")));
             }
             let fig = PanelFig {
-                title: format!(
-                    "Frequency–amplitude curves, {} — {}",
-                    c.words(),
-                    laws_text(&laws)
-                ),
+                title: format!("Frequency–amplitude curves, {} — {}", c.words(), laws_text(&laws)),
                 subtitle: sub.join("; "),
                 panels: vec![panel],
                 legend,
@@ -494,16 +423,9 @@ pub(crate) fn bifurcation(
     }
     let others: Vec<Axis> = swept(&values).into_iter().filter(|a| *a != SPEED).collect();
     // Distinct combinations of the other swept axes, sorted.
-    let mut combos: Vec<Vec<f64>> = rows
-        .iter()
-        .map(|r| others.iter().map(|a| r.p[a.0]).collect())
-        .collect();
+    let mut combos: Vec<Vec<f64>> = rows.iter().map(|r| others.iter().map(|a| r.p[a.0]).collect()).collect();
     combos.sort_by(|a: &Vec<f64>, b: &Vec<f64>| {
-        a.iter()
-            .zip(b)
-            .map(|(x, y)| x.total_cmp(y))
-            .find(|o| o.is_ne())
-            .unwrap_or(std::cmp::Ordering::Equal)
+        a.iter().zip(b).map(|(x, y)| x.total_cmp(y)).find(|o| o.is_ne()).unwrap_or(std::cmp::Ordering::Equal)
     });
     combos.dedup_by(|a, b| a.iter().zip(b.iter()).all(|(x, y)| same(*x, *y)));
     let total = combos.len();
@@ -534,20 +456,14 @@ pub(crate) fn bifurcation(
             }
             fixed.extend(constants.iter().cloned());
             for c in Coord::both() {
-                let mut panel = Panel::new(
-                    SPEED.info().label,
-                    format!("stroboscopic {} (once per revolution) [µm]", c.key()),
-                );
+                let mut panel =
+                    Panel::new(SPEED.info().label, format!("stroboscopic {} (once per revolution) [µm]", c.key()));
                 let mut legend = vec![Legend::Heading("speed sweep".into())];
                 // up: rings, down: dots drawn on top, so coinciding branches show both.
                 // Dense sections (many revolutions per speed) get smaller marks.
                 let per_speed = sel.len() / values[SPEED.0].len().max(1);
                 let (big, small) = if per_speed > 150 { (3, 1) } else { (4, 2) };
-                for (dir, radius, filled) in [
-                    ("none", small, true),
-                    ("up", big, false),
-                    ("down", small, true),
-                ] {
+                for (dir, radius, filled) in [("none", small, true), ("up", big, false), ("down", small, true)] {
                     let pts: Vec<(f64, f64)> = sel
                         .iter()
                         .filter(|r| r.direction == dir)
@@ -569,18 +485,10 @@ pub(crate) fn bifurcation(
                         direction_color(dir),
                         direction_words(dir).to_string(),
                     ));
-                    panel.scatter.push(Scatter {
-                        points: pts,
-                        color: direction_color(dir),
-                        radius,
-                        filled,
-                    });
+                    panel.scatter.push(Scatter { points: pts, color: direction_color(dir), radius, filled });
                 }
-                let mut subtitle = if fixed.is_empty() {
-                    String::new()
-                } else {
-                    format!("fixed: {}", fixed.join(", "))
-                };
+                let mut subtitle =
+                    if fixed.is_empty() { String::new() } else { format!("fixed: {}", fixed.join(", ")) };
                 if total > combos.len() {
                     subtitle.push_str(&format!(
                         " (first of {total} parameter combinations; more than {} are not drawn)",

@@ -26,34 +26,12 @@ pub(crate) struct AxisInfo {
 }
 
 pub(crate) const AXES: [AxisInfo; 4] = [
+    AxisInfo { key: "speed", column: "speed_rad_s", label: "shaft speed ω [rad/s]", sym: "ω", unit: "rad/s" },
     AxisInfo {
-        key: "speed",
-        column: "speed_rad_s",
-        label: "shaft speed ω [rad/s]",
-        sym: "ω",
-        unit: "rad/s",
+        key: "clearance", column: "clearance_um", label: "radial clearance 2δ₀ [µm]", sym: "2δ₀", unit: "µm"
     },
-    AxisInfo {
-        key: "clearance",
-        column: "clearance_um",
-        label: "radial clearance 2δ₀ [µm]",
-        sym: "2δ₀",
-        unit: "µm",
-    },
-    AxisInfo {
-        key: "eccentricity",
-        column: "eccentricity_um",
-        label: "mass offset e [µm]",
-        sym: "e",
-        unit: "µm",
-    },
-    AxisInfo {
-        key: "mass",
-        column: "mass_kg",
-        label: "rotor mass m [kg]",
-        sym: "m",
-        unit: "kg",
-    },
+    AxisInfo { key: "eccentricity", column: "eccentricity_um", label: "mass offset e [µm]", sym: "e", unit: "µm" },
+    AxisInfo { key: "mass", column: "mass_kg", label: "rotor mass m [kg]", sym: "m", unit: "kg" },
 ];
 
 impl Axis {
@@ -158,12 +136,7 @@ pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
     let c_id = t.col("point_id")?;
     let c_law = t.col("law")?;
     let c_dir = t.col("direction")?;
-    let c_p = [
-        t.col(AXES[0].column)?,
-        t.col(AXES[1].column)?,
-        t.col(AXES[2].column)?,
-        t.col(AXES[3].column)?,
-    ];
+    let c_p = [t.col(AXES[0].column)?, t.col(AXES[1].column)?, t.col(AXES[2].column)?, t.col(AXES[3].column)?];
     let c_status = t.col("status")?;
     let c_motion = t.col("motion")?;
     let c_x = t.col("x_half_p2p_um")?;
@@ -172,13 +145,7 @@ pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
     let mut out = Vec::with_capacity(t.rows.len());
     for (line, rec) in &t.rows {
         let line = *line;
-        let status = t.word(
-            line,
-            rec,
-            c_status,
-            &["ok", "nan", "diverged"],
-            "ok, nan or diverged",
-        )?;
+        let status = t.word(line, rec, c_status, &["ok", "nan", "diverged"], "ok, nan or diverged")?;
         let ok = status == "ok";
         let mut p = [0.0; 4];
         for k in 0..4 {
@@ -194,11 +161,7 @@ pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
                 expected: "a motion type (P1..P8, QP, irregular, undetermined)",
             });
         }
-        let (x_amp, y_amp) = if ok {
-            (t.opt_f64(line, rec, c_x)?, t.opt_f64(line, rec, c_y)?)
-        } else {
-            (None, None)
-        };
+        let (x_amp, y_amp) = if ok { (t.opt_f64(line, rec, c_x)?, t.opt_f64(line, rec, c_y)?) } else { (None, None) };
         out.push(PointRow {
             point_id: t.nonempty(line, rec, c_id)?,
             law: t.nonempty(line, rec, c_law)?.to_ascii_lowercase(),
@@ -228,12 +191,7 @@ pub(crate) fn load_poincare(path: &Path) -> Result<Vec<PoincareRow>, PlotError> 
     let t = Table::read(path)?;
     let c_law = t.col("law")?;
     let c_dir = t.col("direction")?;
-    let c_p = [
-        t.col(AXES[0].column)?,
-        t.col(AXES[1].column)?,
-        t.col(AXES[2].column)?,
-        t.col(AXES[3].column)?,
-    ];
+    let c_p = [t.col(AXES[0].column)?, t.col(AXES[1].column)?, t.col(AXES[2].column)?, t.col(AXES[3].column)?];
     let c_x = t.col("x_um")?;
     let c_y = t.col("y_um")?;
     let mut out = Vec::with_capacity(t.rows.len());
@@ -337,10 +295,7 @@ pub(crate) struct NumTable {
 
 fn load_numeric(path: &Path, names: &[&str]) -> Result<NumTable, PlotError> {
     let t = Table::read(path)?;
-    let cols_idx = names
-        .iter()
-        .map(|n| t.col(n))
-        .collect::<Result<Vec<_>, _>>()?;
+    let cols_idx = names.iter().map(|n| t.col(n)).collect::<Result<Vec<_>, _>>()?;
     let mut cols = vec![Vec::with_capacity(t.rows.len()); names.len()];
     for (line, rec) in &t.rows {
         for (k, c) in cols_idx.iter().enumerate() {
@@ -351,12 +306,8 @@ fn load_numeric(path: &Path, names: &[&str]) -> Result<NumTable, PlotError> {
 }
 
 pub(crate) const FIG3_COLS: [&str; 3] = ["deformation_um", "hertz_force_n", "cubic_force_n"];
-pub(crate) const FIG4_COLS: [&str; 4] = [
-    "force_n",
-    "hertz_stiffness_n_per_mm",
-    "cubic_stiffness_n_per_mm",
-    "eq3_stiffness_n_per_mm",
-];
+pub(crate) const FIG4_COLS: [&str; 4] =
+    ["force_n", "hertz_stiffness_n_per_mm", "cubic_stiffness_n_per_mm", "eq3_stiffness_n_per_mm"];
 
 pub(crate) fn load_fig3(path: &Path) -> Result<NumTable, PlotError> {
     load_numeric(path, &FIG3_COLS)
@@ -396,18 +347,10 @@ pub(crate) fn axis_values(params: &[[f64; 4]]) -> [Vec<f64>; 4] {
 
 /// Swept axes: those with more than one distinct value.
 pub(crate) fn swept(values: &[Vec<f64>; 4]) -> Vec<Axis> {
-    Axis::all()
-        .into_iter()
-        .filter(|a| values[a.0].len() > 1)
-        .collect()
+    Axis::all().into_iter().filter(|a| values[a.0].len() > 1).collect()
 }
 
 /// Human text for an axis held at a value, e.g. "2δ0 = 20 µm".
 pub(crate) fn fixed_text(a: Axis, v: f64) -> String {
-    format!(
-        "{} = {} {}",
-        a.info().sym,
-        super::style::fmt_num(v),
-        a.info().unit
-    )
+    format!("{} = {} {}", a.info().sym, super::style::fmt_num(v), a.info().unit)
 }

@@ -65,3 +65,17 @@ pub enum PlotError {
         message: String,
     },
 }
+
+impl PlotError {
+    /// Whether the error is the input's fault (a missing or malformed CSV file), as opposed
+    /// to a failure to draw or write.
+    pub fn is_input_error(&self) -> bool {
+        matches!(
+            self,
+            PlotError::MissingFile { .. }
+                | PlotError::MissingColumn { .. }
+                | PlotError::BadValue { .. }
+                | PlotError::Csv { .. }
+        )
+    }
+}

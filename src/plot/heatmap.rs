@@ -9,12 +9,12 @@ use plotters::prelude::*;
 use plotters::style::text_anchor;
 
 use super::data::{
-    self, axis_values, direction_words, fixed_text, index_of, law_name, sorted_laws, swept, Axis,
-    Coord, PointRow, SpectrumRow, DIRECTIONS, SPEED,
+    self, axis_values, direction_words, fixed_text, index_of, law_name, sorted_laws, swept, Axis, Coord, PointRow,
+    SpectrumRow, DIRECTIONS, SPEED,
 };
 use super::style::{
-    self, diverging, draw_hatch, draw_legend, fmt_num, font, motion_color, motion_rank, titled,
-    viridis, DResult, Figure, Legend, DESC_PX, LABEL_PX, LEGEND_W,
+    self, diverging, draw_hatch, draw_legend, fmt_num, font, motion_color, motion_rank, titled, viridis, DResult,
+    Figure, Legend, DESC_PX, LABEL_PX, LEGEND_W,
 };
 use super::{PlotError, PlotOptions};
 
@@ -121,16 +121,8 @@ impl Figure for HeatmapFig {
         // Few values: equal-width cells labelled with the values (the paper's sweeps are
         // often geometric, e.g. 10, 20, 40, 80 µm); many values: true coordinates.
         let index = |v: &[f64]| (0..v.len()).map(|i| i as f64).collect::<Vec<f64>>();
-        let xc = if self.centre_ticks.0 {
-            index(&self.xs)
-        } else {
-            self.xs.clone()
-        };
-        let yc = if self.centre_ticks.1 {
-            index(&self.ys)
-        } else {
-            self.ys.clone()
-        };
+        let xc = if self.centre_ticks.0 { index(&self.xs) } else { self.xs.clone() };
+        let yc = if self.centre_ticks.1 { index(&self.ys) } else { self.ys.clone() };
         let xe = edges(&xc);
         let ye = edges(&yc);
         let nx = self.xs.len();
@@ -194,10 +186,7 @@ impl Figure for HeatmapFig {
         };
         for r in &failed {
             let (a, b) = (px(r[0]), px(r[1]));
-            draw_hatch(
-                root,
-                (a.0.min(b.0), a.1.min(b.1), a.0.max(b.0), a.1.max(b.1)),
-            )?;
+            draw_hatch(root, (a.0.min(b.0), a.1.min(b.1), a.0.max(b.0), a.1.max(b.1)))?;
         }
         for r in &flagged {
             let (a, b) = (px(r[0]), px(r[1]));
@@ -214,10 +203,7 @@ impl Figure for HeatmapFig {
                 root.draw(&PathElement::new(vec![(cx, cy), (cx, cy + 6)], BLACK))?;
                 root.draw_text(
                     &fmt_num(label),
-                    &tick.clone().pos(text_anchor::Pos::new(
-                        text_anchor::HPos::Center,
-                        text_anchor::VPos::Top,
-                    )),
+                    &tick.clone().pos(text_anchor::Pos::new(text_anchor::HPos::Center, text_anchor::VPos::Top)),
                     (cx, cy + 9),
                 )?;
             }
@@ -228,10 +214,7 @@ impl Figure for HeatmapFig {
                 root.draw(&PathElement::new(vec![(cx - 6, cy), (cx, cy)], BLACK))?;
                 root.draw_text(
                     &fmt_num(label),
-                    &tick.clone().pos(text_anchor::Pos::new(
-                        text_anchor::HPos::Right,
-                        text_anchor::VPos::Center,
-                    )),
+                    &tick.clone().pos(text_anchor::Pos::new(text_anchor::HPos::Right, text_anchor::VPos::Center)),
                     (cx - 9, cy),
                 )?;
             }
@@ -246,11 +229,7 @@ impl Figure for HeatmapFig {
             notes.push(Legend::Empty("no data".into()));
         }
         if !flagged.is_empty() {
-            notes.push(Legend::Marker(
-                style::Marker::Cross,
-                BLACK,
-                "validity range exceeded".into(),
-            ));
+            notes.push(Legend::Marker(style::Marker::Cross, BLACK, "validity range exceeded".into()));
         }
         match &self.scale {
             Scale::Categorical(cats) => {
@@ -271,11 +250,7 @@ impl Figure for HeatmapFig {
             }
             scale => {
                 let (_, sh) = side.dim_in_pixel();
-                let notes_h = if notes.is_empty() {
-                    0
-                } else {
-                    27 * notes.len() as u32 + 30
-                };
+                let notes_h = if notes.is_empty() { 0 } else { 27 * notes.len() as u32 + 30 };
                 let (bar_area, notes_area) = side.split_vertically(sh - notes_h);
                 draw_colorbar(&bar_area, scale, &self.bar_label)?;
                 if !notes.is_empty() {
@@ -287,11 +262,7 @@ impl Figure for HeatmapFig {
     }
 }
 
-fn draw_colorbar<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    scale: &Scale,
-    label: &str,
-) -> DResult {
+fn draw_colorbar<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, scale: &Scale, label: &str) -> DResult {
     let steps = 200;
     // The bar is drawn in "position" space: the value itself (linear, diverging) or its
     // log10 (log), with hand-placed 1-2-5 ticks for the log case.
@@ -319,25 +290,15 @@ fn draw_colorbar<DB: DrawingBackend>(
         .y_label_formatter(&fmt)
         .y_labels(if log { 0 } else { 8 })
         .draw()?;
-    let ps: Vec<f64> = (0..=steps)
-        .map(|i| lo + (hi - lo) * i as f64 / steps as f64)
-        .collect();
-    c.draw_series(ps.windows(2).map(|w| {
-        Rectangle::new(
-            [(0.0, w[0]), (1.0, w[1])],
-            scale.color(value((w[0] + w[1]) / 2.0)).filled(),
-        )
-    }))?;
-    c.draw_series(std::iter::once(Rectangle::new(
-        [(0.0, lo), (1.0, hi)],
-        BLACK.stroke_width(1),
-    )))?;
+    let ps: Vec<f64> = (0..=steps).map(|i| lo + (hi - lo) * i as f64 / steps as f64).collect();
+    c.draw_series(
+        ps.windows(2)
+            .map(|w| Rectangle::new([(0.0, w[0]), (1.0, w[1])], scale.color(value((w[0] + w[1]) / 2.0)).filled())),
+    )?;
+    c.draw_series(std::iter::once(Rectangle::new([(0.0, lo), (1.0, hi)], BLACK.stroke_width(1))))?;
     if log {
         let base = area.get_base_pixel();
-        let tick = font(LABEL_PX).pos(text_anchor::Pos::new(
-            text_anchor::HPos::Left,
-            text_anchor::VPos::Center,
-        ));
+        let tick = font(LABEL_PX).pos(text_anchor::Pos::new(text_anchor::HPos::Left, text_anchor::VPos::Center));
         for v in log_ticks(value(lo), value(hi)) {
             let (x, y) = c.backend_coord(&(1.0, v.log10()));
             let (x, y) = (x - base.0, y - base.1);
@@ -357,11 +318,7 @@ pub(crate) fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
     let (k0, k1) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
     let within = |v: f64| v >= lo * (1.0 - 1e-9) && v <= hi * (1.0 + 1e-9);
     let mut best = Vec::new();
-    for mantissas in [
-        &[1.0][..],
-        &[1.0, 2.0, 5.0][..],
-        &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0][..],
-    ] {
+    for mantissas in [&[1.0][..], &[1.0, 2.0, 5.0][..], &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0][..]] {
         let mut v = Vec::new();
         for k in k0..=k1 {
             for m in mantissas {
@@ -391,10 +348,7 @@ fn fixed_subtitle(values: &[Vec<f64>; 4], shown: &[Axis]) -> String {
         }
         let n = values[a.0].len();
         if n > 1 {
-            parts.push(format!(
-                "{} (first of {n} values)",
-                fixed_text(a, values[a.0][0])
-            ));
+            parts.push(format!("{} (first of {n} values)", fixed_text(a, values[a.0][0])));
         } else {
             parts.push(fixed_text(a, values[a.0][0]));
         }
@@ -407,38 +361,21 @@ fn fixed_subtitle(values: &[Vec<f64>; 4], shown: &[Axis]) -> String {
 }
 
 /// Rows with `law`, `dir` and every axis outside `shown` at its first value.
-fn slice<'a>(
-    rows: &'a [PointRow],
-    values: &[Vec<f64>; 4],
-    shown: &[Axis],
-    law: &str,
-    dir: &str,
-) -> Vec<&'a PointRow> {
+fn slice<'a>(rows: &'a [PointRow], values: &[Vec<f64>; 4], shown: &[Axis], law: &str, dir: &str) -> Vec<&'a PointRow> {
     rows.iter()
         .filter(|r| r.law == law && r.direction == dir)
         .filter(|r| {
-            Axis::all()
-                .into_iter()
-                .filter(|a| !shown.contains(a))
-                .all(|a| data::same(r.p[a.0], values[a.0][0]))
+            Axis::all().into_iter().filter(|a| !shown.contains(a)).all(|a| data::same(r.p[a.0], values[a.0][0]))
         })
         .collect()
 }
 
 /// Places rows on the (a, b) grid; the first row of a cell wins.
-fn grid<'a>(
-    rows: &[&'a PointRow],
-    values: &[Vec<f64>; 4],
-    a: Axis,
-    b: Axis,
-) -> Vec<Option<&'a PointRow>> {
+fn grid<'a>(rows: &[&'a PointRow], values: &[Vec<f64>; 4], a: Axis, b: Axis) -> Vec<Option<&'a PointRow>> {
     let (nx, ny) = (values[a.0].len(), values[b.0].len());
     let mut g = vec![None; nx * ny];
     for r in rows {
-        if let (Some(ix), Some(iy)) = (
-            index_of(&values[a.0], r.p[a.0]),
-            index_of(&values[b.0], r.p[b.0]),
-        ) {
+        if let (Some(ix), Some(iy)) = (index_of(&values[a.0], r.p[a.0]), index_of(&values[b.0], r.p[b.0])) {
             let k = iy * nx + ix;
             if g[k].is_none() {
                 g[k] = Some(*r);
@@ -474,11 +411,7 @@ fn few(v: &[f64]) -> bool {
 }
 
 fn dirs_of(rows: &[PointRow], law: &str) -> Vec<&'static str> {
-    DIRECTIONS
-        .iter()
-        .copied()
-        .filter(|d| rows.iter().any(|r| r.law == law && r.direction == *d))
-        .collect()
+    DIRECTIONS.iter().copied().filter(|d| rows.iter().any(|r| r.law == law && r.direction == *d)).collect()
 }
 
 pub(crate) fn amplitude_maps(
@@ -550,9 +483,7 @@ pub(crate) fn amplitude_maps(
                         .iter()
                         .zip(&gc)
                         .map(|(rh, rc)| match (amp_cell(*rh, c), amp_cell(*rc, c)) {
-                            (Cell::Value(x, f1), Cell::Value(y, f2)) => {
-                                Cell::Value(x - y, f1 || f2)
-                            }
+                            (Cell::Value(x, f1), Cell::Value(y, f2)) => Cell::Value(x - y, f1 || f2),
                             (Cell::Missing, _) | (_, Cell::Missing) => Cell::Missing,
                             _ => Cell::Failed,
                         })
@@ -603,20 +534,11 @@ pub(crate) fn motion_maps(
         return Ok(());
     }
     // Categories in a fixed order, same colours in every figure.
-    let mut names: Vec<String> = rows
-        .iter()
-        .filter(|r| r.ok)
-        .map(|r| r.motion.clone())
-        .collect();
+    let mut names: Vec<String> = rows.iter().filter(|r| r.ok).map(|r| r.motion.clone()).collect();
     names.sort_by_key(|m| motion_rank(m));
     names.dedup();
-    let cats: Vec<(String, RGBColor)> =
-        names.iter().map(|m| (m.clone(), motion_color(m))).collect();
-    let idx: HashMap<&str, usize> = names
-        .iter()
-        .enumerate()
-        .map(|(i, m)| (m.as_str(), i))
-        .collect();
+    let cats: Vec<(String, RGBColor)> = names.iter().map(|m| (m.clone(), motion_color(m))).collect();
+    let idx: HashMap<&str, usize> = names.iter().enumerate().map(|(i, m)| (m.as_str(), i)).collect();
     let laws = sorted_laws(rows.iter().map(|r| r.law.as_str()));
     for (a, b) in pairs(&sw) {
         let subtitle = fixed_subtitle(&values, &[a, b]);
@@ -635,11 +557,7 @@ pub(crate) fn motion_maps(
                     })
                     .collect();
                 let fig = HeatmapFig {
-                    title: format!(
-                        "Motion type — {} law, {}",
-                        law_name(law),
-                        direction_words(dir)
-                    ),
+                    title: format!("Motion type — {} law, {}", law_name(law), direction_words(dir)),
                     subtitle: subtitle.clone(),
                     xlabel: a.info().label.into(),
                     ylabel: b.info().label.into(),
@@ -689,17 +607,12 @@ pub(crate) fn spectrum_maps(
             // point_id -> (column, failed)
             let col: HashMap<&str, (usize, bool)> = sel
                 .iter()
-                .filter_map(|r| {
-                    index_of(speeds, r.p[SPEED.0]).map(|i| (r.point_id.as_str(), (i, !r.ok)))
-                })
+                .filter_map(|r| index_of(speeds, r.p[SPEED.0]).map(|i| (r.point_id.as_str(), (i, !r.ok))))
                 .collect();
             for c in Coord::both() {
                 let mut best: BTreeMap<usize, f64> = BTreeMap::new();
                 let mut have_col = vec![false; nx];
-                for s in spectra
-                    .iter()
-                    .filter(|s| s.law == *law && s.direction == dir && s.coord == c)
-                {
+                for s in spectra.iter().filter(|s| s.law == *law && s.direction == dir && s.coord == c) {
                     let Some(&(ix, _)) = col.get(s.point_id.as_str()) else {
                         continue;
                     };
@@ -716,9 +629,7 @@ pub(crate) fn spectrum_maps(
                 }
                 let maxv = best.values().fold(0.0f64, |a, b| a.max(*b));
                 let floor = (maxv * 1e-3).max(1e-12);
-                let failed_cols: Vec<bool> = (0..nx)
-                    .map(|ix| col.values().any(|&(i, f)| i == ix && f))
-                    .collect();
+                let failed_cols: Vec<bool> = (0..nx).map(|ix| col.values().any(|&(i, f)| i == ix && f)).collect();
                 let cells: Vec<Cell> = (0..nx * ORDER_BINS)
                     .map(|k| {
                         let ix = k % nx;
@@ -743,10 +654,7 @@ pub(crate) fn spectrum_maps(
                     xs: speeds.clone(),
                     ys: ys.clone(),
                     cells,
-                    scale: Scale::Log {
-                        min: floor,
-                        max: maxv.max(floor * 10.0),
-                    },
+                    scale: Scale::Log { min: floor, max: maxv.max(floor * 10.0) },
                     bar_label: format!("{} spectral amplitude [µm] (log)", c.key()),
                     centre_ticks: (few(speeds), false),
                 };

@@ -126,13 +126,7 @@ pub struct PlotOptions {
 
 impl Default for PlotOptions {
     fn default() -> Self {
-        PlotOptions {
-            log_color: false,
-            svg: true,
-            max_order: 8.0,
-            max_groups: 8,
-            trace_revolutions: 5,
-        }
+        PlotOptions { log_color: false, svg: true, max_order: 8.0, max_groups: 8, trace_revolutions: 5 }
     }
 }
 
@@ -175,11 +169,7 @@ pub fn plot_dir(dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotErro
 
 /// Heatmaps, difference maps, motion-type maps and frequency–amplitude curves from a
 /// `points.csv` file, written into `out_dir` (created if needed).
-pub fn plot_points(
-    points_csv: &Path,
-    out_dir: &Path,
-    opts: &PlotOptions,
-) -> Result<Vec<PathBuf>, PlotError> {
+pub fn plot_points(points_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotError> {
     let rows = data::load_points(points_csv)?;
     let mut written = Vec::new();
     style::ensure_dir(out_dir)?;
@@ -190,11 +180,7 @@ pub fn plot_points(
 }
 
 /// Bifurcation diagrams from a `poincare.csv` file.
-pub fn plot_poincare(
-    poincare_csv: &Path,
-    out_dir: &Path,
-    opts: &PlotOptions,
-) -> Result<Vec<PathBuf>, PlotError> {
+pub fn plot_poincare(poincare_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotError> {
     let rows = data::load_poincare(poincare_csv)?;
     let mut written = Vec::new();
     style::ensure_dir(out_dir)?;
@@ -205,16 +191,9 @@ pub fn plot_poincare(
 /// Spectral cascades (amplitude over speed × order) from a `spectra.csv` file. The speed
 /// and the other parameters of each `point_id` are read from `points.csv` in the same
 /// directory when it exists; without it no figure is drawn.
-pub fn plot_spectra(
-    spectra_csv: &Path,
-    out_dir: &Path,
-    opts: &PlotOptions,
-) -> Result<Vec<PathBuf>, PlotError> {
+pub fn plot_spectra(spectra_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotError> {
     let spectra = data::load_spectra(spectra_csv)?;
-    let points_csv = spectra_csv
-        .parent()
-        .unwrap_or_else(|| Path::new("."))
-        .join(POINTS_CSV);
+    let points_csv = spectra_csv.parent().unwrap_or_else(|| Path::new(".")).join(POINTS_CSV);
     let mut written = Vec::new();
     if !points_csv.is_file() {
         return Ok(written);
@@ -226,11 +205,7 @@ pub fn plot_spectra(
 }
 
 /// Time-history and spectrum figures from a `trace.csv` file.
-pub fn plot_trace(
-    trace_csv: &Path,
-    out_dir: &Path,
-    opts: &PlotOptions,
-) -> Result<Vec<PathBuf>, PlotError> {
+pub fn plot_trace(trace_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotError> {
     let rows = data::load_trace(trace_csv)?;
     let mut written = Vec::new();
     style::ensure_dir(out_dir)?;

@@ -14,11 +14,8 @@ const EQ3_COLOR: RGBColor = RGBColor(0, 0, 0);
 
 /// Points (x, y) of columns `xi`, `yi`, skipping empty cells, x scaled by `sx`, y by `sy`.
 fn pairs(t: &NumTable, xi: usize, yi: usize, sx: f64, sy: f64) -> Vec<(f64, f64)> {
-    let mut v: Vec<(f64, f64)> = t.cols[xi]
-        .iter()
-        .zip(&t.cols[yi])
-        .filter_map(|(x, y)| Some((x.as_ref()? * sx, y.as_ref()? * sy)))
-        .collect();
+    let mut v: Vec<(f64, f64)> =
+        t.cols[xi].iter().zip(&t.cols[yi]).filter_map(|(x, y)| Some((x.as_ref()? * sx, y.as_ref()? * sy))).collect();
     v.sort_by(|a, b| a.0.total_cmp(&b.0));
     v
 }
@@ -44,12 +41,7 @@ pub(crate) fn force_deformation(
         legend: vec![
             Legend::Heading("model".into()),
             Legend::Line(law_color("hertz"), 4, None, "Hertz  Fr = Cb δr^1.5".into()),
-            Legend::Line(
-                law_color("cubic"),
-                2,
-                Some((10, 6)),
-                "cubic polynomial".into(),
-            ),
+            Legend::Line(law_color("cubic"), 2, Some((10, 6)), "cubic polynomial".into()),
         ],
         size: FIGURE_SIZE,
     };
@@ -67,10 +59,8 @@ pub(crate) fn stiffness_force(
     let h = pairs(t, 0, 1, 1e-3, 1e-3);
     let c = pairs(t, 0, 2, 1e-3, 1e-3);
     let e = pairs(t, 0, 3, 1e-3, 1e-3);
-    top.lines
-        .push(Line::solid(h.clone(), law_color("hertz"), 4));
-    top.lines
-        .push(Line::solid(c.clone(), law_color("cubic"), 2));
+    top.lines.push(Line::solid(h.clone(), law_color("hertz"), 4));
+    top.lines.push(Line::solid(c.clone(), law_color("cubic"), 2));
     let mut le = Line::solid(e.clone(), EQ3_COLOR, 2);
     le.dash = Some((10, 6));
     top.lines.push(le);
@@ -90,24 +80,16 @@ pub(crate) fn stiffness_force(
         v.sort_by(|a, b| a.0.total_cmp(&b.0));
         v
     };
-    bottom
-        .lines
-        .push(Line::solid(rel(1), law_color("hertz"), 4));
-    bottom
-        .lines
-        .push(Line::solid(rel(2), law_color("cubic"), 2));
+    bottom.lines.push(Line::solid(rel(1), law_color("hertz"), 4));
+    bottom.lines.push(Line::solid(rel(2), law_color("cubic"), 2));
     bottom.lines.push(Line::solid(
-        vec![
-            (h.first().map(|p| p.0).unwrap_or(0.0), 0.0),
-            (h.last().map(|p| p.0).unwrap_or(1.0), 0.0),
-        ],
+        vec![(h.first().map(|p| p.0).unwrap_or(0.0), 0.0), (h.last().map(|p| p.0).unwrap_or(1.0), 0.0)],
         RGBColor(150, 150, 150),
         1,
     ));
     let fig = PanelFig {
         title: "Radial stiffness against radial force — Hertz, cubic and Eq. 3".into(),
-        subtitle: "bearing level (paper Fig. 4); Eq. 3: Krr = 0.117e4 (Fr n² d cos⁵β)^(1/3) N/mm"
-            .into(),
+        subtitle: "bearing level (paper Fig. 4); Eq. 3: Krr = 0.117e4 (Fr n² d cos⁵β)^(1/3) N/mm".into(),
         panels: vec![top, bottom],
         legend: vec![
             Legend::Heading("model".into()),

@@ -21,12 +21,7 @@ static FONT_INIT: Once = Once::new();
 /// Registers the embedded font with plotters (idempotent).
 pub(crate) fn init_font() {
     FONT_INIT.call_once(|| {
-        for style in [
-            FontStyle::Normal,
-            FontStyle::Bold,
-            FontStyle::Italic,
-            FontStyle::Oblique,
-        ] {
+        for style in [FontStyle::Normal, FontStyle::Bold, FontStyle::Italic, FontStyle::Oblique] {
             // The font is a valid TrueType file compiled in: failure is impossible
             // short of a corrupted build, and then text simply would not render.
             let _ = plotters::style::register_font(FAMILY, style, FONT);
@@ -77,20 +72,11 @@ pub(crate) fn direction_color(dir: &str) -> RGBColor {
 /// `n` distinct colours for the values of a grouping axis: Okabe–Ito for up to 6,
 /// otherwise evenly spaced samples of viridis (dark to green-yellow).
 pub(crate) fn group_colors(n: usize) -> Vec<RGBColor> {
-    let oi = [
-        OI_BLUE,
-        OI_VERMILION,
-        OI_GREEN,
-        OI_PURPLE,
-        OI_ORANGE,
-        OI_SKY,
-    ];
+    let oi = [OI_BLUE, OI_VERMILION, OI_GREEN, OI_PURPLE, OI_ORANGE, OI_SKY];
     if n <= oi.len() {
         oi[..n].to_vec()
     } else {
-        (0..n)
-            .map(|i| viridis(0.9 * i as f64 / (n - 1) as f64))
-            .collect()
+        (0..n).map(|i| viridis(0.9 * i as f64 / (n - 1) as f64)).collect()
     }
 }
 
@@ -181,33 +167,21 @@ pub(crate) fn motion_rank(m: &str) -> (usize, usize) {
 /// scientific notation outside [1e-3, 1e6).
 pub(crate) fn fmt_num(v: f64) -> String {
     if v == 0.0 || !v.is_finite() {
-        return if v.is_finite() {
-            "0".into()
-        } else {
-            format!("{v}")
-        };
+        return if v.is_finite() { "0".into() } else { format!("{v}") };
     }
     let a = v.abs();
     if !(1e-3..1e6).contains(&a) {
         let s = format!("{:.3e}", v);
         // trim mantissa zeros: 1.500e5 -> 1.5e5
         if let Some((m, e)) = s.split_once('e') {
-            let m = if m.contains('.') {
-                m.trim_end_matches('0').trim_end_matches('.')
-            } else {
-                m
-            };
+            let m = if m.contains('.') { m.trim_end_matches('0').trim_end_matches('.') } else { m };
             return format!("{m}e{e}");
         }
         return s;
     }
     let digits = (4 - 1 - a.log10().floor() as i32).max(0) as usize;
     let s = format!("{:.*}", digits, v);
-    let s = if s.contains('.') {
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
-    } else {
-        s
-    };
+    let s = if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s };
     if s == "-0" {
         "0".into()
     } else {
@@ -246,10 +220,7 @@ pub(crate) trait Figure {
 }
 
 pub(crate) fn ensure_dir(dir: &Path) -> Result<(), PlotError> {
-    std::fs::create_dir_all(dir).map_err(|e| PlotError::Io {
-        file: dir.to_path_buf(),
-        source: e,
-    })
+    std::fs::create_dir_all(dir).map_err(|e| PlotError::Io { file: dir.to_path_buf(), source: e })
 }
 
 fn tmp_name(dir: &Path, stem: &str, ext: &str) -> PathBuf {
@@ -259,10 +230,7 @@ fn tmp_name(dir: &Path, stem: &str, ext: &str) -> PathBuf {
 fn commit(tmp: &Path, dest: &Path) -> Result<(), PlotError> {
     std::fs::rename(tmp, dest).map_err(|e| {
         let _ = std::fs::remove_file(tmp);
-        PlotError::Io {
-            file: dest.to_path_buf(),
-            source: e,
-        }
+        PlotError::Io { file: dest.to_path_buf(), source: e }
     })
 }
 
@@ -307,10 +275,7 @@ pub(crate) fn render<F: Figure>(
             return Err(PlotError::Draw { file: svg, message });
         }
         let tmp = tmp_name(dir, stem, "svg");
-        std::fs::write(&tmp, text.as_bytes()).map_err(|e| PlotError::Io {
-            file: tmp.clone(),
-            source: e,
-        })?;
+        std::fs::write(&tmp, text.as_bytes()).map_err(|e| PlotError::Io { file: tmp.clone(), source: e })?;
         commit(&tmp, &svg)?;
         written.push(svg);
     }
@@ -349,10 +314,7 @@ pub(crate) fn titled<DB: DrawingBackend>(
     let mut y = 12;
     root.draw_text(
         title,
-        &tf.clone().pos(text_anchor::Pos::new(
-            text_anchor::HPos::Center,
-            text_anchor::VPos::Top,
-        )),
+        &tf.clone().pos(text_anchor::Pos::new(text_anchor::HPos::Center, text_anchor::VPos::Top)),
         (w as i32 / 2, y),
     )?;
     y += TITLE_PX as i32 + 8;
@@ -360,10 +322,7 @@ pub(crate) fn titled<DB: DrawingBackend>(
         let sf = fit_font(root, subtitle, SUBTITLE_PX, avail).color(&RGBColor(60, 60, 60));
         root.draw_text(
             subtitle,
-            &sf.pos(text_anchor::Pos::new(
-                text_anchor::HPos::Center,
-                text_anchor::VPos::Top,
-            )),
+            &sf.pos(text_anchor::Pos::new(text_anchor::HPos::Center, text_anchor::VPos::Top)),
             (w as i32 / 2, y),
         )?;
         y += SUBTITLE_PX as i32 + 8;
@@ -423,10 +382,7 @@ pub(crate) fn draw_marker<DB: DrawingBackend>(
             area.draw(&TriangleMarker::new(c, size + 1, color.filled()))?;
         }
         Marker::Square => {
-            area.draw(&Rectangle::new(
-                [(c.0 - size, c.1 - size), (c.0 + size, c.1 + size)],
-                color.filled(),
-            ))?;
+            area.draw(&Rectangle::new([(c.0 - size, c.1 - size), (c.0 + size, c.1 + size)], color.filled()))?;
         }
         Marker::Cross => {
             area.draw(&Cross::new(c, size, color.stroke_width(2)))?;
@@ -436,11 +392,7 @@ pub(crate) fn draw_marker<DB: DrawingBackend>(
 }
 
 /// Draws a vertical legend column into `area`, starting `top` px from its top.
-pub(crate) fn draw_legend<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    entries: &[Legend],
-    top: i32,
-) -> DResult {
+pub(crate) fn draw_legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, entries: &[Legend], top: i32) -> DResult {
     let (w, _) = area.dim_in_pixel();
     let x0 = 10;
     let sym_w = 36;
@@ -457,8 +409,7 @@ pub(crate) fn draw_legend<DB: DrawingBackend>(
                 area.draw_text(t, &f.pos(left), (x0, cy))?;
             }
             Legend::Note(t) => {
-                let f = fit_font(area, t, LEGEND_PX - 2.0, w - 2 * x0 as u32)
-                    .color(&RGBColor(70, 70, 70));
+                let f = fit_font(area, t, LEGEND_PX - 2.0, w - 2 * x0 as u32).color(&RGBColor(70, 70, 70));
                 area.draw_text(t, &f.pos(left), (x0, cy))?;
             }
             Legend::Line(c, width, dash, t) => {
@@ -478,30 +429,18 @@ pub(crate) fn draw_legend<DB: DrawingBackend>(
                 area.draw_text(t, &fit_font(area, t, LEGEND_PX, avail).pos(left), (tx, cy))?;
             }
             Legend::Swatch(c, t) => {
-                area.draw(&Rectangle::new(
-                    [(x0 + 6, cy - 9), (x0 + sym_w - 6, cy + 9)],
-                    c.filled(),
-                ))?;
-                area.draw(&Rectangle::new(
-                    [(x0 + 6, cy - 9), (x0 + sym_w - 6, cy + 9)],
-                    GREY.stroke_width(1),
-                ))?;
+                area.draw(&Rectangle::new([(x0 + 6, cy - 9), (x0 + sym_w - 6, cy + 9)], c.filled()))?;
+                area.draw(&Rectangle::new([(x0 + 6, cy - 9), (x0 + sym_w - 6, cy + 9)], GREY.stroke_width(1)))?;
                 area.draw_text(t, &fit_font(area, t, LEGEND_PX, avail).pos(left), (tx, cy))?;
             }
             Legend::Hatch(t) => {
                 let r = (x0 + 6, cy - 9, x0 + sym_w - 6, cy + 9);
                 draw_hatch(area, r)?;
-                area.draw(&Rectangle::new(
-                    [(r.0, r.1), (r.2, r.3)],
-                    GREY.stroke_width(1),
-                ))?;
+                area.draw(&Rectangle::new([(r.0, r.1), (r.2, r.3)], GREY.stroke_width(1)))?;
                 area.draw_text(t, &fit_font(area, t, LEGEND_PX, avail).pos(left), (tx, cy))?;
             }
             Legend::Empty(t) => {
-                area.draw(&Rectangle::new(
-                    [(x0 + 6, cy - 9), (x0 + sym_w - 6, cy + 9)],
-                    GREY.stroke_width(1),
-                ))?;
+                area.draw(&Rectangle::new([(x0 + 6, cy - 9), (x0 + sym_w - 6, cy + 9)], GREY.stroke_width(1)))?;
                 area.draw_text(t, &fit_font(area, t, LEGEND_PX, avail).pos(left), (tx, cy))?;
             }
         }
@@ -516,10 +455,7 @@ pub(crate) fn draw_hatch<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     (x0, y0, x1, y1): (i32, i32, i32, i32),
 ) -> DResult {
-    area.draw(&Rectangle::new(
-        [(x0, y0), (x1, y1)],
-        RGBColor(225, 225, 225).filled(),
-    ))?;
+    area.draw(&Rectangle::new([(x0, y0), (x1, y1)], RGBColor(225, 225, 225).filled()))?;
     let spacing = 7;
     let (w, h) = (x1 - x0, y1 - y0);
     // lines x - x0 + (y - y0) = s, i.e. going up-right

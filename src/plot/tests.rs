@@ -16,10 +16,7 @@ struct TempDir(PathBuf);
 impl TempDir {
     fn new(tag: &str) -> TempDir {
         let n = COUNTER.fetch_add(1, Ordering::SeqCst);
-        let p = std::env::temp_dir().join(format!(
-            "sweep-gpu-plot-test-{}-{tag}-{n}",
-            std::process::id()
-        ));
+        let p = std::env::temp_dir().join(format!("sweep-gpu-plot-test-{}-{tag}-{n}", std::process::id()));
         let _ = std::fs::remove_dir_all(&p);
         std::fs::create_dir_all(&p).unwrap();
         TempDir(p)
@@ -36,9 +33,7 @@ impl Drop for TempDir {
 
 const POINTS_HEADER: &str = "point_id,law,direction,speed_rad_s,clearance_um,eccentricity_um,mass_kg,damping_n_s_per_m,steps_per_rev,status,motion,x_half_p2p_um,y_half_p2p_um,x_max_dev_um,y_max_dev_um,x_mean_um,y_mean_um,x_peak_amp_um,x_peak_order,y_peak_amp_um,y_peak_order,x_amp_1x_um,y_amp_1x_um,x_amp_vc_um,y_amp_vc_um,max_deformation_um,validity_exceeded";
 
-const SPEEDS: [f64; 12] = [
-    100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0, 900.0, 1000.0, 1100.0, 1200.0,
-];
+const SPEEDS: [f64; 12] = [100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0, 900.0, 1000.0, 1100.0, 1200.0];
 const CLEARANCES: [f64; 4] = [10.0, 20.0, 40.0, 80.0];
 const ECCS: [f64; 2] = [10.0, 20.0];
 
@@ -126,8 +121,7 @@ fn write_poincare(dir: &Path) {
                         let off = if d == "up" { 0.3 } else { 0.0 };
                         let x = 5.0 + 0.004 * w + branch * (2.0 + off) + 0.01 * cl;
                         let y = -3.0 + 0.6 * x + 0.1 * (rev as f64).sin();
-                        writeln!(s, "{id},{law},{d},{w},{cl},15,500,{rev},{x},{y},1.0,2.0")
-                            .unwrap();
+                        writeln!(s, "{id},{law},{d},{w},{cl},15,500,{rev},{x},{y},1.0,2.0").unwrap();
                     }
                 }
             }
@@ -182,9 +176,7 @@ fn write_static(dir: &Path) {
         writeln!(s, "{d},{h},{c}").unwrap();
     }
     std::fs::write(dir.join(FIG3_CSV), s).unwrap();
-    let mut s = String::from(
-        "force_n,hertz_stiffness_n_per_mm,cubic_stiffness_n_per_mm,eq3_stiffness_n_per_mm\n",
-    );
+    let mut s = String::from("force_n,hertz_stiffness_n_per_mm,cubic_stiffness_n_per_mm,eq3_stiffness_n_per_mm\n");
     for i in 1..=80 {
         let f = i as f64 * 5000.0;
         let k3 = 0.117e4 * (f * 64.0 * 22.02f64).powf(1.0 / 3.0);
@@ -202,18 +194,13 @@ fn write_all(dir: &Path) {
 }
 
 fn opts_png_only() -> PlotOptions {
-    PlotOptions {
-        svg: false,
-        ..PlotOptions::default()
-    }
+    PlotOptions { svg: false, ..PlotOptions::default() }
 }
 
 /// Asserts that a PNG has `size` and is not blank: luminance variance above a threshold
 /// and more than one colour inside the central region (the plot area).
 fn assert_not_blank(path: &Path, size: (u32, u32)) {
-    let img = image::open(path)
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-        .to_rgb8();
+    let img = image::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).to_rgb8();
     assert_eq!(img.dimensions(), size, "{}", path.display());
     let (w, h) = img.dimensions();
     let mut sum = 0.0;
@@ -233,19 +220,11 @@ fn assert_not_blank(path: &Path, size: (u32, u32)) {
             colours.insert((p[0], p[1], p[2]));
         }
     }
-    assert!(
-        colours.len() > 1,
-        "{}: only {} colours in the plot area",
-        path.display(),
-        colours.len()
-    );
+    assert!(colours.len() > 1, "{}: only {} colours in the plot area", path.display(), colours.len());
 }
 
 fn names(paths: &[PathBuf]) -> BTreeSet<String> {
-    paths
-        .iter()
-        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
-        .collect()
+    paths.iter().map(|p| p.file_name().unwrap().to_string_lossy().into_owned()).collect()
 }
 
 #[test]
@@ -314,14 +293,7 @@ fn plot_dir_twice_gives_same_names() {
     let a = TempDir::new("twice-a");
     write_all(&a.0);
     let b = TempDir::new("twice-b");
-    for f in [
-        POINTS_CSV,
-        POINCARE_CSV,
-        SPECTRA_CSV,
-        TRACE_CSV,
-        FIG3_CSV,
-        FIG4_CSV,
-    ] {
+    for f in [POINTS_CSV, POINCARE_CSV, SPECTRA_CSV, TRACE_CSV, FIG3_CSV, FIG4_CSV] {
         std::fs::copy(a.0.join(f), b.0.join(f)).unwrap();
     }
     let opts = opts_png_only();
@@ -342,24 +314,13 @@ fn log_colour_and_single_axis_sweep() {
     for (i, w) in SPEEDS.iter().enumerate() {
         for law in ["hertz", "cubic"] {
             let x = amp(law, "up", *w, 20.0, 20.0, 0);
-            writeln!(
-                s,
-                "{i},{law},none,{w},20,20,500,5000,256,ok,P1,{x},{x},,,,,,,,,,,,,,false"
-            )
-            .unwrap();
+            writeln!(s, "{i},{law},none,{w},20,20,500,5000,256,ok,P1,{x},{x},,,,,,,,,,,,,,false").unwrap();
         }
     }
     std::fs::write(d.0.join(POINTS_CSV), s).unwrap();
-    let opts = PlotOptions {
-        log_color: true,
-        svg: false,
-        ..PlotOptions::default()
-    };
+    let opts = PlotOptions { log_color: true, svg: false, ..PlotOptions::default() };
     let got = names(&plot_dir(&d.0, &opts).unwrap());
-    let want: BTreeSet<String> = ["freq-amp_x.png", "freq-amp_y.png"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+    let want: BTreeSet<String> = ["freq-amp_x.png", "freq-amp_y.png"].iter().map(|s| s.to_string()).collect();
     assert_eq!(got, want);
     assert_not_blank(&d.0.join("figures/freq-amp_x.png"), FIGURE_SIZE);
 
@@ -394,19 +355,8 @@ fn missing_column_names_file_and_column() {
     assert!(msg.contains("x_half_p2p_um"), "{msg}");
 
     // A static file without its Eq. 3 column.
-    std::fs::write(
-        d.0.join(FIG4_CSV),
-        "force_n,hertz_stiffness_n_per_mm,cubic_stiffness_n_per_mm\n1,2,3\n",
-    )
-    .unwrap();
-    let err = plot_static(
-        None,
-        Some(&d.0.join(FIG4_CSV)),
-        &d.0.join("f"),
-        &opts_png_only(),
-    )
-    .unwrap_err()
-    .to_string();
+    std::fs::write(d.0.join(FIG4_CSV), "force_n,hertz_stiffness_n_per_mm,cubic_stiffness_n_per_mm\n1,2,3\n").unwrap();
+    let err = plot_static(None, Some(&d.0.join(FIG4_CSV)), &d.0.join("f"), &opts_png_only()).unwrap_err().to_string();
     assert!(err.contains("fig4_stiffness_force.csv"), "{err}");
     assert!(err.contains("eq3_stiffness_n_per_mm"), "{err}");
 }
@@ -421,13 +371,7 @@ fn malformed_value_names_file_column_and_line() {
     .unwrap();
     let err = plot_dir(&d.0, &opts_png_only()).unwrap_err();
     match &err {
-        PlotError::BadValue {
-            file,
-            line,
-            column,
-            value,
-            ..
-        } => {
+        PlotError::BadValue { file, line, column, value, .. } => {
             assert!(file.ends_with(TRACE_CSV));
             assert_eq!(*line, 3);
             assert_eq!(column, "x_um");
@@ -436,35 +380,22 @@ fn malformed_value_names_file_column_and_line() {
         other => panic!("wrong error {other:?}"),
     }
     let msg = err.to_string();
-    assert!(
-        msg.contains("trace.csv") && msg.contains("x_um") && msg.contains("line 3"),
-        "{msg}"
-    );
+    assert!(msg.contains("trace.csv") && msg.contains("x_um") && msg.contains("line 3"), "{msg}");
 
     // A bad status word in points.csv.
     let mut s = String::from(POINTS_HEADER);
     s.push_str("\n1,hertz,up,100,20,20,500,5000,256,okay,P1,1,1,,,,,,,,,,,,,,false\n");
     std::fs::write(d.0.join(POINTS_CSV), s).unwrap();
-    let msg = plot_points(&d.0.join(POINTS_CSV), &d.0.join("f"), &opts_png_only())
-        .unwrap_err()
-        .to_string();
-    assert!(
-        msg.contains("points.csv") && msg.contains("`status`") && msg.contains("line 2"),
-        "{msg}"
-    );
+    let msg = plot_points(&d.0.join(POINTS_CSV), &d.0.join("f"), &opts_png_only()).unwrap_err().to_string();
+    assert!(msg.contains("points.csv") && msg.contains("`status`") && msg.contains("line 2"), "{msg}");
 }
 
 #[test]
 fn missing_file_is_named() {
     let d = TempDir::new("nofile");
     let p = d.0.join(POINTS_CSV);
-    let msg = plot_points(&p, &d.0, &opts_png_only())
-        .unwrap_err()
-        .to_string();
-    assert!(
-        msg.contains("points.csv") && msg.contains("not found"),
-        "{msg}"
-    );
+    let msg = plot_points(&p, &d.0, &opts_png_only()).unwrap_err().to_string();
+    assert!(msg.contains("points.csv") && msg.contains("not found"), "{msg}");
     // plot_dir on an empty directory writes nothing and succeeds.
     assert!(plot_dir(&d.0, &opts_png_only()).unwrap().is_empty());
 }
@@ -484,12 +415,7 @@ fn spectrum_scaling_shows_cosine_amplitude() {
         .collect();
     let spec = amplitude_spectrum(&s, dt, w);
     assert!(spec.iter().all(|p| p.0 > 0.0), "DC must be excluded");
-    let at = |o: f64| {
-        spec.iter()
-            .find(|p| (p.0 - o).abs() < 1e-9)
-            .map(|p| p.1)
-            .unwrap()
-    };
+    let at = |o: f64| spec.iter().find(|p| (p.0 - o).abs() < 1e-9).map(|p| p.1).unwrap();
     assert!((at(2.0) - 3.0).abs() < 1e-9, "{}", at(2.0));
     assert!((at(1.0) - 0.5).abs() < 1e-9, "{}", at(1.0));
     assert!(at(3.0) < 1e-9);
@@ -512,10 +438,7 @@ fn number_formatting_and_colour_maps() {
     let hi = diverging(1.0);
     assert!(lo.2 > lo.0, "negative end is blue");
     assert!(hi.0 > hi.2, "positive end is red");
-    assert_eq!(
-        super::heatmap::log_ticks(1.0, 1000.0),
-        vec![1.0, 10.0, 100.0, 1000.0]
-    );
+    assert_eq!(super::heatmap::log_ticks(1.0, 1000.0), vec![1.0, 10.0, 100.0, 1000.0]);
     assert_eq!(super::heatmap::log_ticks(4.7, 29.0), vec![5.0, 10.0, 20.0]);
     let e = super::heatmap::edges(&[10.0, 20.0, 40.0]);
     assert_eq!(e, vec![5.0, 15.0, 30.0, 50.0]);

@@ -19,9 +19,7 @@ pub(crate) fn amplitude_spectrum(samples: &[f64], dt: f64, speed: f64) -> Vec<(f
     let s = &samples[samples.len() - m..];
     let mean = s.iter().sum::<f64>() / m as f64;
     let mut buf: Vec<Complex<f64>> = s.iter().map(|v| Complex::new(v - mean, 0.0)).collect();
-    FftPlanner::<f64>::new()
-        .plan_fft_forward(m)
-        .process(&mut buf);
+    FftPlanner::<f64>::new().plan_fft_forward(m).process(&mut buf);
     let shaft_hz = speed / (2.0 * std::f64::consts::PI);
     (1..=m / 2)
         .map(|k| {
@@ -105,14 +103,8 @@ pub(crate) fn trace_figures(
             Panel::new("time t [s]", "vertical displacement y [µm]"),
         ];
         let mut spec_panels = vec![
-            Panel::new(
-                "frequency / shaft speed [order]",
-                "x spectral amplitude [µm]",
-            ),
-            Panel::new(
-                "frequency / shaft speed [order]",
-                "y spectral amplitude [µm]",
-            ),
+            Panel::new("frequency / shaft speed [order]", "x spectral amplitude [µm]"),
+            Panel::new("frequency / shaft speed [order]", "y spectral amplitude [µm]"),
         ];
         for p in &mut spec_panels {
             p.x_range = Some((0.0, opts.max_order.max(0.5)));
@@ -126,17 +118,10 @@ pub(crate) fn trace_figures(
         let t_start = at.iter().map(|r| r.t).fold(f64::INFINITY, f64::min);
         let period = 2.0 * std::f64::consts::PI / speed;
         let shown_revs = opts.trace_revolutions;
-        let t_from = if shown_revs > 0 && speed > 0.0 {
-            (t_end - shown_revs as f64 * period).max(t_start)
-        } else {
-            t_start
-        };
+        let t_from =
+            if shown_revs > 0 && speed > 0.0 { (t_end - shown_revs as f64 * period).max(t_start) } else { t_start };
         let time_note = if t_from > t_start {
-            format!(
-                "last {shown_revs} revolutions of the record shown ({} to {} s)",
-                fmt_num(t_from),
-                fmt_num(t_end)
-            )
+            format!("last {shown_revs} revolutions of the record shown ({} to {} s)", fmt_num(t_from), fmt_num(t_end))
         } else {
             "whole record shown".to_string()
         };
@@ -155,10 +140,7 @@ pub(crate) fn trace_figures(
             let (m, revs) = window_len(n, dt, speed);
             if window_note.is_empty() {
                 window_note = if revs > 0 {
-                    format!(
-                        "FFT over the last {revs} revolutions ({m} samples, Δt = {} s)",
-                        fmt_num(dt)
-                    )
+                    format!("FFT over the last {revs} revolutions ({m} samples, Δt = {} s)", fmt_num(dt))
                 } else {
                     format!("FFT over all {m} samples (less than one revolution)")
                 };
@@ -168,29 +150,15 @@ pub(crate) fn trace_figures(
                     Coord::X => r.x,
                     Coord::Y => r.y,
                 };
-                let series: Vec<(f64, f64)> = pts
-                    .iter()
-                    .filter(|r| r.t >= t_from - 1e-12 * t_end.abs())
-                    .map(|r| (r.t, get(r)))
-                    .collect();
-                time_panels[k]
-                    .lines
-                    .push(Line::solid(decimate(&series, 2500), color, w));
+                let series: Vec<(f64, f64)> =
+                    pts.iter().filter(|r| r.t >= t_from - 1e-12 * t_end.abs()).map(|r| (r.t, get(r))).collect();
+                time_panels[k].lines.push(Line::solid(decimate(&series, 2500), color, w));
                 let samples: Vec<f64> = pts.iter().map(|r| get(r)).collect();
                 let spec = amplitude_spectrum(&samples, dt, speed);
-                let shown: Vec<(f64, f64)> = spec
-                    .iter()
-                    .copied()
-                    .filter(|p| p.0 <= opts.max_order.max(0.5) * 1.02)
-                    .collect();
+                let shown: Vec<(f64, f64)> =
+                    spec.iter().copied().filter(|p| p.0 <= opts.max_order.max(0.5) * 1.02).collect();
                 if let Some(pk) = spec.iter().copied().max_by(|a, b| a.1.total_cmp(&b.1)) {
-                    peaks.push(format!(
-                        "{} {}: {} µm at {}×",
-                        c.key(),
-                        law_name(law),
-                        fmt_num(pk.1),
-                        fmt_num(pk.0)
-                    ));
+                    peaks.push(format!("{} {}: {} µm at {}×", c.key(), law_name(law), fmt_num(pk.1), fmt_num(pk.0)));
                 }
                 let mut line = Line::solid(shown, color, w);
                 line.segments.retain(|s| s.len() >= 2);
@@ -200,9 +168,7 @@ pub(crate) fn trace_figures(
         let fixed = format!("ω = {} rad/s", fmt_num(speed));
         let fig = PanelFig {
             title: format!("Displacement response in x and y at {fixed} — {laws_txt}"),
-            subtitle: format!(
-                "{time_note}; x horizontal, y vertical (positive downward), mean included"
-            ),
+            subtitle: format!("{time_note}; x horizontal, y vertical (positive downward), mean included"),
             panels: time_panels,
             legend: legend_time,
             size: TALL_FIGURE_SIZE,
@@ -217,13 +183,7 @@ pub(crate) fn trace_figures(
             legend: legend_spec,
             size: TALL_FIGURE_SIZE,
         };
-        style::render(
-            &fig,
-            out,
-            &format!("trace-spectrum_{speed_key}"),
-            opts,
-            written,
-        )?;
+        style::render(&fig, out, &format!("trace-spectrum_{speed_key}"), opts, written)?;
     }
     Ok(())
 }
