@@ -1,0 +1,156 @@
+//! The CPU sweep engine: continuation branches and jumps, bit-identity with the
+//! single-trajectory integrator, thread-count independence, failure isolation.
+
+mod common;
+use common::*;
+use sweep_gpu::engine::cpu::CpuBackend;
+use sweep_gpu::integrate::Trajectory;
+use sweep_gpu::spec::Direction;
+use sweep_gpu::statics::equilibrium;
+
+const CONTINUATION: &str = r#"
+mode = "continuation"
+direction = "both"
+[laws]
+enabled = ["hertz"]
+[axes]
+speed_rad_s = { from = 300, to = 850, steps = 12 }
+clearance_um = 20
+[integration]
+transient_revs = 300
+settle_revs = 100
+record_revs = 32
+[output]
+dir = "unused"
+"#;
+
+#[test]
+fn run_up_and_run_down_agree_below_the_resonance_and_jump_above_it() {
+    let spec = spec(CONTINUATION);
+    let res = run(&spec, &CpuBackend);
+    let branch = |d: Direction| {
+        let mut v: Vec<(f64, f64)> =
+            res.iter().filter(|r| r.direction == d).map(|r| (r.job.point.speed_rad_s, x_amp_um(r))).collect();
+        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+        v
+    };
+    let (up, down) = (branch(Direction::Up), branch(Direction::Down));
+    assert_eq!(up.len(), 12);
+    let mut agree = 0;
+    let mut jump = 0;
+    for ((w, a_up), (_, a_down)) in up.iter().zip(&down) {
+        if *w <= 450.0 {
+            assert!(rel(*a_up, *a_down) < 0.02, "{w} rad/s: up {a_up:.2} µm vs down {a_down:.2} µm");
+            agree += 1;
+        }
+        if (650.0..=800.0).contains(w) {
+            // Hard-spring hysteresis: run-up stays on the large branch, run-down on the small.
+            assert!(a_up / a_down > 3.0, "{w} rad/s: up {a_up:.2} µm vs down {a_down:.2} µm");
+            jump += 1;
+        }
+    }
+    assert_eq!((agree, jump), (4, 4));
+}
+
+#[test]
+fn independent_points_match_the_single_trajectory_integrator_bit_for_bit() {
+    let spec = spec(
+        r#"
+[laws]
+enabled = ["hertz", "cubic"]
+[axes]
+speed_rad_s = [350, 720]
+[integration]
+transient_revs = 40
+record_revs = 16
+[output]
+dir = "unused"
+"#,
+    );
+    let res = run(&spec, &CpuBackend);
+    assert_eq!(res.len(), 4);
+    for r in &res {
+        let sys = r.job.system;
+        let eq = equilibrium(&sys, 0.0).unwrap();
+        let mut t = Trajectory::new(&sys, r.job.point.speed_rad_s, r.job.steps_per_rev, [eq.x_m, eq.y_m, 0.0, 0.0]);
+        t.run(40, |_| {}).unwrap();
+        let mut strobe = Vec::new();
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        t.run(16, |v| {
+            if v.step == 0 {
+                strobe.push(*v.state);
+            }
+            lo = lo.min(v.state[0]);
+            hi = hi.max(v.state[0]);
+        })
+        .unwrap();
+        assert_eq!(r.strobe, strobe, "strobe points differ");
+        let x = r.steady.unwrap().x;
+        assert_eq!(x.half_peak_to_peak.unwrap().to_bits(), (0.5 * (hi - lo)).to_bits());
+    }
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let spec = spec(CONTINUATION);
+    let two = run(&spec, &CpuBackend);
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| run(&spec, &CpuBackend));
+    assert_eq!(one, two);
+}
+
+#[test]
+fn a_diverging_point_is_flagged_and_the_others_finish() {
+    // e = 2 mm at 1000 rad/s pushes the cubic law past 2.26 mm where its force turns
+    // negative: the shaft leaves the bearing. Hertz keeps it.
+    let spec = spec(
+        r#"
+[laws]
+enabled = ["hertz", "cubic"]
+[axes]
+speed_rad_s = [300, 1000]
+eccentricity_um = 2000
+[integration]
+transient_revs = 50
+record_revs = 16
+[output]
+dir = "unused"
+"#,
+    );
+    let res = run(&spec, &CpuBackend);
+    let failed: Vec<_> = res.iter().filter(|r| r.failure.is_some()).collect();
+    assert_eq!(failed.len(), 1, "statuses: {:?}", res.iter().map(|r| r.status()).collect::<Vec<_>>());
+    assert_eq!((failed[0].job.system.law.name(), failed[0].job.point.speed_rad_s), ("cubic", 1000.0));
+    assert_eq!(failed[0].status(), "diverged");
+    assert!(failed[0].steady.is_none());
+    for r in res.iter().filter(|r| r.failure.is_none()) {
+        assert!(x_amp_um(r) > 0.0);
+    }
+    // The diverged point carries no deformation claim; the finished ones stayed in range.
+    assert!(res.iter().all(|r| !r.validity_exceeded), "no finished point left the fit range");
+}
+
+#[test]
+fn leaving_the_cubic_fit_range_is_flagged() {
+    // Without its negative cubic term the law stays monotonic, so the shaft survives 2 mm of
+    // unbalance at 1000 rad/s while its balls deform far past the fit's 1000 µm.
+    let spec = spec(
+        r#"
+[laws]
+enabled = ["cubic"]
+cubic_a_n_per_m3 = 0
+[axes]
+speed_rad_s = [200, 1000]
+eccentricity_um = 2000
+[integration]
+transient_revs = 50
+record_revs = 16
+[output]
+dir = "unused"
+"#,
+    );
+    let res = run(&spec, &CpuBackend);
+    let (slow, fast) = (&res[0], &res[1]);
+    assert!(slow.failure.is_none() && fast.failure.is_none());
+    assert!(slow.max_deformation_m < 1000e-6 && !slow.validity_exceeded, "{}", slow.max_deformation_m);
+    assert!(fast.max_deformation_m > 1000e-6 && fast.validity_exceeded, "{}", fast.max_deformation_m);
+}
