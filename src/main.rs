@@ -81,6 +81,7 @@ enum LawChoice {
 }
 
 #[derive(Args)]
+#[command(allow_negative_numbers = true)]
 struct TraceArgs {
     /// Contact law(s), with the paper's per-ball coefficients.
     #[arg(long, value_enum, default_value = "both")]

@@ -1,0 +1,128 @@
+//! End to end through the binary: the main job on sweeps/quick.toml, bad input, figures.
+
+use assert_cmd::Command;
+use predicates::prelude::*;
+use predicates::str::contains;
+use std::path::Path;
+use sweep_gpu::results::{POINCARE_COLUMNS, POINTS_COLUMNS, SPECTRA_COLUMNS};
+
+fn bin() -> Command {
+    Command::cargo_bin("sweep-gpu").unwrap()
+}
+
+fn csv(path: &Path) -> (Vec<String>, Vec<csv::StringRecord>) {
+    let mut r = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let header = r.headers().unwrap().iter().map(str::to_string).collect();
+    (header, r.records().map(Result::unwrap).collect())
+}
+
+#[test]
+fn run_quick_writes_every_file_with_the_documented_columns_and_rows() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("quick");
+    bin()
+        .args(["run", "sweeps/quick.toml", "--backend", "cpu", "--quiet", "--out"])
+        .arg(&out)
+        .assert()
+        .success()
+        .stdout(contains("72 rows (0 failed)"));
+    let (h, rows) = csv(&out.join("points.csv"));
+    assert_eq!(h, POINTS_COLUMNS);
+    assert_eq!(rows.len(), 12 * 3 * 2, "12 speeds × 3 clearances × 2 laws");
+    let status = h.iter().position(|c| c == "status").unwrap();
+    assert!(rows.iter().all(|r| &r[status] == "ok"));
+    let amp = h.iter().position(|c| c == "x_half_p2p_um").unwrap();
+    assert!(rows.iter().all(|r| r[amp].parse::<f64>().unwrap() > 0.0));
+    let (h, rows) = csv(&out.join("poincare.csv"));
+    assert_eq!(h, POINCARE_COLUMNS);
+    assert_eq!(rows.len(), 72 * 64, "one sample per recorded revolution");
+    let (h, rows) = csv(&out.join("spectra.csv"));
+    assert_eq!(h, SPECTRA_COLUMNS);
+    assert_eq!(rows.len(), 72 * 2 * (64 * 32 / 2), "one-sided bins of x and y");
+    let manifest: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["rows"], 72);
+    assert_eq!(manifest["spec"]["name"], "quick");
+    assert_eq!(manifest["points_by_backend"]["cpu"], 72);
+    assert!(manifest["failures"].as_array().unwrap().is_empty());
+    let figures = std::fs::read_dir(out.join("figures")).unwrap().count();
+    assert!(figures >= 20, "{figures} figure files");
+    // No temporary file is left behind.
+    assert!(std::fs::read_dir(&out).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().contains("partial")));
+}
+
+#[test]
+fn a_broken_spec_exits_2_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dir.path().join("bad.toml");
+    std::fs::write(&spec, "[axes]\nspeed_rad_s = 300\nmass_kg = -5\n").unwrap();
+    bin()
+        .args(["run"])
+        .arg(&spec)
+        .assert()
+        .code(2)
+        .stderr(contains("axes.mass_kg").and(contains("-5")).and(contains("from 0.000001")));
+    std::fs::write(&spec, "[axes]\nsped_rad_s = 300\n").unwrap();
+    bin().args(["check"]).arg(&spec).assert().code(2).stderr(contains("did you mean `axes.speed_rad_s`?"));
+    bin().args(["run", "no/such/spec.toml"]).assert().code(2).stderr(contains("no/such/spec.toml"));
+}
+
+#[test]
+fn bad_trace_arguments_exit_2() {
+    bin().args(["trace", "--speed-rad-s", "-3"]).assert().code(2).stderr(contains("speed_rad_s"));
+    bin()
+        .args(["trace", "--speed-rad-s", "300", "--mass-kg", "-1"])
+        .assert()
+        .code(2)
+        .stderr(contains("rotor.mass_kg").and(contains("-1")));
+}
+
+#[test]
+fn static_and_trace_write_their_tables_and_figures() {
+    let dir = tempfile::tempdir().unwrap();
+    let st = dir.path().join("static");
+    bin()
+        .args(["static", "--out"])
+        .arg(&st)
+        .assert()
+        .success()
+        .stdout(contains("ce [N/m]").and(contains("n = 8 balls, d = 22.02 mm")));
+    let (h, rows) = csv(&st.join("fig3_force_deformation.csv"));
+    assert_eq!(h, ["deformation_um", "hertz_force_n", "cubic_force_n"]);
+    assert_eq!(rows.len(), 101);
+    let tr = dir.path().join("trace");
+    bin()
+        .args(["trace", "--speed-rad-s", "500", "--transient-revs", "50", "--record-revs", "4", "--out"])
+        .arg(&tr)
+        .assert()
+        .success()
+        .stdout(contains("hertz").and(contains("cubic")).and(contains("half peak-to-peak")));
+    let (h, rows) = csv(&tr.join("trace.csv"));
+    assert_eq!(h, ["law", "speed_rad_s", "t_s", "x_um", "y_um", "vx_mm_s", "vy_mm_s"]);
+    assert_eq!(rows.len(), 2 * 4 * 256);
+    for d in [&st, &tr] {
+        assert!(std::fs::read_dir(d.join("figures")).unwrap().count() >= 4);
+    }
+}
+
+#[test]
+fn plot_redraws_from_csv_alone_and_names_a_broken_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    bin().args(["run", "sweeps/quick.toml", "--backend", "cpu", "-q", "--out"]).arg(&out).assert().success();
+    let names = |d: &Path| {
+        let mut v: Vec<String> =
+            std::fs::read_dir(d.join("figures")).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+        v.sort();
+        v
+    };
+    let first = names(&out);
+    std::fs::remove_dir_all(out.join("figures")).unwrap();
+    bin().arg("plot").arg(&out).assert().success();
+    assert_eq!(names(&out), first);
+    // Break a column of points.csv.
+    let p = out.join("points.csv");
+    let text = std::fs::read_to_string(&p).unwrap().replacen("x_half_p2p_um", "x_half_um", 1);
+    std::fs::write(&p, text).unwrap();
+    bin().arg("plot").arg(&out).assert().code(2).stderr(contains("points.csv").and(contains("x_half_p2p_um")));
+    bin().arg("plot").arg(dir.path().join("empty")).assert().code(2);
+}
