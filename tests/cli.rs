@@ -39,7 +39,8 @@ fn run_quick_writes_every_file_with_the_documented_columns_and_rows() {
     let (h, rows) = csv(&out.join("spectra.csv"));
     assert_eq!(h, SPECTRA_COLUMNS);
     assert_eq!(rows.len(), 72 * 2 * (64 * 32 / 2), "one-sided bins of x and y");
-    let manifest: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap()).unwrap();
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(manifest["rows"], 72);
     assert_eq!(manifest["spec"]["name"], "quick");
     assert_eq!(manifest["points_by_backend"]["cpu"], 72);
@@ -110,8 +111,10 @@ fn plot_redraws_from_csv_alone_and_names_a_broken_file() {
     let out = dir.path().join("run");
     bin().args(["run", "sweeps/quick.toml", "--backend", "cpu", "-q", "--out"]).arg(&out).assert().success();
     let names = |d: &Path| {
-        let mut v: Vec<String> =
-            std::fs::read_dir(d.join("figures")).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+        let mut v: Vec<String> = std::fs::read_dir(d.join("figures"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
         v.sort();
         v
     };

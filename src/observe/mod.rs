@@ -95,7 +95,7 @@ impl SteadyState {
         Ok(Self {
             x: AxisObservables::compute(x.0, x.1, analyzer, vc_order)?,
             y: AxisObservables::compute(y.0, y.1, analyzer, vc_order)?,
-            motion: rule.label(strobe),
+            motion: rule.label_forced(strobe, &[vc_order]),
         })
     }
 

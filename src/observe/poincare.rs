@@ -116,6 +116,9 @@ pub struct LabelRule {
     pub qp_max_gap_rad: f64,
     /// Largest mean radial misfit against angular neighbours, as a fraction of `S`.
     pub qp_roughness: f64,
+    /// Largest mean step, as a fraction of `S`, between points ordered by the phase of a known
+    /// forcing order (see [`LabelRule::label_forced`]).
+    pub qp_phase_step: f64,
 }
 
 impl Default for LabelRule {
@@ -129,6 +132,7 @@ impl Default for LabelRule {
             qp_min_points: 64,
             qp_max_gap_rad: std::f64::consts::FRAC_PI_3,
             qp_roughness: 0.03,
+            qp_phase_step: 0.15,
         }
     }
 }
@@ -139,6 +143,40 @@ pub fn label_motion(points: &[(f64, f64)]) -> Motion {
 }
 
 impl LabelRule {
+    /// Labels a stroboscopic section of a response driven at the non-integer `orders` (× the
+    /// strobe frequency), such as the ball-pass order `Nb κ`: besides the rule of
+    /// [`LabelRule::label`], a section is quasi-periodic when the points, sorted by the phase
+    /// `frac(i · order)` that a two-frequency torus maps continuously onto its curve, follow
+    /// each other in steps averaging at most `qp_phase_step` (0.15) of `S`. This catches
+    /// closed curves that are not star-shaped (figure-eights, folded sections).
+    pub fn label_forced(&self, points: &[(f64, f64)], orders: &[f64]) -> Motion {
+        let plain = self.label(points);
+        if plain != Motion::Irregular {
+            return plain;
+        }
+        let n = points.len();
+        let c =
+            (points.iter().map(|p| p.0).sum::<f64>() / n as f64, points.iter().map(|p| p.1).sum::<f64>() / n as f64);
+        let spread = (points.iter().map(|p| (p.0 - c.0).powi(2) + (p.1 - c.1).powi(2)).sum::<f64>() / n as f64).sqrt();
+        let on_torus = orders.iter().filter(|o| o.is_finite() && o.fract() != 0.0).any(|&order| {
+            let mut idx: Vec<usize> = (0..n).collect();
+            idx.sort_by(|&a, &b| (a as f64 * order).fract().total_cmp(&(b as f64 * order).fract()));
+            let step = (0..n)
+                .map(|j| {
+                    let (p, q) = (points[idx[j]], points[idx[(j + 1) % n]]);
+                    (p.0 - q.0).hypot(p.1 - q.1)
+                })
+                .sum::<f64>()
+                / n as f64;
+            step <= self.qp_phase_step * spread
+        });
+        if on_torus {
+            Motion::QuasiPeriodic
+        } else {
+            Motion::Irregular
+        }
+    }
+
     /// Labels a stroboscopic section (module docs give the rule).
     pub fn label(&self, points: &[(f64, f64)]) -> Motion {
         let n = points.len();
@@ -343,6 +381,22 @@ mod tests {
             })
             .collect();
         assert_eq!(label_motion(&pts), Motion::QuasiPeriodic);
+    }
+
+    #[test]
+    fn a_folded_torus_section_is_quasi_periodic_when_its_forcing_order_is_known() {
+        // A figure-eight traced at the ball-pass order 3.0789: not star-shaped about its centre.
+        let order = 3.0789;
+        let pts: Vec<(f64, f64)> = (0..64)
+            .map(|i| {
+                let t = TAU * (i as f64 * order).fract();
+                (5.0 * t.sin(), 40.0 + 2.0 * (2.0 * t).sin())
+            })
+            .collect();
+        assert_eq!(LabelRule::default().label(&pts), Motion::Irregular);
+        assert_eq!(LabelRule::default().label_forced(&pts, &[order]), Motion::QuasiPeriodic);
+        // Chaos stays irregular whatever order is offered.
+        assert_eq!(LabelRule::default().label_forced(&henon(200), &[order]), Motion::Irregular);
     }
 
     #[test]

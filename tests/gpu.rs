@@ -1,0 +1,187 @@
+//! The WGSL backend against the f64 CPU reference on steady-state observables (issue: GPU
+//! backend). Runs on any adapter; on a machine without one the tests say they were skipped,
+//! unless SWEEP_GPU_REQUIRE_ADAPTER=1 (CI) makes that a failure.
+
+mod common;
+use common::*;
+use std::sync::{Arc, OnceLock};
+use sweep_gpu::engine::cpu::CpuBackend;
+use sweep_gpu::engine::gpu::GpuBackend;
+use sweep_gpu::engine::PointResult;
+use sweep_gpu::gpu::{GpuContext, Precision};
+use sweep_gpu::observe::{AxisObservables, Motion};
+use sweep_gpu::spec::Direction;
+
+fn ctx() -> Option<Arc<GpuContext>> {
+    static CTX: OnceLock<Result<Arc<GpuContext>, String>> = OnceLock::new();
+    match CTX.get_or_init(|| GpuContext::from_env().map(Arc::new).map_err(|e| e.to_string())) {
+        Ok(c) => Some(c.clone()),
+        Err(e) if std::env::var("SWEEP_GPU_REQUIRE_ADAPTER").as_deref() == Ok("1") => {
+            panic!("SWEEP_GPU_REQUIRE_ADAPTER=1 but no GPU adapter: {e}")
+        }
+        Err(e) => {
+            eprintln!("GPU test skipped: no adapter ({e})");
+            None
+        }
+    }
+}
+
+fn gpu(precision: Precision) -> Option<GpuBackend> {
+    let c = ctx()?;
+    if precision == Precision::F64 && !c.has_f64() {
+        eprintln!("f64 GPU test skipped: {} lacks SHADER_F64", c.summary.name);
+        return None;
+    }
+    Some(GpuBackend::new(c, precision))
+}
+
+/// 256 points: both laws, 100–1200 rad/s (below the VC resonance to above the unbalance
+/// resonance), four clearances, two masses.
+const GRID: &str = r#"
+[laws]
+enabled = ["hertz", "cubic"]
+[axes]
+speed_rad_s = { from = 100, to = 1200, steps = 16 }
+clearance_um = [10, 20, 40, 80]
+mass_kg = [250, 1000]
+[integration]
+transient_revs = 300
+record_revs = 64
+[output]
+dir = "unused"
+"#;
+
+/// Worst relative differences of the observables one coordinate (means relative to
+/// |mean| + half peak-to-peak, since a mean can sit at 0).
+fn axis_error(a: &AxisObservables, b: &AxisObservables) -> f64 {
+    let amp = b.half_peak_to_peak.unwrap();
+    let r = |x: Option<f64>, y: Option<f64>, scale: f64| (x.unwrap() - y.unwrap()).abs() / scale;
+    [
+        r(a.half_peak_to_peak, b.half_peak_to_peak, amp),
+        r(a.mean, b.mean, b.mean.unwrap().abs() + amp),
+        r(a.amplitude_1x, b.amplitude_1x, b.amplitude_1x.unwrap()),
+        r(a.peak.map(|p| p.amplitude), b.peak.map(|p| p.amplitude), b.peak.unwrap().amplitude),
+    ]
+    .into_iter()
+    .fold(0.0, f64::max)
+}
+
+/// Compares GPU with CPU results; returns (worst error, points compared, irregular skipped).
+fn compare(gpu: &[PointResult], cpu: &[PointResult]) -> (f64, usize, usize) {
+    assert_eq!(gpu.len(), cpu.len());
+    let (mut worst, mut n, mut skipped) = (0.0f64, 0, 0);
+    for (g, c) in gpu.iter().zip(cpu) {
+        assert_eq!(g.job.point, c.job.point);
+        assert_eq!(g.failure, c.failure, "failure flags differ at {:?}", c.job.point);
+        let (Some(gs), Some(cs)) = (g.steady, c.steady) else { continue };
+        if cs.motion == Motion::Irregular || gs.motion == Motion::Irregular {
+            skipped += 1;
+            continue;
+        }
+        let e = axis_error(&gs.x, &cs.x).max(axis_error(&gs.y, &cs.y));
+        if e > worst {
+            worst = e;
+        }
+        n += 1;
+    }
+    (worst, n, skipped)
+}
+
+#[test]
+fn f32_kernel_matches_the_f64_reference_on_256_points() {
+    let Some(g) = gpu(Precision::F32) else { return };
+    let spec = spec(GRID);
+    assert_eq!(spec.n_points(), 256);
+    let (worst, n, skipped) = compare(&run(&spec, &g), &run(&spec, &CpuBackend));
+    eprintln!("f32 GPU vs f64 CPU: worst relative difference {worst:.2e} over {n} points; {skipped} irregular points excluded");
+    assert!(n >= 100, "too few comparable points: {n}");
+    assert!(worst < 1e-3, "worst {worst:.3e}");
+}
+
+#[test]
+fn f64_kernel_matches_the_f64_reference_to_1e_9() {
+    let Some(g) = gpu(Precision::F64) else { return };
+    let spec = spec(GRID);
+    let (worst, n, skipped) = compare(&run(&spec, &g), &run(&spec, &CpuBackend));
+    eprintln!(
+        "f64 GPU vs f64 CPU: worst relative difference {worst:.2e} over {n} points; {skipped} irregular excluded"
+    );
+    assert!(worst < 1e-9, "worst {worst:.3e}");
+}
+
+#[test]
+fn continuation_on_the_gpu_reproduces_both_branches_and_the_jump() {
+    let Some(g) = gpu(Precision::F32) else { return };
+    let spec = spec(
+        r#"
+mode = "continuation"
+[laws]
+enabled = ["hertz", "cubic"]
+[axes]
+speed_rad_s = { from = 300, to = 850, steps = 12 }
+[integration]
+transient_revs = 300
+settle_revs = 100
+record_revs = 32
+[output]
+dir = "unused"
+"#,
+    );
+    let (gr, cr) = (run(&spec, &g), run(&spec, &CpuBackend));
+    let mut jumps = 0;
+    for (a, b) in gr.iter().zip(&cr) {
+        assert_eq!((a.direction, a.job.point), (b.direction, b.job.point));
+        let (ga, ca) = (x_amp_um(a), x_amp_um(b));
+        assert!(rel(ga, ca) < 1e-3, "{:?} {} rad/s: gpu {ga} µm, cpu {ca} µm", b.direction, b.job.point.speed_rad_s);
+        if b.direction == Direction::Up {
+            let down = cr.iter().find(|d| d.direction == Direction::Down && d.job.point == b.job.point).unwrap();
+            if ca / x_amp_um(down) > 3.0 {
+                jumps += 1;
+            }
+        }
+    }
+    assert!(jumps >= 4, "the hysteresis window is there on both backends ({jumps} speeds)");
+}
+
+#[test]
+fn a_long_f32_run_still_agrees() {
+    let Some(g) = gpu(Precision::F32) else { return };
+    let spec = spec(
+        r#"
+[laws]
+enabled = ["hertz", "cubic"]
+[axes]
+speed_rad_s = [250, 450, 900]
+[integration]
+transient_revs = 2400
+record_revs = 64
+[output]
+dir = "unused"
+"#,
+    );
+    let (worst, n, _) = compare(&run(&spec, &g), &run(&spec, &CpuBackend));
+    eprintln!("2464-revolution f32 run: worst relative difference {worst:.2e} over {n} points");
+    assert!(n >= 3 && worst < 1e-3, "worst {worst:.3e} over {n}");
+}
+
+#[test]
+fn a_batch_split_into_sub_batches_gives_the_same_answers() {
+    let Some(mut g) = gpu(Precision::F32) else { return };
+    let spec = spec(
+        r#"
+[laws]
+enabled = ["hertz", "cubic"]
+[axes]
+speed_rad_s = { from = 200, to = 900, steps = 15 }
+[integration]
+transient_revs = 40
+record_revs = 16
+[output]
+dir = "unused"
+"#,
+    );
+    let whole = run(&spec, &g);
+    g.max_lanes_per_sub_batch = Some(7);
+    let split = run(&spec, &g);
+    assert_eq!(whole, split);
+}
