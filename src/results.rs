@@ -3,7 +3,7 @@
 
 use crate::engine::PointResult;
 use crate::observe::AxisObservables;
-use crate::output::{num, write_atomic, write_csv};
+use crate::output::{num, write_atomic, AtomicCsv};
 use crate::spec::Spec;
 use anyhow::Result;
 use serde::Serialize;
@@ -95,80 +95,87 @@ fn id_fields(id: usize, r: &PointResult) -> [String; 7] {
     ]
 }
 
-/// Writes `points.csv` (and `poincare.csv`, `spectra.csv` when asked) into `dir`.
-pub fn write_tables(dir: &Path, spec: &Spec, results: &[PointResult]) -> Result<Vec<PathBuf>> {
-    let mut written = Vec::new();
-    let path = dir.join("points.csv");
-    write_csv(
-        &path,
-        POINTS_COLUMNS,
-        results.iter().enumerate().map(|(id, r)| {
-            let ids = id_fields(id, r);
-            let x = axis_fields(r.steady.as_ref().map(|s| &s.x));
-            let y = axis_fields(r.steady.as_ref().map(|s| &s.y));
-            let mut row: Vec<String> = ids.to_vec();
-            row.push(num(r.job.system.rotor.damping_n_s_per_m));
-            row.push(r.job.steps_per_rev.to_string());
-            row.push(r.status().to_string());
-            row.push(r.motion().map_or("failed".to_string(), |m| m.to_string()));
-            for i in 0..7 {
-                row.push(x[i].clone());
-                row.push(y[i].clone());
-            }
-            // x/y interleaved above gives half_p2p, max_dev, mean pairs; the peak columns are
-            // grouped per coordinate, so reorder those four.
-            let (xa, xo, ya, yo) = (x[3].clone(), x[4].clone(), y[3].clone(), y[4].clone());
-            row.splice(17..21, [xa, xo, ya, yo]);
-            row.push(if r.max_deformation_m.is_finite() { num(r.max_deformation_m * UM) } else { String::new() });
-            row.push(r.validity_exceeded.to_string());
-            row.push(r.backend.clone());
-            row
-        }),
-    )?;
-    written.push(path);
-    if spec.output.poincare {
-        let path = dir.join("poincare.csv");
-        write_csv(
-            &path,
-            POINCARE_COLUMNS,
-            results.iter().enumerate().flat_map(|(id, r)| {
-                r.strobe.iter().enumerate().map(move |(rev, s)| {
+/// The row of `points.csv` for result `r` with id `id`.
+fn points_row(id: usize, r: &PointResult) -> Vec<String> {
+    let x = axis_fields(r.steady.as_ref().map(|s| &s.x));
+    let y = axis_fields(r.steady.as_ref().map(|s| &s.y));
+    let mut row: Vec<String> = id_fields(id, r).to_vec();
+    row.push(num(r.job.system.rotor.damping_n_s_per_m));
+    row.push(r.job.steps_per_rev.to_string());
+    row.push(r.status().to_string());
+    row.push(r.motion().map_or("failed".to_string(), |m| m.to_string()));
+    // half_p2p, max_dev and mean alternate x/y; the peak columns are grouped per coordinate.
+    for i in 0..3 {
+        row.extend([x[i].clone(), y[i].clone()]);
+    }
+    row.extend([x[3].clone(), x[4].clone(), y[3].clone(), y[4].clone()]);
+    for i in 5..7 {
+        row.extend([x[i].clone(), y[i].clone()]);
+    }
+    row.push(num(r.max_deformation_m * UM));
+    row.push(r.validity_exceeded.to_string());
+    row.push(r.backend.clone());
+    row
+}
+
+/// `points.csv`, `poincare.csv` and `spectra.csv` (as the spec asks), written as results come
+/// in and renamed into place only by [`TableWriter::commit`].
+pub struct TableWriter {
+    points: AtomicCsv,
+    poincare: Option<AtomicCsv>,
+    spectra: Option<AtomicCsv>,
+    next_id: usize,
+}
+
+impl TableWriter {
+    pub fn create(dir: &Path, spec: &Spec) -> Result<Self> {
+        Ok(TableWriter {
+            points: AtomicCsv::create(&dir.join("points.csv"), POINTS_COLUMNS)?,
+            poincare: match spec.output.poincare {
+                true => Some(AtomicCsv::create(&dir.join("poincare.csv"), POINCARE_COLUMNS)?),
+                false => None,
+            },
+            spectra: match spec.output.spectra {
+                true => Some(AtomicCsv::create(&dir.join("spectra.csv"), SPECTRA_COLUMNS)?),
+                false => None,
+            },
+            next_id: 0,
+        })
+    }
+
+    /// Appends `results`, numbering them on from the previous call.
+    pub fn write(&mut self, results: &[PointResult]) -> Result<()> {
+        for r in results {
+            let id = self.next_id;
+            self.next_id += 1;
+            self.points.row(points_row(id, r))?;
+            if let Some(f) = &mut self.poincare {
+                for (rev, s) in r.strobe.iter().enumerate() {
                     let mut row = id_fields(id, r).to_vec();
                     row.extend([rev.to_string(), num(s[0] * UM), num(s[1] * UM), num(s[2] * 1e3), num(s[3] * 1e3)]);
-                    row
-                })
-            }),
-        )?;
-        written.push(path);
-    }
-    if spec.output.spectra {
-        let path = dir.join("spectra.csv");
-        write_csv(
-            &path,
-            SPECTRA_COLUMNS,
-            results.iter().enumerate().flat_map(|(id, r)| {
+                    f.row(row)?;
+                }
+            }
+            if let (Some(f), Some((sx, sy))) = (&mut self.spectra, &r.spectra) {
                 let ids = id_fields(id, r);
-                r.spectra.iter().flat_map(move |(sx, sy)| {
-                    let ids = ids.clone();
-                    [("x", sx), ("y", sy)].into_iter().flat_map(move |(coord, sp)| {
-                        let ids = ids.clone();
-                        sp.iter().map(move |(order, amp)| {
-                            vec![
-                                ids[0].clone(),
-                                ids[1].clone(),
-                                ids[2].clone(),
-                                coord.to_string(),
-                                num(*order),
-                                num(amp * UM),
-                            ]
-                        })
-                    })
-                })
-            }),
-        )?;
-        written.push(path);
+                for (coord, sp) in [("x", sx), ("y", sy)] {
+                    for (order, amp) in sp {
+                        f.row([ids[0].as_str(), &ids[1], &ids[2], coord, &num(*order), &num(amp * UM)])?;
+                    }
+                }
+            }
+        }
+        Ok(())
     }
-    Ok(written)
+
+    /// Renames every file into place; returns their paths.
+    pub fn commit(self) -> Result<Vec<PathBuf>> {
+        let mut files = vec![self.points.commit()?];
+        for f in [self.poincare, self.spectra].into_iter().flatten() {
+            files.push(f.commit()?);
+        }
+        Ok(files)
+    }
 }
 
 /// A failed point, as listed in the manifest.
@@ -203,44 +210,41 @@ pub struct Manifest<'a> {
 }
 
 impl<'a> Manifest<'a> {
-    pub fn new(
-        spec: &'a Spec,
-        backend: String,
-        results: &[PointResult],
-        total_rk4_steps: u64,
-        wall_time_s: f64,
-    ) -> Self {
-        let mut points_by_backend = std::collections::BTreeMap::new();
-        for r in results {
-            *points_by_backend.entry(r.backend.clone()).or_insert(0) += 1;
-        }
-        let failures = results
-            .iter()
-            .enumerate()
-            .filter(|(_, r)| r.failure.is_some())
-            .map(|(id, r)| FailedPoint {
-                point_id: id,
-                law: r.job.system.law.name(),
-                direction: r.direction.name(),
-                speed_rad_s: r.job.point.speed_rad_s,
-                clearance_um: r.job.point.clearance_um,
-                eccentricity_um: r.job.point.eccentricity_um,
-                mass_kg: r.job.point.mass_kg,
-                status: r.status(),
-            })
-            .collect();
+    pub fn new(spec: &'a Spec, backend: String, total_rk4_steps: u64) -> Self {
         Manifest {
             tool: "sweep-gpu",
             version: env!("CARGO_PKG_VERSION"),
             spec,
             backend,
-            points_by_backend,
-            rows: results.len(),
+            points_by_backend: Default::default(),
+            rows: 0,
             total_rk4_steps,
-            wall_time_s,
-            failures,
-            validity_exceeded_rows: results.iter().filter(|r| r.validity_exceeded).count(),
+            wall_time_s: 0.0,
+            failures: Vec::new(),
+            validity_exceeded_rows: 0,
             notes: Vec::new(),
+        }
+    }
+
+    /// Accounts for `results`, the rows numbered from `self.rows` on.
+    pub fn add(&mut self, results: &[PointResult]) {
+        for r in results {
+            let id = self.rows;
+            self.rows += 1;
+            *self.points_by_backend.entry(r.backend.clone()).or_insert(0) += 1;
+            self.validity_exceeded_rows += r.validity_exceeded as usize;
+            if r.failure.is_some() {
+                self.failures.push(FailedPoint {
+                    point_id: id,
+                    law: r.job.system.law.name(),
+                    direction: r.direction.name(),
+                    speed_rad_s: r.job.point.speed_rad_s,
+                    clearance_um: r.job.point.clearance_um,
+                    eccentricity_um: r.job.point.eccentricity_um,
+                    mass_kg: r.job.point.mass_kg,
+                    status: r.status(),
+                });
+            }
         }
     }
 

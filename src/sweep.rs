@@ -2,10 +2,11 @@
 
 use crate::engine::{self, cpu::CpuBackend, gpu::GpuBackend, Backend};
 use crate::error::InputError;
-use crate::gpu::{AdapterChoice, GpuContext};
+use crate::gpu::batch::memory_plan;
+use crate::gpu::{measure_throughput, AdapterChoice, BatchConfig, GpuContext};
 use crate::model::ContactLaw;
 use crate::output::ensure_dir;
-use crate::results::{write_tables, Manifest};
+use crate::results::{Manifest, TableWriter};
 use crate::spec::Spec;
 use crate::spec::{BackendChoice, Precision};
 use anyhow::Result;
@@ -60,8 +61,25 @@ pub fn select_backend(spec: &Spec) -> Result<(Box<dyn Backend>, Vec<String>)> {
     Ok((Box::new(GpuBackend::new(Arc::new(ctx), spec.precision)), notes))
 }
 
+/// Host memory the raw records and results of one chunk of lanes may take, bytes: a sweep of
+/// any size runs chunk by chunk, each written out before the next starts.
+pub const CHUNK_BUDGET_BYTES: u64 = 4 << 30;
+
+/// Host bytes one point holds between integration and writing (records, strobe, spectra).
+fn bytes_per_point(spec: &Spec) -> u64 {
+    let it = &spec.integration;
+    let (revs, s) = (it.record_revs as u64, it.record_samples_per_rev as u64);
+    let spectra = if spec.output.spectra { revs * s * 16 } else { 0 };
+    revs * (2 * s * 8 + 2 * 32) + spectra + 1024
+}
+
 /// Runs a sweep and writes its files; returns a one-paragraph summary.
 pub fn run(spec: &Spec, quiet: bool) -> Result<String> {
+    run_chunked(spec, quiet, CHUNK_BUDGET_BYTES)
+}
+
+/// [`run`] with a chosen host-memory budget per chunk of lanes, bytes.
+pub fn run_chunked(spec: &Spec, quiet: bool, chunk_budget_bytes: u64) -> Result<String> {
     let started = Instant::now();
     let (mut backend, mut notes) = select_backend(spec)?;
     let lanes = engine::plan(spec);
@@ -69,6 +87,9 @@ pub fn run(spec: &Spec, quiet: bool) -> Result<String> {
     let total_steps = engine::total_steps(&lanes, &schedule);
     let n_jobs: u64 = lanes.iter().map(|l| l.jobs.len() as u64).sum();
     if !quiet {
+        for n in &notes {
+            eprintln!("note: {n}");
+        }
         eprintln!("sweep `{}`: {n_jobs} points on {}", spec.name, backend.describe());
     }
     let bar = ProgressBar::with_draw_target(
@@ -79,27 +100,39 @@ pub fn run(spec: &Spec, quiet: bool) -> Result<String> {
         ProgressStyle::with_template("{bar:40} {pos}/{len} points  {elapsed_precise} elapsed, ETA {eta}")
             .expect("static template"),
     );
-    let raws = match backend.run(&lanes, &schedule, &|n| bar.inc(n)) {
-        Ok(r) => r,
-        // Under `auto` a GPU fault (validation, out of memory, lost device) does not lose the
-        // sweep: the CPU integrates it instead and the manifest says so.
-        Err(e) if spec.backend == BackendChoice::Auto => {
-            let note = format!("GPU run failed ({e:#}); the CPU integrated every point instead");
-            eprintln!("warning: {note}");
-            notes.push(note);
-            backend = Box::new(CpuBackend);
-            bar.set_position(0);
-            backend.run(&lanes, &schedule, &|n| bar.inc(n))?
-        }
-        Err(e) => return Err(e),
-    };
-    bar.finish_and_clear();
-    let results = engine::summarize(&lanes, raws, &schedule, spec.output.spectra)?;
-
     let dir = &spec.output.dir;
     ensure_dir(dir)?;
-    let mut files = write_tables(dir, spec, &results)?;
-    let mut manifest = Manifest::new(spec, backend.describe(), &results, total_steps, started.elapsed().as_secs_f64());
+    let mut tables = TableWriter::create(dir, spec)?;
+    let mut manifest = Manifest::new(spec, backend.describe(), total_steps);
+    let jobs_per_lane = lanes.first().map_or(1, |l| l.jobs.len()) as u64;
+    let lanes_per_chunk = (chunk_budget_bytes / (bytes_per_point(spec) * jobs_per_lane)).max(1) as usize;
+    let mut fell_back = false;
+    for chunk in lanes.chunks(lanes_per_chunk) {
+        let done = bar.position();
+        let raws = match backend.run(chunk, &schedule, &|n| bar.inc(n)) {
+            Ok(r) => r,
+            // Under `auto` a GPU fault (validation, out of memory, lost device) does not lose
+            // the sweep: the CPU integrates this chunk and the rest; the manifest says so.
+            Err(e) if spec.backend == BackendChoice::Auto && !fell_back => {
+                fell_back = true;
+                let note =
+                    format!("GPU run failed ({e:#}); the CPU integrated the points from row {} on", manifest.rows);
+                eprintln!("warning: {note}");
+                notes.push(note);
+                backend = Box::new(CpuBackend);
+                manifest.backend = format!("{} then {}", manifest.backend, backend.describe());
+                bar.set_position(done);
+                backend.run(chunk, &schedule, &|n| bar.inc(n))?
+            }
+            Err(e) => return Err(e),
+        };
+        let results = engine::summarize(chunk, raws, &schedule, spec.output.spectra)?;
+        tables.write(&results)?;
+        manifest.add(&results);
+    }
+    bar.finish_and_clear();
+    let mut files = tables.commit()?;
+    manifest.notes.append(&mut notes);
     if manifest.validity_exceeded_rows > 0 {
         let note = format!(
             "{} rows left their contact law's declared validity range (column validity_exceeded)",
@@ -128,7 +161,7 @@ pub fn run(spec: &Spec, quiet: bool) -> Result<String> {
     write!(
         s,
         "{} rows ({} failed) in {:.2} s on {}, {:.3e} RK4 steps·instances/s\nwrote:",
-        results.len(),
+        manifest.rows,
         manifest.failures.len(),
         manifest.wall_time_s,
         manifest.backend,
@@ -183,6 +216,44 @@ pub fn check(spec: &Spec) -> String {
         cores,
         CPU_STEPS_PER_S_PER_CORE
     );
+    if spec.backend != BackendChoice::Cpu {
+        let _ = writeln!(s, "  {}", gpu_plan(spec, lanes.len(), max_n, total));
+    }
     let _ = writeln!(s, "  estimated output size: {:.1} MB in {}", bytes as f64 / 1e6, spec.output.dir.display());
     s
+}
+
+/// The GPU part of a plan: adapter, sub-batches, device memory, and a time estimate from a
+/// short probe run of as many lanes as the sweep has (capped at 65536).
+fn gpu_plan(spec: &Spec, n_lanes: usize, max_steps_per_rev: u32, total_steps: u64) -> String {
+    let choice = AdapterChoice { require_f64: spec.precision == Precision::F64, ..AdapterChoice::from_env() };
+    let ctx = match GpuContext::new(&choice) {
+        Ok(c) => Arc::new(c),
+        Err(e) => return format!("gpu: not available ({e})"),
+    };
+    let config = BatchConfig::new(spec.precision, spec.bearing.cage_ratio(), spec.integration.record_samples_per_rev);
+    let limits = ctx.device.limits();
+    let (sizing, bytes) = match memory_plan(&limits, n_lanes, &config, max_steps_per_rev) {
+        Ok(p) => p,
+        Err(e) => return format!("gpu {}: cannot run this plan ({e})", ctx.summary.name),
+    };
+    let probe = measure_throughput(ctx.clone(), spec.precision, n_lanes.clamp(64, 65536), 2, 64);
+    let estimate = match probe {
+        Ok(t) => format!(
+            "estimated {:.1} s at {:.2e} steps/s (probe)",
+            total_steps as f64 / t.steps_instances_per_s,
+            t.steps_instances_per_s
+        ),
+        Err(e) => format!("probe failed: {e}"),
+    };
+    format!(
+        "gpu {} ({} kernel): {} sub-batch(es) of {} lanes, {:.1} MB device memory each, {} revolutions per dispatch; {}",
+        ctx.summary.name,
+        spec.precision.wgsl(),
+        sizing.sub_batches,
+        sizing.lanes_per_sub_batch,
+        bytes as f64 / 1e6,
+        sizing.revs_per_dispatch,
+        estimate
+    )
 }

@@ -154,3 +154,20 @@ dir = "unused"
     assert!(slow.max_deformation_m < 1000e-6 && !slow.validity_exceeded, "{}", slow.max_deformation_m);
     assert!(fast.max_deformation_m > 1000e-6 && fast.validity_exceeded, "{}", fast.max_deformation_m);
 }
+
+#[test]
+fn a_sweep_run_in_small_chunks_writes_the_same_tables() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = spec(CONTINUATION);
+    spec.output.figures = false;
+    spec.output.dir = dir.path().join("one");
+    sweep_gpu::sweep::run_chunked(&spec, true, u64::MAX).unwrap();
+    spec.output.dir = dir.path().join("many");
+    // A budget below one lane's records: every lane is its own chunk.
+    sweep_gpu::sweep::run_chunked(&spec, true, 1).unwrap();
+    for f in ["points.csv", "poincare.csv"] {
+        let a = std::fs::read(dir.path().join("one").join(f)).unwrap();
+        let b = std::fs::read(dir.path().join("many").join(f)).unwrap();
+        assert!(a == b, "{f} differs");
+    }
+}

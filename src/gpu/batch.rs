@@ -6,6 +6,7 @@ use std::sync::Arc;
 use super::context::{GpuContext, GpuError};
 use super::layout::{Ctrl, LaneAccum, LaneParams, LaneState, Real};
 use super::shader::{assemble, validate, Precision, WORKGROUP_SIZE};
+use crate::integrate::DIVERGENCE_LIMIT_M;
 use crate::model::{ContactLaw, System};
 
 /// Default bound on RK4 steps (= loop iterations) per invocation per dispatch. llvmpipe stops
@@ -16,8 +17,6 @@ pub const DEFAULT_MAX_STEPS_PER_DISPATCH: u32 = 16384;
 pub const MAX_REVS_PER_DISPATCH: u32 = 4096;
 /// Default byte budget of each record buffer (Poincaré, decimated) of a sub-batch.
 pub const DEFAULT_RECORD_BUDGET_BYTES: u64 = 64 << 20;
-/// |x| or |y| beyond this freezes a lane as diverged [m].
-pub const DIVERGENCE_BOUND_M: f64 = 1e-2;
 
 /// WGSL law code of a contact law (the `law` branch in `shaders/rotor.wgsl`).
 pub fn law_code(law: &ContactLaw) -> u32 {
@@ -374,6 +373,26 @@ pub fn plan_sizing(
     })
 }
 
+/// The sizing of a batch of `n_instances` lanes on `limits`, and the device memory one
+/// sub-batch holds (lane buffers plus the two record buffers), bytes.
+pub fn memory_plan(
+    limits: &wgpu::Limits,
+    n_instances: usize,
+    config: &BatchConfig,
+    max_steps_per_rev: u32,
+) -> Result<(Sizing, u64), GpuError> {
+    fn sizes<R: Real>() -> [usize; 3] {
+        [std::mem::size_of::<LaneParams<R>>(), std::mem::size_of::<LaneState<R>>(), std::mem::size_of::<LaneAccum<R>>()]
+    }
+    let bytes = match config.precision {
+        Precision::F32 => sizes::<f32>(),
+        Precision::F64 => sizes::<f64>(),
+    };
+    let sizing = plan_sizing(limits, n_instances, config, max_steps_per_rev, bytes)?;
+    let lane_bytes = bytes.iter().sum::<usize>() as u64 * sizing.lanes_per_sub_batch as u64;
+    Ok((sizing, lane_bytes + 2 * sizing.record_buffer_bytes))
+}
+
 fn lane_params<R: Real>(p: &GpuInstance, config: &BatchConfig) -> LaneParams<R> {
     let l = config.length_unit_m;
     let n = p.steps_per_rev as f64;
@@ -394,7 +413,7 @@ fn lane_params<R: Real>(p: &GpuInstance, config: &BatchConfig) -> LaneParams<R> 
         half_clearance: r(p.half_clearance_m / l),
         speed_rad_s: r(p.speed_rad_s),
         step_s: r(tau / (p.speed_rad_s * n)),
-        bound: r(DIVERGENCE_BOUND_M / l),
+        bound: r(DIVERGENCE_LIMIT_M / l),
         cos_ball: r(ball.cos()),
         sin_ball: r(ball.sin()),
         shaft_half_cos: r((pi / n).cos()),
