@@ -80,8 +80,19 @@ pub fn run(spec: &Spec, quiet: bool) -> Result<String> {
 
 /// [`run`] with a chosen host-memory budget per chunk of lanes, bytes.
 pub fn run_chunked(spec: &Spec, quiet: bool, chunk_budget_bytes: u64) -> Result<String> {
+    let (backend, notes) = select_backend(spec)?;
+    run_on(spec, backend, notes, quiet, chunk_budget_bytes)
+}
+
+/// Runs `spec` on `backend` (chosen by [`select_backend`], or given by a test).
+pub fn run_on(
+    spec: &Spec,
+    mut backend: Box<dyn Backend>,
+    mut notes: Vec<String>,
+    quiet: bool,
+    chunk_budget_bytes: u64,
+) -> Result<String> {
     let started = Instant::now();
-    let (mut backend, mut notes) = select_backend(spec)?;
     let lanes = engine::plan(spec);
     let schedule = engine::schedule(spec);
     let total_steps = engine::total_steps(&lanes, &schedule);

@@ -171,3 +171,46 @@ fn a_sweep_run_in_small_chunks_writes_the_same_tables() {
         assert!(a == b, "{f} differs");
     }
 }
+
+/// A backend whose device is lost after its first chunk.
+struct LostDevice(std::sync::atomic::AtomicUsize);
+
+impl sweep_gpu::engine::Backend for LostDevice {
+    fn describe(&self) -> String {
+        "gpu (test device)".into()
+    }
+    fn run(
+        &self,
+        lanes: &[sweep_gpu::engine::Lane],
+        s: &sweep_gpu::engine::Schedule,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> anyhow::Result<Vec<Vec<sweep_gpu::engine::Raw>>> {
+        if self.0.fetch_add(1, std::sync::atomic::Ordering::SeqCst) > 0 {
+            anyhow::bail!("device lost");
+        }
+        let mut raws = CpuBackend.run(lanes, s, progress)?;
+        raws.iter_mut().flatten().for_each(|r| r.backend = "gpu:test".into());
+        Ok(raws)
+    }
+}
+
+#[test]
+fn under_auto_a_gpu_fault_moves_the_remaining_work_to_the_cpu() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = spec(CONTINUATION);
+    spec.output.figures = false;
+    spec.output.dir = dir.path().to_path_buf();
+    let backend = Box::new(LostDevice(Default::default()));
+    // One lane per chunk: the first (run-up) lane runs on the "GPU", the run-down on the CPU.
+    let summary = sweep_gpu::sweep::run_on(&spec, backend, vec![], true, 1).unwrap();
+    assert!(summary.contains("24 rows (0 failed)"), "{summary}");
+    let m: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(m["points_by_backend"]["gpu:test"], 12);
+    assert_eq!(m["points_by_backend"]["cpu"], 12);
+    assert!(m["notes"][0].as_str().unwrap().contains("device lost"), "{}", m["notes"]);
+    let mut spec_gpu = spec.clone();
+    spec_gpu.backend = sweep_gpu::spec::BackendChoice::Gpu;
+    let err = sweep_gpu::sweep::run_on(&spec_gpu, Box::new(LostDevice(Default::default())), vec![], true, 1);
+    assert!(err.unwrap_err().to_string().contains("device lost"), "backend = gpu does not fall back");
+}
