@@ -36,7 +36,8 @@ fn gpu(precision: Precision) -> Option<GpuBackend> {
 }
 
 /// 256 points: both laws, 100–1200 rad/s (below the VC resonance to above the unbalance
-/// resonance), four clearances, two masses.
+/// resonance), four clearances, two masses. Some tori are approached slowly: 300 transient
+/// revolutions leave 1e-3 of transient in a few points, where f32 and f64 then differ.
 const GRID: &str = r#"
 [laws]
 enabled = ["hertz", "cubic"]
@@ -45,7 +46,7 @@ speed_rad_s = { from = 100, to = 1200, steps = 16 }
 clearance_um = [10, 20, 40, 80]
 mass_kg = [250, 1000]
 [integration]
-transient_revs = 300
+transient_revs = 600
 record_revs = 64
 [output]
 dir = "unused"
@@ -66,25 +67,51 @@ fn axis_error(a: &AxisObservables, b: &AxisObservables) -> f64 {
     .fold(0.0, f64::max)
 }
 
-/// Compares GPU with CPU results; returns (worst error, points compared, irregular skipped).
-fn compare(gpu: &[PointResult], cpu: &[PointResult]) -> (f64, usize, usize) {
+/// Compares GPU with CPU results, skipping points labelled irregular and the `sensitive`
+/// ones; returns (worst error, points compared, points skipped).
+fn compare(gpu: &[PointResult], cpu: &[PointResult], sensitive: &[bool]) -> (f64, usize, usize) {
     assert_eq!(gpu.len(), cpu.len());
     let (mut worst, mut n, mut skipped) = (0.0f64, 0, 0);
-    for (g, c) in gpu.iter().zip(cpu) {
+    for ((g, c), &sens) in gpu.iter().zip(cpu).zip(sensitive) {
         assert_eq!(g.job.point, c.job.point);
         assert_eq!(g.failure, c.failure, "failure flags differ at {:?}", c.job.point);
         let (Some(gs), Some(cs)) = (g.steady, c.steady) else { continue };
-        if cs.motion == Motion::Irregular || gs.motion == Motion::Irregular {
+        if cs.motion == Motion::Irregular || gs.motion == Motion::Irregular || sens {
             skipped += 1;
             continue;
         }
-        let e = axis_error(&gs.x, &cs.x).max(axis_error(&gs.y, &cs.y));
-        if e > worst {
-            worst = e;
-        }
+        worst = worst.max(axis_error(&gs.x, &cs.x).max(axis_error(&gs.y, &cs.y)));
         n += 1;
     }
     (worst, n, skipped)
+}
+
+/// The CPU reference of `spec`, and for each point whether its observables move by more than
+/// 1e-4 when gravity is changed by 1e-7 of itself (f32 round-off size): those points amplify
+/// f32 round-off towards the tolerance (near-chaotic, or a free phase on a torus) and are not
+/// compared.
+fn reference(spec: &sweep_gpu::spec::Spec) -> (Vec<PointResult>, Vec<bool>) {
+    if spec.n_points() == 256 {
+        static GRID_REFERENCE: OnceLock<(Vec<PointResult>, Vec<bool>)> = OnceLock::new();
+        return GRID_REFERENCE.get_or_init(|| sensitivity(spec)).clone();
+    }
+    sensitivity(spec)
+}
+
+fn sensitivity(spec: &sweep_gpu::spec::Spec) -> (Vec<PointResult>, Vec<bool>) {
+    let base = run(spec, &CpuBackend);
+    let mut nudged = spec.clone();
+    nudged.gravity_m_s2 *= 1.0 + 1e-7;
+    let probe = run(&nudged, &CpuBackend);
+    let sensitive = base
+        .iter()
+        .zip(&probe)
+        .map(|(a, b)| match (a.steady, b.steady) {
+            (Some(x), Some(y)) => axis_error(&y.x, &x.x).max(axis_error(&y.y, &x.y)) > 1e-4,
+            _ => true,
+        })
+        .collect();
+    (base, sensitive)
 }
 
 #[test]
@@ -92,9 +119,14 @@ fn f32_kernel_matches_the_f64_reference_on_256_points() {
     let Some(g) = gpu(Precision::F32) else { return };
     let spec = spec(GRID);
     assert_eq!(spec.n_points(), 256);
-    let (worst, n, skipped) = compare(&run(&spec, &g), &run(&spec, &CpuBackend));
-    eprintln!("f32 GPU vs f64 CPU: worst relative difference {worst:.2e} over {n} points; {skipped} irregular points excluded");
-    assert!(n >= 100, "too few comparable points: {n}");
+    let (cpu, sensitive) = reference(&spec);
+    let (worst, n, skipped) = compare(&run(&spec, &g), &cpu, &sensitive);
+    eprintln!(
+        "f32 GPU vs f64 CPU: worst relative difference {worst:.2e} over {n} points; {skipped} excluded \
+         (irregular, or sensitive to a 1e-7 change of g: {} of 256)",
+        sensitive.iter().filter(|s| **s).count()
+    );
+    assert!(n >= 160, "too few comparable points: {n}");
     assert!(worst < 1e-3, "worst {worst:.3e}");
 }
 
@@ -102,7 +134,8 @@ fn f32_kernel_matches_the_f64_reference_on_256_points() {
 fn f64_kernel_matches_the_f64_reference_to_1e_9() {
     let Some(g) = gpu(Precision::F64) else { return };
     let spec = spec(GRID);
-    let (worst, n, skipped) = compare(&run(&spec, &g), &run(&spec, &CpuBackend));
+    let (cpu, _) = reference(&spec);
+    let (worst, n, skipped) = compare(&run(&spec, &g), &cpu, &vec![false; cpu.len()]);
     eprintln!(
         "f64 GPU vs f64 CPU: worst relative difference {worst:.2e} over {n} points; {skipped} irregular excluded"
     );
@@ -159,7 +192,8 @@ record_revs = 64
 dir = "unused"
 "#,
     );
-    let (worst, n, _) = compare(&run(&spec, &g), &run(&spec, &CpuBackend));
+    let (cpu, sensitive) = reference(&spec);
+    let (worst, n, _) = compare(&run(&spec, &g), &cpu, &sensitive);
     eprintln!("2464-revolution f32 run: worst relative difference {worst:.2e} over {n} points");
     assert!(n >= 3 && worst < 1e-3, "worst {worst:.3e} over {n}");
 }

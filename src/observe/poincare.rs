@@ -119,6 +119,8 @@ pub struct LabelRule {
     /// Largest mean step, as a fraction of `S`, between points ordered by the phase of a known
     /// forcing order (see [`LabelRule::label_forced`]).
     pub qp_phase_step: f64,
+    /// Fewest points an island of a multi-island torus needs for the forced test.
+    pub qp_min_island_points: usize,
 }
 
 impl Default for LabelRule {
@@ -133,6 +135,7 @@ impl Default for LabelRule {
             qp_max_gap_rad: std::f64::consts::FRAC_PI_3,
             qp_roughness: 0.03,
             qp_phase_step: 0.15,
+            qp_min_island_points: 24,
         }
     }
 }
@@ -144,37 +147,56 @@ pub fn label_motion(points: &[(f64, f64)]) -> Motion {
 
 impl LabelRule {
     /// Labels a stroboscopic section of a response driven at the non-integer `orders` (× the
-    /// strobe frequency), such as the ball-pass order `Nb κ`: besides the rule of
-    /// [`LabelRule::label`], a section is quasi-periodic when the points, sorted by the phase
-    /// `frac(i · order)` that a two-frequency torus maps continuously onto its curve, follow
-    /// each other in steps averaging at most `qp_phase_step` (0.15) of `S`. This catches
-    /// closed curves that are not star-shaped (figure-eights, folded sections).
+    /// strobe frequency), such as the ball-pass order `Nb κ`. Where [`LabelRule::label`] says
+    /// Irregular, the section is still quasi-periodic when, for some `k` in 1..=8, each of the
+    /// `k` sub-sequences `p_j, p_(j+k), …` (the islands of a torus around a P-k orbit, each
+    /// with at least `qp_min_island_points` points) traces a closed curve: either sorted by the
+    /// forcing phase `frac(i · order)` — which a two-frequency torus maps continuously onto its
+    /// curve — its points follow each other in steps averaging at most
+    /// `qp_phase_step · S · 64 / n` (S and n of that island), or it passes the whitened
+    /// closed-curve test of the module docs. This catches folded, figure-eight and multi-island
+    /// sections.
     pub fn label_forced(&self, points: &[(f64, f64)], orders: &[f64]) -> Motion {
         let plain = self.label(points);
         if plain != Motion::Irregular {
             return plain;
         }
-        let n = points.len();
-        let c =
-            (points.iter().map(|p| p.0).sum::<f64>() / n as f64, points.iter().map(|p| p.1).sum::<f64>() / n as f64);
-        let spread = (points.iter().map(|p| (p.0 - c.0).powi(2) + (p.1 - c.1).powi(2)).sum::<f64>() / n as f64).sqrt();
-        let on_torus = orders.iter().filter(|o| o.is_finite() && o.fract() != 0.0).any(|&order| {
-            let mut idx: Vec<usize> = (0..n).collect();
-            idx.sort_by(|&a, &b| (a as f64 * order).fract().total_cmp(&(b as f64 * order).fract()));
-            let step = (0..n)
-                .map(|j| {
-                    let (p, q) = (points[idx[j]], points[idx[(j + 1) % n]]);
-                    (p.0 - q.0).hypot(p.1 - q.1)
-                })
-                .sum::<f64>()
-                / n as f64;
-            step <= self.qp_phase_step * spread
-        });
-        if on_torus {
-            Motion::QuasiPeriodic
-        } else {
-            Motion::Irregular
+        for k in 1..=8usize {
+            if points.len() / k < self.qp_min_island_points {
+                break;
+            }
+            let island = |j: usize| points.iter().copied().enumerate().skip(j).step_by(k).collect::<Vec<_>>();
+            if (0..k).all(|j| self.traces_closed_curve(&island(j), orders, k > 1)) {
+                return Motion::QuasiPeriodic;
+            }
         }
+        Motion::Irregular
+    }
+
+    /// Whether `island` (points with their revolution index) lies on one closed curve: by the
+    /// forcing-phase order test, or (when `geometric`) by the whitened angular test.
+    fn traces_closed_curve(&self, island: &[(usize, (f64, f64))], orders: &[f64], geometric: bool) -> bool {
+        let n = island.len();
+        let pts: Vec<(f64, f64)> = island.iter().map(|p| p.1).collect();
+        let c = (pts.iter().map(|p| p.0).sum::<f64>() / n as f64, pts.iter().map(|p| p.1).sum::<f64>() / n as f64);
+        let spread = (pts.iter().map(|p| (p.0 - c.0).powi(2) + (p.1 - c.1).powi(2)).sum::<f64>() / n as f64).sqrt();
+        if !(spread > 0.0) {
+            return false;
+        }
+        let limit = self.qp_phase_step * spread * 64.0 / n as f64;
+        let by_phase = orders.iter().filter(|o| o.is_finite() && o.fract() != 0.0).any(|&order| {
+            let mut idx: Vec<&(usize, (f64, f64))> = island.iter().collect();
+            idx.sort_by(|a, b| (a.0 as f64 * order).fract().total_cmp(&(b.0 as f64 * order).fract()));
+            let step = (0..n).map(|j| dist(idx[j].1, idx[(j + 1) % n].1)).sum::<f64>() / n as f64;
+            step <= limit
+        });
+        by_phase
+            || geometric && {
+                let white = whiten(&pts, c);
+                let white_spread = (white.iter().map(|p| p.0 * p.0 + p.1 * p.1).sum::<f64>() / n as f64).sqrt();
+                let (gap, roughness) = closed_curve_metrics(&white, (0.0, 0.0));
+                gap <= self.qp_max_gap_rad && roughness <= self.qp_roughness * white_spread
+            }
     }
 
     /// Labels a stroboscopic section (module docs give the rule).
@@ -210,6 +232,10 @@ impl LabelRule {
             Motion::Irregular
         }
     }
+}
+
+fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
+    (a.0 - b.0).hypot(a.1 - b.1)
 }
 
 /// The points centred on `c` and mapped by `Σ^(-1/2)` (Σ their covariance) so that their
@@ -395,6 +421,15 @@ mod tests {
             .collect();
         assert_eq!(LabelRule::default().label(&pts), Motion::Irregular);
         assert_eq!(LabelRule::default().label_forced(&pts, &[order]), Motion::QuasiPeriodic);
+        // Two islands (a torus around a P2 orbit), each a thin tilted ellipse.
+        let two: Vec<(f64, f64)> = (0..128)
+            .map(|i| {
+                let t = TAU * (i as f64 * order).fract();
+                let side = if i % 2 == 0 { -40.0 } else { 20.0 };
+                (side + 8.0 * t.cos(), 50.0 + 0.5 * t.sin() + 0.1 * side)
+            })
+            .collect();
+        assert_eq!(LabelRule::default().label_forced(&two, &[order]), Motion::QuasiPeriodic);
         // Chaos stays irregular whatever order is offered.
         assert_eq!(LabelRule::default().label_forced(&henon(200), &[order]), Motion::Irregular);
     }
