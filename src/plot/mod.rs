@@ -1,7 +1,7 @@
 //! Module `plot`: PNG (and SVG) figures regenerated from the CSV files a run leaves in a directory.
 //!
-//! Everything here depends only on `std`, `plotters`, `csv`, `thiserror` and `rustfft`; it
-//! imports nothing from the rest of the crate, so it can be compiled and tested on its own.
+//! It reads only the CSV files (never the integrator), through `csv`, draws with `plotters`
+//! and an embedded font, and takes trace spectra from [`crate::observe`].
 //!
 //! # Entry points
 //! * [`plot_dir`] looks at which CSV files exist in `dir` and writes every figure they
@@ -234,11 +234,11 @@ pub fn plot_static(
     Ok(written)
 }
 
-/// Amplitude spectrum of a uniformly sampled signal, as used by the trace figure:
-/// returns `(order, amplitude)` pairs for bins 1.. (DC excluded), where order is the bin
-/// frequency divided by the shaft frequency `speed_rad_s / 2π`. The FFT covers the last
-/// whole number of shaft revolutions in `samples` (all of them if less than one), the
-/// mean is removed and the scaling is `2|X_k|/n`, so `A cos(k ω t)` shows as `A`.
+/// Amplitude spectrum of a uniformly sampled signal with an integer number of samples per
+/// shaft revolution, as used by the trace figure: `(order, amplitude)` pairs for bins 1..
+/// (DC excluded), order = frequency / (speed_rad_s / 2π), over the last whole revolutions
+/// in `samples` (empty if less than one), computed by [`crate::observe::SpectrumAnalyzer`],
+/// so `A cos(k ω t)` shows as `A`.
 pub fn amplitude_spectrum(samples: &[f64], dt_s: f64, speed_rad_s: f64) -> Vec<(f64, f64)> {
     trace::amplitude_spectrum(samples, dt_s, speed_rad_s)
 }

@@ -3,32 +3,25 @@
 
 use std::path::{Path, PathBuf};
 
-use rustfft::{num_complex::Complex, FftPlanner};
+use crate::observe::SpectrumAnalyzer;
 
 use super::curves::{Line, Panel, PanelFig};
 use super::data::{distinct, law_name, same, sorted_laws, Coord, TraceRow};
 use super::style::{self, fmt_file, fmt_num, law_color, Legend};
 use super::{PlotError, PlotOptions, TALL_FIGURE_SIZE};
 
-/// See [`super::amplitude_spectrum`].
+/// See [`super::amplitude_spectrum`]: the crate's spectrum analyser over the last whole
+/// revolutions (one-sided, Hann window, `A cos` shows as `A`, DC excluded).
 pub(crate) fn amplitude_spectrum(samples: &[f64], dt: f64, speed: f64) -> Vec<(f64, f64)> {
-    let (m, _) = window_len(samples.len(), dt, speed);
-    if m < 2 || !positive(dt) || !positive(speed) {
+    let (m, revs) = window_len(samples.len(), dt, speed);
+    if revs == 0 || m % revs != 0 {
         return Vec::new();
     }
-    let s = &samples[samples.len() - m..];
-    let mean = s.iter().sum::<f64>() / m as f64;
-    let mut buf: Vec<Complex<f64>> = s.iter().map(|v| Complex::new(v - mean, 0.0)).collect();
-    FftPlanner::<f64>::new().plan_fft_forward(m).process(&mut buf);
-    let shaft_hz = speed / (2.0 * std::f64::consts::PI);
-    (1..=m / 2)
-        .map(|k| {
-            // Nyquist bin (even m) has no mirror image: scale 1/m, not 2/m.
-            let scale = if 2 * k == m { 1.0 } else { 2.0 };
-            let f = k as f64 / (m as f64 * dt);
-            (f / shaft_hz, scale * buf[k].norm() / m as f64)
-        })
-        .collect()
+    let Ok(mut analyzer) = SpectrumAnalyzer::new(m / revs, revs) else { return Vec::new() };
+    match analyzer.analyze(&samples[samples.len() - m..]) {
+        Ok(spectrum) => spectrum.one_sided().collect(),
+        Err(_) => Vec::new(),
+    }
 }
 
 /// Number of trailing samples covering the largest whole number of revolutions, and that
