@@ -28,6 +28,46 @@ pub fn min_steps_per_rev(system: &System, speed_rad_s: f64) -> u32 {
         .max(1.0) as u32
 }
 
+/// RK4 step size in s at `speed_rad_s` with `steps_per_rev` steps per revolution.
+pub fn step_size_s(speed_rad_s: f64, steps_per_rev: u32) -> f64 {
+    TAU / (speed_rad_s * steps_per_rev as f64)
+}
+
+/// `cos, sin` of the shaft angle at each half step of a revolution of `steps_per_rev` steps
+/// (`2N + 1` entries; it does not depend on the speed).
+pub fn shaft_table(steps_per_rev: u32) -> Vec<(f64, f64)> {
+    let n = steps_per_rev as f64;
+    (0..=2 * steps_per_rev)
+        .map(|i| (PI * i as f64 / n).sin_cos())
+        .map(|(s, c)| (c, s))
+        .collect()
+}
+
+/// The cage angle over one revolution (it does not depend on the speed either): its phase in
+/// revolutions at the revolution's start, reduced in f64, and the advance per half step.
+#[derive(Debug, Clone, Copy)]
+pub struct CagePhase {
+    start_rev: f64,
+    per_half_step: f64,
+}
+
+impl CagePhase {
+    /// The cage phase of revolution `rev` for cage ratio `cage_ratio` and `steps_per_rev`.
+    pub fn new(cage_ratio: f64, steps_per_rev: u32, rev: u64) -> Self {
+        CagePhase {
+            start_rev: (cage_ratio * rev as f64).fract(),
+            per_half_step: cage_ratio / (2 * steps_per_rev) as f64,
+        }
+    }
+
+    /// `cos θc, sin θc` at half step `i` of the revolution.
+    #[inline(always)]
+    pub fn at(&self, i: u32) -> (f64, f64) {
+        let (s, c) = (TAU * (self.start_rev + self.per_half_step * i as f64)).sin_cos();
+        (c, s)
+    }
+}
+
 /// Why a trajectory stopped early.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum Failure {
@@ -85,12 +125,8 @@ impl Trajectory {
     pub fn set_speed(&mut self, system: &System, speed_rad_s: f64, steps_per_rev: u32) {
         self.coeffs = Coeffs::new(system, speed_rad_s);
         self.steps_per_rev = steps_per_rev;
-        self.h_s = TAU / (speed_rad_s * steps_per_rev as f64);
-        let n = steps_per_rev as f64;
-        self.shaft = (0..=2 * steps_per_rev)
-            .map(|i| (PI * i as f64 / n).sin_cos())
-            .map(|(s, c)| (c, s))
-            .collect();
+        self.h_s = step_size_s(speed_rad_s, steps_per_rev);
+        self.shaft = shaft_table(steps_per_rev);
     }
 
     /// Steps per revolution in use.
@@ -110,14 +146,9 @@ impl Trajectory {
         mut observer: impl FnMut(StepView<'_>),
     ) -> Result<(), Failure> {
         let n = self.steps_per_rev;
-        let half_step_cage = self.cage_ratio / (2 * n) as f64;
         for _ in 0..revs {
-            // Cage phase in revolutions at this revolution's start, reduced in f64.
-            let cage0 = (self.cage_ratio * self.rev as f64).fract();
-            let cage = |i: u32| {
-                let (s, c) = (TAU * (cage0 + half_step_cage * i as f64)).sin_cos();
-                (c, s)
-            };
+            let cage_phase = CagePhase::new(self.cage_ratio, n, self.rev);
+            let cage = |i: u32| cage_phase.at(i);
             let mut cage_start = cage(0);
             for k in 0..n {
                 let i = 2 * k;

@@ -1,6 +1,6 @@
 //! The `run` and `check` jobs: spec → plan → backend → observables → files and figures.
 
-use crate::engine::{self, cpu::CpuBackend, Backend};
+use crate::engine::{self, simd::CpuSimdBackend, Backend};
 use crate::output::ensure_dir;
 use crate::results::{write_tables, Manifest};
 use crate::spec::Spec;
@@ -18,10 +18,12 @@ const POINT_ROW_BYTES: u64 = 400;
 const POINCARE_ROW_BYTES: u64 = 110;
 const SPECTRUM_ROW_BYTES: u64 = 40;
 
-/// The backend a spec asks for.
+/// The backend a spec asks for. On the CPU: the vectorised f64 backend, which integrates
+/// independent Hertz/cubic lanes in chunks and hands everything else to the scalar reference
+/// (`engine::cpu::CpuBackend`), with identical results.
 pub fn select_backend(spec: &Spec) -> Result<Box<dyn Backend>> {
     let _ = spec.backend;
-    Ok(Box::new(CpuBackend))
+    Ok(Box::new(CpuSimdBackend::new()))
 }
 
 /// Runs a sweep and writes its files; returns a one-paragraph summary.

@@ -26,19 +26,23 @@ impl Backend for CpuBackend {
     ) -> anyhow::Result<Vec<Vec<Raw>>> {
         Ok(lanes
             .par_iter()
-            .map(|lane| {
-                let mut traj: Option<Trajectory> = None;
-                lane.jobs
-                    .iter()
-                    .map(|job| {
-                        let raw = run_job(&mut traj, job, s);
-                        progress(1);
-                        raw
-                    })
-                    .collect()
-            })
+            .map(|lane| run_lane(lane, s, progress))
             .collect())
     }
+}
+
+/// Integrates the jobs of one lane in order with the scalar reference, calling `progress(1)`
+/// after each.
+pub(crate) fn run_lane(lane: &Lane, s: &Schedule, progress: &(dyn Fn(u64) + Sync)) -> Vec<Raw> {
+    let mut traj: Option<Trajectory> = None;
+    lane.jobs
+        .iter()
+        .map(|job| {
+            let raw = run_job(&mut traj, job, s);
+            progress(1);
+            raw
+        })
+        .collect()
 }
 
 /// The static equilibrium at cage angle 0 and rest, the start of every lane.

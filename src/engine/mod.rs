@@ -2,6 +2,7 @@
 //! (CPU or GPU) and turns what comes back into steady-state observables per point.
 
 pub mod cpu;
+pub mod simd;
 
 use crate::integrate::min_steps_per_rev;
 use crate::model::System;

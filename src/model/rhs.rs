@@ -87,7 +87,7 @@ impl<T: Real> Coeffs<T> {
                 fx = fx + f * c;
                 fy = fy + f * s;
             }
-            (c, s) = (c * cr - s * sr, s * cr + c * sr);
+            (c, s) = next_ball((c, s), (cr, sr));
         }
         (fx, fy, max_d)
     }
@@ -116,7 +116,7 @@ impl<T: Real> Coeffs<T> {
                 k[0][1] = k[0][1] + kb * c * s;
                 k[1][1] = k[1][1] + kb * s * s;
             }
-            (c, s) = (c * cr - s * sr, s * cr + c * sr);
+            (c, s) = next_ball((c, s), (cr, sr));
         }
         k[1][0] = k[0][1];
         k
@@ -132,10 +132,18 @@ impl<T: Real> Coeffs<T> {
             if d > T::zero() {
                 u = u + self.law.potential(d);
             }
-            (c, s) = (c * cr - s * sr, s * cr + c * sr);
+            (c, s) = next_ball((c, s), (cr, sr));
         }
         u
     }
+}
+
+/// The direction `(cos, sin)` of the next ball from ball `cs`, by the fixed rotation `step`
+/// (`Coeffs::ball_step`).
+#[inline(always)]
+pub fn next_ball<T: Real>(cs: (T, T), step: (T, T)) -> (T, T) {
+    let ((c, s), (cr, sr)) = (cs, step);
+    (c * cr - s * sr, s * cr + c * sr)
 }
 
 /// One classic RK4 step of size `h` s: phases at the step start, midpoint and end.

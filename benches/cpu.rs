@@ -1,0 +1,137 @@
+//! CPU throughput in RK4 steps·instances/s: the scalar f64 reference (`CpuBackend`) against the
+//! vectorised backend (`CpuSimdBackend`, each chunk width), 8-ball Hertz and cubic.
+//!
+//! `cargo bench --bench cpu` (release profile); `CPU_BENCH_POINTS` (default 128) and
+//! `CPU_BENCH_REVS` (default 200: half transient, half recorded) size the run;
+//! `CPU_BENCH_ONLY` (e.g. `hertz`, `cubic:8`, `scalar`) narrows it to matching rows.
+
+use std::time::Instant;
+use sweep_gpu::engine::cpu::CpuBackend;
+use sweep_gpu::engine::simd::{CpuSimdBackend, WIDTHS};
+use sweep_gpu::engine::{resolve_steps_per_rev, total_steps, Backend, Job, Lane, Schedule};
+use sweep_gpu::model::{ContactLaw, System};
+use sweep_gpu::spec::{Direction, Point};
+
+fn env(name: &str, default: u32) -> u32 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// `n` independent points of `law` laid out as a spec's grid is (speed varying fastest):
+/// four (mass kg, radial clearance µm, e µm) combinations in 250–1000 kg, 10–40 µm, 10–25 µm,
+/// each at `n/4` speeds in 200–1000 rad/s; 256 steps per revolution requested.
+fn lanes(law: ContactLaw, n: u32, s: &Schedule) -> Vec<Lane> {
+    const COMBOS: [(f64, f64, f64); 4] = [
+        (500.0, 20.0, 20.0),
+        (250.0, 10.0, 10.0),
+        (1000.0, 40.0, 25.0),
+        (750.0, 30.0, 15.0),
+    ];
+    let per = (n / 4).max(1);
+    (0..n)
+        .map(|i| {
+            let (mass_kg, clearance_um, eccentricity_um) = COMBOS[(i / per) as usize % 4];
+            let speed = 200.0 + 800.0 * (i % per) as f64 / (per.max(2) - 1) as f64;
+            let mut system = System::paper_default(law);
+            system.radial_clearance_m = clearance_um * 1e-6;
+            system.rotor.mass_kg = mass_kg;
+            system.rotor.eccentricity_m = eccentricity_um * 1e-6;
+            let point = Point {
+                law_index: 0,
+                speed_rad_s: speed,
+                clearance_um,
+                eccentricity_um,
+                mass_kg,
+            };
+            Lane {
+                direction: Direction::None,
+                jobs: vec![Job {
+                    point,
+                    system,
+                    steps_per_rev: resolve_steps_per_rev(
+                        &system,
+                        speed,
+                        256,
+                        s.record_samples_per_rev,
+                    ),
+                }],
+            }
+        })
+        .collect()
+}
+
+/// CPU time used by this process so far (all threads), s; `None` off Linux.
+fn cpu_time_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name: utime and stime are the 12th and 13th.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
+/// Best of three runs: steps·instances per wall-clock second, and per CPU second (what the
+/// threads achieve when the machine is shared).
+fn measure(b: &dyn Backend, lanes: &[Lane], s: &Schedule) -> (f64, f64) {
+    let steps = total_steps(lanes, s) as f64;
+    (0..3)
+        .map(|_| {
+            let (t, c) = (Instant::now(), cpu_time_s());
+            let raws = b.run(lanes, s, &|_| {}).expect("runs");
+            std::hint::black_box(raws);
+            let wall = steps / t.elapsed().as_secs_f64();
+            let cpu = match (c, cpu_time_s()) {
+                (Some(a), Some(b)) if b > a => steps / (b - a),
+                _ => f64::NAN,
+            };
+            (wall, cpu)
+        })
+        .fold((0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1)))
+}
+
+fn main() {
+    let revs = env("CPU_BENCH_REVS", 200);
+    let s = Schedule {
+        transient_revs: revs / 2,
+        settle_revs: 0,
+        record_revs: revs - revs / 2,
+        record_samples_per_rev: 32,
+    };
+    let n = env("CPU_BENCH_POINTS", 128);
+    println!(
+        "{n} independent points × {revs} revolutions, {} threads, SIMD ISA {}",
+        rayon::current_num_threads(),
+        CpuSimdBackend::isa()
+    );
+    for law in [ContactLaw::PAPER_HERTZ, ContactLaw::PAPER_CUBIC] {
+        let lanes = lanes(law, n, &s);
+        let ns: Vec<u32> = lanes.iter().map(|l| l.jobs[0].steps_per_rev).collect();
+        println!(
+            "{} (8 balls), steps per revolution {}–{}:",
+            law.name(),
+            ns.iter().min().unwrap(),
+            ns.iter().max().unwrap()
+        );
+        let wanted = |row: &str| {
+            std::env::var("CPU_BENCH_ONLY")
+                .map_or(true, |o| format!("{}:{row}", law.name()).contains(&o))
+        };
+        let scalar = if wanted("scalar") {
+            let (r, c) = measure(&CpuBackend, &lanes, &s);
+            println!("  scalar          {r:.3e} steps·instances/s ({c:.3e} per CPU-second)");
+            r
+        } else {
+            f64::NAN
+        };
+        for w in WIDTHS.into_iter().filter(|w| wanted(&w.to_string())) {
+            let b = CpuSimdBackend::with_width(w).expect("listed width");
+            let (r, c) = measure(&b, &lanes, &s);
+            println!(
+                "  simd, width {w:>2} {r:.3e} steps·instances/s ({c:.3e} per CPU-second; {:.1}× scalar)",
+                r / scalar
+            );
+        }
+    }
+}
