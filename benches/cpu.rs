@@ -1,13 +1,14 @@
 //! CPU throughput in RK4 steps·instances/s: the scalar f64 reference (`CpuBackend`) against the
 //! vectorised backend (`CpuSimdBackend`, each chunk width), 8-ball Hertz and cubic.
 //!
-//! `cargo bench --bench cpu` (release profile); `CPU_BENCH_POINTS` (default 128) and
+//! `cargo bench --bench cpu` (release profile); `CPU_BENCH_POINTS` (default 256) and
 //! `CPU_BENCH_REVS` (default 200: half transient, half recorded) size the run;
-//! `CPU_BENCH_ONLY` (e.g. `hertz`, `cubic:8`, `scalar`) narrows it to matching rows.
+//! `CPU_BENCH_ONLY` (e.g. `hertz`, `cubic:8`, `scalar`) narrows it to matching rows;
+//! `CPU_BENCH_ISA` (`avx2`, `baseline`) runs the chunks with narrower vector instructions.
 
 use std::time::Instant;
 use sweep_gpu::engine::cpu::CpuBackend;
-use sweep_gpu::engine::simd::{CpuSimdBackend, WIDTHS};
+use sweep_gpu::engine::simd::{CpuSimdBackend, Isa, WIDTHS};
 use sweep_gpu::engine::{resolve_steps_per_rev, total_steps, Backend, Job, Lane, Schedule};
 use sweep_gpu::model::{ContactLaw, System};
 use sweep_gpu::spec::{Direction, Point};
@@ -62,14 +63,15 @@ fn lanes(law: ContactLaw, n: u32, s: &Schedule) -> Vec<Lane> {
         .collect()
 }
 
-/// CPU time used by this process so far (all threads), s; `None` off Linux.
+/// CPU time used so far by this process's live threads, s (from each thread's
+/// `/proc/self/task/*/schedstat`, in ns); `None` off Linux.
 fn cpu_time_s() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // Fields after the parenthesised command name: utime and stime are the 12th and 13th.
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
-    Some(ticks / 100.0)
+    let mut ns = 0u64;
+    for task in std::fs::read_dir("/proc/self/task").ok()? {
+        let stat = std::fs::read_to_string(task.ok()?.path().join("schedstat")).ok()?;
+        ns += stat.split_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(ns as f64 * 1e-9)
 }
 
 /// Best of three runs: steps·instances per wall-clock second, and per CPU second (what the
@@ -99,11 +101,16 @@ fn main() {
         record_revs: revs - revs / 2,
         record_samples_per_rev: 32,
     };
-    let n = env("CPU_BENCH_POINTS", 128);
+    let n = env("CPU_BENCH_POINTS", 256);
+    let isa = match std::env::var("CPU_BENCH_ISA").as_deref() {
+        Ok("avx2") => Isa::Avx2,
+        Ok("baseline") => Isa::Baseline,
+        _ => Isa::best(),
+    };
     println!(
         "{n} independent points × {revs} revolutions, {} threads, SIMD ISA {}",
         rayon::current_num_threads(),
-        CpuSimdBackend::isa()
+        isa.name()
     );
     for law in [ContactLaw::PAPER_HERTZ, ContactLaw::PAPER_CUBIC] {
         let lanes = lanes(law, n, &s);
@@ -126,7 +133,9 @@ fn main() {
             f64::NAN
         };
         for w in WIDTHS.into_iter().filter(|w| wanted(&w.to_string())) {
-            let b = CpuSimdBackend::with_width(w).expect("listed width");
+            let b = CpuSimdBackend::with_width(w)
+                .and_then(|b| b.with_isa(isa))
+                .expect("listed width, available ISA");
             let (r, c) = measure(&b, &lanes, &s);
             println!(
                 "  simd, width {w:>2} {r:.3e} steps·instances/s ({c:.3e} per CPU-second; {:.1}× scalar)",

@@ -1,7 +1,7 @@
 //! The vectorised CPU backend against the scalar f64 reference (issue 6, item 2).
 
 use sweep_gpu::engine::cpu::{start_state, CpuBackend};
-use sweep_gpu::engine::simd::{CpuSimdBackend, WIDTHS};
+use sweep_gpu::engine::simd::{CpuSimdBackend, Isa, WIDTHS};
 use sweep_gpu::engine::{resolve_steps_per_rev, Backend, FailureKind, Job, Lane, Raw, Schedule};
 use sweep_gpu::integrate::Trajectory;
 use sweep_gpu::model::{ContactLaw, System};
@@ -196,11 +196,19 @@ fn simd_is_bit_identical_to_scalar_even_at_sensitive_points() {
     let jobs = random_jobs(96, 0x2545_f491_4f6c_dd1d);
     let lanes = independent(jobs);
     let scalar = run(&CpuBackend, &lanes);
-    let simd = run(&CpuSimdBackend::new(), &lanes);
-    for (s, v) in scalar.into_iter().zip(simd) {
-        assert_eq!(v[0].backend, "cpu-simd");
-        assert_eq!(anon(v[0].clone()), anon(s[0].clone()));
+    let mut isas = 0;
+    for isa in [Isa::Avx512, Isa::Avx2, Isa::Baseline] {
+        let Some(b) = CpuSimdBackend::new().with_isa(isa) else {
+            continue;
+        };
+        isas += 1;
+        let simd = run(&b, &lanes);
+        for (s, v) in scalar.iter().zip(simd) {
+            assert_eq!(v[0].backend, "cpu-simd");
+            assert_eq!(anon(v[0].clone()), anon(s[0].clone()), "{}", isa.name());
+        }
     }
+    println!("{isas} instruction sets checked");
 }
 
 #[test]
@@ -297,5 +305,23 @@ fn continuation_and_power_law_lanes_take_the_scalar_path() {
         let v: Vec<Raw> = v.into_iter().map(anon).collect();
         let s: Vec<Raw> = s.into_iter().map(anon).collect();
         assert_eq!(v, s);
+    }
+}
+
+#[test]
+fn quick_sweep_plan_is_identical_on_both_backends() {
+    let spec = sweep_gpu::spec::load(std::path::Path::new("sweeps/quick.toml")).unwrap();
+    let lanes = sweep_gpu::engine::plan(&spec);
+    let mut s = sweep_gpu::engine::schedule(&spec);
+    s.transient_revs = 50;
+    s.record_revs = 16;
+    assert!(lanes.iter().all(CpuSimdBackend::vectorises));
+    let scalar = CpuBackend.run(&lanes, &s, &|_| {}).unwrap();
+    let simd = CpuSimdBackend::new().run(&lanes, &s, &|_| {}).unwrap();
+    assert_eq!(scalar.len(), simd.len());
+    for (a, b) in scalar.into_iter().zip(simd) {
+        let a: Vec<Raw> = a.into_iter().map(anon).collect();
+        let b: Vec<Raw> = b.into_iter().map(anon).collect();
+        assert_eq!(a, b);
     }
 }

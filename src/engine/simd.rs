@@ -38,12 +38,57 @@ const MAX_BALLS: usize = 64;
 #[derive(Debug, Clone, Copy)]
 pub struct CpuSimdBackend {
     width: usize,
+    isa: Isa,
+}
+
+/// The vector instructions a chunk is compiled for (picked at run time).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Isa {
+    /// x86-64 AVX-512F: 8 f64 per register.
+    Avx512,
+    /// x86-64 AVX2: 4 f64 per register.
+    Avx2,
+    /// Whatever the build targets (SSE2 on x86-64): 2 f64 per register.
+    Baseline,
+}
+
+impl Isa {
+    /// The widest this CPU has.
+    pub fn best() -> Isa {
+        [Isa::Avx512, Isa::Avx2]
+            .into_iter()
+            .find(|i| i.available())
+            .unwrap_or(Isa::Baseline)
+    }
+
+    /// Whether this CPU has it.
+    pub fn available(self) -> bool {
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => std::is_x86_feature_detected!("avx512f"),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => std::is_x86_feature_detected!("avx2"),
+            #[cfg(not(target_arch = "x86_64"))]
+            Isa::Avx512 | Isa::Avx2 => false,
+            Isa::Baseline => true,
+        }
+    }
+
+    /// Short name: `avx512f`, `avx2`, `baseline`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Avx512 => "avx512f",
+            Isa::Avx2 => "avx2",
+            Isa::Baseline => "baseline",
+        }
+    }
 }
 
 impl Default for CpuSimdBackend {
     fn default() -> Self {
         CpuSimdBackend {
             width: DEFAULT_WIDTH,
+            isa: Isa::best(),
         }
     }
 }
@@ -56,7 +101,15 @@ impl CpuSimdBackend {
 
     /// The backend with chunks of `width` instances, one of [`WIDTHS`].
     pub fn with_width(width: usize) -> Option<Self> {
-        WIDTHS.contains(&width).then_some(CpuSimdBackend { width })
+        WIDTHS.contains(&width).then_some(CpuSimdBackend {
+            width,
+            ..Self::default()
+        })
+    }
+
+    /// The same backend running `isa`, if this CPU has it (the results do not change).
+    pub fn with_isa(self, isa: Isa) -> Option<Self> {
+        isa.available().then_some(CpuSimdBackend { isa, ..self })
     }
 
     /// Instances per chunk.
@@ -69,18 +122,9 @@ impl CpuSimdBackend {
         chunk_key(lane).is_some()
     }
 
-    /// The instruction set the chunks run with on this CPU.
-    pub fn isa() -> &'static str {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::is_x86_feature_detected!("avx512f") {
-                return "avx512f";
-            }
-            if std::is_x86_feature_detected!("avx2") {
-                return "avx2";
-            }
-        }
-        "baseline"
+    /// The instruction set the chunks run with.
+    pub fn isa(&self) -> Isa {
+        self.isa
     }
 }
 
@@ -113,18 +157,19 @@ fn chunk_key(lane: &Lane) -> Option<Key> {
     ))
 }
 
-/// A unit of parallel work: a chunk of independent lanes, or one lane on the scalar path.
+/// A unit of parallel work: a chunk of independent lanes (kernel, width, lane indices), or one
+/// lane on the scalar path.
 enum Work {
-    Chunk(Kind, Vec<usize>),
+    Chunk(Kind, usize, Vec<usize>),
     Scalar(usize),
 }
 
 impl Backend for CpuSimdBackend {
     fn describe(&self) -> String {
         format!(
-            "cpu (f64, {} instances per chunk, {}, {} threads)",
+            "cpu (f64, up to {} instances per chunk, {}, {} threads)",
             self.width,
-            Self::isa(),
+            self.isa.name(),
             rayon::current_num_threads()
         )
     }
@@ -147,7 +192,14 @@ impl Backend for CpuSimdBackend {
             .into_iter()
             .flat_map(|(key, idx)| {
                 idx.chunks(self.width)
-                    .map(|c| Work::Chunk(key.0, c.to_vec()))
+                    .map(|c| {
+                        // A short last chunk runs at the narrowest width that holds it.
+                        let w = WIDTHS
+                            .into_iter()
+                            .find(|&w| w >= c.len())
+                            .unwrap_or(self.width);
+                        Work::Chunk(key.0, w.min(self.width), c.to_vec())
+                    })
                     .collect::<Vec<_>>()
             })
             .collect();
@@ -157,9 +209,9 @@ impl Backend for CpuSimdBackend {
             .par_iter()
             .map(|w| match w {
                 Work::Scalar(i) => vec![(*i, run_lane(&lanes[*i], s, progress))],
-                Work::Chunk(kind, idx) => {
+                Work::Chunk(kind, width, idx) => {
                     let jobs: Vec<&Job> = idx.iter().map(|&i| &lanes[i].jobs[0]).collect();
-                    let raws = run_chunk(self.width, *kind, &jobs, s);
+                    let raws = run_chunk(self.isa, *width, *kind, &jobs, s);
                     progress(idx.len() as u64);
                     idx.iter()
                         .copied()
@@ -176,33 +228,31 @@ impl Backend for CpuSimdBackend {
     }
 }
 
-fn run_chunk(width: usize, kind: Kind, jobs: &[&Job], s: &Schedule) -> Vec<Raw> {
+fn run_chunk(isa: Isa, width: usize, kind: Kind, jobs: &[&Job], s: &Schedule) -> Vec<Raw> {
     match (width, kind) {
-        (4, Kind::Hertz) => dispatch::<4, Hertz<4>>(jobs, s),
-        (4, Kind::Cubic) => dispatch::<4, Cubic<4>>(jobs, s),
-        (8, Kind::Hertz) => dispatch::<8, Hertz<8>>(jobs, s),
-        (8, Kind::Cubic) => dispatch::<8, Cubic<8>>(jobs, s),
-        (16, Kind::Hertz) => dispatch::<16, Hertz<16>>(jobs, s),
-        (16, Kind::Cubic) => dispatch::<16, Cubic<16>>(jobs, s),
+        (4, Kind::Hertz) => dispatch::<4, Hertz<4>>(isa, jobs, s),
+        (4, Kind::Cubic) => dispatch::<4, Cubic<4>>(isa, jobs, s),
+        (8, Kind::Hertz) => dispatch::<8, Hertz<8>>(isa, jobs, s),
+        (8, Kind::Cubic) => dispatch::<8, Cubic<8>>(isa, jobs, s),
+        (16, Kind::Hertz) => dispatch::<16, Hertz<16>>(isa, jobs, s),
+        (16, Kind::Cubic) => dispatch::<16, Cubic<16>>(isa, jobs, s),
         _ => unreachable!("width {width} is checked by with_width"),
     }
 }
 
-/// Runs a chunk with the widest vector instructions this CPU has. The arithmetic is the same
-/// IEEE operations whichever is taken (no FMA is enabled), so the results are too.
-fn dispatch<const L: usize, F: LawLanes<L>>(jobs: &[&Job], s: &Schedule) -> Vec<Raw> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU has AVX-512F.
-            return unsafe { chunk_avx512::<L, F>(jobs, s) };
-        }
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2.
-            return unsafe { chunk_avx2::<L, F>(jobs, s) };
-        }
+/// Runs a chunk with the vector instructions `isa` (which this CPU has). The arithmetic is the
+/// same IEEE operations whichever is taken (no FMA is enabled), so the results are too.
+fn dispatch<const L: usize, F: LawLanes<L>>(isa: Isa, jobs: &[&Job], s: &Schedule) -> Vec<Raw> {
+    assert!(isa.available());
+    match isa {
+        // SAFETY: the CPU has AVX-512F (asserted above).
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => unsafe { chunk_avx512::<L, F>(jobs, s) },
+        // SAFETY: the CPU has AVX2 (asserted above).
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => unsafe { chunk_avx2::<L, F>(jobs, s) },
+        _ => Chunk::<L, F>::new(jobs, s).run(s),
     }
-    Chunk::<L, F>::new(jobs, s).run(s)
 }
 
 #[cfg(target_arch = "x86_64")]
