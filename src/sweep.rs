@@ -1,6 +1,6 @@
 //! The `run` and `check` jobs: spec → plan → backend → observables → files and figures.
 
-use crate::engine::{self, cpu::CpuBackend, gpu::GpuBackend, Backend};
+use crate::engine::{self, gpu::GpuBackend, simd::CpuSimdBackend, Backend};
 use crate::error::InputError;
 use crate::gpu::batch::memory_plan;
 use crate::gpu::{measure_throughput, AdapterChoice, BatchConfig, GpuContext};
@@ -33,7 +33,7 @@ const SPECTRUM_ROW_BYTES: u64 = 40;
 pub fn select_backend(spec: &Spec) -> Result<(Box<dyn Backend>, Vec<String>)> {
     let mut notes = Vec::new();
     if spec.backend == BackendChoice::Cpu {
-        return Ok((Box::new(CpuBackend), notes));
+        return Ok((Box::new(CpuSimdBackend::new()), notes));
     }
     let choice = AdapterChoice { require_f64: spec.precision == Precision::F64, ..AdapterChoice::from_env() };
     let refusal = |why: String| -> Result<(Box<dyn Backend>, Vec<String>)> {
@@ -44,7 +44,7 @@ pub fn select_backend(spec: &Spec) -> Result<(Box<dyn Backend>, Vec<String>)> {
                 format!("needs a usable GPU adapter: {why}; use \"cpu\" or \"auto\""),
             )
             .into()),
-            _ => Ok((Box::new(CpuBackend), vec![format!("auto: using the CPU ({why})")])),
+            _ => Ok((Box::new(CpuSimdBackend::new()), vec![format!("auto: using the CPU ({why})")])),
         }
     };
     if spec.precision == Precision::F64 && spec.laws.iter().any(|l| matches!(l.law, ContactLaw::Power { .. })) {
@@ -130,7 +130,7 @@ pub fn run_on(
                     format!("GPU run failed ({e:#}); the CPU integrated the points from row {} on", manifest.rows);
                 eprintln!("warning: {note}");
                 notes.push(note);
-                backend = Box::new(CpuBackend);
+                backend = Box::new(CpuSimdBackend::new());
                 manifest.backend = format!("{} then {}", manifest.backend, backend.describe());
                 bar.set_position(done);
                 backend.run(chunk, &schedule, &|n| bar.inc(n))?

@@ -43,7 +43,7 @@ fn run_quick_writes_every_file_with_the_documented_columns_and_rows() {
         serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(manifest["rows"], 72);
     assert_eq!(manifest["spec"]["name"], "quick");
-    assert_eq!(manifest["points_by_backend"]["cpu"], 72);
+    assert_eq!(manifest["points_by_backend"]["cpu-simd"], 72, "independent points run vectorised");
     assert!(manifest["failures"].as_array().unwrap().is_empty());
     let figures = std::fs::read_dir(out.join("figures")).unwrap().count();
     assert!(figures >= 20, "{figures} figure files");

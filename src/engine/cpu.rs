@@ -16,22 +16,23 @@ impl Backend for CpuBackend {
     }
 
     fn run(&self, lanes: &[Lane], s: &Schedule, progress: &(dyn Fn(u64) + Sync)) -> anyhow::Result<Vec<Vec<Raw>>> {
-        Ok(lanes
-            .par_iter()
-            .map(|lane| {
-                let mut traj: Option<Trajectory> = None;
-                lane.jobs
-                    .iter()
-                    .enumerate()
-                    .map(|(i, job)| {
-                        let raw = run_job(&mut traj, job, i == 0, s);
-                        progress(1);
-                        raw
-                    })
-                    .collect()
-            })
-            .collect())
+        Ok(lanes.par_iter().map(|lane| run_lane(lane, s, progress)).collect())
     }
+}
+
+/// Integrates the jobs of one lane in order with the scalar reference, calling `progress(1)`
+/// after each.
+pub(crate) fn run_lane(lane: &Lane, s: &Schedule, progress: &(dyn Fn(u64) + Sync)) -> Vec<Raw> {
+    let mut traj: Option<Trajectory> = None;
+    lane.jobs
+        .iter()
+        .enumerate()
+        .map(|(i, job)| {
+            let raw = run_job(&mut traj, job, i == 0, s);
+            progress(1);
+            raw
+        })
+        .collect()
 }
 
 /// The static equilibrium at cage angle 0 and rest, the start of every lane.

@@ -3,6 +3,7 @@
 
 pub mod cpu;
 pub mod gpu;
+pub mod simd;
 
 use crate::integrate::min_steps_per_rev;
 use crate::model::System;
