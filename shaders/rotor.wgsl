@@ -142,8 +142,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
         var ph_next = ph0;
         if (st.health == 0u) {
-            let ph1 = phase_next(lp, ph0, 2u * k + 1u, rev);
-            let ph2 = phase_next(lp, ph1, 2u * k + 2u, rev);
+            let ph2 = phase_end(lp, ph0, 2u * k + 2u, rev);
+            let ph1 = phase_mid(lp, ph0, ph2);
             let x = st.x;
             let y = st.y;
             let vx = st.vx;

@@ -28,11 +28,41 @@ fn phase_first(lp: LaneParams, rev: u32) -> Phase {
     return phase_at(lp, 0u, rev);
 }
 
-// Phase at half step `half`. Computed directly; the previous half step's phase `p` is not
-// used. (Rotating `p` by π/N for the mid-step phase halves the sin/cos calls, ~1.4x faster on
-// llvmpipe, but measured 1.5-2.5x larger f32 errors against f64, so it is not done.)
-fn phase_next(lp: LaneParams, p: Phase, half: u32, rev: u32) -> Phase {
-    return phase_at(lp, half, rev);
+// Steps between direct evaluations of the end-of-step phase; in between, the previous phase
+// is rotated by one step (error ≤ ANCHOR_STEPS ulps before the next re-anchoring).
+const ANCHOR_STEPS: u32 = 8u;
+
+// Phase at the end of a step (half step `half` = 2k + 2): computed directly from the reduced
+// arguments every ANCHOR_STEPS steps and at the end of a revolution, else the start phase `p`
+// rotated by one step (2π/N shaft, 2πκ/N cage; double-angle of the half-step rotations).
+fn phase_end(lp: LaneParams, p: Phase, half: u32, rev: u32) -> Phase {
+    if ((half / 2u) % ANCHOR_STEPS == 0u || half == 2u * lp.steps_per_rev) {
+        return phase_at(lp, half, rev);
+    }
+    let cs = lp.shaft_half_cos * lp.shaft_half_cos - lp.shaft_half_sin * lp.shaft_half_sin;
+    let ss = real(2.0) * lp.shaft_half_sin * lp.shaft_half_cos;
+    let cc = lp.cage_half_cos * lp.cage_half_cos - lp.cage_half_sin * lp.cage_half_sin;
+    let sc = real(2.0) * lp.cage_half_sin * lp.cage_half_cos;
+    var q: Phase;
+    q.cphi = p.cphi * cs - p.sphi * ss;
+    q.sphi = p.sphi * cs + p.cphi * ss;
+    q.ccage = p.ccage * cc - p.scage * sc;
+    q.scage = p.scage * cc + p.ccage * sc;
+    return q;
+}
+
+// Phase at mid-step: the bisector of the start and end phases, (p0 + p2) / (2 cos(Δ/2)) with
+// Δ/2 = π/N (shaft) and πκ/N (cage). Exact up to rounding, no accumulation, and half the
+// sin/cos of computing it directly (measured in BENCHMARKS.md).
+fn phase_mid(lp: LaneParams, p0: Phase, p2: Phase) -> Phase {
+    let fs = real(0.5) / lp.shaft_half_cos;
+    let fc = real(0.5) / lp.cage_half_cos;
+    var q: Phase;
+    q.cphi = (p0.cphi + p2.cphi) * fs;
+    q.sphi = (p0.sphi + p2.sphi) * fs;
+    q.ccage = (p0.ccage + p2.ccage) * fc;
+    q.scage = (p0.scage + p2.scage) * fc;
+    return q;
 }
 
 fn power_law(d: real, k: real, n: real) -> real {

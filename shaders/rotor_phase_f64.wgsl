@@ -13,13 +13,23 @@ fn phase_first(lp: LaneParams, rev: u32) -> Phase {
     return p;
 }
 
-fn phase_next(lp: LaneParams, p: Phase, half: u32, rev: u32) -> Phase {
+fn rotate_half(lp: LaneParams, p: Phase) -> Phase {
     var q: Phase;
     q.cphi = p.cphi * lp.shaft_half_cos - p.sphi * lp.shaft_half_sin;
     q.sphi = p.sphi * lp.shaft_half_cos + p.cphi * lp.shaft_half_sin;
     q.ccage = p.ccage * lp.cage_half_cos - p.scage * lp.cage_half_sin;
     q.scage = p.scage * lp.cage_half_cos + p.ccage * lp.cage_half_sin;
     return q;
+}
+
+// Phase at the end of a step: the start rotated by two half steps.
+fn phase_end(lp: LaneParams, p: Phase, half: u32, rev: u32) -> Phase {
+    return rotate_half(lp, rotate_half(lp, p));
+}
+
+// Phase at mid-step: the start rotated by one half step.
+fn phase_mid(lp: LaneParams, p0: Phase, p2: Phase) -> Phase {
+    return rotate_half(lp, p0);
 }
 
 // The power law needs pow, which f64 lacks; the host rejects law 2 for f64 batches.

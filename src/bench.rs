@@ -1,7 +1,7 @@
 //! Throughput measurements shared by `sweep-gpu bench` and `benches/`: RK4 steps·instances/s
 //! and points/s of each backend on the paper's 8-ball rotor.
 
-use crate::engine::{cpu::CpuBackend, Backend, Job, Lane, Schedule};
+use crate::engine::{cpu::CpuBackend, simd::CpuSimdBackend, Backend, Job, Lane, Schedule};
 use crate::gpu::{measure_throughput, GpuContext, Precision};
 use crate::model::{ContactLaw, System};
 use crate::spec::{Direction, Point};
@@ -87,9 +87,9 @@ pub fn gpu(
     })
 }
 
-/// The CPU backend measured by default.
-pub fn default_cpu() -> Box<dyn Backend> {
-    Box::new(CpuBackend)
+/// The CPU backends measured: the scalar f64 reference and the vectorised default.
+pub fn cpu_backends() -> Vec<Box<dyn Backend>> {
+    vec![Box::new(CpuBackend), Box::new(CpuSimdBackend::new())]
 }
 
 /// A table row.

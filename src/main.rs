@@ -218,10 +218,11 @@ fn bench_cmd(instances: &[usize], revs: u32, steps_per_rev: u32, which: &str) ->
     );
     println!("{}", bench::header());
     if which != "gpu" {
-        let cpu = bench::default_cpu();
-        for law in [ContactLaw::PAPER_HERTZ, ContactLaw::PAPER_CUBIC] {
-            for &n in instances {
-                println!("{}", bench::row(&bench::cpu(cpu.as_ref(), law, n, revs, steps_per_rev)?));
+        for cpu in bench::cpu_backends() {
+            for law in [ContactLaw::PAPER_HERTZ, ContactLaw::PAPER_CUBIC] {
+                for &n in instances {
+                    println!("{}", bench::row(&bench::cpu(cpu.as_ref(), law, n, revs, steps_per_rev)?));
+                }
             }
         }
     }
