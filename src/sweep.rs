@@ -15,9 +15,33 @@ use std::fmt::Write as _;
 use std::sync::Arc;
 use std::time::Instant;
 
-/// Measured throughput of the CPU reference per core, RK4 steps·instances/s (8-ball model;
-/// `sweep-gpu bench` measures it on this machine, see BENCHMARKS.md).
-pub const CPU_STEPS_PER_S_PER_CORE: f64 = 4.0e6;
+/// Cost model of `check`: RK4 steps·instances/s per core of the scalar f64 path (continuation
+/// and power-law lanes) and of the vectorised path (independent Hertz/cubic points), 8-ball
+/// rotor, measured with `sweep-gpu bench` (BENCHMARKS.md compares it with measured runs).
+pub const CPU_SCALAR_STEPS_PER_S_PER_CORE: f64 = 7.5e6;
+pub const CPU_SIMD_STEPS_PER_S_PER_CORE: f64 = 4.5e7;
+/// Host time per point for spectra, labels and CSV rows, s per core (any backend).
+pub const SUMMARY_S_PER_POINT_PER_CORE: f64 = 1.1e-4;
+
+/// Estimated CPU wall time of a plan, s: vectorised and scalar lanes at their rates, with no
+/// more cores busy than there are lanes of each kind.
+pub fn cpu_seconds(lanes: &[engine::Lane], schedule: &engine::Schedule, cores: usize) -> f64 {
+    // (steps, lanes) of the vectorised and of the scalar lanes.
+    let (mut simd, mut scalar) = ((0u64, 0usize), (0u64, 0usize));
+    for l in lanes {
+        let kind = if CpuSimdBackend::vectorises(l) { &mut simd } else { &mut scalar };
+        kind.0 += engine::lane_steps(l, schedule);
+        kind.1 += 1;
+    }
+    let t = |(steps, n): (u64, usize), rate: f64| steps as f64 / (rate * cores.min(n).max(1) as f64);
+    t(simd, CPU_SIMD_STEPS_PER_S_PER_CORE) + t(scalar, CPU_SCALAR_STEPS_PER_S_PER_CORE) + summary_seconds(lanes, cores)
+}
+
+/// Host time to summarise and write every point of a plan, s.
+pub fn summary_seconds(lanes: &[engine::Lane], cores: usize) -> f64 {
+    let points: usize = lanes.iter().map(|l| l.jobs.len()).sum();
+    points as f64 * SUMMARY_S_PER_POINT_PER_CORE / cores.max(1) as f64
+}
 
 /// Bytes written per `points.csv` row, per Poincaré sample and per spectrum line (estimates).
 const POINT_ROW_BYTES: u64 = 400;
@@ -118,7 +142,9 @@ pub fn run_on(
     let jobs_per_lane = lanes.first().map_or(1, |l| l.jobs.len()) as u64;
     let lanes_per_chunk = (chunk_budget_bytes / (bytes_per_point(spec) * jobs_per_lane)).max(1) as usize;
     let mut fell_back = false;
+    let mut integration_s = 0.0;
     for chunk in lanes.chunks(lanes_per_chunk) {
+        let t0 = Instant::now();
         let done = bar.position();
         let raws = match backend.run(chunk, &schedule, &|n| bar.inc(n)) {
             Ok(r) => r,
@@ -137,6 +163,7 @@ pub fn run_on(
             }
             Err(e) => return Err(e),
         };
+        integration_s += t0.elapsed().as_secs_f64();
         let results = engine::summarize(chunk, raws, &schedule, spec.output.spectra)?;
         tables.write(&results)?;
         manifest.add(&results);
@@ -171,12 +198,13 @@ pub fn run_on(
     let mut s = String::new();
     write!(
         s,
-        "{} rows ({} failed) in {:.2} s on {}, {:.3e} RK4 steps·instances/s\nwrote:",
+        "{} rows ({} failed) in {:.2} s on {}; integration {:.2} s at {:.3e} RK4 steps·instances/s\nwrote:",
         manifest.rows,
         manifest.failures.len(),
         manifest.wall_time_s,
         manifest.backend,
-        total_steps as f64 / manifest.wall_time_s
+        integration_s,
+        total_steps as f64 / integration_s
     )?;
     for f in &files {
         write!(s, "\n  {}", f.display())?;
@@ -203,7 +231,7 @@ pub fn check(spec: &Spec) -> String {
     if spec.output.spectra {
         bytes += rows * 2 * (schedule.record_revs * schedule.record_samples_per_rev / 2) as u64 * SPECTRUM_ROW_BYTES;
     }
-    let cores = rayon::current_num_threads() as f64;
+    let cores = rayon::current_num_threads();
     let mut s = String::new();
     let _ = writeln!(s, "spec `{}`: {}", spec.name, spec.description);
     let _ = writeln!(
@@ -222,13 +250,14 @@ pub fn check(spec: &Spec) -> String {
     let _ = writeln!(s, "  total RK4 steps·instances: {total:.3e}");
     let _ = writeln!(
         s,
-        "  estimated wall time: cpu {:.1} s ({} threads at {:.1e} steps/s each)",
-        total as f64 / (CPU_STEPS_PER_S_PER_CORE * cores),
+        "  estimated wall time: cpu {:.1} s ({} threads; {:.1e} steps/s per thread vectorised, {:.1e} scalar)",
+        cpu_seconds(&lanes, &schedule, cores),
         cores,
-        CPU_STEPS_PER_S_PER_CORE
+        CPU_SIMD_STEPS_PER_S_PER_CORE,
+        CPU_SCALAR_STEPS_PER_S_PER_CORE
     );
     if spec.backend != BackendChoice::Cpu {
-        let _ = writeln!(s, "  {}", gpu_plan(spec, lanes.len(), max_n, total));
+        let _ = writeln!(s, "  {}", gpu_plan(spec, &lanes, max_n, total));
     }
     let _ = writeln!(s, "  estimated output size: {:.1} MB in {}", bytes as f64 / 1e6, spec.output.dir.display());
     s
@@ -236,7 +265,8 @@ pub fn check(spec: &Spec) -> String {
 
 /// The GPU part of a plan: adapter, sub-batches, device memory, and a time estimate from a
 /// short probe run of as many lanes as the sweep has (capped at 65536).
-fn gpu_plan(spec: &Spec, n_lanes: usize, max_steps_per_rev: u32, total_steps: u64) -> String {
+fn gpu_plan(spec: &Spec, lanes: &[engine::Lane], max_steps_per_rev: u32, total_steps: u64) -> String {
+    let n_lanes = lanes.len();
     let choice = AdapterChoice { require_f64: spec.precision == Precision::F64, ..AdapterChoice::from_env() };
     let ctx = match GpuContext::new(&choice) {
         Ok(c) => Arc::new(c),

@@ -139,21 +139,21 @@ pub fn schedule(spec: &Spec) -> Schedule {
     }
 }
 
-/// Total RK4 steps (per instance, summed over instances) a plan will take.
-pub fn total_steps(lanes: &[Lane], s: &Schedule) -> u64 {
-    lanes
+/// RK4 steps one lane takes: transient, then settle at every later point, and recording.
+pub fn lane_steps(lane: &Lane, s: &Schedule) -> u64 {
+    lane.jobs
         .iter()
-        .map(|l| {
-            l.jobs
-                .iter()
-                .enumerate()
-                .map(|(i, j)| {
-                    let pre = if i == 0 { s.transient_revs } else { s.settle_revs };
-                    (pre + s.record_revs) as u64 * j.steps_per_rev as u64
-                })
-                .sum::<u64>()
+        .enumerate()
+        .map(|(i, j)| {
+            let pre = if i == 0 { s.transient_revs } else { s.settle_revs };
+            (pre + s.record_revs) as u64 * j.steps_per_rev as u64
         })
         .sum()
+}
+
+/// Total RK4 steps (per instance, summed over instances) a plan will take.
+pub fn total_steps(lanes: &[Lane], s: &Schedule) -> u64 {
+    lanes.iter().map(|l| lane_steps(l, s)).sum()
 }
 
 /// The observables of one point, ready to write.
