@@ -192,7 +192,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Check { spec } => {
             let spec = load_spec(&spec)?;
-            print!("{}", sweep_gpu::sweep::check(&spec));
+            print!("{}", sweep_gpu::sweep::check(&spec)?);
             Ok(())
         }
     }

@@ -473,7 +473,7 @@ impl Parser<'_> {
         let it = self.section(t, "integration", INTEGRATION_KEYS)?;
         let record_samples_per_rev = self.u32_or(it, "integration", "record_samples_per_rev", 32, 8, 1024)?;
         let integration = Integration {
-            steps_per_rev: self.u32_or(it, "integration", "steps_per_rev", 256, 8, 1 << 20)?,
+            steps_per_rev: self.u32_or(it, "integration", "steps_per_rev", 256, 8, crate::engine::MAX_STEPS_PER_REV)?,
             transient_revs: self.u32_or(it, "integration", "transient_revs", 300, 0, 10_000_000)?,
             settle_revs: self.u32_or(it, "integration", "settle_revs", 100, 0, 10_000_000)?,
             record_revs: self.u32_or(it, "integration", "record_revs", 64, 4, 1_000_000)?,

@@ -118,6 +118,7 @@ pub fn run_on(
 ) -> Result<String> {
     let started = Instant::now();
     let lanes = engine::plan(spec);
+    engine::validate_plan(&lanes)?;
     let schedule = engine::schedule(spec);
     let total_steps = engine::total_steps(&lanes, &schedule);
     let n_jobs: u64 = lanes.iter().map(|l| l.jobs.len() as u64).sum();
@@ -216,8 +217,9 @@ pub fn run_on(
 }
 
 /// The plan of a spec in words: points, steps, estimated time on each backend, output size.
-pub fn check(spec: &Spec) -> String {
+pub fn check(spec: &Spec) -> Result<String> {
     let lanes = engine::plan(spec);
+    engine::validate_plan(&lanes)?;
     let schedule = engine::schedule(spec);
     let total = engine::total_steps(&lanes, &schedule);
     let jobs: Vec<&engine::Job> = lanes.iter().flat_map(|l| &l.jobs).collect();
@@ -260,7 +262,7 @@ pub fn check(spec: &Spec) -> String {
         let _ = writeln!(s, "  {}", gpu_plan(spec, &lanes, max_n, total));
     }
     let _ = writeln!(s, "  estimated output size: {:.1} MB in {}", bytes as f64 / 1e6, spec.output.dir.display());
-    s
+    Ok(s)
 }
 
 /// The GPU part of a plan: adapter, sub-batches, device memory, and a time estimate from a

@@ -65,6 +65,9 @@ fn a_broken_spec_exits_2_naming_the_key() {
     std::fs::write(&spec, "[axes]\nsped_rad_s = 300\n").unwrap();
     bin().args(["check"]).arg(&spec).assert().code(2).stderr(contains("did you mean `axes.speed_rad_s`?"));
     bin().args(["run", "no/such/spec.toml"]).assert().code(2).stderr(contains("no/such/spec.toml"));
+    // Valid on its face, but far too slow for a stable step at 256 steps per revolution.
+    std::fs::write(&spec, "[axes]\nspeed_rad_s = [0.01, 300]\n").unwrap();
+    bin().args(["check"]).arg(&spec).assert().code(2).stderr(contains("axes.speed_rad_s").and(contains("0.01")));
 }
 
 #[test]

@@ -5,6 +5,7 @@ pub mod cpu;
 pub mod gpu;
 pub mod simd;
 
+use crate::error::InputError;
 use crate::integrate::min_steps_per_rev;
 use crate::model::System;
 use crate::observe::{Extremes, LabelRule, Motion, SpectrumAnalyzer, SteadyState};
@@ -93,8 +94,27 @@ pub trait Backend: Sync {
 /// Steps per revolution at a point: at least `requested` and the stability floor, rounded up
 /// to a multiple of `record_samples_per_rev`.
 pub fn resolve_steps_per_rev(system: &System, speed_rad_s: f64, requested: u32, record_samples_per_rev: u32) -> u32 {
-    let n = requested.max(min_steps_per_rev(system, speed_rad_s));
+    let n = requested.max(min_steps_per_rev(system, speed_rad_s)).min(MAX_STEPS_PER_REV + 1);
     n.div_ceil(record_samples_per_rev).saturating_mul(record_samples_per_rev)
+}
+
+/// Most RK4 steps per revolution a point may need (the spec's `steps_per_rev` limit).
+pub const MAX_STEPS_PER_REV: u32 = 1 << 20;
+
+/// Rejects a plan with a point whose stability floor exceeds [`MAX_STEPS_PER_REV`] (a speed
+/// far below the natural frequencies), naming the speed.
+pub fn validate_plan(lanes: &[Lane]) -> Result<(), InputError> {
+    match lanes.iter().flat_map(|l| &l.jobs).find(|j| j.steps_per_rev > MAX_STEPS_PER_REV) {
+        Some(j) => Err(InputError::new(
+            "axes.speed_rad_s",
+            j.point.speed_rad_s,
+            format!(
+                "is too slow for this rotor: a stable step needs more than {MAX_STEPS_PER_REV} steps per revolution \
+                 (the step is held below 1/32 of the fastest linearised period); raise the lowest speed"
+            ),
+        )),
+        None => Ok(()),
+    }
 }
 
 /// The lanes of a spec, for every continuation direction (run-down reverses the speeds).
