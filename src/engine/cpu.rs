@@ -85,7 +85,7 @@ fn run_job(traj: &mut Option<Trajectory>, job: &Job, first: bool, s: &Schedule) 
             if v.step == 0 {
                 raw.strobe.push(*st);
             }
-            if v.step % decimation == 0 {
+            if v.step.is_multiple_of(decimation) {
                 raw.record_x.push(st[0]);
                 raw.record_y.push(st[1]);
             }

@@ -176,6 +176,9 @@ pub fn total_steps(lanes: &[Lane], s: &Schedule) -> u64 {
     lanes.iter().map(|l| lane_steps(l, s)).sum()
 }
 
+/// A one-sided amplitude spectrum: `(order, amplitude m)` per bin, DC excluded.
+pub type OneSided = Vec<(f64, f64)>;
+
 /// The observables of one point, ready to write.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PointResult {
@@ -188,8 +191,8 @@ pub struct PointResult {
     /// Whether the deformation left the law's declared validity range.
     pub validity_exceeded: bool,
     pub strobe: Vec<[f64; 4]>,
-    /// One-sided spectra `(order, amplitude m)` of x and y, when asked for.
-    pub spectra: Option<(Vec<(f64, f64)>, Vec<(f64, f64)>)>,
+    /// One-sided spectra of x and y, when asked for.
+    pub spectra: Option<(OneSided, OneSided)>,
     pub backend: String,
 }
 
