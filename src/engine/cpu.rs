@@ -2,7 +2,6 @@
 
 use super::{Backend, FailureKind, Job, Lane, Raw, Schedule};
 use crate::integrate::{Failure, StepView, Trajectory};
-use crate::observe::Extremes;
 use crate::statics::equilibrium;
 use rayon::prelude::*;
 
@@ -64,17 +63,7 @@ fn run_job(traj: &mut Option<Trajectory>, job: &Job, first: bool, s: &Schedule) 
         }
     };
     let t = traj.as_mut().expect("set above");
-    let mut raw = Raw {
-        x: Extremes::new(),
-        y: Extremes::new(),
-        max_deformation_m: 0.0,
-        strobe: Vec::with_capacity(s.record_revs as usize),
-        record_x: Vec::with_capacity((s.record_revs * s.record_samples_per_rev) as usize),
-        record_y: Vec::with_capacity((s.record_revs * s.record_samples_per_rev) as usize),
-        final_state: [0.0; 4],
-        failure: None,
-        backend: "cpu".into(),
-    };
+    let mut raw = Raw::empty(s, "cpu");
     let decimation = job.steps_per_rev / s.record_samples_per_rev;
     let result = t.run(pre as u64, |_| {}).and_then(|()| {
         t.run(s.record_revs as u64, |v: StepView<'_>| {

@@ -62,6 +62,24 @@ pub struct Raw {
     pub backend: String,
 }
 
+impl Raw {
+    /// Nothing measured yet, with room for the records of schedule `s`.
+    pub fn empty(s: &Schedule, backend: &str) -> Self {
+        let samples = (s.record_revs * s.record_samples_per_rev) as usize;
+        Raw {
+            x: Extremes::new(),
+            y: Extremes::new(),
+            max_deformation_m: 0.0,
+            strobe: Vec::with_capacity(s.record_revs as usize),
+            record_x: Vec::with_capacity(samples),
+            record_y: Vec::with_capacity(samples),
+            final_state: [0.0; 4],
+            failure: None,
+            backend: backend.into(),
+        }
+    }
+}
+
 /// How a point failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FailureKind {

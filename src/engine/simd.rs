@@ -360,20 +360,7 @@ impl<const L: usize, F: LawLanes<L>> Chunk<L, F> {
         let h: V<L> = std::array::from_fn(|l| step_size_s(job(l).point.speed_rad_s, job(l).steps_per_rev));
         let starts: [[f64; 4]; L] = std::array::from_fn(|l| start_state(job(l)));
         let n = jobs[0].steps_per_rev;
-        let raws = jobs
-            .iter()
-            .map(|_| Raw {
-                x: Extremes::new(),
-                y: Extremes::new(),
-                max_deformation_m: 0.0,
-                strobe: Vec::with_capacity(s.record_revs as usize),
-                record_x: Vec::with_capacity((s.record_revs * s.record_samples_per_rev) as usize),
-                record_y: Vec::with_capacity((s.record_revs * s.record_samples_per_rev) as usize),
-                final_state: [0.0; 4],
-                failure: None,
-                backend: "cpu-simd".into(),
-            })
-            .collect();
+        let raws = jobs.iter().map(|_| Raw::empty(s, "cpu-simd")).collect();
         Chunk {
             n_real: jobs.len(),
             law: F::gather(&co.map(|c| c.law)),
