@@ -18,20 +18,9 @@ const CUBIC: ContactLaw = ContactLaw::PAPER_CUBIC;
 /// The crate's f64 reference integrator ([`crate::integrate::Trajectory`]) collecting what
 /// the device collects.
 mod reference {
-    use super::super::batch::{CoordStats, GpuInstance};
+    use super::super::batch::{CoordStats, GpuInstance, LaneResult};
     use crate::integrate::Trajectory;
     use crate::model::{Bearing, Rotor, System};
-
-    #[derive(Clone, Debug, Default)]
-    pub struct RefResult {
-        pub final_state: [f64; 4],
-        pub x: CoordStats,
-        pub y: CoordStats,
-        pub max_deformation_m: f64,
-        pub poincare: Vec<[f64; 4]>,
-        pub record: Vec<[f64; 2]>,
-        pub diverged: bool,
-    }
 
     /// Integrates from revolution `r0` (absolute), `transient` + `record` revolutions.
     pub fn run(
@@ -42,7 +31,7 @@ mod reference {
         r0: u64,
         transient: u64,
         record: u64,
-    ) -> RefResult {
+    ) -> LaneResult {
         let bearing = Bearing { n_balls: p.n_balls, ..Bearing::SKF_6312 };
         assert_eq!(kappa, bearing.cage_ratio(), "the reference uses the SKF 6312 cage ratio");
         let system = System {
@@ -59,7 +48,7 @@ mod reference {
         let mut t = Trajectory::new(&system, p.speed_rad_s, p.steps_per_rev, state);
         t.rev = r0;
         let empty = CoordStats { min_m: f64::MAX, max_m: -f64::MAX, ..Default::default() };
-        let mut out = RefResult { x: empty, y: empty, ..Default::default() };
+        let mut out = LaneResult { x: empty, y: empty, ..Default::default() };
         let stride = if samples_per_rev > 0 { p.steps_per_rev / samples_per_rev } else { 0 };
         let result = t.run(transient, |_| {}).and_then(|()| {
             t.run(record, |v| {
@@ -79,7 +68,7 @@ mod reference {
                 out.max_deformation_m = out.max_deformation_m.max(v.max_deformation_m);
             })
         });
-        out.diverged = result.is_err();
+        out.health.diverged = result.is_err();
         out.final_state = t.state;
         out
     }
@@ -164,7 +153,7 @@ struct Worst {
 
 /// Worst relative deviations of GPU observables from the reference; the scale of a coordinate
 /// is max(|min|, |max|) (so means near zero are judged against the motion's size).
-fn compare(gpu: &LaneResult, r: &reference::RefResult) -> Worst {
+fn compare(gpu: &LaneResult, r: &LaneResult) -> Worst {
     let mut w = Worst { minmax: 0.0, mean: 0.0, hpp: 0.0, poincare: 0.0 };
     for (g, c) in [(&gpu.x, &r.x), (&gpu.y, &r.y)] {
         assert_eq!(g.count, c.count, "sample count");
@@ -287,7 +276,7 @@ fn f64_matches_reference() {
     let mut worst = 0.0f64;
     for (i, p) in inst.iter().enumerate() {
         let r = reference::run(p, KAPPA, s, st[i], 0, tr, rec);
-        assert!(!g[i].health.diverged && !r.diverged);
+        assert!(!g[i].health.diverged && !r.health.diverged);
         let w = compare(&g[i], &r);
         let dscale = r.max_deformation_m.max(1e-12);
         let wd = rel(g[i].max_deformation_m, r.max_deformation_m, dscale);
