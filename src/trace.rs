@@ -1,7 +1,9 @@
 //! The `trace` job: one trajectory per law from static equilibrium through a transient, with
 //! the steady-state time history kept (the data behind paper Figs. 6–8).
 
-use crate::integrate::{min_steps_per_rev, Failure, Trajectory};
+use crate::engine::{resolve_steps_per_rev, too_slow, MAX_STEPS_PER_REV};
+use crate::error::InputError;
+use crate::integrate::{Failure, Trajectory};
 use crate::model::System;
 use crate::statics::{equilibrium, EquilibriumError};
 use std::f64::consts::TAU;
@@ -49,12 +51,17 @@ pub enum TraceError {
     Equilibrium(#[from] EquilibriumError),
     #[error(transparent)]
     Integration(#[from] Failure),
+    #[error("{0}")]
+    Input(#[source] InputError),
 }
 
 /// Integrates `system` from its static equilibrium (cage angle 0, at rest) and records.
 pub fn trace(system: &System, s: &TraceSettings) -> Result<Trace, TraceError> {
     let eq = equilibrium(system, 0.0)?;
-    let steps = s.steps_per_rev.max(min_steps_per_rev(system, s.speed_rad_s));
+    let steps = resolve_steps_per_rev(system, s.speed_rad_s, s.steps_per_rev, 1);
+    if steps > MAX_STEPS_PER_REV {
+        return Err(TraceError::Input(too_slow("speed_rad_s", s.speed_rad_s)));
+    }
     let mut traj = Trajectory::new(system, s.speed_rad_s, steps, [eq.x_m, eq.y_m, 0.0, 0.0]);
     traj.run(s.transient_revs, |_| {})?;
     let h = traj.step_s();

@@ -119,18 +119,23 @@ pub fn resolve_steps_per_rev(system: &System, speed_rad_s: f64, requested: u32, 
 /// Most RK4 steps per revolution a point may need (the spec's `steps_per_rev` limit).
 pub const MAX_STEPS_PER_REV: u32 = 1 << 20;
 
-/// Rejects a plan with a point whose stability floor exceeds [`MAX_STEPS_PER_REV`] (a speed
-/// far below the natural frequencies), naming the speed.
+/// The error for a speed whose stability floor exceeds [`MAX_STEPS_PER_REV`] steps per
+/// revolution (a speed far below the natural frequencies), under the key `key`.
+pub fn too_slow(key: &str, speed_rad_s: f64) -> InputError {
+    InputError::new(
+        key,
+        speed_rad_s,
+        format!(
+            "is too slow for this rotor: a stable step needs more than {MAX_STEPS_PER_REV} steps per revolution \
+             (the step is held below 1/32 of the fastest linearised period); raise the lowest speed"
+        ),
+    )
+}
+
+/// Rejects a plan with a point that is [`too_slow`].
 pub fn validate_plan(lanes: &[Lane]) -> Result<(), InputError> {
     match lanes.iter().flat_map(|l| &l.jobs).find(|j| j.steps_per_rev > MAX_STEPS_PER_REV) {
-        Some(j) => Err(InputError::new(
-            "axes.speed_rad_s",
-            j.point.speed_rad_s,
-            format!(
-                "is too slow for this rotor: a stable step needs more than {MAX_STEPS_PER_REV} steps per revolution \
-                 (the step is held below 1/32 of the fastest linearised period); raise the lowest speed"
-            ),
-        )),
+        Some(j) => Err(too_slow("axes.speed_rad_s", j.point.speed_rad_s)),
         None => Ok(()),
     }
 }
