@@ -8,6 +8,7 @@ use sweep_gpu::bench;
 use sweep_gpu::engine::cpu::CpuBackend;
 use sweep_gpu::engine::Backend;
 use sweep_gpu::gpu::{measure_throughput, GpuContext, Precision};
+use sweep_gpu::lyapunov::LyapunovMode;
 use sweep_gpu::model::ContactLaw;
 
 const STEPS_PER_REV: u32 = 256;
@@ -19,7 +20,7 @@ fn cpu(c: &mut Criterion) {
     g.throughput(Throughput::Elements(instances as u64 * revs as u64 * STEPS_PER_REV as u64));
     for law in [ContactLaw::PAPER_HERTZ, ContactLaw::PAPER_CUBIC] {
         g.bench_function(law.name(), |b| {
-            b.iter(|| bench::cpu(&CpuBackend as &dyn Backend, law, instances, revs, STEPS_PER_REV).unwrap())
+            b.iter(|| bench::cpu(&CpuBackend as &dyn Backend, law, LyapunovMode::Off, instances, revs, STEPS_PER_REV).unwrap())
         });
     }
     g.finish();

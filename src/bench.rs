@@ -2,6 +2,7 @@
 //! and points/s of each backend on the paper's 8-ball rotor.
 
 use crate::engine::{cpu::CpuBackend, simd::CpuSimdBackend, Backend, Job, Lane, Schedule};
+use crate::lyapunov::LyapunovMode;
 use crate::gpu::{measure_throughput, GpuContext, Precision};
 use crate::model::{ContactLaw, System};
 use crate::spec::{Direction, Point};
@@ -13,6 +14,8 @@ use std::time::Instant;
 pub struct Measurement {
     pub backend: String,
     pub law: &'static str,
+    /// Lyapunov exponents carried: `off`, `largest`, `spectrum`.
+    pub lyapunov: &'static str,
     pub instances: usize,
     pub steps_per_rev: u32,
     pub revolutions: u64,
@@ -34,21 +37,20 @@ pub fn lanes(law: ContactLaw, instances: usize, steps_per_rev: u32) -> Vec<Lane>
         .collect()
 }
 
-/// Times a CPU backend on `instances` points of `revolutions` revolutions each.
+/// Times a CPU backend on `instances` points of `revolutions` (even) revolutions each, half
+/// transient and half record, with fixed transients and the `lyapunov` tangent vectors.
 pub fn cpu(
     backend: &dyn Backend,
     law: ContactLaw,
+    lyapunov: LyapunovMode,
     instances: usize,
     revolutions: u32,
     steps_per_rev: u32,
 ) -> anyhow::Result<Measurement> {
     let lanes = lanes(law, instances, steps_per_rev);
-    let schedule = Schedule {
-        transient_revs: revolutions / 2,
-        settle_revs: 0,
-        record_revs: revolutions - revolutions / 2,
-        record_samples_per_rev: 32,
-    };
+    let half = (revolutions / 2).max(1);
+    let schedule = Schedule { window_revs: half, lyapunov, ..Schedule::new(half, 0, half, 32) }.fixed();
+    let revolutions = 2 * half;
     let t0 = Instant::now();
     backend.run(&lanes, &schedule, &|_| {})?;
     let seconds = t0.elapsed().as_secs_f64();
@@ -56,6 +58,7 @@ pub fn cpu(
     Ok(Measurement {
         backend: backend.describe(),
         law: law.name(),
+        lyapunov: lyapunov.name(),
         instances,
         steps_per_rev,
         revolutions: revolutions as u64,
@@ -78,6 +81,7 @@ pub fn gpu(
     Ok(Measurement {
         backend: format!("gpu {} {}", name, precision.wgsl()),
         law: "hertz",
+        lyapunov: "off",
         instances,
         steps_per_rev,
         revolutions,
@@ -95,9 +99,10 @@ pub fn cpu_backends() -> Vec<Box<dyn Backend>> {
 /// A table row.
 pub fn row(m: &Measurement) -> String {
     format!(
-        "{:<44} {:<6} {:>9} {:>6} {:>6} {:>9.3} {:>12.3e} {:>11.1}",
+        "{:<44} {:<6} {:<8} {:>9} {:>6} {:>6} {:>9.3} {:>12.3e} {:>11.1}",
         m.backend,
         m.law,
+        m.lyapunov,
         m.instances,
         m.steps_per_rev,
         m.revolutions,
@@ -110,7 +115,7 @@ pub fn row(m: &Measurement) -> String {
 /// The table header matching [`row`].
 pub fn header() -> String {
     format!(
-        "{:<44} {:<6} {:>9} {:>6} {:>6} {:>9} {:>12} {:>11}",
-        "backend", "law", "instances", "N/rev", "revs", "seconds", "steps·inst/s", "points/s"
+        "{:<44} {:<6} {:<8} {:>9} {:>6} {:>6} {:>9} {:>12} {:>11}",
+        "backend", "law", "lyapunov", "instances", "N/rev", "revs", "seconds", "steps·inst/s", "points/s"
     )
 }

@@ -1,7 +1,8 @@
 //! The f64 reference integrator: fixed-step RK4 with time counted in shaft revolutions and an
 //! integer number of steps per revolution (MODEL.md §6).
 
-use crate::model::rhs::rk4_step;
+use crate::lyapunov::renormalize;
+use crate::model::rhs::rk4_step_tangent;
 use crate::model::{Coeffs, Phase, State, System};
 use crate::statics::equilibrium_under;
 use std::f64::consts::{PI, TAU};
@@ -97,6 +98,13 @@ pub struct Trajectory {
     pub state: State<f64>,
     /// Revolutions done since the start (the cage phase depends on it).
     pub rev: u64,
+    /// Shaft speed, rad/s.
+    speed_rad_s: f64,
+    /// Tangent vectors carried with the state (0, 1 or 4; MODEL.md §7), renormalised at the
+    /// end of every revolution.
+    pub tangents: Vec<State<f64>>,
+    /// `ln` growth of each tangent vector per revolution since last taken (revolution-major).
+    pub log_growth: Vec<f64>,
 }
 
 impl Trajectory {
@@ -111,6 +119,9 @@ impl Trajectory {
             shaft: Vec::new(),
             state: initial,
             rev: 0,
+            speed_rad_s,
+            tangents: Vec::new(),
+            log_growth: Vec::new(),
         };
         t.set_speed(system, speed_rad_s, steps_per_rev);
         t
@@ -119,6 +130,7 @@ impl Trajectory {
     /// Changes the speed (and step count) keeping the state and revolution count.
     pub fn set_speed(&mut self, system: &System, speed_rad_s: f64, steps_per_rev: u32) {
         self.coeffs = Coeffs::new(system, speed_rad_s);
+        self.speed_rad_s = speed_rad_s;
         self.steps_per_rev = steps_per_rev;
         self.h_s = step_size_s(speed_rad_s, steps_per_rev);
         self.shaft = shaft_table(steps_per_rev);
@@ -134,10 +146,24 @@ impl Trajectory {
         self.h_s
     }
 
-    /// Integrates `revs` revolutions, calling `observer` at the start of every step.
-    pub fn run(&mut self, revs: u64, mut observer: impl FnMut(StepView<'_>)) -> Result<(), Failure> {
+    /// Integrates `revs` revolutions, calling `observer` at the start of every step; the
+    /// tangent vectors (if any) advance with the state and are renormalised after every
+    /// revolution, their log growths appended to `log_growth`.
+    pub fn run(&mut self, revs: u64, observer: impl FnMut(StepView<'_>)) -> Result<(), Failure> {
+        match self.tangents.len() {
+            0 => self.run_k::<0>(revs, observer),
+            1 => self.run_k::<1>(revs, observer),
+            4 => self.run_k::<4>(revs, observer),
+            k => unreachable!("{k} tangent vectors: LyapunovMode::vectors gives 0, 1 or 4"),
+        }
+    }
+
+    fn run_k<const K: usize>(&mut self, revs: u64, mut observer: impl FnMut(StepView<'_>)) -> Result<(), Failure> {
         let n = self.steps_per_rev;
-        for _ in 0..revs {
+        let mut xi: [State<f64>; K] = std::array::from_fn(|j| self.tangents[j]);
+        let mut growth = [0.0; K];
+        let mut result = Ok(());
+        'revs: for _ in 0..revs {
             let cage_phase = CagePhase::new(self.cage_ratio, n, self.rev);
             let cage = |i: u32| cage_phase.at(i);
             let mut cage_start = cage(0);
@@ -146,19 +172,28 @@ impl Trajectory {
                 let start = Phase { shaft: self.shaft[i as usize], cage: cage_start };
                 let mid = Phase { shaft: self.shaft[i as usize + 1], cage: cage(i + 1) };
                 let end = Phase { shaft: self.shaft[i as usize + 2], cage: cage(i + 2) };
-                let (next, max_d) = rk4_step(&self.coeffs, &self.state, self.h_s, &start, &mid, &end);
+                let (next, next_xi, max_d) =
+                    rk4_step_tangent(&self.coeffs, &self.state, &xi, self.h_s, &start, &mid, &end);
                 observer(StepView { rev: self.rev, step: k, state: &self.state, max_deformation_m: max_d });
                 if !next.iter().all(|v| v.is_finite()) {
-                    return Err(Failure::NonFinite { rev: self.rev, step: k });
+                    result = Err(Failure::NonFinite { rev: self.rev, step: k });
+                    break 'revs;
                 }
                 if next[0].abs() > DIVERGENCE_LIMIT_M || next[1].abs() > DIVERGENCE_LIMIT_M {
-                    return Err(Failure::Diverged { rev: self.rev, step: k });
+                    result = Err(Failure::Diverged { rev: self.rev, step: k });
+                    break 'revs;
                 }
                 self.state = next;
+                xi = next_xi;
                 cage_start = end.cage;
+            }
+            if K > 0 {
+                renormalize(&mut xi, self.speed_rad_s, &mut growth);
+                self.log_growth.extend_from_slice(&growth);
             }
             self.rev += 1;
         }
-        Ok(())
+        self.tangents.copy_from_slice(&xi);
+        result
     }
 }

@@ -198,6 +198,8 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
+use sweep_gpu::lyapunov::LyapunovMode;
+
 fn bench_cmd(instances: &[usize], revs: u32, steps_per_rev: u32, which: &str) -> Result<()> {
     use sweep_gpu::bench;
     if !["cpu", "gpu", "all"].contains(&which) {
@@ -220,8 +222,10 @@ fn bench_cmd(instances: &[usize], revs: u32, steps_per_rev: u32, which: &str) ->
     if which != "gpu" {
         for cpu in bench::cpu_backends() {
             for law in [ContactLaw::PAPER_HERTZ, ContactLaw::PAPER_CUBIC] {
-                for &n in instances {
-                    println!("{}", bench::row(&bench::cpu(cpu.as_ref(), law, n, revs, steps_per_rev)?));
+                for lyap in [LyapunovMode::Off, LyapunovMode::Largest, LyapunovMode::Spectrum] {
+                    for &n in instances {
+                        println!("{}", bench::row(&bench::cpu(cpu.as_ref(), law, lyap, n, revs, steps_per_rev)?));
+                    }
                 }
             }
         }

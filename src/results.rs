@@ -201,7 +201,10 @@ pub struct Manifest<'a> {
     /// Number of points integrated by each backend label (e.g. `cpu`, `gpu:…`).
     pub points_by_backend: std::collections::BTreeMap<String, usize>,
     pub rows: usize,
+    /// RK4 steps·instances integrated (settling and record).
     pub total_rk4_steps: u64,
+    /// Rows whose steady state was not detected (column `settled`).
+    pub unsettled_rows: usize,
     pub wall_time_s: f64,
     pub failures: Vec<FailedPoint>,
     /// Rows whose deformation left the law's declared validity range.
@@ -210,7 +213,7 @@ pub struct Manifest<'a> {
 }
 
 impl<'a> Manifest<'a> {
-    pub fn new(spec: &'a Spec, backend: String, total_rk4_steps: u64) -> Self {
+    pub fn new(spec: &'a Spec, backend: String) -> Self {
         Manifest {
             tool: "sweep-gpu",
             version: env!("CARGO_PKG_VERSION"),
@@ -218,7 +221,8 @@ impl<'a> Manifest<'a> {
             backend,
             points_by_backend: Default::default(),
             rows: 0,
-            total_rk4_steps,
+            total_rk4_steps: 0,
+            unsettled_rows: 0,
             wall_time_s: 0.0,
             failures: Vec::new(),
             validity_exceeded_rows: 0,
@@ -233,6 +237,8 @@ impl<'a> Manifest<'a> {
             self.rows += 1;
             *self.points_by_backend.entry(r.backend.clone()).or_insert(0) += 1;
             self.validity_exceeded_rows += r.validity_exceeded as usize;
+            self.unsettled_rows += (r.failure.is_none() && !r.settled) as usize;
+            self.total_rk4_steps += (r.settle_revs as u64 + r.strobe.len() as u64) * r.job.steps_per_rev as u64;
             if r.failure.is_some() {
                 self.failures.push(FailedPoint {
                     point_id: id,

@@ -3,6 +3,7 @@
 
 use crate::error::{finite, non_negative, positive, InputError};
 pub use crate::gpu::Precision;
+use crate::lyapunov::LyapunovMode;
 use crate::model::law::{PAPER_CUBIC, PAPER_HERTZ_CB};
 use crate::model::{Bearing, ContactLaw, Rotor, System};
 use serde::Serialize;
@@ -53,16 +54,50 @@ pub enum BackendChoice {
     Cpu,
 }
 
+/// Whether the steady state is detected or a fixed transient assumed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SettleMode {
+    /// Judge every `settle_window_revs` revolutions (engine::settle), between the minimum and the cap.
+    Detect,
+    /// Exactly `transient_revs` / `settle_revs` revolutions (in whole windows); never claims `settled`.
+    Fixed,
+}
+
+/// Default `max_transient_revs`.
+pub const DEFAULT_MAX_TRANSIENT_REVS: u32 = 4096;
+/// Default `settle_tol`.
+pub const DEFAULT_SETTLE_TOL: f64 = 1e-3;
+
+/// Default `settle_window_revs` for `record_revs`: `record_revs` itself up to 64, else its
+/// largest divisor from 16 to 64 (`record_revs` when it has none).
+pub fn default_window_revs(record_revs: u32) -> u32 {
+    if record_revs <= 64 {
+        return record_revs;
+    }
+    (16..=64).rev().find(|w| record_revs % w == 0).unwrap_or(record_revs)
+}
+
 /// Integration settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Integration {
     /// Requested RK4 steps per shaft revolution; raised per point to the stability floor and
     /// rounded up to a multiple of `record_samples_per_rev`.
     pub steps_per_rev: u32,
-    /// Revolutions discarded before recording (the first speed of a continuation too).
+    /// Fewest revolutions discarded before recording (the first speed of a continuation too).
     pub transient_revs: u32,
-    /// Continuation: revolutions to settle after each speed step before recording.
+    /// Continuation: fewest revolutions to settle after each speed step before recording.
     pub settle_revs: u32,
+    /// Most revolutions discarded before recording at any point (settle detection's cap).
+    pub max_transient_revs: u32,
+    /// Revolutions per settle window; divides `record_revs`.
+    pub settle_window_revs: u32,
+    /// Settle tolerance, relative to the half peak-to-peak amplitude.
+    pub settle_tol: f64,
+    /// Detected or fixed transients.
+    pub settle: SettleMode,
+    /// Lyapunov exponents computed per point.
+    pub lyapunov: LyapunovMode,
     /// Revolutions recorded for the observables.
     pub record_revs: u32,
     /// Samples per revolution kept for the spectrum.
@@ -237,6 +272,11 @@ impl Spec {
         line(format!("settle_revs = {}", i.settle_revs));
         line(format!("record_revs = {}", i.record_revs));
         line(format!("record_samples_per_rev = {}", i.record_samples_per_rev));
+        line(format!("max_transient_revs = {}", i.max_transient_revs));
+        line(format!("settle_window_revs = {}", i.settle_window_revs));
+        line(format!("settle_tol = {:?}", i.settle_tol));
+        line(format!("settle = \"{}\"", enum_name(&i.settle)));
+        line(format!("lyapunov = \"{}\"", i.lyapunov.name()));
         let o = &self.output;
         line("\n[output]".into());
         line(format!("dir = {:?}", o.dir.display().to_string()));
@@ -297,8 +337,18 @@ const LAW_KEYS: &[&str] = &[
 const ROTOR_KEYS: &[&str] = &["damping_n_s_per_m", "gravity_m_s2"];
 const AXIS_KEYS: &[&str] = &["speed_rad_s", "clearance_um", "eccentricity_um", "mass_kg"];
 const RANGE_KEYS: &[&str] = &["from", "to", "steps", "scale"];
-const INTEGRATION_KEYS: &[&str] =
-    &["steps_per_rev", "transient_revs", "settle_revs", "record_revs", "record_samples_per_rev"];
+const INTEGRATION_KEYS: &[&str] = &[
+    "steps_per_rev",
+    "transient_revs",
+    "settle_revs",
+    "max_transient_revs",
+    "settle_window_revs",
+    "settle_tol",
+    "settle",
+    "lyapunov",
+    "record_revs",
+    "record_samples_per_rev",
+];
 const OUTPUT_KEYS: &[&str] = &["dir", "poincare", "spectra", "figures"];
 
 /// Largest number of points a spec may expand to (a guard against typos like `steps = 1e9`).
@@ -426,6 +476,23 @@ impl Parser<'_> {
         }
     }
 
+    /// [`Parser::choice`] for a key of an optional section, named `section.key` in errors.
+    fn choice_in<'t>(
+        &self,
+        t: Option<&'t Table>,
+        section: &str,
+        key: &str,
+        default: &'t str,
+        allowed: &[&str],
+    ) -> Result<&'t str, SpecError> {
+        let q = qualified(section, key);
+        match t.and_then(|t| t.get(key)) {
+            None => Ok(default),
+            Some(Value::String(v)) if allowed.contains(&v.as_str()) => Ok(v),
+            Some(v) => Err(self.bad(&q, v, format!("must be one of {}", allowed.join(", ")))),
+        }
+    }
+
     fn spec(&self, t: &Table) -> Result<Spec, SpecError> {
         self.check_keys(t, "", TOP_KEYS)?;
         let name = self.str_or(t, "name", "sweep")?.to_string();
@@ -472,11 +539,51 @@ impl Parser<'_> {
 
         let it = self.section(t, "integration", INTEGRATION_KEYS)?;
         let record_samples_per_rev = self.u32_or(it, "integration", "record_samples_per_rev", 32, 8, 1024)?;
+        let transient_revs = self.u32_or(it, "integration", "transient_revs", 64, 0, 10_000_000)?;
+        let settle_revs = self.u32_or(it, "integration", "settle_revs", 32, 0, 10_000_000)?;
+        let record_revs = self.u32_or(it, "integration", "record_revs", 64, 4, 1_000_000)?;
+        let floor = transient_revs.max(settle_revs);
+        let max_transient_revs = self.u32_or(
+            it,
+            "integration",
+            "max_transient_revs",
+            DEFAULT_MAX_TRANSIENT_REVS.max(floor),
+            floor,
+            10_000_000,
+        )?;
+        let settle_window_revs =
+            self.u32_or(it, "integration", "settle_window_revs", default_window_revs(record_revs), 4, record_revs)?;
+        if record_revs % settle_window_revs != 0 {
+            return Err(self.bad(
+                "integration.settle_window_revs",
+                settle_window_revs,
+                format!("must divide integration.record_revs = {record_revs} (the record is whole windows)"),
+            ));
+        }
+        let settle_tol = self.f64_or(it, "integration", "settle_tol", DEFAULT_SETTLE_TOL)?;
+        if !(settle_tol > 0.0 && settle_tol < 1.0) {
+            return Err(self.bad("integration.settle_tol", settle_tol, "must be a number in (0, 1)"));
+        }
+        let settle = match self.choice_in(it, "integration", "settle", "detect", &["detect", "fixed"])? {
+            "fixed" => SettleMode::Fixed,
+            _ => SettleMode::Detect,
+        };
+        let lyapunov =
+            match self.choice_in(it, "integration", "lyapunov", "largest", &["largest", "spectrum", "off"])? {
+                "spectrum" => LyapunovMode::Spectrum,
+                "off" => LyapunovMode::Off,
+                _ => LyapunovMode::Largest,
+            };
         let integration = Integration {
             steps_per_rev: self.u32_or(it, "integration", "steps_per_rev", 256, 8, crate::engine::MAX_STEPS_PER_REV)?,
-            transient_revs: self.u32_or(it, "integration", "transient_revs", 300, 0, 10_000_000)?,
-            settle_revs: self.u32_or(it, "integration", "settle_revs", 100, 0, 10_000_000)?,
-            record_revs: self.u32_or(it, "integration", "record_revs", 64, 4, 1_000_000)?,
+            transient_revs,
+            settle_revs,
+            max_transient_revs,
+            settle_window_revs,
+            settle_tol,
+            settle,
+            lyapunov,
+            record_revs,
             record_samples_per_rev,
         };
         let out = self.section(t, "output", OUTPUT_KEYS)?;

@@ -8,6 +8,7 @@ use crate::model::ContactLaw;
 use crate::output::ensure_dir;
 use crate::results::{Manifest, TableWriter};
 use crate::spec::Spec;
+use crate::lyapunov::LyapunovMode;
 use crate::spec::{BackendChoice, Precision};
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -23,18 +24,38 @@ pub const CPU_SIMD_STEPS_PER_S_PER_CORE: f64 = 4.5e7;
 /// Host time per point for spectra, labels and CSV rows, s per core (any backend).
 pub const SUMMARY_S_PER_POINT_PER_CORE: f64 = 1.1e-4;
 
-/// Estimated CPU wall time of a plan, s: vectorised and scalar lanes at their rates, with no
-/// more cores busy than there are lanes of each kind.
-pub fn cpu_seconds(lanes: &[engine::Lane], schedule: &engine::Schedule, cores: usize) -> f64 {
-    // (steps, lanes) of the vectorised and of the scalar lanes.
-    let (mut simd, mut scalar) = ((0u64, 0usize), (0u64, 0usize));
+/// Cost of an RK4 step carrying the tangent vectors of `mode`, relative to a plain step, on the
+/// vectorised CPU path (measured with `sweep-gpu bench`, BENCHMARKS.md).
+pub fn lyapunov_cost_factor(mode: LyapunovMode) -> f64 {
+    match mode {
+        LyapunovMode::Off => 1.0,
+        LyapunovMode::Largest => LYAP_LARGEST_COST,
+        LyapunovMode::Spectrum => LYAP_SPECTRUM_COST,
+    }
+}
+const LYAP_LARGEST_COST: f64 = 1.5;
+const LYAP_SPECTRUM_COST: f64 = 2.5;
+
+/// Estimated CPU wall time of a plan, s, if every point settles at its minimum and if every
+/// point runs to the cap: vectorised and scalar lanes at their rates, with no more cores busy
+/// than there are lanes of each kind.
+pub fn cpu_seconds(lanes: &[engine::Lane], schedule: &engine::Schedule, cores: usize) -> (f64, f64) {
+    // (steps at least, at most, lanes) of the vectorised and of the scalar lanes.
+    let (mut simd, mut scalar) = ((0u64, 0u64, 0usize), (0u64, 0u64, 0usize));
     for l in lanes {
         let kind = if CpuSimdBackend::vectorises(l) { &mut simd } else { &mut scalar };
-        kind.0 += engine::lane_steps(l, schedule);
-        kind.1 += 1;
+        let (lo, hi) = engine::lane_steps(l, schedule);
+        kind.0 += lo;
+        kind.1 += hi;
+        kind.2 += 1;
     }
-    let t = |(steps, n): (u64, usize), rate: f64| steps as f64 / (rate * cores.min(n).max(1) as f64);
-    t(simd, CPU_SIMD_STEPS_PER_S_PER_CORE) + t(scalar, CPU_SCALAR_STEPS_PER_S_PER_CORE) + summary_seconds(lanes, cores)
+    let f = lyapunov_cost_factor(schedule.lyapunov);
+    let t = |steps: u64, n: usize, rate: f64| f * steps as f64 / (rate * cores.min(n).max(1) as f64);
+    let summary = summary_seconds(lanes, cores);
+    (
+        t(simd.0, simd.2, CPU_SIMD_STEPS_PER_S_PER_CORE) + t(scalar.0, scalar.2, CPU_SCALAR_STEPS_PER_S_PER_CORE) + summary,
+        t(simd.1, simd.2, CPU_SIMD_STEPS_PER_S_PER_CORE) + t(scalar.1, scalar.2, CPU_SCALAR_STEPS_PER_S_PER_CORE) + summary,
+    )
 }
 
 /// Host time to summarise and write every point of a plan, s.
@@ -120,7 +141,6 @@ pub fn run_on(
     let lanes = engine::plan(spec);
     engine::validate_plan(&lanes)?;
     let schedule = engine::schedule(spec);
-    let total_steps = engine::total_steps(&lanes, &schedule);
     let n_jobs: u64 = lanes.iter().map(|l| l.jobs.len() as u64).sum();
     if !quiet {
         for n in &notes {
@@ -139,7 +159,7 @@ pub fn run_on(
     let dir = &spec.output.dir;
     ensure_dir(dir)?;
     let mut tables = TableWriter::create(dir, spec)?;
-    let mut manifest = Manifest::new(spec, backend.describe(), total_steps);
+    let mut manifest = Manifest::new(spec, backend.describe());
     let jobs_per_lane = lanes.first().map_or(1, |l| l.jobs.len()) as u64;
     let lanes_per_chunk = (chunk_budget_bytes / (bytes_per_point(spec) * jobs_per_lane)).max(1) as usize;
     let mut fell_back = false;
@@ -205,7 +225,7 @@ pub fn run_on(
         manifest.wall_time_s,
         manifest.backend,
         integration_s,
-        total_steps as f64 / integration_s
+        manifest.total_rk4_steps as f64 / integration_s
     )?;
     for f in &files {
         write!(s, "\n  {}", f.display())?;
@@ -244,19 +264,28 @@ pub fn check(spec: &Spec) -> Result<String> {
         lanes.len(),
         spec.mode
     );
+    let settle = match schedule.settle_tol {
+        Some(tol) => format!(
+            "settled when consecutive {}-revolution windows agree to {tol:e}, transient {}–{} (continuation points from {})",
+            schedule.window_revs, schedule.transient_revs, schedule.max_transient_revs, schedule.settle_revs
+        ),
+        None => format!("fixed transient {}, settle {}", schedule.transient_revs, schedule.settle_revs),
+    };
     let _ = writeln!(
         s,
-        "  steps per revolution {min_n}–{max_n}; revolutions: transient {}, settle {}, record {}",
-        schedule.transient_revs, schedule.settle_revs, schedule.record_revs
+        "  steps per revolution {min_n}–{max_n}; revolutions: {settle}; record {}; Lyapunov exponents: {}",
+        schedule.record_revs,
+        schedule.lyapunov.name()
     );
-    let _ = writeln!(s, "  total RK4 steps·instances: {total:.3e}");
+    let _ = writeln!(s, "  total RK4 steps·instances: {:.3e} to {:.3e}", total.0, total.1);
+    let (lo, hi) = cpu_seconds(&lanes, &schedule, cores);
     let _ = writeln!(
         s,
-        "  estimated wall time: cpu {:.1} s ({} threads; {:.1e} steps/s per thread vectorised, {:.1e} scalar)",
-        cpu_seconds(&lanes, &schedule, cores),
+        "  estimated wall time: cpu {lo:.1}–{hi:.1} s ({} threads; {:.1e} steps/s per thread vectorised, {:.1e} scalar, ×{} for the tangent vectors)",
         cores,
         CPU_SIMD_STEPS_PER_S_PER_CORE,
-        CPU_SCALAR_STEPS_PER_S_PER_CORE
+        CPU_SCALAR_STEPS_PER_S_PER_CORE,
+        lyapunov_cost_factor(schedule.lyapunov)
     );
     if spec.backend != BackendChoice::Cpu {
         let _ = writeln!(s, "  {}", gpu_plan(spec, &lanes, max_n, total));
@@ -267,7 +296,7 @@ pub fn check(spec: &Spec) -> Result<String> {
 
 /// The GPU part of a plan: adapter, sub-batches, device memory, and a time estimate from a
 /// short probe run of as many lanes as the sweep has (capped at 65536).
-fn gpu_plan(spec: &Spec, lanes: &[engine::Lane], max_steps_per_rev: u32, total_steps: u64) -> String {
+fn gpu_plan(spec: &Spec, lanes: &[engine::Lane], max_steps_per_rev: u32, total_steps: (u64, u64)) -> String {
     let n_lanes = lanes.len();
     let choice = AdapterChoice { require_f64: spec.precision == Precision::F64, ..AdapterChoice::from_env() };
     let ctx = match GpuContext::new(&choice) {
@@ -283,8 +312,9 @@ fn gpu_plan(spec: &Spec, lanes: &[engine::Lane], max_steps_per_rev: u32, total_s
     let probe = measure_throughput(ctx.clone(), spec.precision, n_lanes.clamp(64, 65536), 2, 64);
     let estimate = match probe {
         Ok(t) => format!(
-            "estimated {:.1} s at {:.2e} steps/s (probe)",
-            total_steps as f64 / t.steps_instances_per_s,
+            "estimated {:.1}–{:.1} s at {:.2e} steps/s (probe, plain steps)",
+            total_steps.0 as f64 / t.steps_instances_per_s,
+            total_steps.1 as f64 / t.steps_instances_per_s,
             t.steps_instances_per_s
         ),
         Err(e) => format!("probe failed: {e}"),

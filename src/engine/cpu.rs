@@ -1,7 +1,9 @@
 //! The CPU backend: the f64 reference integrator over lanes, in parallel with rayon.
 
+use super::settle::{Fed, Settler};
 use super::{Backend, FailureKind, Job, Lane, Raw, Schedule};
 use crate::integrate::{Failure, StepView, Trajectory};
+use crate::lyapunov::initial_tangents;
 use crate::statics::equilibrium;
 use rayon::prelude::*;
 
@@ -43,50 +45,63 @@ pub fn start_state(job: &Job) -> [f64; 4] {
     }
 }
 
-/// Integrates one job, continuing `traj` if there is one. A failure drops it, so the next job
-/// restarts from its static equilibrium (settling for `settle_revs`, like any later job; only
-/// a lane's `first` job gets `transient_revs`).
+/// Integrates one job, continuing `traj` if there is one, window by window until its
+/// [`Settler`] has the record. A failure drops the trajectory, so the next job restarts from
+/// its static equilibrium (with the minimum `settle_revs`, like any later job; only a lane's
+/// `first` job gets `transient_revs`).
 fn run_job(traj: &mut Option<Trajectory>, job: &Job, first: bool, s: &Schedule) -> Raw {
     let speed = job.point.speed_rad_s;
-    let pre = match traj {
-        Some(t) => {
-            t.set_speed(&job.system, speed, job.steps_per_rev);
-            s.settle_revs
-        }
-        None => {
-            *traj = Some(Trajectory::new(&job.system, speed, job.steps_per_rev, start_state(job)));
-            if first {
-                s.transient_revs
-            } else {
-                s.settle_revs
-            }
-        }
-    };
+    match traj {
+        Some(t) => t.set_speed(&job.system, speed, job.steps_per_rev),
+        None => *traj = Some(start_trajectory(job, s)),
+    }
     let t = traj.as_mut().expect("set above");
-    let mut raw = Raw::empty(s, "cpu");
-    let decimation = job.steps_per_rev / s.record_samples_per_rev;
-    let result = t.run(pre as u64, |_| {}).and_then(|()| {
-        t.run(s.record_revs as u64, |v: StepView<'_>| {
-            let st = v.state;
-            raw.x.push(st[0]);
-            raw.y.push(st[1]);
-            raw.max_deformation_m = raw.max_deformation_m.max(v.max_deformation_m);
-            if v.step == 0 {
-                raw.strobe.push(*st);
+    let mut settler = Settler::new(job, first, s);
+    loop {
+        let w = window(t, settler.window_revs(), settler.recording(), s.record_samples_per_rev);
+        if let Fed::Done(raw) = settler.feed(w) {
+            if raw.failure.is_some() {
+                *traj = None;
             }
-            if v.step.is_multiple_of(decimation) {
-                raw.record_x.push(st[0]);
-                raw.record_y.push(st[1]);
-            }
-        })
+            return *raw;
+        }
+    }
+}
+
+/// A trajectory of `job` from its static equilibrium, with the schedule's tangent vectors.
+pub fn start_trajectory(job: &Job, s: &Schedule) -> Trajectory {
+    let speed = job.point.speed_rad_s;
+    let mut t = Trajectory::new(&job.system, speed, job.steps_per_rev, start_state(job));
+    t.tangents = initial_tangents(s.lyapunov.vectors(), speed);
+    t
+}
+
+/// Integrates one window of `revs` revolutions of `t` and what is observed of it: extremes and
+/// largest deformation at every step start, the state at every revolution start, the log
+/// growths, and (when `record`) `samples_per_rev` samples of x and y per revolution.
+pub fn window(t: &mut Trajectory, revs: u32, record: bool, samples_per_rev: u32) -> Raw {
+    let mut raw = Raw::window(t.rev, "cpu");
+    let decimation = t.steps_per_rev() / samples_per_rev;
+    let result = t.run(revs as u64, |v: StepView<'_>| {
+        let st = v.state;
+        raw.x.push(st[0]);
+        raw.y.push(st[1]);
+        raw.max_deformation_m = raw.max_deformation_m.max(v.max_deformation_m);
+        if v.step == 0 {
+            raw.strobe.push(*st);
+        }
+        if record && v.step.is_multiple_of(decimation) {
+            raw.record_x.push(st[0]);
+            raw.record_y.push(st[1]);
+        }
     });
+    raw.log_growth = std::mem::take(&mut t.log_growth);
     raw.final_state = t.state;
     if let Err(f) = result {
         raw.failure = Some(match f {
             Failure::NonFinite { .. } => FailureKind::NonFinite,
             Failure::Diverged { .. } => FailureKind::Diverged,
         });
-        *traj = None;
     }
     raw
 }

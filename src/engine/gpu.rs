@@ -2,10 +2,11 @@
 //! speed step per pass with their state kept on the device.
 
 use super::cpu::start_state;
+use super::settle::{Fed, Settler};
 use super::{Backend, FailureKind, Lane, Raw, Schedule};
 use crate::gpu::{BatchConfig, GpuBatch, GpuContext, GpuInstance, LaneResult, Precision};
 use crate::observe::Extremes;
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use std::sync::Arc;
 
 /// Integrates lanes on a wgpu adapter in the chosen precision.
@@ -26,7 +27,8 @@ impl GpuBackend {
         format!("gpu:{}:{}", self.ctx.summary.name, self.precision.wgsl())
     }
 
-    fn raw(&self, r: LaneResult) -> Raw {
+    /// The window a lane result describes, from revolution `first_rev`.
+    fn window(&self, r: LaneResult, first_rev: u64) -> Raw {
         let failure = match (r.health.diverged, r.health.non_finite) {
             (_, true) => Some(FailureKind::NonFinite),
             (true, false) => Some(FailureKind::Diverged),
@@ -41,7 +43,7 @@ impl GpuBackend {
             record_y: r.record.iter().map(|p| p[1]).collect(),
             final_state: r.final_state,
             failure,
-            backend: self.label(),
+            ..Raw::window(first_rev, &self.label())
         }
     }
 }
@@ -60,52 +62,59 @@ impl Backend for GpuBackend {
         )
     }
 
+    /// Every lane on the device at once, window by window: after each window the host feeds
+    /// every lane's [`Settler`]; a lane whose point is done moves on to its next speed
+    /// (continuation: from the state reached, or from the equilibrium after a failure) or, at
+    /// the end of its lane, keeps its slot idle.
     fn run(&self, lanes: &[Lane], s: &Schedule, progress: &(dyn Fn(u64) + Sync)) -> Result<Vec<Vec<Raw>>> {
         let Some(first) = lanes.first() else { return Ok(Vec::new()) };
-        let n_steps = first.jobs.len();
-        if lanes.iter().any(|l| l.jobs.len() != n_steps) {
-            bail!("the GPU backend needs lanes of equal length");
-        }
         let kappa = first.jobs[0].system.bearing.cage_ratio();
         let mut config = BatchConfig::new(self.precision, kappa, s.record_samples_per_rev);
         config.max_lanes_per_sub_batch = self.max_lanes_per_sub_batch;
-        let instances = |i: usize| -> Vec<GpuInstance> {
-            lanes
-                .iter()
-                .map(|l| {
-                    let j = &l.jobs[i];
-                    GpuInstance::new(&j.system, j.point.speed_rad_s, j.steps_per_rev)
-                })
-                .collect()
+        let instance = |l: &Lane, i: usize| {
+            let j = &l.jobs[i];
+            GpuInstance::new(&j.system, j.point.speed_rad_s, j.steps_per_rev)
         };
+        let mut instances: Vec<GpuInstance> = lanes.iter().map(|l| instance(l, 0)).collect();
         let starts: Vec<[f64; 4]> = lanes.iter().map(|l| start_state(&l.jobs[0])).collect();
-        let mut batch = GpuBatch::new(self.ctx.clone(), &instances(0), &starts, config)
+        let mut batch = GpuBatch::new(self.ctx.clone(), &instances, &starts, config)
             .with_context(|| format!("setting up {} GPU lanes", lanes.len()))?;
-        let mut out: Vec<Vec<Raw>> = lanes.iter().map(|_| Vec::with_capacity(n_steps)).collect();
-        for i in 0..n_steps {
-            if i > 0 {
-                batch.set_instances(&instances(i))?;
+        let mut out: Vec<Vec<Raw>> = lanes.iter().map(|l| Vec::with_capacity(l.jobs.len())).collect();
+        let mut settlers: Vec<Option<Settler>> = lanes.iter().map(|l| Some(Settler::new(&l.jobs[0], true, s))).collect();
+        let window = s.window_revs.max(1) as u64;
+        let mut pass = 0;
+        while settlers.iter().any(Option::is_some) {
+            pass += 1;
+            let first_rev = batch.revolutions_done();
+            let results = batch.run(0, window).with_context(|| format!("GPU window {pass}"))?;
+            let (mut moved, mut restart) = (false, Vec::new());
+            let mut states: Vec<[f64; 4]> = results.iter().map(|r| r.final_state).collect();
+            for (li, r) in results.into_iter().enumerate() {
+                let Some(settler) = settlers[li].as_mut() else { continue };
+                let Fed::Done(raw) = settler.feed(self.window(r, first_rev)) else { continue };
+                let failed = raw.failure.is_some();
+                out[li].push(*raw);
+                progress(1);
+                let next = out[li].len();
+                settlers[li] = (next < lanes[li].jobs.len()).then(|| {
+                    instances[li] = instance(&lanes[li], next);
+                    moved = true;
+                    if failed {
+                        restart.push(li);
+                    }
+                    Settler::new(&lanes[li].jobs[next], false, s)
+                });
+            }
+            if moved {
+                batch.set_instances(&instances)?;
+            }
+            if !restart.is_empty() {
                 // A lane that failed restarts from the equilibrium at its new point (as on the CPU).
-                if out.iter().any(|o| o[i - 1].failure.is_some()) {
-                    let states: Vec<[f64; 4]> = lanes
-                        .iter()
-                        .zip(&out)
-                        .map(|(l, o)| match o[i - 1].failure {
-                            Some(_) => start_state(&l.jobs[i]),
-                            None => o[i - 1].final_state,
-                        })
-                        .collect();
-                    batch.set_states(&states)?;
+                for li in restart {
+                    states[li] = start_state(&lanes[li].jobs[out[li].len()]);
                 }
+                batch.set_states(&states)?;
             }
-            let pre = if i == 0 { s.transient_revs } else { s.settle_revs };
-            let results = batch
-                .run(pre as u64, s.record_revs as u64)
-                .with_context(|| format!("GPU pass {} of {n_steps}", i + 1))?;
-            for (o, r) in out.iter_mut().zip(results) {
-                o.push(self.raw(r));
-            }
-            progress(lanes.len() as u64);
         }
         Ok(out)
     }

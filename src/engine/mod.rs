@@ -3,10 +3,12 @@
 
 pub mod cpu;
 pub mod gpu;
+pub mod settle;
 pub mod simd;
 
 use crate::error::InputError;
 use crate::integrate::min_steps_per_rev;
+use crate::lyapunov::{Estimate, LyapunovMode};
 use crate::model::System;
 use crate::observe::{Extremes, LabelRule, Motion, SpectrumAnalyzer, SteadyState};
 use crate::spec::{Direction, Point, Spec};
@@ -29,53 +31,106 @@ pub struct Lane {
     pub jobs: Vec<Job>,
 }
 
-/// Revolution counts of a run.
+/// Revolution counts and settle rule of a run (the rule: [`settle`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Schedule {
-    /// Revolutions before the first recording of a lane (and after a restart).
+    /// Fewest revolutions before the first recording of a lane (and after a restart).
     pub transient_revs: u32,
-    /// Revolutions before recording at every later point of a lane.
+    /// Fewest revolutions before recording at every later point of a lane.
     pub settle_revs: u32,
+    /// Most revolutions before recording at any point; a point not settled by then is flagged.
+    pub max_transient_revs: u32,
+    /// Revolutions per settle window (divides `record_revs`).
+    pub window_revs: u32,
+    /// Settle tolerance, relative to the window's half peak-to-peak; `None`: fixed transients
+    /// (exactly the minimum, never judged).
+    pub settle_tol: Option<f64>,
     /// Revolutions recorded.
     pub record_revs: u32,
     /// Samples per revolution kept in the decimated record.
     pub record_samples_per_rev: u32,
+    /// Lyapunov exponents computed.
+    pub lyapunov: LyapunovMode,
 }
 
-/// What a backend measured at one point (lengths in m): the raw material of the observables.
+impl Schedule {
+    /// A schedule with the spec's defaults for everything but the revolution counts given.
+    pub fn new(transient_revs: u32, settle_revs: u32, record_revs: u32, record_samples_per_rev: u32) -> Self {
+        Schedule {
+            transient_revs,
+            settle_revs,
+            max_transient_revs: transient_revs.max(settle_revs).max(crate::spec::DEFAULT_MAX_TRANSIENT_REVS),
+            window_revs: crate::spec::default_window_revs(record_revs),
+            settle_tol: Some(crate::spec::DEFAULT_SETTLE_TOL),
+            record_revs,
+            record_samples_per_rev,
+            lyapunov: LyapunovMode::Largest,
+        }
+    }
+
+    /// Fixed transients: exactly `transient_revs` (or `settle_revs`) revolutions, in whole
+    /// windows, then the record; `settled` is then never claimed.
+    pub fn fixed(self) -> Self {
+        Schedule { settle_tol: None, ..self }
+    }
+}
+
+/// What a backend measured over one window of a point (lengths in m), and, once a
+/// [`settle::Settler`] has gathered them, over the point's record: the raw material of the
+/// observables.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Raw {
     pub x: Extremes,
     pub y: Extremes,
     /// Largest ball deformation seen at step starts, m (0: never in contact).
     pub max_deformation_m: f64,
-    /// State `[x, y, vx, vy]` (m, m/s) at the start of every recorded revolution.
+    /// Revolution (counted from the lane's start) of the first strobe point.
+    pub first_rev: u64,
+    /// State `[x, y, vx, vy]` (m, m/s) at the start of every revolution.
     pub strobe: Vec<[f64; 4]>,
-    /// `x`, `y` in m at `record_samples_per_rev` evenly spaced steps of every recorded revolution.
+    /// `x`, `y` in m at `record_samples_per_rev` evenly spaced steps of every revolution
+    /// (record windows only).
     pub record_x: Vec<f64>,
     pub record_y: Vec<f64>,
-    /// State at the end of the point's run (m, m/s).
+    /// `ln` growth of each tangent vector over every revolution (revolution-major).
+    pub log_growth: Vec<f64>,
+    /// State at the end (m, m/s).
     pub final_state: [f64; 4],
     /// Why the point failed, if it did (its observables are then empty).
     pub failure: Option<FailureKind>,
     /// Which backend integrated it (e.g. `cpu`, `gpu:llvmpipe:f32`).
     pub backend: String,
+    /// Revolutions integrated at the point before its record began.
+    pub settle_revs: u32,
+    /// Whether the settle test passed (else the record may still drift).
+    pub settled: bool,
+    /// Lyapunov exponents over the record.
+    pub lyapunov: Option<Estimate>,
 }
 
 impl Raw {
-    /// Nothing measured yet, with room for the records of schedule `s`.
-    pub fn empty(s: &Schedule, backend: &str) -> Self {
-        let samples = (s.record_revs * s.record_samples_per_rev) as usize;
+    /// An empty window starting at revolution `first_rev`.
+    pub fn window(first_rev: u64, backend: &str) -> Self {
+        Raw { first_rev, backend: backend.into(), ..Raw::empty_record() }
+    }
+
+    /// An empty record, to merge windows into.
+    pub fn empty_record() -> Self {
         Raw {
             x: Extremes::new(),
             y: Extremes::new(),
             max_deformation_m: 0.0,
-            strobe: Vec::with_capacity(s.record_revs as usize),
-            record_x: Vec::with_capacity(samples),
-            record_y: Vec::with_capacity(samples),
+            first_rev: 0,
+            strobe: Vec::new(),
+            record_x: Vec::new(),
+            record_y: Vec::new(),
+            log_growth: Vec::new(),
             final_state: [0.0; 4],
             failure: None,
-            backend: backend.into(),
+            backend: String::new(),
+            settle_revs: 0,
+            settled: false,
+            lyapunov: None,
         }
     }
 }
@@ -177,26 +232,33 @@ pub fn schedule(spec: &Spec) -> Schedule {
     Schedule {
         transient_revs: it.transient_revs,
         settle_revs: it.settle_revs,
+        max_transient_revs: it.max_transient_revs,
+        window_revs: it.settle_window_revs,
+        settle_tol: (it.settle == crate::spec::SettleMode::Detect).then_some(it.settle_tol),
         record_revs: it.record_revs,
         record_samples_per_rev: it.record_samples_per_rev,
+        lyapunov: it.lyapunov,
     }
 }
 
-/// RK4 steps one lane takes: transient, then settle at every later point, and recording.
-pub fn lane_steps(lane: &Lane, s: &Schedule) -> u64 {
-    lane.jobs
-        .iter()
-        .enumerate()
-        .map(|(i, j)| {
-            let pre = if i == 0 { s.transient_revs } else { s.settle_revs };
-            (pre + s.record_revs) as u64 * j.steps_per_rev as u64
-        })
-        .sum()
+/// RK4 steps one lane takes at least (every point settling at its minimum) and at most (every
+/// point running to the cap), both in whole windows.
+pub fn lane_steps(lane: &Lane, s: &Schedule) -> (u64, u64) {
+    let w = s.window_revs.max(1) as u64;
+    let fixed = s.settle_tol.is_none();
+    lane.jobs.iter().enumerate().fold((0, 0), |(lo, hi), (i, j)| {
+        let min = (if i == 0 { s.transient_revs } else { s.settle_revs }) as u64;
+        let min = min.div_ceil(w) * w;
+        let max = if fixed { min } else { (s.max_transient_revs as u64 / w * w).max(min) };
+        let n = j.steps_per_rev as u64;
+        let rec = s.record_revs as u64;
+        (lo + (min + rec) * n, hi + (max + rec) * n)
+    })
 }
 
-/// Total RK4 steps (per instance, summed over instances) a plan will take.
-pub fn total_steps(lanes: &[Lane], s: &Schedule) -> u64 {
-    lanes.iter().map(|l| lane_steps(l, s)).sum()
+/// Total RK4 steps (per instance, summed over instances) a plan takes at least and at most.
+pub fn total_steps(lanes: &[Lane], s: &Schedule) -> (u64, u64) {
+    lanes.iter().map(|l| lane_steps(l, s)).fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
 }
 
 /// A one-sided amplitude spectrum: `(order, amplitude m)` per bin, DC excluded.
@@ -217,6 +279,12 @@ pub struct PointResult {
     /// One-sided spectra of x and y, when asked for.
     pub spectra: Option<(OneSided, OneSided)>,
     pub backend: String,
+    /// Revolutions integrated at the point before its record.
+    pub settle_revs: u32,
+    /// Whether the steady state was detected.
+    pub settled: bool,
+    /// Lyapunov exponents over the record.
+    pub lyapunov: Option<Estimate>,
 }
 
 impl PointResult {
@@ -283,6 +351,9 @@ pub fn summarize(
                     strobe: raw.strobe,
                     spectra,
                     backend: raw.backend,
+                    settle_revs: raw.settle_revs,
+                    settled: raw.settled,
+                    lyapunov: raw.lyapunov,
                 })
             },
         )

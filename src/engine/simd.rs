@@ -14,7 +14,9 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::cpu::{run_lane, start_state};
+use super::settle::{Fed, Settler};
 use super::{Backend, FailureKind, Job, Lane, Raw, Schedule};
+use crate::lyapunov::{initial_tangents, renormalize};
 use crate::integrate::{shaft_table, step_size_s, CagePhase, DIVERGENCE_LIMIT_M};
 use crate::model::rhs::next_ball;
 use crate::model::{Coeffs, ContactLaw};
@@ -148,12 +150,17 @@ fn chunk_key(lane: &Lane) -> Option<Key> {
     ))
 }
 
-/// A unit of parallel work: a chunk of independent lanes (kernel, width, lane indices), or one
-/// lane on the scalar path.
-enum Work {
-    Chunk(Kind, usize, Vec<usize>),
-    Scalar(usize),
+/// A point of the wave being settled: its lane, settler, and integration state.
+struct Live {
+    lane: usize,
+    settler: Settler,
+    state: [f64; 4],
+    tangents: Vec<[f64; 4]>,
 }
+
+/// What a chunk hands back per instance after a window: the window, and the state and tangent
+/// vectors it ended in.
+type Ended = (Raw, [f64; 4], Vec<[f64; 4]>);
 
 impl Backend for CpuSimdBackend {
     fn describe(&self) -> String {
@@ -165,86 +172,182 @@ impl Backend for CpuSimdBackend {
         )
     }
 
+    /// Independent lanes advance as one wave, window by window (all at the same revolution, so
+    /// chunks share their phases); after each window the points still settling or recording are
+    /// regrouped into full chunks, so a point that is done frees its slot at once. Other lanes
+    /// run on the scalar path beside the wave.
     fn run(&self, lanes: &[Lane], s: &Schedule, progress: &(dyn Fn(u64) + Sync)) -> anyhow::Result<Vec<Vec<Raw>>> {
-        let mut groups: BTreeMap<Key, Vec<usize>> = BTreeMap::new();
-        let mut work = Vec::new();
-        for (i, lane) in lanes.iter().enumerate() {
-            match chunk_key(lane) {
-                Some(key) => groups.entry(key).or_default().push(i),
-                None => work.push(Work::Scalar(i)),
-            }
-        }
-        let mut chunks: Vec<Work> = groups
-            .into_iter()
-            .flat_map(|(key, idx)| {
-                idx.chunks(self.width)
-                    .map(|c| {
-                        // A short last chunk runs at the narrowest width that holds it.
-                        let w = WIDTHS.into_iter().find(|&w| w >= c.len()).unwrap_or(self.width);
-                        Work::Chunk(key.0, w.min(self.width), c.to_vec())
-                    })
-                    .collect::<Vec<_>>()
-            })
-            .collect();
-        // Chunks first: they are the bulk of the work.
-        chunks.append(&mut work);
-        let done: Vec<Vec<(usize, Vec<Raw>)>> = chunks
-            .par_iter()
-            .map(|w| match w {
-                Work::Scalar(i) => vec![(*i, run_lane(&lanes[*i], s, progress))],
-                Work::Chunk(kind, width, idx) => {
-                    let jobs: Vec<&Job> = idx.iter().map(|&i| &lanes[i].jobs[0]).collect();
-                    let raws = run_chunk(self.isa, *width, *kind, &jobs, s);
-                    progress(idx.len() as u64);
-                    idx.iter().copied().zip(raws.into_iter().map(|r| vec![r])).collect()
-                }
-            })
-            .collect();
-        let mut out: Vec<Vec<Raw>> = vec![Vec::new(); lanes.len()];
-        for (i, raws) in done.into_iter().flatten() {
+        let (wave, scalar): (Vec<usize>, Vec<usize>) = (0..lanes.len()).partition(|&i| chunk_key(&lanes[i]).is_some());
+        let (mut out, scalar_raws) = rayon::join(
+            || self.run_wave(lanes, &wave, s, progress),
+            || scalar.par_iter().map(|&i| (i, run_lane(&lanes[i], s, progress))).collect::<Vec<_>>(),
+        );
+        for (i, raws) in scalar_raws {
             out[i] = raws;
         }
         Ok(out)
     }
 }
 
-fn run_chunk(isa: Isa, width: usize, kind: Kind, jobs: &[&Job], s: &Schedule) -> Vec<Raw> {
+impl CpuSimdBackend {
+    /// The independent `lanes[idx]`, settled and recorded window by window (see [`Backend::run`]).
+    fn run_wave(&self, lanes: &[Lane], idx: &[usize], s: &Schedule, progress: &(dyn Fn(u64) + Sync)) -> Vec<Vec<Raw>> {
+        let mut out: Vec<Vec<Raw>> = vec![Vec::new(); lanes.len()];
+        let k = s.lyapunov.vectors();
+        let mut live: Vec<Live> = idx
+            .iter()
+            .map(|&lane| {
+                let job = &lanes[lane].jobs[0];
+                Live {
+                    lane,
+                    settler: Settler::new(job, true, s),
+                    state: start_state(job),
+                    tangents: initial_tangents(k, job.point.speed_rad_s),
+                }
+            })
+            .collect();
+        let mut rev = 0u64;
+        while !live.is_empty() {
+            let revs = live[0].settler.window_revs();
+            let mut groups: BTreeMap<Key, Vec<usize>> = BTreeMap::new();
+            for (i, p) in live.iter().enumerate() {
+                groups.entry(chunk_key(&lanes[p.lane]).expect("vectorised lane")).or_default().push(i);
+            }
+            let chunks: Vec<(Kind, usize, Vec<usize>)> = groups
+                .into_iter()
+                .flat_map(|(key, members)| {
+                    members
+                        .chunks(self.width)
+                        .map(|c| {
+                            // A short last chunk runs at the narrowest width that holds it.
+                            let w = WIDTHS.into_iter().find(|&w| w >= c.len()).unwrap_or(self.width);
+                            (key.0, w.min(self.width), c.to_vec())
+                        })
+                        .collect::<Vec<_>>()
+                })
+                .collect();
+            let ended: Vec<(usize, Ended)> = chunks
+                .par_iter()
+                .flat_map_iter(|(kind, width, members)| {
+                    let starts: Vec<Start<'_>> = members
+                        .iter()
+                        .map(|&i| {
+                            let p = &live[i];
+                            Start {
+                                job: &lanes[p.lane].jobs[0],
+                                state: p.state,
+                                tangents: &p.tangents,
+                                record: p.settler.recording(),
+                            }
+                        })
+                        .collect();
+                    let ended = run_chunk(self.isa, *width, *kind, k, &starts, rev, revs, s.record_samples_per_rev);
+                    members.clone().into_iter().zip(ended)
+                })
+                .collect();
+            rev += revs as u64;
+            let mut done = vec![false; live.len()];
+            for (i, (window, state, tangents)) in ended {
+                let p = &mut live[i];
+                p.state = state;
+                p.tangents = tangents;
+                if let Fed::Done(raw) = p.settler.feed(window) {
+                    out[p.lane] = vec![*raw];
+                    done[i] = true;
+                    progress(1);
+                }
+            }
+            let mut i = 0;
+            live.retain(|_| {
+                i += 1;
+                !done[i - 1]
+            });
+        }
+        out
+    }
+}
+
+/// Where one instance of a chunk starts a window.
+struct Start<'a> {
+    job: &'a Job,
+    state: [f64; 4],
+    tangents: &'a [[f64; 4]],
+    /// Keep decimated samples (the window belongs to the record).
+    record: bool,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_chunk(
+    isa: Isa,
+    width: usize,
+    kind: Kind,
+    tangents: usize,
+    starts: &[Start<'_>],
+    rev: u64,
+    revs: u32,
+    samples_per_rev: u32,
+) -> Vec<Ended> {
+    macro_rules! go {
+        ($l:literal, $law:ident) => {
+            match tangents {
+                0 => dispatch::<$l, $law<$l>, 0>(isa, starts, rev, revs, samples_per_rev),
+                1 => dispatch::<$l, $law<$l>, 1>(isa, starts, rev, revs, samples_per_rev),
+                _ => dispatch::<$l, $law<$l>, 4>(isa, starts, rev, revs, samples_per_rev),
+            }
+        };
+    }
     match (width, kind) {
-        (4, Kind::Hertz) => dispatch::<4, Hertz<4>>(isa, jobs, s),
-        (4, Kind::Cubic) => dispatch::<4, Cubic<4>>(isa, jobs, s),
-        (8, Kind::Hertz) => dispatch::<8, Hertz<8>>(isa, jobs, s),
-        (8, Kind::Cubic) => dispatch::<8, Cubic<8>>(isa, jobs, s),
-        (16, Kind::Hertz) => dispatch::<16, Hertz<16>>(isa, jobs, s),
-        (16, Kind::Cubic) => dispatch::<16, Cubic<16>>(isa, jobs, s),
+        (4, Kind::Hertz) => go!(4, Hertz),
+        (4, Kind::Cubic) => go!(4, Cubic),
+        (8, Kind::Hertz) => go!(8, Hertz),
+        (8, Kind::Cubic) => go!(8, Cubic),
+        (16, Kind::Hertz) => go!(16, Hertz),
+        (16, Kind::Cubic) => go!(16, Cubic),
         _ => unreachable!("width {width} is checked by with_width"),
     }
 }
 
-/// Runs a chunk with the vector instructions `isa` (which this CPU has). The arithmetic is the
-/// same IEEE operations whichever is taken (no FMA is enabled), so the results are too.
-fn dispatch<const L: usize, F: LawLanes<L>>(isa: Isa, jobs: &[&Job], s: &Schedule) -> Vec<Raw> {
+/// Runs a chunk window with the vector instructions `isa` (which this CPU has). The arithmetic
+/// is the same IEEE operations whichever is taken (no FMA is enabled), so the results are too.
+fn dispatch<const L: usize, F: LawLanes<L>, const K: usize>(
+    isa: Isa,
+    starts: &[Start<'_>],
+    rev: u64,
+    revs: u32,
+    samples_per_rev: u32,
+) -> Vec<Ended> {
     assert!(isa.available());
     match isa {
         // SAFETY: the CPU has AVX-512F (asserted above).
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => unsafe { chunk_avx512::<L, F>(jobs, s) },
+        Isa::Avx512 => unsafe { chunk_avx512::<L, F, K>(starts, rev, revs, samples_per_rev) },
         // SAFETY: the CPU has AVX2 (asserted above).
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx2 => unsafe { chunk_avx2::<L, F>(jobs, s) },
-        _ => Chunk::<L, F>::new(jobs, s).run(s),
+        Isa::Avx2 => unsafe { chunk_avx2::<L, F, K>(starts, rev, revs, samples_per_rev) },
+        _ => Chunk::<L, F, K>::new(starts, rev, samples_per_rev).run(revs),
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-fn chunk_avx512<const L: usize, F: LawLanes<L>>(jobs: &[&Job], s: &Schedule) -> Vec<Raw> {
-    Chunk::<L, F>::new(jobs, s).run(s)
+fn chunk_avx512<const L: usize, F: LawLanes<L>, const K: usize>(
+    starts: &[Start<'_>],
+    rev: u64,
+    revs: u32,
+    samples_per_rev: u32,
+) -> Vec<Ended> {
+    Chunk::<L, F, K>::new(starts, rev, samples_per_rev).run(revs)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn chunk_avx2<const L: usize, F: LawLanes<L>>(jobs: &[&Job], s: &Schedule) -> Vec<Raw> {
-    Chunk::<L, F>::new(jobs, s).run(s)
+fn chunk_avx2<const L: usize, F: LawLanes<L>, const K: usize>(
+    starts: &[Start<'_>],
+    rev: u64,
+    revs: u32,
+    samples_per_rev: u32,
+) -> Vec<Ended> {
+    Chunk::<L, F, K>::new(starts, rev, samples_per_rev).run(revs)
 }
 
 /// One value per instance of a chunk.
@@ -260,6 +363,8 @@ trait LawLanes<const L: usize>: Copy {
     const SKIP_UNTOUCHED: bool;
     fn gather(laws: &[ContactLaw; L]) -> Self;
     fn force(&self, l: usize, d: f64) -> f64;
+    /// The law's own [`ContactLaw::stiffness`] for instance `l`.
+    fn stiffness(&self, l: usize, d: f64) -> f64;
 }
 
 #[derive(Clone, Copy)]
@@ -280,6 +385,10 @@ impl<const L: usize> LawLanes<L> for Hertz<L> {
     #[inline(always)]
     fn force(&self, l: usize, d: f64) -> f64 {
         ContactLaw::Hertz { cb: self.cb[l] }.force(d)
+    }
+    #[inline(always)]
+    fn stiffness(&self, l: usize, d: f64) -> f64 {
+        ContactLaw::Hertz { cb: self.cb[l] }.stiffness(d)
     }
 }
 
@@ -303,6 +412,10 @@ impl<const L: usize> LawLanes<L> for Cubic<L> {
     fn force(&self, l: usize, d: f64) -> f64 {
         ContactLaw::Cubic { a: self.a[l], b: self.b[l], c: self.c[l] }.force(d)
     }
+    #[inline(always)]
+    fn stiffness(&self, l: usize, d: f64) -> f64 {
+        ContactLaw::Cubic { a: self.a[l], b: self.b[l], c: self.c[l] }.stiffness(d)
+    }
 }
 
 /// Ball directions `(cos, sin)` for one cage phase, shared by the chunk.
@@ -318,8 +431,9 @@ fn ball_directions(cage: (f64, f64), step: (f64, f64), out: &mut [(f64, f64)]) {
     }
 }
 
-/// `L` instances integrated together, and what is observed of each.
-struct Chunk<const L: usize, F> {
+/// `L` instances integrated together for one window, with `K` tangent vectors each, and what
+/// is observed of each.
+struct Chunk<const L: usize, F, const K: usize> {
     /// Instances that are real lanes (the rest pad the chunk and are discarded).
     n_real: usize,
     law: F,
@@ -334,15 +448,20 @@ struct Chunk<const L: usize, F> {
     damping: V<L>,
     gravity: V<L>,
     unbalance: V<L>,
+    speed: V<L>,
     /// `h`, `h/2`, `h/6` as `rk4_step` forms them, s.
     h: V<L>,
     half: V<L>,
     sixth: V<L>,
     state: S<L>,
+    /// Tangent vectors: `xi[j]` is vector `j` of every instance.
+    xi: [S<L>; K],
     rev: u64,
     /// Instances still integrating (padding never is).
     alive: [bool; L],
-    /// Steps observed, and the running min/max/sum of x and y and max δ since recording began.
+    /// Instances whose decimated samples are kept.
+    record: [bool; L],
+    /// Steps observed, and the running min/max/sum of x and y and max δ over the window.
     count: u64,
     sum: [V<L>; 2],
     min: [V<L>; 2],
@@ -351,36 +470,39 @@ struct Chunk<const L: usize, F> {
     raws: Vec<Raw>,
 }
 
-impl<const L: usize, F: LawLanes<L>> Chunk<L, F> {
+impl<const L: usize, F: LawLanes<L>, const K: usize> Chunk<L, F, K> {
     #[inline(always)]
-    fn new(jobs: &[&Job], s: &Schedule) -> Self {
-        assert!(!jobs.is_empty() && jobs.len() <= L);
-        let job = |l: usize| jobs[l.min(jobs.len() - 1)];
+    fn new(starts: &[Start<'_>], rev: u64, samples_per_rev: u32) -> Self {
+        assert!(!starts.is_empty() && starts.len() <= L);
+        let at = |l: usize| &starts[l.min(starts.len() - 1)];
+        let job = |l: usize| at(l).job;
         let co: [Coeffs<f64>; L] = std::array::from_fn(|l| Coeffs::new(&job(l).system, job(l).point.speed_rad_s));
         let h: V<L> = std::array::from_fn(|l| step_size_s(job(l).point.speed_rad_s, job(l).steps_per_rev));
-        let starts: [[f64; 4]; L] = std::array::from_fn(|l| start_state(job(l)));
-        let n = jobs[0].steps_per_rev;
-        let raws = jobs.iter().map(|_| Raw::empty(s, "cpu-simd")).collect();
+        let n = starts[0].job.steps_per_rev;
+        let raws = starts.iter().map(|_| Raw::window(rev, "cpu-simd")).collect();
         Chunk {
-            n_real: jobs.len(),
+            n_real: starts.len(),
             law: F::gather(&co.map(|c| c.law)),
             n_balls: co[0].n_balls as usize,
             ball_step: co[0].ball_step,
-            cage_ratio: jobs[0].system.bearing.cage_ratio(),
+            cage_ratio: starts[0].job.system.bearing.cage_ratio(),
             steps_per_rev: n,
-            decimation: n / s.record_samples_per_rev,
+            decimation: n / samples_per_rev,
             shaft: shaft_table(n),
             half_clearance: co.map(|c| c.half_clearance),
             inv_mass: co.map(|c| c.inv_mass),
             damping: co.map(|c| c.damping),
             gravity: co.map(|c| c.gravity),
             unbalance: co.map(|c| c.unbalance),
+            speed: std::array::from_fn(|l| job(l).point.speed_rad_s),
             h,
             half: h.map(|h| h * 0.5),
             sixth: h.map(|h| h / 6.0),
-            state: std::array::from_fn(|i| starts.map(|st| st[i])),
-            rev: 0,
-            alive: std::array::from_fn(|l| l < jobs.len()),
+            state: std::array::from_fn(|i| std::array::from_fn(|l| at(l).state[i])),
+            xi: std::array::from_fn(|j| std::array::from_fn(|i| std::array::from_fn(|l| at(l).tangents[j][i]))),
+            rev,
+            alive: std::array::from_fn(|l| l < starts.len()),
+            record: std::array::from_fn(|l| l < starts.len() && starts[l].record),
             count: 0,
             sum: [[0.0; L]; 2],
             min: [[f64::INFINITY; L]; 2],
@@ -390,20 +512,28 @@ impl<const L: usize, F: LawLanes<L>> Chunk<L, F> {
         }
     }
 
-    /// Transient, then recording; returns one `Raw` per real instance.
+    /// Integrates `revs` revolutions; returns the window, end state and tangents of every
+    /// real instance.
     #[inline(always)]
-    fn run(mut self, s: &Schedule) -> Vec<Raw> {
-        self.revolutions::<false>(s.transient_revs as u64);
-        self.revolutions::<true>(s.record_revs as u64);
+    fn run(mut self, revs: u32) -> Vec<Ended> {
+        self.revolutions(revs as u64);
         for l in 0..self.n_real {
             if self.alive[l] {
                 self.snapshot(l);
             }
         }
+        let xi = self.xi;
         self.raws
+            .into_iter()
+            .enumerate()
+            .map(|(l, raw)| {
+                let state = raw.final_state;
+                (raw, state, (0..K).map(|j| std::array::from_fn(|i| xi[j][i][l])).collect())
+            })
+            .collect()
     }
 
-    /// The observed statistics of instance `l` into its `Raw`.
+    /// The observed statistics and end state of instance `l` into its `Raw`.
     fn snapshot(&mut self, l: usize) {
         let ext = |k: usize| Extremes {
             count: self.count,
@@ -420,14 +550,15 @@ impl<const L: usize, F: LawLanes<L>> Chunk<L, F> {
         raw.final_state = std::array::from_fn(|i| self.state[i][l]);
     }
 
-    /// The bearing force, acceleration and stage-1 max δ of every instance at `st`: the
-    /// formulas of `Coeffs::derivative` and `Coeffs::bearing_force`, per instance. A ball no
-    /// instance touches is skipped (the scalar path adds nothing for it either).
+    /// The derivative of the state and of the tangent vectors, and the stage-1 max δ, of every
+    /// instance: the formulas of `Coeffs::derivative_tangent`, per instance. A ball no instance
+    /// touches is skipped (the scalar path adds nothing for it either).
     #[inline(always)]
-    fn derivative(&self, st: &S<L>, balls: &[(f64, f64)], shaft: (f64, f64)) -> (S<L>, V<L>) {
+    fn derivative(&self, st: &S<L>, xi: &[S<L>; K], balls: &[(f64, f64)], shaft: (f64, f64)) -> (S<L>, [S<L>; K], V<L>) {
         let [x, y, vx, vy] = st;
         let mut fx = [0.0; L];
         let mut fy = [0.0; L];
+        let mut kk = [[0.0; L]; 3];
         let mut max_d = [f64::NEG_INFINITY; L];
         for &(c, s) in balls {
             let mut d = [0.0; L];
@@ -442,15 +573,23 @@ impl<const L: usize, F: LawLanes<L>> Chunk<L, F> {
                 for &d in &d[b..b + bw] {
                     touch |= d > 0.0;
                 }
-                if F::SKIP_UNTOUCHED && !touch {
+                if (F::SKIP_UNTOUCHED || K > 0) && !touch {
                     continue;
                 }
                 for l in b..b + bw {
-                    // Out of contact: force(0) = +0, and adding ±0 leaves fx, fy as they are.
-                    let dl = if d[l] > 0.0 { d[l] } else { 0.0 };
+                    // Out of contact: force(0) = +0 and a zero stiffness, and adding ±0 leaves
+                    // the sums as they are.
+                    let inside = d[l] > 0.0;
+                    let dl = if inside { d[l] } else { 0.0 };
                     let f = self.law.force(l, dl);
                     fx[l] += f * c;
                     fy[l] += f * s;
+                    if K > 0 {
+                        let kb = if inside { self.law.stiffness(l, dl) } else { 0.0 };
+                        kk[0][l] += kb * c * c;
+                        kk[1][l] += kb * c * s;
+                        kk[2][l] += kb * s * s;
+                    }
                 }
             }
         }
@@ -461,15 +600,24 @@ impl<const L: usize, F: LawLanes<L>> Chunk<L, F> {
             ay[l] =
                 self.gravity[l] + self.unbalance[l] * shaft.1 - (self.damping[l] * vy[l] + fy[l]) * self.inv_mass[l];
         }
-        ([*vx, *vy, ax, ay], max_d)
+        let mut dxi = [[[0.0; L]; 4]; K];
+        for j in 0..K {
+            let [a, b, u, v] = &xi[j];
+            for l in 0..L {
+                dxi[j][0][l] = u[l];
+                dxi[j][1][l] = v[l];
+                dxi[j][2][l] = -(self.damping[l] * u[l] + kk[0][l] * a[l] + kk[1][l] * b[l]) * self.inv_mass[l];
+                dxi[j][3][l] = -(self.damping[l] * v[l] + kk[1][l] * a[l] + kk[2][l] * b[l]) * self.inv_mass[l];
+            }
+        }
+        ([*vx, *vy, ax, ay], dxi, max_d)
     }
 
-    /// One RK4 step of every instance: `rk4_step`'s formulas, per instance.
+    /// One RK4 step of every instance and its tangents: `rk4_step_tangent`'s formulas, per instance.
     #[inline(always)]
-    fn rk4(&self, balls: [&[(f64, f64)]; 3], shaft: [(f64, f64); 3]) -> (S<L>, V<L>) {
-        let s = &self.state;
+    fn rk4(&self, balls: [&[(f64, f64)]; 3], shaft: [(f64, f64); 3]) -> (S<L>, [S<L>; K], V<L>) {
         // Plain loops rather than `array::from_fn`, whose closures are not always inlined.
-        let add = |k: &S<L>, f: &V<L>| -> S<L> {
+        let add = |s: &S<L>, k: &S<L>, f: &V<L>| -> S<L> {
             let mut a = [[0.0; L]; 4];
             for i in 0..4 {
                 for l in 0..L {
@@ -478,23 +626,38 @@ impl<const L: usize, F: LawLanes<L>> Chunk<L, F> {
             }
             a
         };
-        let (k1, max_d) = self.derivative(s, balls[0], shaft[0]);
-        let (k2, _) = self.derivative(&add(&k1, &self.half), balls[1], shaft[1]);
-        let (k3, _) = self.derivative(&add(&k2, &self.half), balls[1], shaft[1]);
-        let (k4, _) = self.derivative(&add(&k3, &self.h), balls[2], shaft[2]);
-        let mut out = [[0.0; L]; 4];
-        for i in 0..4 {
-            for l in 0..L {
-                out[i][l] = s[i][l] + self.sixth[l] * (k1[i][l] + 2.0 * k2[i][l] + 2.0 * k3[i][l] + k4[i][l]);
+        let add_k = |s: &[S<L>; K], k: &[S<L>; K], f: &V<L>| -> [S<L>; K] {
+            let mut a = [[[0.0; L]; 4]; K];
+            for j in 0..K {
+                a[j] = add(&s[j], &k[j], f);
             }
+            a
+        };
+        let combine = |s: &S<L>, k1: &S<L>, k2: &S<L>, k3: &S<L>, k4: &S<L>| -> S<L> {
+            let mut out = [[0.0; L]; 4];
+            for i in 0..4 {
+                for l in 0..L {
+                    out[i][l] = s[i][l] + self.sixth[l] * (k1[i][l] + 2.0 * k2[i][l] + 2.0 * k3[i][l] + k4[i][l]);
+                }
+            }
+            out
+        };
+        let (s, xi) = (&self.state, &self.xi);
+        let (k1, t1, max_d) = self.derivative(s, xi, balls[0], shaft[0]);
+        let (k2, t2, _) = self.derivative(&add(s, &k1, &self.half), &add_k(xi, &t1, &self.half), balls[1], shaft[1]);
+        let (k3, t3, _) = self.derivative(&add(s, &k2, &self.half), &add_k(xi, &t2, &self.half), balls[1], shaft[1]);
+        let (k4, t4, _) = self.derivative(&add(s, &k3, &self.h), &add_k(xi, &t3, &self.h), balls[2], shaft[2]);
+        let mut xi_out = [[[0.0; L]; 4]; K];
+        for j in 0..K {
+            xi_out[j] = combine(&xi[j], &t1[j], &t2[j], &t3[j], &t4[j]);
         }
-        (out, max_d)
+        (combine(s, &k1, &k2, &k3, &k4), xi_out, max_d)
     }
 
-    /// Integrates `revs` revolutions; with `OBSERVE`, records at every step start as the
-    /// scalar backend's observer does.
+    /// Integrates `revs` revolutions, observing at every step start as the scalar backend's
+    /// window does, and renormalising the tangents after every revolution.
     #[inline(always)]
-    fn revolutions<const OBSERVE: bool>(&mut self, revs: u64) {
+    fn revolutions(&mut self, revs: u64) {
         let n = self.steps_per_rev;
         let nb = self.n_balls;
         let mut bufs: [Balls; 3] = [[(0.0, 0.0); MAX_BALLS]; 3];
@@ -510,11 +673,9 @@ impl<const L: usize, F: LawLanes<L>> Chunk<L, F> {
                 let i = 2 * k as usize;
                 ball_directions(cage.at(2 * k + 1), self.ball_step, &mut mid[..nb]);
                 ball_directions(cage.at(2 * k + 2), self.ball_step, &mut end[..nb]);
-                let (mut next, max_d) = self
+                let (mut next, next_xi, max_d) = self
                     .rk4([&start[..nb], &mid[..nb], &end[..nb]], [self.shaft[i], self.shaft[i + 1], self.shaft[i + 2]]);
-                if OBSERVE {
-                    self.observe(k, &max_d);
-                }
+                self.observe(k, &max_d);
                 let mut bad = false;
                 for l in 0..L {
                     let ok = next[0][l].abs() <= DIVERGENCE_LIMIT_M
@@ -527,13 +688,36 @@ impl<const L: usize, F: LawLanes<L>> Chunk<L, F> {
                     self.fail(&mut next);
                 }
                 self.state = next;
+                self.xi = next_xi;
                 std::mem::swap(&mut start, &mut end);
+            }
+            if K > 0 {
+                self.renormalize();
             }
             self.rev += 1;
         }
     }
 
-    /// What `CpuBackend`'s observer records at the start of step `k`.
+    /// [`renormalize`] per live instance, its log growths appended to its window.
+    #[cold]
+    fn renormalize(&mut self) {
+        for l in 0..self.n_real {
+            if !self.alive[l] {
+                continue;
+            }
+            let mut v: [[f64; 4]; K] = std::array::from_fn(|j| std::array::from_fn(|i| self.xi[j][i][l]));
+            let mut g = [0.0; K];
+            renormalize(&mut v, self.speed[l], &mut g);
+            for j in 0..K {
+                for i in 0..4 {
+                    self.xi[j][i][l] = v[j][i];
+                }
+            }
+            self.raws[l].log_growth.extend_from_slice(&g);
+        }
+    }
+
+    /// What the scalar window's observer records at the start of step `k`.
     #[inline(always)]
     fn observe(&mut self, k: u32, max_d: &V<L>) {
         self.count += 1;
@@ -549,12 +733,13 @@ impl<const L: usize, F: LawLanes<L>> Chunk<L, F> {
             self.max_d[l] = self.max_d[l].max(max_d[l]);
         }
         let strobe = k == 0;
-        if strobe || k.is_multiple_of(self.decimation) {
-            self.record(strobe);
+        let sample = k.is_multiple_of(self.decimation);
+        if strobe || sample {
+            self.sample(strobe, sample);
         }
     }
 
-    fn record(&mut self, strobe: bool) {
+    fn sample(&mut self, strobe: bool, sample: bool) {
         for l in 0..self.n_real {
             if self.alive[l] {
                 let st = [self.state[0][l], self.state[1][l], self.state[2][l], self.state[3][l]];
@@ -562,8 +747,10 @@ impl<const L: usize, F: LawLanes<L>> Chunk<L, F> {
                 if strobe {
                     raw.strobe.push(st);
                 }
-                raw.record_x.push(st[0]);
-                raw.record_y.push(st[1]);
+                if sample && self.record[l] {
+                    raw.record_x.push(st[0]);
+                    raw.record_y.push(st[1]);
+                }
             }
         }
     }

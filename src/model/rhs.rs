@@ -70,14 +70,23 @@ impl<T: Real> Coeffs<T> {
 
     /// Bearing force `(Fx, Fy)` in N on the shaft at `(x, y)` m, and the largest ball
     /// deformation `max δ_j` in m (negative when no ball touches).
+    #[inline(always)]
+    pub fn bearing_force(&self, x: T, y: T, cage: (T, T)) -> (T, T, T) {
+        let (fx, fy, _, max_d) = self.contact(x, y, cage, false);
+        (fx, fy, max_d)
+    }
+
+    /// The one ball loop: bearing force `(Fx, Fy)` in N, with `stiffness` the stiffness
+    /// `[Kxx, Kxy, Kyy]` in N/m (else zeros), and `max δ_j` in m, at `(x, y)` m.
     ///
     /// Ball `j` sits at `θc + 2π j/Nb`; its direction follows from ball `j−1`'s by the fixed
     /// rotation `ball_step`, so one sincos per evaluation serves all balls.
     #[inline(always)]
-    pub fn bearing_force(&self, x: T, y: T, cage: (T, T)) -> (T, T, T) {
+    fn contact(&self, x: T, y: T, cage: (T, T), stiffness: bool) -> (T, T, [T; 3], T) {
         let (cr, sr) = self.ball_step;
         let (mut c, mut s) = cage;
         let (mut fx, mut fy) = (T::zero(), T::zero());
+        let mut k = [T::zero(); 3];
         let mut max_d = T::neg_infinity();
         for _ in 0..self.n_balls {
             let d = x * c + y * s - self.half_clearance;
@@ -86,39 +95,58 @@ impl<T: Real> Coeffs<T> {
                 let f = self.law.force(d);
                 fx = fx + f * c;
                 fy = fy + f * s;
+                if stiffness {
+                    let kb = self.law.stiffness(d);
+                    k[0] = k[0] + kb * c * c;
+                    k[1] = k[1] + kb * c * s;
+                    k[2] = k[2] + kb * s * s;
+                }
             }
             (c, s) = next_ball((c, s), (cr, sr));
         }
-        (fx, fy, max_d)
+        (fx, fy, k, max_d)
     }
 
     /// Time derivative of `state` at phases `ph`, and the largest ball deformation in m.
     #[inline(always)]
     pub fn derivative(&self, state: &State<T>, ph: &Phase<T>) -> (State<T>, T) {
+        let (d, _, max_d) = self.derivative_tangent::<0>(state, &[], ph);
+        (d, max_d)
+    }
+
+    /// Time derivative of `state` and of `K` tangent vectors `ξ = [δx, δy, δvx, δvy]` (m, m/s)
+    /// at phases `ph`, and the largest ball deformation in m (MODEL.md §7).
+    ///
+    /// The tangent obeys `ξ' = J ξ` with `J = [[0, I], [−K/m, −(c/m) I]]`, `K` the bearing
+    /// stiffness at the state: `Σ Q'(δ_j) [cos², cos·sin; cos·sin, sin²]` over the balls in
+    /// contact (`δ_j > 0`; `Q' = 0` out of contact). The force is formed exactly as with
+    /// `K = 0`, so carrying tangents never changes the trajectory.
+    #[inline(always)]
+    pub fn derivative_tangent<const K: usize>(
+        &self,
+        state: &State<T>,
+        tangents: &[State<T>; K],
+        ph: &Phase<T>,
+    ) -> (State<T>, [State<T>; K], T) {
         let [x, y, vx, vy] = *state;
-        let (fx, fy, max_d) = self.bearing_force(x, y, ph.cage);
+        let (fx, fy, [kxx, kxy, kyy], max_d) = self.contact(x, y, ph.cage, K > 0);
         let ax = self.unbalance * ph.shaft.0 - (self.damping * vx + fx) * self.inv_mass;
         let ay = self.gravity + self.unbalance * ph.shaft.1 - (self.damping * vy + fy) * self.inv_mass;
-        ([vx, vy, ax, ay], max_d)
+        let dt = tangents.map(|[a, b, u, v]| {
+            [
+                u,
+                v,
+                -(self.damping * u + kxx * a + kxy * b) * self.inv_mass,
+                -(self.damping * v + kxy * a + kyy * b) * self.inv_mass,
+            ]
+        });
+        ([vx, vy, ax, ay], dt, max_d)
     }
 
     /// Bearing stiffness matrix `∂F/∂(x, y)` in N/m at `(x, y)` m (balls in contact only).
     pub fn stiffness_matrix(&self, x: T, y: T, cage: (T, T)) -> [[T; 2]; 2] {
-        let (cr, sr) = self.ball_step;
-        let (mut c, mut s) = cage;
-        let mut k = [[T::zero(); 2]; 2];
-        for _ in 0..self.n_balls {
-            let d = x * c + y * s - self.half_clearance;
-            if d > T::zero() {
-                let kb = self.law.stiffness(d);
-                k[0][0] = k[0][0] + kb * c * c;
-                k[0][1] = k[0][1] + kb * c * s;
-                k[1][1] = k[1][1] + kb * s * s;
-            }
-            (c, s) = next_ball((c, s), (cr, sr));
-        }
-        k[1][0] = k[0][1];
-        k
+        let (_, _, [kxx, kxy, kyy], _) = self.contact(x, y, cage, true);
+        [[kxx, kxy], [kxy, kyy]]
     }
 
     /// Contact potential energy of all balls in J at `(x, y)` m.
@@ -155,17 +183,37 @@ pub fn rk4_step<T: Real>(
     mid: &Phase<T>,
     end: &Phase<T>,
 ) -> (State<T>, T) {
+    let (next, _, max_d) = rk4_step_tangent::<T, 0>(co, s, &[], h, start, mid, end);
+    (next, max_d)
+}
+
+/// One RK4 step of the state and of `K` tangent vectors carried with it: RK4 applied to the
+/// augmented system, so the tangents advance by exactly the derivative of the RK4 map of the
+/// state (MODEL.md §7). The state part is bit-for-bit [`rk4_step`]'s.
+#[inline(always)]
+pub fn rk4_step_tangent<T: Real, const K: usize>(
+    co: &Coeffs<T>,
+    s: &State<T>,
+    xi: &[State<T>; K],
+    h: T,
+    start: &Phase<T>,
+    mid: &Phase<T>,
+    end: &Phase<T>,
+) -> (State<T>, [State<T>; K], T) {
     let half = h * T::of(0.5);
     let add = |a: &State<T>, k: &State<T>, f: T| [a[0] + f * k[0], a[1] + f * k[1], a[2] + f * k[2], a[3] + f * k[3]];
-    let (k1, max_d) = co.derivative(s, start);
-    let (k2, _) = co.derivative(&add(s, &k1, half), mid);
-    let (k3, _) = co.derivative(&add(s, &k2, half), mid);
-    let (k4, _) = co.derivative(&add(s, &k3, h), end);
+    let add_k =
+        |a: &[State<T>; K], k: &[State<T>; K], f: T| -> [State<T>; K] { std::array::from_fn(|j| add(&a[j], &k[j], f)) };
+    let (k1, t1, max_d) = co.derivative_tangent(s, xi, start);
+    let (k2, t2, _) = co.derivative_tangent(&add(s, &k1, half), &add_k(xi, &t1, half), mid);
+    let (k3, t3, _) = co.derivative_tangent(&add(s, &k2, half), &add_k(xi, &t2, half), mid);
+    let (k4, t4, _) = co.derivative_tangent(&add(s, &k3, h), &add_k(xi, &t3, h), end);
     let sixth = h / T::of(6.0);
     let two = T::of(2.0);
-    let mut out = *s;
-    for i in 0..4 {
-        out[i] = s[i] + sixth * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
-    }
-    (out, max_d)
+    let combine = |a: &State<T>, k1: &State<T>, k2: &State<T>, k3: &State<T>, k4: &State<T>| -> State<T> {
+        std::array::from_fn(|i| a[i] + sixth * (k1[i] + two * k2[i] + two * k3[i] + k4[i]))
+    };
+    let out = combine(s, &k1, &k2, &k3, &k4);
+    let xi_out = std::array::from_fn(|j| combine(&xi[j], &t1[j], &t2[j], &t3[j], &t4[j]));
+    (out, xi_out, max_d)
 }

@@ -1,0 +1,354 @@
+//! Steady state detected instead of assumed: every backend integrates a point in windows of
+//! `window_revs` revolutions and hands each window to a [`Settler`], which decides when the
+//! transient is over, gathers the record windows that follow and estimates the Lyapunov
+//! exponents over them. One rule for every backend (docs/model.md §8):
+//!
+//! - At least `transient_revs` (a lane's first point) or `settle_revs` (every later point of a
+//!   continuation lane) are integrated, rounded up to whole windows; at most
+//!   `max_transient_revs`, rounded down (at least the minimum).
+//! - After each window past the minimum, its Poincaré section (the state once per revolution)
+//!   is compared with the previous window's: the **section residual** [`section_residual`]
+//!   is the largest deviation of a new section point from the previous section's curve,
+//!   interpolated in ball-pass phase. Window statistics such as the half peak-to-peak or the
+//!   mean are not used: on a torus they differ between two windows of a settled response by
+//!   the windows' incomplete coverage, O(1/window), far above any useful tolerance.
+//! - With `scale = max(x, y half peak-to-peak of the window, 1 nm)`, the point has settled
+//!   when `residual ≤ settle_tol · scale` and, when λ1 is computed, the drift still to come,
+//!   `residual · q/(1 − q)` with `q = exp(λ1 · window duration)` (λ1 averaged over the
+//!   windows after the first), is within the same bound: a λ1 close to 0⁻ means a slow
+//!   approach, and `q ≥ 1` never settles.
+//! - A point whose running λ1 is positive after [`CHAOS_STOP_REVS`] revolutions is chaotic:
+//!   it has no settled state, stops settling and is recorded with `settled = false`. A point
+//!   that reaches the cap is recorded the same way (reported `unsettled` unless chaotic).
+//! - The record is the next `record_revs / window_revs` windows.
+
+use super::{Job, Raw, Schedule};
+use crate::lyapunov::estimate;
+use crate::observe::Extremes;
+use std::f64::consts::TAU;
+
+/// Revolutions of settling after which a positive running λ1 ends the settling (module docs).
+pub const CHAOS_STOP_REVS: u32 = 256;
+
+/// Amplitude floor of the settle scale, m (module docs).
+pub const SCALE_FLOOR_M: f64 = 1e-9;
+
+/// What a [`Settler`] says after a window.
+#[derive(Debug)]
+pub enum Fed {
+    /// Integrate another window (`Settler::recording` says whether it is part of the record).
+    More,
+    /// The point is done: its record (or its failure).
+    Done(Box<Raw>),
+}
+
+/// The settle state of one point (module docs).
+#[derive(Debug, Clone)]
+pub struct Settler {
+    window_revs: u32,
+    min_windows: u32,
+    max_windows: u32,
+    record_windows: u32,
+    /// `None`: fixed transients.
+    settle_tol: Option<f64>,
+    vc_order: f64,
+    speed_rad_s: f64,
+    rev_s: f64,
+    tangents: usize,
+    /// Windows integrated while settling.
+    windows: u32,
+    /// Section of the last settling window and the revolution of its first point.
+    prev: Option<(u64, Vec<[f64; 4]>)>,
+    /// Sum of λ1 log growth and revolutions summed, over the settling windows after the first.
+    growth_sum: f64,
+    growth_revs: u32,
+    /// The record gathered so far (`Some` once settling is over), and windows still to record.
+    record: Option<Raw>,
+    record_left: u32,
+}
+
+impl Settler {
+    /// The settler of `job`; `first`: the lane's first point (or a restart), whose minimum is
+    /// `transient_revs`, else `settle_revs`.
+    pub fn new(job: &Job, first: bool, s: &Schedule) -> Self {
+        let w = s.window_revs.max(1);
+        let min_revs = if first { s.transient_revs } else { s.settle_revs };
+        let min_windows = min_revs.div_ceil(w);
+        Settler {
+            window_revs: w,
+            min_windows,
+            max_windows: match s.settle_tol {
+                Some(_) => (s.max_transient_revs / w).max(min_windows),
+                None => min_windows,
+            },
+            record_windows: (s.record_revs / w).max(1),
+            settle_tol: s.settle_tol,
+            vc_order: job.system.bearing.vc_order(),
+            speed_rad_s: job.point.speed_rad_s,
+            rev_s: TAU / job.point.speed_rad_s,
+            tangents: s.lyapunov.vectors(),
+            windows: 0,
+            prev: None,
+            growth_sum: 0.0,
+            growth_revs: 0,
+            record: None,
+            record_left: 0,
+        }
+    }
+
+    /// Revolutions per window.
+    pub fn window_revs(&self) -> u32 {
+        self.window_revs
+    }
+
+    /// Whether the next window belongs to the record (backends keep decimated samples only then).
+    pub fn recording(&self) -> bool {
+        self.record.is_some() || self.max_windows == 0
+    }
+
+    /// The running λ1 of the settling windows after the first, 1/s.
+    fn running_lyap1(&self) -> Option<f64> {
+        (self.tangents > 0 && self.growth_revs > 0).then(|| self.growth_sum / (self.growth_revs as f64 * self.rev_s))
+    }
+
+    /// Takes the next window of the point.
+    pub fn feed(&mut self, w: Raw) -> Fed {
+        if let Some(rec) = &mut self.record {
+            merge(rec, w);
+            self.record_left -= 1;
+            if rec.failure.is_some() || self.record_left == 0 {
+                return Fed::Done(Box::new(self.finish()));
+            }
+            return Fed::More;
+        }
+        if self.max_windows == 0 {
+            // No settling allowed: this window is the record's first.
+            self.start_record(false);
+            return self.feed(w);
+        }
+        if w.failure.is_some() {
+            let mut raw = w;
+            raw.settle_revs = self.windows * self.window_revs;
+            raw.settled = false;
+            return Fed::Done(Box::new(raw));
+        }
+        self.windows += 1;
+        if self.tangents > 0 && self.windows > 1 {
+            self.growth_sum += w.log_growth.iter().step_by(self.tangents).sum::<f64>();
+            self.growth_revs += self.window_revs;
+        }
+        let mut done = None;
+        if let Some((prev_rev, prev)) = &self.prev {
+            if self.windows >= self.min_windows {
+                let residual =
+                    section_residual(prev, *prev_rev, &w.strobe, w.first_rev, self.vc_order, self.speed_rad_s);
+                let scale = scale(&w.x, &w.y);
+                let lyap = self.running_lyap1();
+                let to_come = match lyap {
+                    None => 0.0,
+                    Some(l) => {
+                        let q = (l * self.window_revs as f64 * self.rev_s).exp();
+                        if q < 1.0 {
+                            residual * q / (1.0 - q)
+                        } else {
+                            f64::INFINITY
+                        }
+                    }
+                };
+                let bound = self.settle_tol.map_or(f64::NEG_INFINITY, |t| t * scale);
+                if residual <= bound && to_come <= bound {
+                    done = Some(true);
+                } else if lyap.is_some_and(|l| l > 0.0) && self.windows * self.window_revs >= CHAOS_STOP_REVS {
+                    done = Some(false);
+                }
+            }
+        }
+        if done.is_none() && self.windows >= self.max_windows {
+            done = Some(false);
+        }
+        match done {
+            Some(settled) => self.start_record(settled),
+            None => self.prev = Some((w.first_rev, w.strobe)),
+        }
+        Fed::More
+    }
+
+    fn start_record(&mut self, settled: bool) {
+        let mut rec = Raw::empty_record();
+        rec.settle_revs = self.windows * self.window_revs;
+        rec.settled = settled;
+        self.record = Some(rec);
+        self.record_left = self.record_windows;
+        self.prev = None;
+    }
+
+    fn finish(&mut self) -> Raw {
+        let mut rec = self.record.take().expect("recording");
+        if rec.failure.is_none() {
+            rec.lyapunov = estimate(&rec.log_growth, self.tangents, self.rev_s);
+        }
+        rec
+    }
+}
+
+/// `max(x, y half peak-to-peak, SCALE_FLOOR_M)`, m.
+fn scale(x: &Extremes, y: &Extremes) -> f64 {
+    let h = |e: &Extremes| e.half_peak_to_peak().filter(|v| v.is_finite()).unwrap_or(0.0);
+    h(x).max(h(y)).max(SCALE_FLOOR_M)
+}
+
+/// Appends window `w` to the record `rec` (extremes merged, samples concatenated).
+fn merge(rec: &mut Raw, w: Raw) {
+    if rec.strobe.is_empty() {
+        rec.first_rev = w.first_rev;
+        rec.backend = w.backend.clone();
+    }
+    rec.x.merge(&w.x);
+    rec.y.merge(&w.y);
+    rec.max_deformation_m = rec.max_deformation_m.max(w.max_deformation_m);
+    rec.strobe.extend_from_slice(&w.strobe);
+    rec.record_x.extend_from_slice(&w.record_x);
+    rec.record_y.extend_from_slice(&w.record_y);
+    rec.log_growth.extend_from_slice(&w.log_growth);
+    rec.final_state = w.final_state;
+    rec.failure = rec.failure.or(w.failure);
+}
+
+/// Largest deviation of the section `cur` (states once per revolution from revolution
+/// `cur_rev`) from the curve through the section `prev` (from revolution `prev_rev`), in m:
+/// positions as they are, velocities divided by `speed_rad_s`.
+///
+/// A regular response is a function of the forcing phases, so its section is a curve
+/// parametrised by the ball-pass phase `frac(r · vc_order)` of revolution `r` (per class of
+/// `r mod k` around a period-k orbit). Each new point is compared with the cubic (4-point
+/// Lagrange) interpolation, in that phase, of the previous points of its class; when the
+/// nodes' phases coincide (an integer order, or a phase-locked class) with its nearest node.
+/// The result is the smallest over `k = 1..=4` (classes of at least 6 points).
+pub fn section_residual(
+    prev: &[[f64; 4]],
+    prev_rev: u64,
+    cur: &[[f64; 4]],
+    cur_rev: u64,
+    vc_order: f64,
+    speed_rad_s: f64,
+) -> f64 {
+    let phase = |r: u64| (r as f64 * vc_order).rem_euclid(1.0);
+    let inv_w = 1.0 / speed_rad_s;
+    let dev = |a: &[f64; 4], b: &[f64; 4]| {
+        ((a[0] - b[0]).abs().max((a[1] - b[1]).abs())).max(((a[2] - b[2]).abs().max((a[3] - b[3]).abs())) * inv_w)
+    };
+    let mut best = f64::INFINITY;
+    for k in 1..=4u64 {
+        if (prev.len() as u64) < 6 * k {
+            break;
+        }
+        let mut worst: f64 = 0.0;
+        for class in 0..k {
+            // Nodes of this class sorted by phase.
+            let mut nodes: Vec<(f64, &[f64; 4])> = prev
+                .iter()
+                .enumerate()
+                .map(|(i, p)| (prev_rev + i as u64, p))
+                .filter(|(r, _)| r % k == class)
+                .map(|(r, p)| (phase(r), p))
+                .collect();
+            nodes.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let n = nodes.len();
+            for (i, p) in cur.iter().enumerate() {
+                let r = cur_rev + i as u64;
+                if r % k != class {
+                    continue;
+                }
+                let t = phase(r);
+                let pos = nodes.partition_point(|q| q.0 < t);
+                // Four cyclic neighbours around t, phases unwrapped by whole turns.
+                let node = |j: isize| {
+                    let (q, m) = (j.div_euclid(n as isize), j.rem_euclid(n as isize) as usize);
+                    (nodes[m].0 + q as f64, nodes[m].1)
+                };
+                let quad = [-2isize, -1, 0, 1].map(|o| node(pos as isize + o));
+                let span = quad[3].0 - quad[0].0;
+                let fit: [f64; 4] = if span < 1e-9 {
+                    let near = quad.iter().min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs())).expect("4 nodes");
+                    *near.1
+                } else {
+                    let mut f = [0.0; 4];
+                    for (a, (ta, pa)) in quad.iter().enumerate() {
+                        let mut wgt = 1.0;
+                        for (b, (tb, _)) in quad.iter().enumerate() {
+                            if a != b {
+                                wgt *= (t - tb) / (ta - tb);
+                            }
+                        }
+                        for c in 0..4 {
+                            f[c] += wgt * pa[c];
+                        }
+                    }
+                    f
+                };
+                worst = worst.max(dev(p, &fit));
+            }
+        }
+        best = best.min(worst);
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A smooth section `F(phase)` plus a decaying offset `a·q^r`.
+    fn section(from: u64, n: usize, order: f64, a: f64, q: f64) -> Vec<[f64; 4]> {
+        (0..n as u64)
+            .map(|i| {
+                let r = from + i;
+                let t = TAU * (r as f64 * order);
+                let off = a * q.powi(r as i32);
+                [10e-6 * t.cos() + 2e-6 * (2.0 * t).sin() + off, 60e-6 + 4e-6 * t.sin(), 0.0, 300.0 * 1e-6 * t.cos()]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_settled_torus_section_matches_its_previous_window() {
+        let (order, w) = (3.0789, 700.0);
+        let prev = section(100, 32, order, 0.0, 1.0);
+        let cur = section(132, 32, order, 0.0, 1.0);
+        let r = section_residual(&prev, 100, &cur, 132, order, w);
+        // Cubic interpolation of a two-harmonic curve sampled at 32 phases: ~1e-3 of its size.
+        assert!(r < 2e-8, "{r}");
+        // A transient offset of 1 µm decaying slowly is seen at about its window-to-window change.
+        let prev = section(100, 32, order, 1e-6, 0.99);
+        let cur = section(132, 32, order, 1e-6, 0.99);
+        let r = section_residual(&prev, 100, &cur, 132, order, w);
+        let change = 1e-6 * (0.99f64.powi(100) - 0.99f64.powi(163));
+        assert!(r > 0.5 * change && r < 2.0 * change, "{r} vs {change}");
+    }
+
+    #[test]
+    fn a_period_2_section_is_matched_per_class() {
+        let order = 3.0789;
+        let p2 = |from: u64| -> Vec<[f64; 4]> {
+            (0..32u64)
+                .map(|i| {
+                    let r = from + i;
+                    let t = TAU * r as f64 * order;
+                    let side = if r % 2 == 0 { -20e-6 } else { 20e-6 };
+                    [side + 1e-6 * t.cos(), 50e-6 + 1e-6 * t.sin(), 0.0, 0.0]
+                })
+                .collect()
+        };
+        let r = section_residual(&p2(0), 0, &p2(32), 32, order, 500.0);
+        assert!(r < 1e-9, "{r}");
+        // Without the classes the two islands would be interpolated into each other.
+        let mixed = section_residual(&p2(0), 0, &p2(33), 33, order, 500.0);
+        assert!(mixed < 1e-9, "{mixed}: the class is the revolution mod 2, not the index");
+    }
+
+    #[test]
+    fn an_integer_order_compares_with_the_nearest_node() {
+        let p1: Vec<[f64; 4]> = (0..32).map(|_| [1e-6, 2e-6, 0.0, 0.0]).collect();
+        assert_eq!(section_residual(&p1, 0, &p1, 32, 8.0, 100.0), 0.0);
+    }
+}
