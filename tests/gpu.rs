@@ -67,8 +67,8 @@ fn axis_error(a: &AxisObservables, b: &AxisObservables) -> f64 {
     .fold(0.0, f64::max)
 }
 
-/// Compares GPU with CPU results, skipping points labelled irregular and the `sensitive`
-/// ones; returns (worst error, points compared, points skipped).
+/// Compares GPU with CPU results, skipping points labelled chaotic or undetermined and the
+/// `sensitive` ones; returns (worst error, points compared, points skipped).
 fn compare(gpu: &[PointResult], cpu: &[PointResult], sensitive: &[bool]) -> (f64, usize, usize) {
     assert_eq!(gpu.len(), cpu.len());
     let (mut worst, mut n, mut skipped) = (0.0f64, 0, 0);
@@ -76,7 +76,8 @@ fn compare(gpu: &[PointResult], cpu: &[PointResult], sensitive: &[bool]) -> (f64
         assert_eq!(g.job.point, c.job.point);
         assert_eq!(g.failure, c.failure, "failure flags differ at {:?}", c.job.point);
         let (Some(gs), Some(cs)) = (g.steady, c.steady) else { continue };
-        if cs.motion == Motion::Irregular || gs.motion == Motion::Irregular || sens {
+        let unclear = |m: Motion| matches!(m, Motion::Chaotic | Motion::Undetermined);
+        if unclear(cs.motion) || unclear(gs.motion) || sens {
             skipped += 1;
             continue;
         }
@@ -123,7 +124,7 @@ fn f32_kernel_matches_the_f64_reference_on_256_points() {
     let (worst, n, skipped) = compare(&run(&spec, &g), &cpu, &sensitive);
     eprintln!(
         "f32 GPU vs f64 CPU: worst relative difference {worst:.2e} over {n} points; {skipped} excluded \
-         (irregular, or sensitive to a 1e-7 change of g: {} of 256)",
+         (chaotic/undetermined, or sensitive to a 1e-7 change of g: {} of 256)",
         sensitive.iter().filter(|s| **s).count()
     );
     assert!(n >= 160, "too few comparable points: {n}");
@@ -137,7 +138,7 @@ fn f64_kernel_matches_the_f64_reference_to_1e_9() {
     let (cpu, _) = reference(&spec);
     let (worst, n, skipped) = compare(&run(&spec, &g), &cpu, &vec![false; cpu.len()]);
     eprintln!(
-        "f64 GPU vs f64 CPU: worst relative difference {worst:.2e} over {n} points; {skipped} irregular excluded"
+        "f64 GPU vs f64 CPU: worst relative difference {worst:.2e} over {n} points; {skipped} chaotic/undetermined excluded"
     );
     assert!(worst < 1e-9, "worst {worst:.3e}");
 }

@@ -261,6 +261,8 @@ pub fn summarize(
                             (&raw.x, &raw.record_x),
                             (&raw.y, &raw.record_y),
                             &strobe,
+                            None, // λ1: to be wired by the engine
+                            true, // settled: to be wired by the engine
                             &rule,
                         )?)
                     }

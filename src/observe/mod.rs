@@ -1,5 +1,5 @@
 //! Steady-state observables computed from recorded samples: extremes, spectra in shaft
-//! orders, and the motion label from the stroboscopic section.
+//! orders, and the motion class from the stroboscopic section, the spectra and λ1.
 //!
 //! Depends only on `std`, `rustfft` and `serde`. Lengths carry the unit of the samples
 //! given (the sweep records metres); frequencies are orders (multiples of the shaft speed ω).
@@ -8,7 +8,7 @@ pub mod poincare;
 pub mod spectrum;
 pub mod stats;
 
-pub use poincare::{label_motion, LabelRule, Motion, ParseMotionError};
+pub use poincare::{Evidence, LabelRule, Motion, ParseMotionError};
 pub use spectrum::{Peak, Spectrum, SpectrumAnalyzer, SpectrumError};
 pub use stats::Extremes;
 
@@ -50,23 +50,35 @@ impl AxisObservables {
         analyzer: &mut SpectrumAnalyzer,
         vc_order: f64,
     ) -> Result<Self, SpectrumError> {
-        let spectrum = match analyzer.analyze(record) {
-            Ok(s) => Some(s),
-            Err(SpectrumError::NonFinite { .. }) => None,
-            Err(e) => return Err(e),
-        };
-        let s = spectrum.as_ref();
-        Ok(Self {
+        Ok(Self::from_spectrum(extremes, analyze_record(analyzer, record)?.as_ref(), vc_order))
+    }
+
+    /// Observables from the full-rate `extremes` and the record's spectrum (`None`: the
+    /// record was non-finite).
+    pub fn from_spectrum(extremes: &Extremes, spectrum: Option<&Spectrum>, vc_order: f64) -> Self {
+        Self {
             mean: extremes.mean(),
             min: extremes.min(),
             max: extremes.max(),
             half_peak_to_peak: extremes.half_peak_to_peak(),
             max_deviation_from_mean: extremes.max_deviation_from_mean(),
-            peak: s.and_then(Spectrum::largest_peak),
-            amplitude_1x: s.and_then(|s| s.amplitude_at(1.0)),
-            amplitude_vc: s.and_then(|s| s.amplitude_at(vc_order)),
-            non_finite: extremes.saw_non_finite() || s.is_none(),
-        })
+            peak: spectrum.and_then(Spectrum::largest_peak),
+            amplitude_1x: spectrum.and_then(|s| s.amplitude_at(1.0)),
+            amplitude_vc: spectrum.and_then(|s| s.amplitude_at(vc_order)),
+            non_finite: extremes.saw_non_finite() || spectrum.is_none(),
+        }
+    }
+}
+
+/// The spectrum of `record`, `None` when it is non-finite; a wrong length is an error.
+fn analyze_record<T: Copy + Into<f64>>(
+    analyzer: &mut SpectrumAnalyzer,
+    record: &[T],
+) -> Result<Option<Spectrum>, SpectrumError> {
+    match analyzer.analyze(record) {
+        Ok(s) => Ok(Some(s)),
+        Err(SpectrumError::NonFinite { .. }) => Ok(None),
+        Err(e) => Err(e),
     }
 }
 
@@ -77,25 +89,40 @@ pub struct SteadyState {
     pub x: AxisObservables,
     /// Vertical coordinate (positive downward).
     pub y: AxisObservables,
-    /// Motion label from the once-per-revolution section.
+    /// Motion class from the section, the spectra and λ1 ([`LabelRule::classify`]).
     pub motion: Motion,
 }
 
 impl SteadyState {
     /// Gathers the observables of `x` and `y` (each: full-rate extremes and decimated
-    /// record) and labels the stroboscopic points `strobe` with `rule`.
+    /// record) and classifies the motion with `rule` from the stroboscopic points `strobe`
+    /// (one per recorded revolution), the largest Lyapunov exponent `lyap1` (1/s, with its
+    /// standard error; `None` when exponents are off), whether the point `settled`, and the
+    /// spectra of the two records (forcing order `vc_order`).
+    #[allow(clippy::too_many_arguments)] // the evidence of one point, all needed here
     pub fn compute<T: Copy + Into<f64>>(
         analyzer: &mut SpectrumAnalyzer,
         vc_order: f64,
         x: (&Extremes, &[T]),
         y: (&Extremes, &[T]),
         strobe: &[(f64, f64)],
+        lyap1: Option<(f64, f64)>,
+        settled: bool,
         rule: &LabelRule,
     ) -> Result<Self, SpectrumError> {
+        let sx = analyze_record(analyzer, x.1)?;
+        let sy = analyze_record(analyzer, y.1)?;
+        let evidence = Evidence {
+            section: strobe,
+            lyap1,
+            spectra: [sx.as_ref(), sy.as_ref()],
+            settled,
+            forcing_orders: &[vc_order],
+        };
         Ok(Self {
-            x: AxisObservables::compute(x.0, x.1, analyzer, vc_order)?,
-            y: AxisObservables::compute(y.0, y.1, analyzer, vc_order)?,
-            motion: rule.label_forced(strobe, &[vc_order]),
+            x: AxisObservables::from_spectrum(x.0, sx.as_ref(), vc_order),
+            y: AxisObservables::from_spectrum(y.0, sy.as_ref(), vc_order),
+            motion: rule.classify(&evidence),
         })
     }
 
@@ -131,7 +158,8 @@ mod tests {
         let (xr, yr): (Vec<f64>, Vec<f64>) = rec.into_iter().unzip();
         let strobe: Vec<_> = (0..revs).map(|i| at(i as f64)).collect();
         let mut an = SpectrumAnalyzer::new(16, 50).unwrap();
-        let ss = SteadyState::compute(&mut an, VC, (&ex, &xr), (&ey, &yr), &strobe, &LabelRule::default()).unwrap();
+        let rule = LabelRule::default();
+        let ss = SteadyState::compute(&mut an, VC, (&ex, &xr), (&ey, &yr), &strobe, None, true, &rule).unwrap();
         for a in [ss.x, ss.y] {
             let p = a.peak.unwrap();
             assert!((p.amplitude - 12.0).abs() < 0.12 && (p.order - 1.0).abs() < 1e-3);
@@ -143,13 +171,21 @@ mod tests {
             assert!(!a.non_finite);
         }
         assert!((ss.y.mean.unwrap() - 25.0).abs() < 0.01);
-        assert_eq!(ss.motion, Motion::QuasiPeriodic);
+        // The section is one circle traced by the VC phase; no subharmonic in the spectra.
+        assert_eq!(ss.motion, Motion::Torus);
+        // The exponent and the settling flag reach the classifier.
+        let mut motion = |lyap1, settled| {
+            SteadyState::compute(&mut an, VC, (&ex, &xr), (&ey, &yr), &strobe, lyap1, settled, &rule).unwrap().motion
+        };
+        assert_eq!(motion(Some((-5.0, 0.3)), true), Motion::Torus);
+        assert_eq!(motion(Some((3.0, 0.2)), true), Motion::Chaotic);
+        assert_eq!(motion(Some((3.0, 0.2)), false), Motion::Chaotic);
+        assert_eq!(motion(Some((-5.0, 0.3)), false), Motion::Unsettled);
         // A wrong record length is an error; a NaN record is flagged.
-        assert!(SteadyState::compute(&mut an, VC, (&ex, &xr[1..]), (&ey, &yr), &strobe, &LabelRule::default()).is_err());
+        assert!(SteadyState::compute(&mut an, VC, (&ex, &xr[1..]), (&ey, &yr), &strobe, None, true, &rule).is_err());
         let mut bad = xr.clone();
         bad[3] = f64::NAN;
-        let ss =
-            SteadyState::compute(&mut an, VC, (&ex, &bad), (&ey, &yr), &strobe[..3], &LabelRule::default()).unwrap();
+        let ss = SteadyState::compute(&mut an, VC, (&ex, &bad), (&ey, &yr), &strobe[..3], None, true, &rule).unwrap();
         assert!(ss.non_finite() && ss.x.peak.is_none() && ss.y.peak.is_some());
         assert_eq!(ss.motion, Motion::Undetermined);
     }
