@@ -127,8 +127,7 @@ pub(crate) fn sorted_laws<'a>(it: impl Iterator<Item = &'a str>) -> Vec<String> 
 }
 
 fn is_motion(s: &str) -> bool {
-    matches!(s, "QP" | "irregular" | "undetermined")
-        || (s.len() > 1 && s.starts_with('P') && s[1..].chars().all(|c| c.is_ascii_digit()))
+    s.parse::<crate::observe::Motion>().is_ok()
 }
 
 pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
@@ -158,7 +157,7 @@ pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
                 line,
                 column: "motion".into(),
                 value: motion,
-                expected: "a motion type (P1..P8, QP, irregular, undetermined)",
+                expected: "a motion type (P1..P8, torus, torus/P2..torus/P8, chaotic, unsettled, undetermined)",
             });
         }
         let (x_amp, y_amp) = if ok { (t.opt_f64(line, rec, c_x)?, t.opt_f64(line, rec, c_y)?) } else { (None, None) };

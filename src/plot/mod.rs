@@ -27,8 +27,8 @@
 //!   small black cross: the deformation left the law's validity range.
 //! * `amplitude-diff_hertz-cubic_DIR_C_A-B.png`: Hertz − cubic of the same quantity,
 //!   diverging blue–white–red colour bar symmetric about 0 µm.
-//! * `motion_LAW_DIR_A-B.png`: motion-type map (P1…P8, QP, irregular, undetermined) with
-//!   fixed categorical colours and a legend.
+//! * `motion_LAW_DIR_A-B.png`: motion-type map (P1…P8, torus, torus/P2…P8, chaotic,
+//!   unsettled, undetermined) with fixed categorical colours and a legend.
 //! * `freq-amp_C_by-G.png`: frequency–amplitude curves (paper Figs. 9–11): C amplitude
 //!   against speed, one colour per value of the swept axis G, run-up solid, run-down
 //!   dashed, independent mode solid (dotted when drawn beside continuation runs); laws

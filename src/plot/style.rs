@@ -133,33 +133,48 @@ pub(crate) fn diverging(t: f64) -> RGBColor {
     interpolate(&RDBU, (t + 1.0) / 2.0)
 }
 
-/// Fixed categorical colour of a motion type (same in every figure).
+/// Fixed categorical colour of a motion type (same in every figure): P-k blues and greens,
+/// torus orange, torus/P-k lighter oranges, chaotic red, unsettled grey, undetermined light grey.
 pub(crate) fn motion_color(m: &str) -> RGBColor {
     match m {
         "P1" => RGBColor(0, 114, 178),
         "P2" => RGBColor(86, 180, 233),
         "P3" => RGBColor(0, 158, 115),
-        "P4" => RGBColor(153, 204, 102),
-        "P5" => RGBColor(240, 228, 66),
-        "P6" => RGBColor(230, 159, 0),
-        "P7" => RGBColor(170, 110, 40),
-        "P8" => RGBColor(120, 80, 160),
-        "QP" => RGBColor(204, 121, 167),
-        "irregular" => RGBColor(213, 94, 0),
-        "undetermined" => RGBColor(160, 160, 160),
-        _ => RGBColor(60, 60, 60), // P9 and above
+        "P4" => RGBColor(120, 200, 110),
+        "P5" => RGBColor(30, 60, 150),
+        "P6" => RGBColor(0, 110, 70),
+        "P7" => RGBColor(150, 200, 230),
+        "P8" => RGBColor(170, 225, 170),
+        "torus" => RGBColor(230, 120, 0),
+        "torus/P2" => RGBColor(245, 160, 40),
+        "torus/P3" => RGBColor(250, 185, 90),
+        "torus/P4" => RGBColor(240, 200, 60),
+        "torus/P5" => RGBColor(255, 205, 150),
+        "torus/P6" => RGBColor(225, 170, 120),
+        "torus/P7" => RGBColor(255, 225, 120),
+        "torus/P8" => RGBColor(255, 230, 190),
+        "chaotic" => RGBColor(200, 20, 30),
+        "unsettled" => RGBColor(120, 120, 120),
+        "undetermined" => RGBColor(200, 200, 200),
+        _ => RGBColor(60, 60, 60),
     }
 }
 
-/// Display order of motion types.
+/// Display order of motion types: P1…P8, torus, torus/P2…P8, chaotic, unsettled,
+/// undetermined.
 pub(crate) fn motion_rank(m: &str) -> (usize, usize) {
     if let Some(n) = m.strip_prefix('P').and_then(|s| s.parse::<usize>().ok()) {
         return (0, n);
     }
+    if let Some(n) = m.strip_prefix("torus/P").and_then(|s| s.parse::<usize>().ok()) {
+        return (1, n);
+    }
     match m {
-        "QP" => (1, 0),
-        "irregular" => (2, 0),
-        _ => (3, 0),
+        "torus" => (1, 1),
+        "chaotic" => (2, 0),
+        "unsettled" => (3, 0),
+        "undetermined" => (4, 0),
+        _ => (5, 0),
     }
 }
 

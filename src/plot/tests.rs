@@ -64,11 +64,20 @@ fn write_points(dir: &Path) {
                         } else if law == "hertz" && w == 100.0 && cl == 10.0 && d == "down" {
                             ("nan", "")
                         } else if w > 600.0 && w < 900.0 {
-                            ("ok", if cl > 30.0 { "QP" } else { "P2" })
+                            (
+                                "ok",
+                                if cl > 30.0 {
+                                    "torus"
+                                } else if cl > 15.0 {
+                                    "torus/P2"
+                                } else {
+                                    "P2"
+                                },
+                            )
                         } else if w < 150.0 && cl >= 40.0 {
                             ("ok", "P3")
                         } else if w >= 1100.0 && cl == 80.0 {
-                            ("ok", "irregular")
+                            ("ok", if d == "up" { "chaotic" } else { "unsettled" })
                         } else {
                             ("ok", "P1")
                         };
