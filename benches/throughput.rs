@@ -20,7 +20,9 @@ fn cpu(c: &mut Criterion) {
     g.throughput(Throughput::Elements(instances as u64 * revs as u64 * STEPS_PER_REV as u64));
     for law in [ContactLaw::PAPER_HERTZ, ContactLaw::PAPER_CUBIC] {
         g.bench_function(law.name(), |b| {
-            b.iter(|| bench::cpu(&CpuBackend as &dyn Backend, law, LyapunovMode::Off, instances, revs, STEPS_PER_REV).unwrap())
+            b.iter(|| {
+                bench::cpu(&CpuBackend as &dyn Backend, law, LyapunovMode::Off, instances, revs, STEPS_PER_REV).unwrap()
+            })
         });
     }
     g.finish();

@@ -2,8 +2,8 @@
 //! and points/s of each backend on the paper's 8-ball rotor.
 
 use crate::engine::{cpu::CpuBackend, simd::CpuSimdBackend, Backend, Job, Lane, Schedule};
-use crate::lyapunov::LyapunovMode;
 use crate::gpu::{measure_throughput, GpuContext, Precision};
+use crate::lyapunov::LyapunovMode;
 use crate::model::{ContactLaw, System};
 use crate::spec::{Direction, Point};
 use std::sync::Arc;

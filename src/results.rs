@@ -22,6 +22,14 @@ pub const POINTS_COLUMNS: &[&str] = &[
     "steps_per_rev",
     "status",
     "motion",
+    "subharmonic_order",
+    "settled",
+    "settle_revs",
+    "lyap1_per_s",
+    "lyap1_stderr_per_s",
+    "lyap2_per_s",
+    "lyap3_per_s",
+    "lyap4_per_s",
     "x_half_p2p_um",
     "y_half_p2p_um",
     "x_max_dev_um",
@@ -103,7 +111,18 @@ fn points_row(id: usize, r: &PointResult) -> Vec<String> {
     row.push(num(r.job.system.rotor.damping_n_s_per_m));
     row.push(r.job.steps_per_rev.to_string());
     row.push(r.status().to_string());
-    row.push(r.motion().map_or("failed".to_string(), |m| m.to_string()));
+    let motion = r.motion();
+    row.push(motion.map_or("failed".to_string(), |m| m.to_string()));
+    row.push(motion.and_then(|m| m.subharmonic_order()).map_or(String::new(), |k| k.to_string()));
+    row.push(r.settled.to_string());
+    row.push(r.settle_revs.to_string());
+    let lyap = r.lyapunov.as_ref().filter(|_| r.failure.is_none());
+    let exponent = |j: usize| lyap.and_then(|l| l.exponents_per_s.get(j)).map_or(String::new(), |v| num(*v));
+    row.push(exponent(0));
+    row.push(lyap.and_then(|l| l.stderr_per_s.first()).filter(|v| v.is_finite()).map_or(String::new(), |v| num(*v)));
+    for j in 1..4 {
+        row.push(exponent(j));
+    }
     // half_p2p, max_dev and mean alternate x/y; the peak columns are grouped per coordinate.
     for i in 0..3 {
         row.extend([x[i].clone(), y[i].clone()]);

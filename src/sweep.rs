@@ -4,11 +4,11 @@ use crate::engine::{self, gpu::GpuBackend, simd::CpuSimdBackend, Backend};
 use crate::error::InputError;
 use crate::gpu::batch::memory_plan;
 use crate::gpu::{measure_throughput, AdapterChoice, BatchConfig, GpuContext};
+use crate::lyapunov::LyapunovMode;
 use crate::model::ContactLaw;
 use crate::output::ensure_dir;
 use crate::results::{Manifest, TableWriter};
 use crate::spec::Spec;
-use crate::lyapunov::LyapunovMode;
 use crate::spec::{BackendChoice, Precision};
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -53,8 +53,12 @@ pub fn cpu_seconds(lanes: &[engine::Lane], schedule: &engine::Schedule, cores: u
     let t = |steps: u64, n: usize, rate: f64| f * steps as f64 / (rate * cores.min(n).max(1) as f64);
     let summary = summary_seconds(lanes, cores);
     (
-        t(simd.0, simd.2, CPU_SIMD_STEPS_PER_S_PER_CORE) + t(scalar.0, scalar.2, CPU_SCALAR_STEPS_PER_S_PER_CORE) + summary,
-        t(simd.1, simd.2, CPU_SIMD_STEPS_PER_S_PER_CORE) + t(scalar.1, scalar.2, CPU_SCALAR_STEPS_PER_S_PER_CORE) + summary,
+        t(simd.0, simd.2, CPU_SIMD_STEPS_PER_S_PER_CORE)
+            + t(scalar.0, scalar.2, CPU_SCALAR_STEPS_PER_S_PER_CORE)
+            + summary,
+        t(simd.1, simd.2, CPU_SIMD_STEPS_PER_S_PER_CORE)
+            + t(scalar.1, scalar.2, CPU_SCALAR_STEPS_PER_S_PER_CORE)
+            + summary,
     )
 }
 

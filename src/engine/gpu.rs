@@ -80,7 +80,8 @@ impl Backend for GpuBackend {
         let mut batch = GpuBatch::new(self.ctx.clone(), &instances, &starts, config)
             .with_context(|| format!("setting up {} GPU lanes", lanes.len()))?;
         let mut out: Vec<Vec<Raw>> = lanes.iter().map(|l| Vec::with_capacity(l.jobs.len())).collect();
-        let mut settlers: Vec<Option<Settler>> = lanes.iter().map(|l| Some(Settler::new(&l.jobs[0], true, s))).collect();
+        let mut settlers: Vec<Option<Settler>> =
+            lanes.iter().map(|l| Some(Settler::new(&l.jobs[0], true, s))).collect();
         let window = s.window_revs.max(1) as u64;
         let mut pass = 0;
         while settlers.iter().any(Option::is_some) {

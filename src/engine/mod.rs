@@ -329,8 +329,9 @@ pub fn summarize(
                             (&raw.x, &raw.record_x),
                             (&raw.y, &raw.record_y),
                             &strobe,
-                            None, // λ1: to be wired by the engine
-                            true, // settled: to be wired by the engine
+                            raw.lyapunov.as_ref().and_then(Estimate::largest),
+                            // Fixed transients are assumed steady (the `settled` column still says false).
+                            raw.settled || s.settle_tol.is_none(),
                             &rule,
                         )?)
                     }

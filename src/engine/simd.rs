@@ -16,8 +16,8 @@
 use super::cpu::{run_lane, start_state};
 use super::settle::{Fed, Settler};
 use super::{Backend, FailureKind, Job, Lane, Raw, Schedule};
-use crate::lyapunov::{initial_tangents, renormalize};
 use crate::integrate::{shaft_table, step_size_s, CagePhase, DIVERGENCE_LIMIT_M};
+use crate::lyapunov::{initial_tangents, renormalize};
 use crate::model::rhs::next_ball;
 use crate::model::{Coeffs, ContactLaw};
 use crate::observe::Extremes;
@@ -554,7 +554,13 @@ impl<const L: usize, F: LawLanes<L>, const K: usize> Chunk<L, F, K> {
     /// instance: the formulas of `Coeffs::derivative_tangent`, per instance. A ball no instance
     /// touches is skipped (the scalar path adds nothing for it either).
     #[inline(always)]
-    fn derivative(&self, st: &S<L>, xi: &[S<L>; K], balls: &[(f64, f64)], shaft: (f64, f64)) -> (S<L>, [S<L>; K], V<L>) {
+    fn derivative(
+        &self,
+        st: &S<L>,
+        xi: &[S<L>; K],
+        balls: &[(f64, f64)],
+        shaft: (f64, f64),
+    ) -> (S<L>, [S<L>; K], V<L>) {
         let [x, y, vx, vy] = st;
         let mut fx = [0.0; L];
         let mut fy = [0.0; L];
