@@ -4,11 +4,22 @@ use sweep_gpu::engine::cpu::{start_state, CpuBackend};
 use sweep_gpu::engine::simd::{CpuSimdBackend, Isa, WIDTHS};
 use sweep_gpu::engine::{resolve_steps_per_rev, Backend, FailureKind, Job, Lane, Raw, Schedule};
 use sweep_gpu::integrate::Trajectory;
+use sweep_gpu::lyapunov::LyapunovMode;
 use sweep_gpu::model::{ContactLaw, System};
 use sweep_gpu::spec::{Direction, Point};
 
-const SCHEDULE: Schedule =
-    Schedule { transient_revs: 150, settle_revs: 20, record_revs: 40, record_samples_per_rev: 32 };
+/// Fixed transients of 4 windows of 40 revolutions, λ1 carried: the backends' equality does not
+/// depend on where settling ends (`quick_sweep_plan_is_identical_on_both_backends` detects it).
+const SCHEDULE: Schedule = Schedule {
+    transient_revs: 160,
+    settle_revs: 40,
+    max_transient_revs: 160,
+    window_revs: 40,
+    settle_tol: None,
+    record_revs: 40,
+    record_samples_per_rev: 32,
+    lyapunov: LyapunovMode::Largest,
+};
 
 fn job(law: ContactLaw, speed: f64, clearance_um: f64, e_um: f64, mass_kg: f64) -> Job {
     let mut system = System::paper_default(law);
@@ -263,15 +274,34 @@ fn quick_sweep_plan_is_identical_on_both_backends() {
     let spec = sweep_gpu::spec::load(std::path::Path::new("sweeps/quick.toml")).unwrap();
     let lanes = sweep_gpu::engine::plan(&spec);
     let mut s = sweep_gpu::engine::schedule(&spec);
-    s.transient_revs = 50;
+    s.transient_revs = 32;
     s.record_revs = 16;
+    s.window_revs = 16;
+    s.max_transient_revs = 512;
+    assert!(s.settle_tol.is_some() && s.lyapunov == LyapunovMode::Largest);
     assert!(lanes.iter().all(CpuSimdBackend::vectorises));
     let scalar = CpuBackend.run(&lanes, &s, &|_| {}).unwrap();
     let simd = CpuSimdBackend::new().run(&lanes, &s, &|_| {}).unwrap();
     assert_eq!(scalar.len(), simd.len());
+    // Points settle after different numbers of windows, so chunks are refilled as they retire.
+    let settle: std::collections::BTreeSet<u32> = scalar.iter().map(|r| r[0].settle_revs).collect();
+    assert!(settle.len() >= 3, "settle revolutions {settle:?}");
+    assert!(scalar.iter().all(|r| r[0].lyapunov.is_some()));
     for (a, b) in scalar.into_iter().zip(simd) {
         let a: Vec<Raw> = a.into_iter().map(anon).collect();
         let b: Vec<Raw> = b.into_iter().map(anon).collect();
         assert_eq!(a, b);
+    }
+}
+
+#[test]
+fn the_lyapunov_spectrum_is_bit_identical_too() {
+    let s = Schedule { lyapunov: LyapunovMode::Spectrum, ..SCHEDULE };
+    let lanes = independent(random_jobs(20, 99));
+    let scalar = CpuBackend.run(&lanes, &s, &|_| {}).unwrap();
+    let simd = CpuSimdBackend::new().run(&lanes, &s, &|_| {}).unwrap();
+    for (a, b) in scalar.into_iter().zip(simd) {
+        assert_eq!(a[0].lyapunov.as_ref().map(|l| l.exponents_per_s.len()), Some(4));
+        assert_eq!(anon(a[0].clone()), anon(b[0].clone()));
     }
 }

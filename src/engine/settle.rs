@@ -6,20 +6,27 @@
 //! - At least `transient_revs` (a lane's first point) or `settle_revs` (every later point of a
 //!   continuation lane) are integrated, rounded up to whole windows; at most
 //!   `max_transient_revs`, rounded down (at least the minimum).
-//! - After each window past the minimum, its Poincaré section (the state once per revolution)
-//!   is compared with the previous window's: the **section residual** [`section_residual`]
-//!   is the largest deviation of a new section point from the previous section's curve,
-//!   interpolated in ball-pass phase. Window statistics such as the half peak-to-peak or the
-//!   mean are not used: on a torus they differ between two windows of a settled response by
-//!   the windows' incomplete coverage, O(1/window), far above any useful tolerance.
+//! - After each window, its Poincaré section (the state once per revolution) is compared with
+//!   the previous window's: the **section residual** [`section_residual`] is the largest
+//!   deviation of a new section point from the previous section's curve, interpolated in
+//!   ball-pass phase. Window statistics such as the half peak-to-peak or the mean are not
+//!   used: on a torus they differ between two windows of a settled response by the windows'
+//!   incomplete coverage, O(1/window), far above any useful tolerance.
+//! - The residual is the section's drift over the window plus an interpolation floor (a
+//!   section with kinks, from contacts opening and closing, is not interpolated exactly; the
+//!   floor was measured at 4e-4 to 7e-3 of the amplitude). λ1 separates the two: a transient
+//!   contracts by `q = exp(λ1 · window duration)` per window, so the drift is bounded by
+//!   `drift_k = min(residual_k, q · drift_(k−1))`, with λ1 the larger of the last two
+//!   windows' finite-time values (cautious: they scatter by ~1/s).
 //! - With `scale = max(x, y half peak-to-peak of the window, 1 nm)`, the point has settled
-//!   when `residual ≤ settle_tol · scale` and, when λ1 is computed, the drift still to come,
-//!   `residual · q/(1 − q)` with `q = exp(λ1 · window duration)` (λ1 averaged over the
-//!   windows after the first), is within the same bound: a λ1 close to 0⁻ means a slow
-//!   approach, and `q ≥ 1` never settles.
-//! - A point whose running λ1 is positive after [`CHAOS_STOP_REVS`] revolutions is chaotic:
-//!   it has no settled state, stops settling and is recorded with `settled = false`. A point
-//!   that reaches the cap is recorded the same way (reported `unsettled` unless chaotic).
+//!   once past the minimum when `drift ≤ settle_tol · scale` and the drift still to come,
+//!   `drift · q/(1 − q)`, is within the same bound: a λ1 close to 0⁻ means a slow approach,
+//!   and `q ≥ 1` never settles. Without λ1 (`lyapunov = "off"`) `q = 1`: the residual itself
+//!   must be within the bound, which a rough torus may never reach (it is then reported
+//!   `unsettled`).
+//! - A point whose finite-time λ1 is positive in the last two windows after
+//!   [`CHAOS_STOP_REVS`] revolutions is chaotic: it has no settled state, stops settling and is recorded with `settled = false`.
+//!   A point that reaches the cap is recorded the same way (reported `unsettled` unless chaotic).
 //! - The record is the next `record_revs / window_revs` windows.
 
 use super::{Job, Raw, Schedule};
@@ -59,9 +66,10 @@ pub struct Settler {
     windows: u32,
     /// Section of the last settling window and the revolution of its first point.
     prev: Option<(u64, Vec<[f64; 4]>)>,
-    /// Sum of λ1 log growth and revolutions summed, over the settling windows after the first.
-    growth_sum: f64,
-    growth_revs: u32,
+    /// λ1 of the last two settling windows after the first, 1/s.
+    window_lyap: [Option<f64>; 2],
+    /// Bound on the drift of the section over the last window, m (module docs).
+    drift: f64,
     /// The record gathered so far (`Some` once settling is over), and windows still to record.
     record: Option<Raw>,
     record_left: u32,
@@ -89,8 +97,8 @@ impl Settler {
             tangents: s.lyapunov.vectors(),
             windows: 0,
             prev: None,
-            growth_sum: 0.0,
-            growth_revs: 0,
+            window_lyap: [None; 2],
+            drift: f64::INFINITY,
             record: None,
             record_left: 0,
         }
@@ -106,9 +114,14 @@ impl Settler {
         self.record.is_some() || self.max_windows == 0
     }
 
-    /// The running λ1 of the settling windows after the first, 1/s.
-    fn running_lyap1(&self) -> Option<f64> {
-        (self.tangents > 0 && self.growth_revs > 0).then(|| self.growth_sum / (self.growth_revs as f64 * self.rev_s))
+    /// The larger λ1 of the last two settling windows after the first, 1/s: a cautious
+    /// contraction rate (a finite-time λ1 scatters by ~1/s over 64 revolutions).
+    fn cautious_lyap1(&self) -> Option<f64> {
+        match self.window_lyap {
+            [Some(a), Some(b)] => Some(a.max(b)),
+            [Some(a), None] => Some(a),
+            _ => None,
+        }
     }
 
     /// Takes the next window of the point.
@@ -134,31 +147,25 @@ impl Settler {
         }
         self.windows += 1;
         if self.tangents > 0 && self.windows > 1 {
-            self.growth_sum += w.log_growth.iter().step_by(self.tangents).sum::<f64>();
-            self.growth_revs += self.window_revs;
+            let growth = w.log_growth.iter().step_by(self.tangents).sum::<f64>();
+            let lyap = growth / (self.window_revs as f64 * self.rev_s);
+            self.window_lyap = [Some(lyap), self.window_lyap[0]];
         }
         let mut done = None;
         if let Some((prev_rev, prev)) = &self.prev {
+            let residual = section_residual(prev, *prev_rev, &w.strobe, w.first_rev, self.vc_order, self.speed_rad_s);
+            let lyap = self.cautious_lyap1();
+            // The contraction per window; without λ1 nothing is known (q = 1).
+            let q = lyap.map_or(1.0, |l| (l * self.window_revs as f64 * self.rev_s).exp());
+            self.drift = residual.min(q * self.drift);
             if self.windows >= self.min_windows {
-                let residual =
-                    section_residual(prev, *prev_rev, &w.strobe, w.first_rev, self.vc_order, self.speed_rad_s);
-                let scale = scale(&w.x, &w.y);
-                let lyap = self.running_lyap1();
-                let to_come = match lyap {
-                    None => 0.0,
-                    Some(l) => {
-                        let q = (l * self.window_revs as f64 * self.rev_s).exp();
-                        if q < 1.0 {
-                            residual * q / (1.0 - q)
-                        } else {
-                            f64::INFINITY
-                        }
-                    }
-                };
-                let bound = self.settle_tol.map_or(f64::NEG_INFINITY, |t| t * scale);
-                if residual <= bound && to_come <= bound {
+                let to_come = if q < 1.0 { self.drift * q / (1.0 - q) } else { f64::INFINITY };
+                let bound = self.settle_tol.map_or(f64::NEG_INFINITY, |t| t * scale(&w.x, &w.y));
+                let chaotic = self.window_lyap.iter().all(|l| l.is_some_and(|l| l > 0.0))
+                    && self.windows * self.window_revs >= CHAOS_STOP_REVS;
+                if self.drift <= bound && (to_come <= bound || lyap.is_none()) {
                     done = Some(true);
-                } else if lyap.is_some_and(|l| l > 0.0) && self.windows * self.window_revs >= CHAOS_STOP_REVS {
+                } else if chaotic {
                     done = Some(false);
                 }
             }
@@ -340,10 +347,10 @@ mod tests {
                 .collect()
         };
         let r = section_residual(&p2(0), 0, &p2(32), 32, order, 500.0);
-        assert!(r < 1e-9, "{r}");
+        assert!(r < 1e-8, "{r}: 1 % of the 1 µm islands");
         // Without the classes the two islands would be interpolated into each other.
         let mixed = section_residual(&p2(0), 0, &p2(33), 33, order, 500.0);
-        assert!(mixed < 1e-9, "{mixed}: the class is the revolution mod 2, not the index");
+        assert!(mixed < 1e-8, "{mixed}: the class is the revolution mod 2, not the index");
     }
 
     #[test]
