@@ -1,6 +1,7 @@
 //! The sweep spec: round trip, every validation rule, unknown keys and malformed files.
 
-use sweep_gpu::spec::{parse, Direction, Mode, SpecError};
+use sweep_gpu::lyapunov::LyapunovMode;
+use sweep_gpu::spec::{parse, Direction, Mode, SettleMode, SpecError};
 
 const VALID: &str = r#"
 name = "t"
@@ -64,7 +65,20 @@ fn defaults_fill_what_is_left_out() {
     assert_eq!(s.laws.len(), 2);
     assert_eq!((s.clearance_um[0], s.eccentricity_um[0], s.mass_kg[0]), (20.0, 20.0, 500.0));
     assert_eq!(s.integration.steps_per_rev, 256);
+    let i = &s.integration;
+    assert_eq!((i.transient_revs, i.settle_revs, i.max_transient_revs, i.settle_window_revs), (64, 32, 4096, 64));
+    assert_eq!((i.settle_tol, i.settle, i.lyapunov), (1e-3, SettleMode::Detect, LyapunovMode::Largest));
     assert_eq!(parse(&s.to_toml(), "rt.toml").unwrap(), s);
+    let long = parse("[axes]\nspeed_rad_s = 300\n[integration]\nrecord_revs = 1000\n", "long.toml").unwrap();
+    assert_eq!(long.integration.settle_window_revs, 50, "the largest divisor of 1000 in 16..=64");
+}
+
+#[test]
+fn sweeps_readme_documents_every_points_column() {
+    let doc = std::fs::read_to_string("sweeps/README.md").unwrap();
+    for c in sweep_gpu::results::POINTS_COLUMNS {
+        assert!(doc.contains(c), "sweeps/README.md does not mention the points.csv column `{c}`");
+    }
 }
 
 /// Replaces `from` by `to` in the valid spec and expects an error mentioning every needle.
@@ -104,6 +118,27 @@ fn every_validation_rule_has_a_failing_example() {
     rejects("steps_per_rev = 128", "steps_per_rev = 4", &["integration.steps_per_rev", "4", "8 to"]);
     rejects("record_revs = 32", "record_revs = 2.5", &["integration.record_revs", "2.5", "integer"]);
     rejects("record_samples_per_rev = 16", "record_samples_per_rev = 2", &["integration.record_samples_per_rev"]);
+    rejects(
+        "record_revs = 32",
+        "record_revs = 32\nsettle_window_revs = 12",
+        &["integration.settle_window_revs", "12", "divide", "32"],
+    );
+    rejects("record_revs = 32", "record_revs = 32\nsettle_tol = 0", &["integration.settle_tol", "0", "(0, 1)"]);
+    rejects(
+        "record_revs = 32",
+        "record_revs = 32\nsettle = \"maybe\"",
+        &["integration.settle", "maybe", "detect, fixed"],
+    );
+    rejects(
+        "record_revs = 32",
+        "record_revs = 32\nlyapunov = \"all\"",
+        &["integration.lyapunov", "all", "largest, spectrum, off"],
+    );
+    rejects(
+        "record_revs = 32",
+        "record_revs = 32\nmax_transient_revs = 10",
+        &["integration.max_transient_revs", "10", "from 50"],
+    );
     rejects("poincare = false", "poincare = 1", &["output.poincare", "true or false"]);
     rejects(r#"dir = "out/t""#, r#"dir = """#, &["output.dir", "non-empty"]);
     rejects(
