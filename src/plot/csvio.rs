@@ -57,7 +57,6 @@ impl Table {
     }
 
     /// The column called `name` if the header has it.
-    #[allow(dead_code)]
     pub fn opt_col(&self, name: &str) -> Option<Col> {
         self.header.iter().position(|h| h == name).map(|idx| Col { idx })
     }

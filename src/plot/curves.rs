@@ -1,6 +1,8 @@
 //! Line and scatter figures: the generic panel figure used everywhere, frequency–amplitude
-//! curves (paper Figs. 9–11) and bifurcation diagrams from the stroboscopic samples.
+//! curves (paper Figs. 9–11) and bifurcation diagrams from the stroboscopic samples
+//! (coloured by each point's λ1 when `points.csv` has it).
 
+use std::collections::{BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 
 use plotters::coord::Shift;
@@ -10,9 +12,10 @@ use super::data::{
     axis_values, direction_words, fixed_text, index_of, law_name, same, sorted_laws, swept, Axis, Coord, PoincareRow,
     PointRow, DIRECTIONS, SPEED,
 };
+use super::heatmap::{draw_colorbar, saturation_note, Scale};
 use super::style::{
-    self, direction_color, draw_legend, draw_marker, fmt_file, fmt_num, font, group_colors, titled, DResult, Figure,
-    Legend, Marker, DESC_PX, LABEL_PX, LEGEND_W,
+    self, direction_color, diverging, draw_legend, draw_marker, fmt_file, fmt_num, font, group_colors, robust_absmax,
+    titled, DResult, Figure, Legend, Marker, DESC_PX, DISC_EDGE, GREY, LABEL_PX, LEGEND_W,
 };
 use super::{PlotError, PlotOptions};
 
@@ -42,6 +45,9 @@ pub(crate) struct Scatter {
     pub radius: i32,
     /// Filled disc, or a ring of stroke width 2.
     pub filled: bool,
+    /// One colour per point (then `color` is unused and every disc gets a dark 1 px
+    /// outline so that pale colours show on white); empty: all `color`.
+    pub colors: Vec<RGBColor>,
 }
 
 /// One chart inside a figure.
@@ -131,6 +137,8 @@ pub(crate) struct PanelFig {
     pub subtitle: String,
     pub panels: Vec<Panel>,
     pub legend: Vec<Legend>,
+    /// A colour bar below the legend: its scale and label.
+    pub colorbar: Option<(Scale, String)>,
     pub size: (u32, u32),
 }
 
@@ -147,7 +155,16 @@ impl Figure for PanelFig {
         for (panel, area) in self.panels.iter().zip(&areas) {
             draw_panel(root, area, panel)?;
         }
-        draw_legend(&side, &self.legend, 20)?;
+        match &self.colorbar {
+            None => draw_legend(&side, &self.legend, 20)?,
+            Some((scale, label)) => {
+                let (_, sh) = side.dim_in_pixel();
+                let legend_h = (20 + 27 * self.legend.len() as u32 + 10).min(sh / 2);
+                let (top, bar) = side.split_vertically(legend_h);
+                draw_legend(&top, &self.legend, 20)?;
+                draw_colorbar(&bar, scale, label)?;
+            }
+        }
         Ok(())
     }
 }
@@ -176,8 +193,14 @@ fn draw_panel<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, area: &DrawingA
         .draw()?;
     for s in &p.scatter {
         let r = s.radius;
-        let style = if s.filled { s.color.mix(0.85).filled() } else { s.color.stroke_width(2) };
-        chart.draw_series(s.points.iter().map(move |&pt| Circle::new(pt, r, style)))?;
+        if s.colors.is_empty() {
+            let style = if s.filled { s.color.mix(0.85).filled() } else { s.color.stroke_width(2) };
+            chart.draw_series(s.points.iter().map(move |&pt| Circle::new(pt, r, style)))?;
+        } else {
+            // Outlines first, then the fills: overlapping discs keep their colours.
+            chart.draw_series(s.points.iter().map(move |&pt| Circle::new(pt, r + 1, DISC_EDGE.filled())))?;
+            chart.draw_series(s.points.iter().zip(&s.colors).map(move |(&pt, c)| Circle::new(pt, r, c.filled())))?;
+        }
     }
     for l in &p.lines {
         for seg in &l.segments {
@@ -396,6 +419,7 @@ pub(crate) fn freq_amp(
                 subtitle: sub.join("; "),
                 panels: vec![panel],
                 legend,
+                colorbar: None,
                 size: super::FIGURE_SIZE,
             };
             let stem = match g {
@@ -410,8 +434,28 @@ pub(crate) fn freq_amp(
 
 const GREY_DARK: RGBColor = RGBColor(60, 60, 60);
 
+/// λ1 [1/s] of each row of `points.csv`, keyed by `(point_id, law, direction)`, the
+/// columns a Poincaré sample shares with its point.
+pub(crate) type LyapByPoint = HashMap<(String, String, String), f64>;
+
+pub(crate) fn lyap_by_point(points: &[PointRow]) -> LyapByPoint {
+    points
+        .iter()
+        .filter_map(|r| r.lyap1.map(|l| ((r.point_id.clone(), r.law.clone(), r.direction.clone()), l)))
+        .collect()
+}
+
+fn lyap_of<'a>(lyap: &'a LyapByPoint, r: &PoincareRow) -> Option<&'a f64> {
+    let id = r.point_id.as_ref()?;
+    lyap.get(&(id.clone(), r.law.clone(), r.direction.clone()))
+}
+
+/// Bifurcation diagrams; with `lyap` non-empty, the samples of each point are coloured by
+/// the point's λ1 (diverging map, symmetric robust limits, colour bar), otherwise by
+/// direction only.
 pub(crate) fn bifurcation(
     rows: &[PoincareRow],
+    lyap: &LyapByPoint,
     out: &Path,
     opts: &PlotOptions,
     written: &mut Vec<PathBuf>,
@@ -455,6 +499,25 @@ pub(crate) fn bifurcation(
                 fixed.push(fixed_text(*a, *v));
             }
             fixed.extend(constants.iter().cloned());
+            // λ1 colouring: one value per point (not per sample) sets the scale.
+            let point_lyap: Vec<Option<f64>> = sel.iter().map(|r| lyap_of(lyap, r).copied()).collect();
+            let coloured = point_lyap.iter().any(|l| l.is_some());
+            let (absmax, lyap_note) = if coloured {
+                let per_point: BTreeSet<(&str, &str, &str)> = sel
+                    .iter()
+                    .filter(|r| lyap_of(lyap, r).is_some())
+                    .map(|r| (r.point_id.as_deref().unwrap_or(""), r.law.as_str(), r.direction.as_str()))
+                    .collect();
+                let vals: Vec<f64> = per_point
+                    .iter()
+                    .filter_map(|(id, l, d)| lyap.get(&(id.to_string(), l.to_string(), d.to_string())).copied())
+                    .collect();
+                let absmax = robust_absmax(vals.iter().copied());
+                (absmax, saturation_note(absmax, vals.iter().copied(), "point", "1/s"))
+            } else {
+                (1.0, None)
+            };
+            let any_off = coloured && point_lyap.iter().any(|l| l.is_none());
             for c in Coord::both() {
                 let mut panel =
                     Panel::new(SPEED.info().label, format!("stroboscopic {} (once per revolution) [µm]", c.key()));
@@ -462,33 +525,63 @@ pub(crate) fn bifurcation(
                 // up: rings, down: dots drawn on top, so coinciding branches show both.
                 // Dense sections (many revolutions per speed) get smaller marks.
                 let per_speed = sel.len() / values[SPEED.0].len().max(1);
-                let (big, small) = if per_speed > 150 { (3, 1) } else { (4, 2) };
+                let (big, small) = match (coloured, per_speed > 150) {
+                    (false, true) => (3, 1),
+                    (false, false) => (4, 2),
+                    // Colour-coded discs carry a 1 px outline: a little larger, and run-up
+                    // told from run-down by size alone.
+                    (true, true) => (4, 2),
+                    (true, false) => (5, 3),
+                };
                 for (dir, radius, filled) in [("none", small, true), ("up", big, false), ("down", small, true)] {
-                    let pts: Vec<(f64, f64)> = sel
+                    let (pts, colors): (Vec<(f64, f64)>, Vec<RGBColor>) = sel
                         .iter()
-                        .filter(|r| r.direction == dir)
-                        .map(|r| {
-                            (
-                                r.p[SPEED.0],
-                                match c {
-                                    Coord::X => r.x,
-                                    Coord::Y => r.y,
-                                },
-                            )
+                        .zip(&point_lyap)
+                        .filter(|(r, _)| r.direction == dir)
+                        .map(|(r, l)| {
+                            let v = match c {
+                                Coord::X => r.x,
+                                Coord::Y => r.y,
+                            };
+                            ((r.p[SPEED.0], v), l.map_or(GREY, |l| diverging(l / absmax)))
                         })
-                        .collect();
+                        .unzip();
                     if pts.is_empty() {
                         continue;
                     }
-                    legend.push(Legend::Marker(
-                        if filled { Marker::Dot } else { Marker::Ring },
-                        direction_color(dir),
-                        direction_words(dir).to_string(),
-                    ));
-                    panel.scatter.push(Scatter { points: pts, color: direction_color(dir), radius, filled });
+                    if coloured {
+                        let words = match dir {
+                            "up" => "run-up (large discs)".to_string(),
+                            "down" => "run-down (small, on top)".to_string(),
+                            d => direction_words(d).to_string(),
+                        };
+                        legend.push(Legend::Disc(radius, WHITE, words));
+                        panel.scatter.push(Scatter { points: pts, color: BLACK, radius, filled: true, colors });
+                    } else {
+                        legend.push(Legend::Marker(
+                            if filled { Marker::Dot } else { Marker::Ring },
+                            direction_color(dir),
+                            direction_words(dir).to_string(),
+                        ));
+                        panel.scatter.push(Scatter {
+                            points: pts,
+                            color: direction_color(dir),
+                            radius,
+                            filled,
+                            colors: Vec::new(),
+                        });
+                    }
                 }
+                if any_off {
+                    legend.push(Legend::Disc(small, GREY, "λ1 not computed".into()));
+                }
+                legend.extend(lyap_note.clone());
                 let mut subtitle =
                     if fixed.is_empty() { String::new() } else { format!("fixed: {}", fixed.join(", ")) };
+                if coloured {
+                    subtitle.push_str(if subtitle.is_empty() { "" } else { "; " });
+                    subtitle.push_str("colour: λ1 of the point");
+                }
                 if total > combos.len() {
                     subtitle.push_str(&format!(
                         " (first of {total} parameter combinations; more than {} are not drawn)",
@@ -500,6 +593,8 @@ pub(crate) fn bifurcation(
                     subtitle,
                     panels: vec![panel],
                     legend,
+                    colorbar: coloured
+                        .then(|| (Scale::Diverging { absmax }, "largest Lyapunov exponent λ1 [1/s]".to_string())),
                     size: super::FIGURE_SIZE,
                 };
                 let stem = format!("bifurcation_{law}_{}{suffix}", c.key());

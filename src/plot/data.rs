@@ -56,6 +56,11 @@ pub(crate) struct PointRow {
     pub x_amp: Option<f64>,
     pub y_amp: Option<f64>,
     pub validity_exceeded: bool,
+    /// Largest Lyapunov exponent λ1 [1/s]; `None` when the column is absent (older files),
+    /// empty (exponents off) or the run failed.
+    pub lyap1: Option<f64>,
+    /// Standard error of λ1 [1/s], when given.
+    pub lyap1_stderr: Option<f64>,
 }
 
 impl PointRow {
@@ -141,6 +146,9 @@ pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
     let c_x = t.col("x_half_p2p_um")?;
     let c_y = t.col("y_half_p2p_um")?;
     let c_val = t.col("validity_exceeded")?;
+    // Columns added with the Lyapunov exponents: optional, so that older files still plot.
+    let c_l1 = t.opt_col("lyap1_per_s");
+    let c_l1_err = t.opt_col("lyap1_stderr_per_s");
     let mut out = Vec::with_capacity(t.rows.len());
     for (line, rec) in &t.rows {
         let line = *line;
@@ -161,6 +169,11 @@ pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
             });
         }
         let (x_amp, y_amp) = if ok { (t.opt_f64(line, rec, c_x)?, t.opt_f64(line, rec, c_y)?) } else { (None, None) };
+        let opt = |c: Option<super::csvio::Col>| match c {
+            Some(c) if ok => t.opt_f64(line, rec, c),
+            _ => Ok(None),
+        };
+        let (lyap1, lyap1_stderr) = (opt(c_l1)?, opt(c_l1_err)?);
         out.push(PointRow {
             point_id: t.nonempty(line, rec, c_id)?,
             law: t.nonempty(line, rec, c_law)?.to_ascii_lowercase(),
@@ -171,6 +184,8 @@ pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
             x_amp,
             y_amp,
             validity_exceeded: ok && t.bool(line, rec, c_val)?,
+            lyap1,
+            lyap1_stderr,
         });
     }
     Ok(out)
@@ -179,6 +194,9 @@ pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
 /// One row of `poincare.csv`.
 #[derive(Debug, Clone)]
 pub(crate) struct PoincareRow {
+    /// The row of `points.csv` the sample belongs to (with `law` and `direction`); `None`
+    /// when the column is absent or empty.
+    pub point_id: Option<String>,
     pub law: String,
     pub direction: String,
     pub p: [f64; 4],
@@ -188,6 +206,7 @@ pub(crate) struct PoincareRow {
 
 pub(crate) fn load_poincare(path: &Path) -> Result<Vec<PoincareRow>, PlotError> {
     let t = Table::read(path)?;
+    let c_id = t.opt_col("point_id");
     let c_law = t.col("law")?;
     let c_dir = t.col("direction")?;
     let c_p = [t.col(AXES[0].column)?, t.col(AXES[1].column)?, t.col(AXES[2].column)?, t.col(AXES[3].column)?];
@@ -205,6 +224,7 @@ pub(crate) fn load_poincare(path: &Path) -> Result<Vec<PoincareRow>, PlotError> 
             continue; // a non-finite sample of a failed run: nothing to draw
         };
         out.push(PoincareRow {
+            point_id: c_id.map(|c| t.str(rec, c)).filter(|s| !s.is_empty()).map(str::to_string),
             law: t.nonempty(line, rec, c_law)?.to_ascii_lowercase(),
             direction: t.word(line, rec, c_dir, &DIRECTIONS, "none, up or down")?,
             p,

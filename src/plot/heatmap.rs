@@ -1,5 +1,5 @@
 //! Heatmaps over two swept axes: amplitude maps, the Hertz − cubic difference map, the
-//! motion-type map and the spectral cascade (speed × order).
+//! motion-type map, the largest-Lyapunov-exponent map and the spectral cascade (speed × order).
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -13,8 +13,8 @@ use super::data::{
     SpectrumRow, DIRECTIONS, SPEED,
 };
 use super::style::{
-    self, diverging, draw_hatch, draw_legend, fmt_num, font, motion_color, motion_rank, titled, viridis, DResult,
-    Figure, Legend, DESC_PX, LABEL_PX, LEGEND_W,
+    self, diverging, draw_blank, draw_hatch, draw_legend, draw_stipple, fmt_num, font, motion_color, motion_rank,
+    robust_absmax, titled, viridis, DResult, Figure, Legend, DESC_PX, GREY, LABEL_PX, LEGEND_W,
 };
 use super::{PlotError, PlotOptions};
 
@@ -28,6 +28,11 @@ pub(crate) enum Cell {
     Value(f64, bool),
     /// A category index into the categorical scale; flag as above.
     Cat(usize, bool),
+    /// A value that does not decide its sign (e.g. |λ1| ≤ its standard error): drawn in
+    /// its colour and stippled; flag as above.
+    Inconclusive(f64, bool),
+    /// The run succeeded but this quantity was not computed: left white, outlined, with a dash.
+    Off,
 }
 
 pub(crate) enum Scale {
@@ -38,7 +43,7 @@ pub(crate) enum Scale {
 }
 
 impl Scale {
-    fn color(&self, v: f64) -> RGBColor {
+    pub(crate) fn color(&self, v: f64) -> RGBColor {
         match self {
             Scale::Linear { min, max } => viridis((v - min) / (max - min)),
             Scale::Log { min, max } => {
@@ -111,6 +116,11 @@ pub(crate) struct HeatmapFig {
     pub bar_label: String,
     /// Label tick marks at the cell centres (few values) instead of automatic ticks.
     pub centre_ticks: (bool, bool),
+    /// Legend text of [`Cell::Inconclusive`] and [`Cell::Off`] cells (shown when present).
+    pub inconclusive_label: String,
+    pub off_label: String,
+    /// Further notes under the colour bar or legend.
+    pub extra_notes: Vec<Legend>,
 }
 
 impl Figure for HeatmapFig {
@@ -155,14 +165,25 @@ impl Figure for HeatmapFig {
 
         let mut flagged = Vec::new();
         let mut failed = Vec::new();
-        let mut any_missing = false;
+        let mut missing = Vec::new();
+        let mut off = Vec::new();
+        let mut stippled = Vec::new();
         let mut rects = Vec::new();
         for (k, cell) in self.cells.iter().enumerate() {
             let (ix, iy) = (k % nx, k / nx);
             let r = [(xe[ix], ye[iy]), (xe[ix + 1], ye[iy + 1])];
             match *cell {
-                Cell::Missing => any_missing = true,
+                Cell::Missing => missing.push(r),
                 Cell::Failed => failed.push(r),
+                Cell::Off => off.push(r),
+                Cell::Inconclusive(v, f) => {
+                    let c = self.scale.color(v);
+                    rects.push(Rectangle::new(r, c.filled()));
+                    stippled.push((r, c));
+                    if f {
+                        flagged.push(r);
+                    }
+                }
                 Cell::Value(v, f) => {
                     rects.push(Rectangle::new(r, self.scale.color(v).filled()));
                     if f {
@@ -184,9 +205,27 @@ impl Figure for HeatmapFig {
             let (x, y) = chart.backend_coord(&p);
             (x - base.0, y - base.1)
         };
-        for r in &failed {
+        let pix = |r: &[(f64, f64); 2]| {
             let (a, b) = (px(r[0]), px(r[1]));
-            draw_hatch(root, (a.0.min(b.0), a.1.min(b.1), a.0.max(b.0), a.1.max(b.1)))?;
+            (a.0.min(b.0), a.1.min(b.1), a.0.max(b.0), a.1.max(b.1))
+        };
+        for r in &failed {
+            draw_hatch(root, pix(r))?;
+        }
+        for (r, c) in &stippled {
+            draw_stipple(root, pix(r), *c)?;
+        }
+        for r in &off {
+            let p = pix(r);
+            draw_blank(root, (p.0 + 1, p.1 + 1, p.2 - 1, p.3 - 1))?;
+        }
+        // On a diverging scale white means 0: outline the empty cells so they read as
+        // "no data" (as their legend swatch), not as zero.
+        if matches!(self.scale, Scale::Diverging { .. }) {
+            for r in &missing {
+                let p = pix(r);
+                root.draw(&Rectangle::new([(p.0 + 1, p.1 + 1), (p.2 - 1, p.3 - 1)], GREY.stroke_width(1)))?;
+            }
         }
         for r in &flagged {
             let (a, b) = (px(r[0]), px(r[1]));
@@ -225,12 +264,19 @@ impl Figure for HeatmapFig {
         if !failed.is_empty() {
             notes.push(Legend::Hatch("run failed (nan/diverged)".into()));
         }
-        if any_missing {
+        if !stippled.is_empty() {
+            notes.push(Legend::Stipple(self.inconclusive_label.clone()));
+        }
+        if !off.is_empty() {
+            notes.push(Legend::Blank(self.off_label.clone()));
+        }
+        if !missing.is_empty() {
             notes.push(Legend::Empty("no data".into()));
         }
         if !flagged.is_empty() {
             notes.push(Legend::Marker(style::Marker::Cross, BLACK, "validity range exceeded".into()));
         }
+        notes.extend(self.extra_notes.iter().cloned());
         match &self.scale {
             Scale::Categorical(cats) => {
                 let mut entries = vec![Legend::Heading("motion type".into())];
@@ -262,7 +308,7 @@ impl Figure for HeatmapFig {
     }
 }
 
-fn draw_colorbar<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, scale: &Scale, label: &str) -> DResult {
+pub(crate) fn draw_colorbar<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, scale: &Scale, label: &str) -> DResult {
     let steps = 200;
     // The bar is drawn in "position" space: the value itself (linear, diverging) or its
     // log10 (log), with hand-placed 1-2-5 ticks for the log case.
@@ -463,6 +509,9 @@ pub(crate) fn amplitude_maps(
                             if opts.log_color { " (log)" } else { "" }
                         ),
                         centre_ticks: (few(&values[a.0]), few(&values[b.0])),
+                        inconclusive_label: String::new(),
+                        off_label: String::new(),
+                        extra_notes: Vec::new(),
                     };
                     let stem = format!("amplitude_{law}_{dir}_{}_{pair_key}", c.key());
                     style::render(&fig, out, &stem, opts, written)?;
@@ -511,6 +560,9 @@ pub(crate) fn amplitude_maps(
                         scale: Scale::Diverging { absmax },
                         bar_label: format!("Hertz − cubic, {} half p-p [µm]", c.key()),
                         centre_ticks: (few(&values[a.0]), few(&values[b.0])),
+                        inconclusive_label: String::new(),
+                        off_label: String::new(),
+                        extra_notes: Vec::new(),
                     };
                     let stem = format!("amplitude-diff_hertz-cubic_{dir}_{}_{pair_key}", c.key());
                     style::render(&fig, out, &stem, opts, written)?;
@@ -567,8 +619,96 @@ pub(crate) fn motion_maps(
                     scale: Scale::Categorical(cats.clone()),
                     bar_label: String::new(),
                     centre_ticks: (few(&values[a.0]), few(&values[b.0])),
+                    inconclusive_label: String::new(),
+                    off_label: String::new(),
+                    extra_notes: Vec::new(),
                 };
                 let stem = format!("motion_{law}_{dir}_{}-{}", a.info().key, b.info().key);
+                style::render(&fig, out, &stem, opts, written)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Legend text of stippled λ1 cells.
+pub(crate) const LYAP_INCONCLUSIVE: &str = "|λ1| ≤ its std. error";
+/// Legend text of λ1 cells of successful runs without an exponent.
+pub(crate) const LYAP_OFF: &str = "λ1 not computed";
+
+/// The λ1 cell of a grid position.
+pub(crate) fn lyap_cell(r: Option<&PointRow>) -> Cell {
+    match r {
+        None => Cell::Missing,
+        Some(r) if !r.ok => Cell::Failed,
+        Some(r) => match (r.lyap1, r.lyap1_stderr) {
+            (None, _) => Cell::Off,
+            (Some(v), Some(e)) if v.abs() <= e => Cell::Inconclusive(v, r.validity_exceeded),
+            (Some(v), _) => Cell::Value(v, r.validity_exceeded),
+        },
+    }
+}
+
+/// Colour-scale note for a robust diverging limit that some values exceed.
+pub(crate) fn saturation_note(absmax: f64, vals: impl Iterator<Item = f64>, noun: &str, unit: &str) -> Option<Legend> {
+    let over = vals.filter(|v| v.abs() > absmax * (1.0 + 1e-9)).count();
+    (over > 0).then(|| {
+        let noun = if over == 1 { noun.to_string() } else { format!("{noun}s") };
+        Legend::Note(format!("{over} {noun} beyond ±{} {unit} (end colours)", fmt_num(absmax)))
+    })
+}
+
+/// Maps of the largest Lyapunov exponent λ1 (`lyap1_LAW_DIR_A-B`): nothing when no row
+/// has one (older files, or exponents off).
+pub(crate) fn lyap_maps(
+    rows: &[PointRow],
+    out: &Path,
+    opts: &PlotOptions,
+    written: &mut Vec<PathBuf>,
+) -> Result<(), PlotError> {
+    if rows.iter().all(|r| r.lyap1.is_none()) {
+        return Ok(());
+    }
+    let params: Vec<[f64; 4]> = rows.iter().map(|r| r.p).collect();
+    let values = axis_values(&params);
+    let sw = swept(&values);
+    if sw.len() < 2 {
+        return Ok(());
+    }
+    let laws = sorted_laws(rows.iter().map(|r| r.law.as_str()));
+    for (a, b) in pairs(&sw) {
+        let subtitle = fixed_subtitle(&values, &[a, b]);
+        for law in &laws {
+            for dir in dirs_of(rows, law) {
+                let sel = slice(rows, &values, &[a, b], law, dir);
+                let cells: Vec<Cell> = grid(&sel, &values, a, b).iter().map(|r| lyap_cell(*r)).collect();
+                let vals: Vec<f64> = cells
+                    .iter()
+                    .filter_map(|c| match c {
+                        Cell::Value(v, _) | Cell::Inconclusive(v, _) => Some(*v),
+                        _ => None,
+                    })
+                    .collect();
+                if vals.is_empty() {
+                    continue; // this law and direction ran without exponents
+                }
+                let absmax = robust_absmax(vals.iter().copied());
+                let fig = HeatmapFig {
+                    title: format!("Largest Lyapunov exponent λ1 — {} law, {}", law_name(law), direction_words(dir)),
+                    subtitle: subtitle.clone(),
+                    xlabel: a.info().label.into(),
+                    ylabel: b.info().label.into(),
+                    xs: values[a.0].clone(),
+                    ys: values[b.0].clone(),
+                    cells,
+                    scale: Scale::Diverging { absmax },
+                    bar_label: "largest Lyapunov exponent λ1 [1/s]".into(),
+                    centre_ticks: (few(&values[a.0]), few(&values[b.0])),
+                    inconclusive_label: LYAP_INCONCLUSIVE.into(),
+                    off_label: LYAP_OFF.into(),
+                    extra_notes: saturation_note(absmax, vals.iter().copied(), "cell", "1/s").into_iter().collect(),
+                };
+                let stem = format!("lyap1_{law}_{dir}_{}-{}", a.info().key, b.info().key);
                 style::render(&fig, out, &stem, opts, written)?;
             }
         }
@@ -657,6 +797,9 @@ pub(crate) fn spectrum_maps(
                     scale: Scale::Log { min: floor, max: maxv.max(floor * 10.0) },
                     bar_label: format!("{} spectral amplitude [µm] (log)", c.key()),
                     centre_ticks: (few(speeds), false),
+                    inconclusive_label: String::new(),
+                    off_label: String::new(),
+                    extra_notes: Vec::new(),
                 };
                 let stem = format!("spectrum-map_{law}_{dir}_{}", c.key());
                 style::render(&fig, out, &stem, opts, written)?;

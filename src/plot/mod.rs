@@ -26,9 +26,21 @@
 //!   [`PlotOptions::log_color`]). Hatched grey cells: status nan/diverged; white: no row;
 //!   small black cross: the deformation left the law's validity range.
 //! * `amplitude-diff_hertz-cubic_DIR_C_A-B.png`: Hertz − cubic of the same quantity,
-//!   diverging blue–white–red colour bar symmetric about 0 µm.
+//!   diverging blue–white–red colour bar symmetric about 0 µm (on diverging maps empty
+//!   cells are outlined grey, so that "no row" does not read as 0).
 //! * `motion_LAW_DIR_A-B.png`: motion-type map (P1…P8, torus, torus/P2…P8, chaotic,
-//!   unsettled, undetermined) with fixed categorical colours and a legend.
+//!   unsettled, undetermined) with fixed categorical colours (the same in every figure;
+//!   unsettled mid grey, undetermined light grey) and a legend of the classes present;
+//!   failed runs (`status` nan/diverged, `motion` = `failed`) hatched. The class is read
+//!   from `motion` alone (`subharmonic_order` is not needed).
+//! * `lyap1_LAW_DIR_A-B.png`: largest Lyapunov exponent λ1 (`lyap1_per_s`) over A × B
+//!   (when ≥ 2 axes are swept), diverging colour bar in 1/s (blue < 0 < red) with
+//!   symmetric limits: the 98th percentile of the figure's |λ1| (cells beyond it take the
+//!   end colours and are counted in a note). Dot-stippled cells: |λ1| ≤ its standard
+//!   error (`lyap1_stderr_per_s`), sign inconclusive. White outlined cells with a dash:
+//!   run ok but λ1 not computed (empty). Failed runs hatched, validity crosses as above.
+//!   Only where some row has λ1: files without the column (older runs) or with it all
+//!   empty (`lyapunov = "off"`) get no λ1 maps, nor does a law/direction without any λ1.
 //! * `freq-amp_C_by-G.png`: frequency–amplitude curves (paper Figs. 9–11): C amplitude
 //!   against speed, one colour per value of the swept axis G, run-up solid, run-down
 //!   dashed, independent mode solid (dotted when drawn beside continuation runs); laws
@@ -39,7 +51,13 @@
 //! From `poincare.csv` (when more than one speed is present):
 //! * `bifurcation_LAW_C[_K1-V1_K2-V2…].png`: stroboscopic C against speed; run-up blue
 //!   rings, run-down vermilion dots drawn on top (coinciding branches show both),
-//!   independent mode black dots. One figure per combination of the other
+//!   independent mode black dots. When `points.csv` beside it has λ1 for the points
+//!   (joined on `point_id`, `law`, `direction`), every sample is instead a disc with a
+//!   dark outline, coloured by its point's λ1 (the λ1 maps' diverging map, limits the
+//!   98th percentile of |λ1| over the figure's points, colour bar in 1/s); run-up large
+//!   discs, run-down small discs on top, independent small discs; points without λ1
+//!   grey. With no λ1 for any point of a figure it looks as described first. One figure
+//!   per combination of the other
 //!   swept axes (suffix `_clearance-20_mass-500`, decimal point written `p`) when there are
 //!   at most [`PlotOptions::max_groups`] combinations, otherwise only the combination at
 //!   the first (smallest) values, still with its suffix.
@@ -167,24 +185,30 @@ pub fn plot_dir(dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotErro
     Ok(written)
 }
 
-/// Heatmaps, difference maps, motion-type maps and frequency–amplitude curves from a
-/// `points.csv` file, written into `out_dir` (created if needed).
+/// Heatmaps, difference maps, motion-type maps, λ1 maps and frequency–amplitude curves
+/// from a `points.csv` file, written into `out_dir` (created if needed).
 pub fn plot_points(points_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotError> {
     let rows = data::load_points(points_csv)?;
     let mut written = Vec::new();
     style::ensure_dir(out_dir)?;
     heatmap::amplitude_maps(&rows, out_dir, opts, &mut written)?;
     heatmap::motion_maps(&rows, out_dir, opts, &mut written)?;
+    heatmap::lyap_maps(&rows, out_dir, opts, &mut written)?;
     curves::freq_amp(&rows, out_dir, opts, &mut written)?;
     Ok(written)
 }
 
-/// Bifurcation diagrams from a `poincare.csv` file.
+/// Bifurcation diagrams from a `poincare.csv` file, coloured by λ1 when `points.csv` in
+/// the same directory has it (that file is then read too; without it the diagrams are
+/// drawn by direction only).
 pub fn plot_poincare(poincare_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotError> {
     let rows = data::load_poincare(poincare_csv)?;
+    let points_csv = poincare_csv.parent().unwrap_or_else(|| Path::new(".")).join(POINTS_CSV);
+    let lyap =
+        if points_csv.is_file() { curves::lyap_by_point(&data::load_points(&points_csv)?) } else { Default::default() };
     let mut written = Vec::new();
     style::ensure_dir(out_dir)?;
-    curves::bifurcation(&rows, out_dir, opts, &mut written)?;
+    curves::bifurcation(&rows, &lyap, out_dir, opts, &mut written)?;
     Ok(written)
 }
 

@@ -43,6 +43,7 @@ pub(crate) fn force_deformation(
             Legend::Line(law_color("hertz"), 4, None, "Hertz  Fr = Cb δr^1.5".into()),
             Legend::Line(law_color("cubic"), 2, Some((10, 6)), "cubic polynomial".into()),
         ],
+        colorbar: None,
         size: FIGURE_SIZE,
     };
     style::render(&fig, out, "static_force-deformation", opts, written)
@@ -98,6 +99,7 @@ pub(crate) fn stiffness_force(
             Legend::Line(EQ3_COLOR, 2, Some((10, 6)), "Eq. 3 (design manual)".into()),
             Legend::Note("lower panel: 100 (K − K_Eq3) / K_Eq3".into()),
         ],
+        colorbar: None,
         size: TALL_FIGURE_SIZE,
     };
     style::render(&fig, out, "static_stiffness-force", opts, written)

@@ -133,6 +133,33 @@ pub(crate) fn diverging(t: f64) -> RGBColor {
     interpolate(&RDBU, (t + 1.0) / 2.0)
 }
 
+/// Symmetric limit of a diverging colour scale robust to a few extreme values: the 98th
+/// percentile of `|v|` over the finite `vals`, taken as the order statistic at or below
+/// rank 0.98 (n − 1), so that the single largest value of a grid of fewer than ~50 cells
+/// never sets the scale; the largest `|v|` when that is 0, and 1 when there are no
+/// values or all are 0. Values beyond it saturate at the end colours.
+pub(crate) fn robust_absmax(vals: impl Iterator<Item = f64>) -> f64 {
+    let mut a: Vec<f64> = vals.filter(|v| v.is_finite()).map(f64::abs).collect();
+    if a.is_empty() {
+        return 1.0;
+    }
+    a.sort_by(f64::total_cmp);
+    let v = a[(0.98 * (a.len() - 1) as f64).floor() as usize];
+    let max = a[a.len() - 1];
+    if v > 0.0 {
+        v
+    } else if max > 0.0 {
+        max
+    } else {
+        1.0
+    }
+}
+
+/// Perceived luminance (0–255) of a colour.
+pub(crate) fn luminance(c: RGBColor) -> f64 {
+    0.299 * c.0 as f64 + 0.587 * c.1 as f64 + 0.114 * c.2 as f64
+}
+
 /// Fixed categorical colour of a motion type (same in every figure): P-k blues and greens,
 /// torus orange, torus/P-k lighter oranges, chaotic red, unsettled grey, undetermined light grey.
 pub(crate) fn motion_color(m: &str) -> RGBColor {
@@ -347,6 +374,7 @@ pub(crate) fn titled<DB: DrawingBackend>(
 }
 
 /// A legend entry drawn in the legend column.
+#[derive(Clone)]
 pub(crate) enum Legend {
     /// Bold-ish heading line.
     Heading(String),
@@ -360,6 +388,13 @@ pub(crate) enum Legend {
     Hatch(String),
     /// A white square with a grey border (no data).
     Empty(String),
+    /// A white square with a grey border and a dash (a value that was not computed).
+    Blank(String),
+    /// A pale square with a dot stipple (an inconclusive value).
+    Stipple(String),
+    /// A disc of the given radius, fill colour and dark outline (scatter colour-coded by
+    /// a value).
+    Disc(i32, RGBColor, String),
     /// A free line of text.
     Note(String),
 }
@@ -458,6 +493,21 @@ pub(crate) fn draw_legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, ent
                 area.draw(&Rectangle::new([(x0 + 6, cy - 9), (x0 + sym_w - 6, cy + 9)], GREY.stroke_width(1)))?;
                 area.draw_text(t, &fit_font(area, t, LEGEND_PX, avail).pos(left), (tx, cy))?;
             }
+            Legend::Blank(t) => {
+                draw_blank(area, (x0 + 6, cy - 9, x0 + sym_w - 6, cy + 9))?;
+                area.draw_text(t, &fit_font(area, t, LEGEND_PX, avail).pos(left), (tx, cy))?;
+            }
+            Legend::Stipple(t) => {
+                let r = (x0 + 6, cy - 9, x0 + sym_w - 6, cy + 9);
+                area.draw(&Rectangle::new([(r.0, r.1), (r.2, r.3)], diverging(0.0).filled()))?;
+                draw_stipple(area, r, diverging(0.0))?;
+                area.draw(&Rectangle::new([(r.0, r.1), (r.2, r.3)], GREY.stroke_width(1)))?;
+                area.draw_text(t, &fit_font(area, t, LEGEND_PX, avail).pos(left), (tx, cy))?;
+            }
+            Legend::Disc(radius, c, t) => {
+                draw_disc(area, (x0 + sym_w / 2, cy), *radius, *c)?;
+                area.draw_text(t, &fit_font(area, t, LEGEND_PX, avail).pos(left), (tx, cy))?;
+            }
         }
         y += row;
     }
@@ -484,6 +534,59 @@ pub(crate) fn draw_hatch<DB: DrawingBackend>(
             RGBColor(90, 90, 90).stroke_width(1),
         ))?;
         s += spacing;
+    }
+    Ok(())
+}
+
+/// Outline colour of colour-coded discs (a pale fill stays visible on white).
+pub(crate) const DISC_EDGE: RGBColor = RGBColor(40, 40, 40);
+
+/// A filled disc of radius `r` with a 1 px dark outline, centred at `c`.
+pub(crate) fn draw_disc<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    c: (i32, i32),
+    r: i32,
+    fill: RGBColor,
+) -> DResult {
+    area.draw(&Circle::new(c, r + 1, DISC_EDGE.filled()))?;
+    area.draw(&Circle::new(c, r, fill.filled()))?;
+    Ok(())
+}
+
+/// Marks pixel rectangle `(x0, y0, x1, y1)` as "value not computed": a grey border and a
+/// short grey dash in the middle, on white.
+pub(crate) fn draw_blank<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    (x0, y0, x1, y1): (i32, i32, i32, i32),
+) -> DResult {
+    area.draw(&Rectangle::new([(x0, y0), (x1, y1)], WHITE.filled()))?;
+    area.draw(&Rectangle::new([(x0, y0), (x1, y1)], GREY.stroke_width(1)))?;
+    let (cx, cy) = ((x0 + x1) / 2, (y0 + y1) / 2);
+    let h = ((x1 - x0).abs() / 5).clamp(3, 10);
+    area.draw(&PathElement::new(vec![(cx - h, cy), (cx + h, cy)], GREY.stroke_width(2)))?;
+    Ok(())
+}
+
+/// Stipples pixel rectangle `(x0, y0, x1, y1)` (drawn over a cell of colour `under`) with a
+/// staggered grid of small dots: black on light colours, white on dark ones.
+pub(crate) fn draw_stipple<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    (x0, y0, x1, y1): (i32, i32, i32, i32),
+    under: RGBColor,
+) -> DResult {
+    let dot = if luminance(under) < 110.0 { WHITE } else { BLACK };
+    let spacing = 11;
+    let (xa, xb, ya, yb) = (x0.min(x1), x0.max(x1), y0.min(y1), y0.max(y1));
+    let mut row = 0;
+    let mut y = ya + spacing / 2;
+    while y < yb - 1 {
+        let mut x = xa + spacing / 2 + if row % 2 == 1 { spacing / 2 } else { 0 };
+        while x < xb - 1 {
+            area.draw(&Rectangle::new([(x - 1, y - 1), (x + 1, y + 1)], dot.filled()))?;
+            x += spacing;
+        }
+        y += spacing;
+        row += 1;
     }
     Ok(())
 }

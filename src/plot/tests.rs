@@ -49,8 +49,53 @@ fn amp(law: &str, dir: &str, w: f64, cl: f64, e: f64, coord: usize) -> f64 {
     }
 }
 
+/// Which `points.csv` layout a fixture is written in.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Layout {
+    /// The columns before the settle/Lyapunov ones (`POINTS_HEADER`).
+    Old,
+    /// Today's columns (`results::POINTS_COLUMNS`) with every λ column empty (exponents off).
+    LyapOff,
+    /// Today's columns with λ1 and its standard error.
+    Lyap,
+}
+
+/// One line of a today's-layout `points.csv`: `fields` by column name, others empty.
+fn points_line(fields: &[(&str, String)]) -> String {
+    let cols = crate::results::POINTS_COLUMNS;
+    for (k, _) in fields {
+        assert!(cols.contains(k), "fixture column {k} is not in POINTS_COLUMNS");
+    }
+    cols.iter()
+        .map(|c| fields.iter().find(|(k, _)| k == c).map(|(_, v)| v.clone()).unwrap_or_default())
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+fn points_header(layout: Layout) -> String {
+    match layout {
+        Layout::Old => POINTS_HEADER.to_string(),
+        _ => crate::results::POINTS_COLUMNS.join(","),
+    }
+}
+
+/// λ1 and its standard error [1/s] the fixtures give a motion: chaotic clearly positive,
+/// unsettled and tori inconclusive (|λ1| ≤ stderr), periodic clearly negative.
+fn fixture_lyap(motion: &str, w: f64, cl: f64) -> (f64, f64) {
+    match motion {
+        "chaotic" => (15.0 + w / 100.0, 2.0),
+        "unsettled" => (1.0, 3.0),
+        m if m.starts_with("torus") => (-0.4 + 0.001 * w, 1.0),
+        _ => (-5.0 - cl / 20.0 - w / 1000.0, 0.5),
+    }
+}
+
 fn write_points(dir: &Path) {
-    let mut s = String::from(POINTS_HEADER);
+    write_points_as(dir, Layout::Lyap);
+}
+
+fn write_points_as(dir: &Path, layout: Layout) {
+    let mut s = points_header(layout);
     s.push('\n');
     let mut id = 0;
     for &cl in &CLEARANCES {
@@ -81,6 +126,43 @@ fn write_points(dir: &Path) {
                         } else {
                             ("ok", "P1")
                         };
+                        let x = amp(law, d, w, cl, e, 0);
+                        let y = amp(law, d, w, cl, e, 1);
+                        let valid = law == "cubic" && w == 1100.0;
+                        if layout != Layout::Old {
+                            let ok = status == "ok";
+                            let (l1, l1e) = fixture_lyap(motion, w, cl);
+                            // A few successful points without an exponent (e.g. files merged
+                            // from runs with and without Lyapunov exponents).
+                            let off = layout == Layout::LyapOff || !ok || (law == "cubic" && w == 500.0 && cl == 20.0);
+                            let f = |v: f64| if ok { v.to_string() } else { String::new() };
+                            let sub = motion.parse::<crate::observe::Motion>().ok().and_then(|m| m.subharmonic_order());
+                            let line = points_line(&[
+                                ("point_id", id.to_string()),
+                                ("law", law.into()),
+                                ("direction", d.into()),
+                                ("speed_rad_s", w.to_string()),
+                                ("clearance_um", cl.to_string()),
+                                ("eccentricity_um", e.to_string()),
+                                ("mass_kg", "500".into()),
+                                ("damping_n_s_per_m", "5000".into()),
+                                ("steps_per_rev", "256".into()),
+                                ("status", status.into()),
+                                ("motion", if ok { motion.into() } else { "failed".into() }),
+                                ("subharmonic_order", sub.map_or(String::new(), |k| k.to_string())),
+                                ("settled", (motion != "unsettled" && motion != "chaotic").to_string()),
+                                ("settle_revs", "256".into()),
+                                ("lyap1_per_s", if off { String::new() } else { l1.to_string() }),
+                                ("lyap1_stderr_per_s", if off { String::new() } else { l1e.to_string() }),
+                                ("x_half_p2p_um", f(x)),
+                                ("y_half_p2p_um", f(y)),
+                                ("max_deformation_um", f(5.0 + x)),
+                                ("validity_exceeded", (ok && valid).to_string()),
+                                ("backend", "cpu".into()),
+                            ]);
+                            writeln!(s, "{line}").unwrap();
+                            continue;
+                        }
                         if status != "ok" {
                             writeln!(
                                 s,
@@ -89,9 +171,6 @@ fn write_points(dir: &Path) {
                             .unwrap();
                             continue;
                         }
-                        let x = amp(law, d, w, cl, e, 0);
-                        let y = amp(law, d, w, cl, e, 1);
-                        let valid = law == "cubic" && w == 1100.0;
                         writeln!(
                             s,
                             "{id},{law},{d},{w},{cl},{e},500,5000,256,ok,{motion},{x},{y},{x},{y},0.1,-3.5,{x},1,{y},1,{x},{y},0.5,0.4,{m},{valid}",
@@ -110,7 +189,9 @@ fn write_poincare(dir: &Path) {
     let mut s = String::from(
         "point_id,law,direction,speed_rad_s,clearance_um,eccentricity_um,mass_kg,rev,x_um,y_um,vx_mm_s,vy_mm_s\n",
     );
-    let mut id = 0;
+    // Ids from 1001: these samples belong to no row of write_points (whose ids start at 1),
+    // so the diagrams of write_all keep their direction colours.
+    let mut id = 1000;
     for &cl in &[10.0, 20.0] {
         for k in 0..60 {
             let w = 100.0 + 20.0 * k as f64;
@@ -253,6 +334,8 @@ fn every_figure_kind_is_written_and_not_blank() {
         "amplitude-diff_hertz-cubic_down_y_clearance-eccentricity.png",
         "motion_hertz_up_speed-clearance.png",
         "motion_cubic_down_clearance-eccentricity.png",
+        "lyap1_hertz_up_speed-clearance.png",
+        "lyap1_cubic_down_clearance-eccentricity.png",
         "freq-amp_x_by-clearance.png",
         "freq-amp_y_by-eccentricity.png",
         "bifurcation_hertz_x_clearance-10.png",
@@ -270,10 +353,10 @@ fn every_figure_kind_is_written_and_not_blank() {
         assert!(got.contains(&svg), "missing {svg}");
     }
     // 3 pairs × 2 laws × 2 dirs × 2 coords amplitude + 3 × 2 × 2 diff + 3 × 2 × 2 motion
-    // + 2 × 2 freq-amp + 2 laws × 2 clearances × 2 coords bifurcation + 2 × 2 × 2 spectrum
-    // maps + 2 trace + 2 static
+    // + 3 × 2 × 2 λ1 + 2 × 2 freq-amp + 2 laws × 2 clearances × 2 coords bifurcation
+    // + 2 × 2 × 2 spectrum maps + 2 trace + 2 static
     let n_png = got.iter().filter(|n| n.ends_with(".png")).count();
-    assert_eq!(n_png, 24 + 12 + 12 + 4 + 8 + 8 + 2 + 2, "{got:?}");
+    assert_eq!(n_png, 24 + 12 + 12 + 12 + 4 + 8 + 8 + 2 + 2, "{got:?}");
     for p in &written {
         assert!(p.is_file(), "{}", p.display());
         if p.extension().unwrap() == "png" {
@@ -451,4 +534,300 @@ fn number_formatting_and_colour_maps() {
     assert_eq!(super::heatmap::log_ticks(4.7, 29.0), vec![5.0, 10.0, 20.0]);
     let e = super::heatmap::edges(&[10.0, 20.0, 40.0]);
     assert_eq!(e, vec![5.0, 15.0, 30.0, 50.0]);
+}
+
+fn rgb(path: &Path) -> image::RgbImage {
+    image::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).to_rgb8()
+}
+
+/// Pixels of `img` inside `(x0, y0, x1, y1)` for which `pred(r, g, b)` holds.
+fn count_pixels(
+    img: &image::RgbImage,
+    (x0, y0, x1, y1): (u32, u32, u32, u32),
+    pred: impl Fn(i32, i32, i32) -> bool,
+) -> usize {
+    let mut n = 0;
+    for y in y0..y1.min(img.height()) {
+        for x in x0..x1.min(img.width()) {
+            let p = img.get_pixel(x, y);
+            n += pred(p[0] as i32, p[1] as i32, p[2] as i32) as usize;
+        }
+    }
+    n
+}
+
+/// The chart area of a single-panel figure (left of the legend column, below the title).
+const PLOT_AREA: (u32, u32, u32, u32) = (125, 95, 900, 710);
+/// The legend / colour-bar column of a single-panel figure.
+const SIDE_COLUMN: (u32, u32, u32, u32) = (930, 80, 1200, 800);
+
+fn reddish(r: i32, g: i32, b: i32) -> bool {
+    r > b + 25 && r > g + 25 && b > 15 // RdBu reds; excludes the vermilion (213, 94, 0)
+}
+
+fn bluish(r: i32, _g: i32, b: i32) -> bool {
+    b > r + 25
+}
+
+#[test]
+fn lyap1_maps_are_diverging_with_stipple_and_only_when_computed() {
+    let d = TempDir::new("lyap");
+    write_points(&d.0);
+    let out = d.0.join("f");
+    let got = names(&plot_points(&d.0.join(POINTS_CSV), &out, &opts_png_only()).unwrap());
+    // 3 axis pairs × 2 laws × 2 directions
+    let lyap: Vec<&String> = got.iter().filter(|n| n.starts_with("lyap1_")).collect();
+    assert_eq!(lyap.len(), 12, "{lyap:?}");
+    for stem in [
+        "lyap1_hertz_up_speed-clearance",
+        "lyap1_cubic_down_speed-eccentricity",
+        "lyap1_hertz_down_clearance-eccentricity",
+    ] {
+        assert!(got.contains(&format!("{stem}.png")), "missing {stem}");
+        assert_not_blank(&out.join(format!("{stem}.png")), FIGURE_SIZE);
+    }
+    let img = rgb(&out.join("lyap1_hertz_up_speed-clearance.png"));
+    // Chaotic cells red, periodic ones blue, the colour bar both.
+    assert!(count_pixels(&img, PLOT_AREA, reddish) > 5000, "no red (λ1 > 0) cells");
+    assert!(count_pixels(&img, PLOT_AREA, bluish) > 5000, "no blue (λ1 < 0) cells");
+    assert!(count_pixels(&img, SIDE_COLUMN, reddish) > 500 && count_pixels(&img, SIDE_COLUMN, bluish) > 500);
+    // Tori have |λ1| ≤ stderr: stippled with black dots (nothing else in the chart is black).
+    let black = count_pixels(&img, PLOT_AREA, |r, g, b| r + g + b == 0);
+    assert!(black > 1000, "no stipple: {black} black pixels");
+    let amp = rgb(&out.join("amplitude_hertz_up_x_speed-clearance.png"));
+    assert_eq!(count_pixels(&amp, PLOT_AREA, |r, g, b| r + g + b == 0), 0);
+}
+
+#[test]
+fn lyap1_cells_classify_sign_inconclusive_off_and_failed() {
+    use super::heatmap::{lyap_cell, Cell};
+    let d = TempDir::new("cells");
+    write_points(&d.0);
+    let rows = super::data::load_points(&d.0.join(POINTS_CSV)).unwrap();
+    let find = |law: &str, dir: &str, w: f64, cl: f64| {
+        rows.iter().find(|r| r.law == law && r.direction == dir && r.p == [w, cl, 10.0, 500.0]).unwrap()
+    };
+    assert!(matches!(lyap_cell(Some(find("hertz", "up", 1200.0, 80.0))), Cell::Value(v, false) if v > 0.0));
+    assert!(matches!(lyap_cell(Some(find("hertz", "up", 300.0, 20.0))), Cell::Value(v, false) if v < 0.0));
+    assert!(matches!(lyap_cell(Some(find("hertz", "up", 700.0, 40.0))), Cell::Inconclusive(_, false)));
+    assert!(matches!(lyap_cell(Some(find("cubic", "up", 1100.0, 10.0))), Cell::Value(_, true)));
+    assert!(matches!(lyap_cell(Some(find("cubic", "up", 500.0, 20.0))), Cell::Off));
+    assert!(matches!(lyap_cell(Some(find("cubic", "up", 1200.0, 80.0))), Cell::Failed));
+    assert!(matches!(lyap_cell(None), Cell::Missing));
+    // Robust symmetric limit: one outlier in a small grid does not set it.
+    use super::style::robust_absmax;
+    let mut v: Vec<f64> = (0..35).map(|i| -5.0 - 0.01 * i as f64).collect();
+    v.push(400.0);
+    let m = robust_absmax(v.iter().copied());
+    assert!((m - 5.34).abs() < 1e-9, "{m}");
+    assert_eq!(robust_absmax(std::iter::empty()), 1.0);
+    assert_eq!(robust_absmax([0.0, 0.0].into_iter()), 1.0);
+    assert_eq!(robust_absmax([-3.0].into_iter()), 3.0);
+}
+
+/// A speed sweep (Hertz, run-up and run-down, 2δ₀ = 20 µm) written as `points.csv` and a
+/// `poincare.csv` whose samples join it by point id: periodic below 800 rad/s (λ1 < 0),
+/// tori up to 1100 (λ1 ≈ 0, inconclusive), chaotic above (λ1 > 0).
+fn write_speed_sweep(dir: &Path, layout: Layout) {
+    let mut pts = points_header(layout);
+    pts.push('\n');
+    let mut poi = String::from(
+        "point_id,law,direction,speed_rad_s,clearance_um,eccentricity_um,mass_kg,rev,x_um,y_um,vx_mm_s,vy_mm_s\n",
+    );
+    let mut id = 0;
+    for d in ["up", "down"] {
+        for k in 1..=20 {
+            let w = 100.0 * k as f64;
+            let (motion, l1, l1e) = if w < 800.0 {
+                ("P1", -6.0 + w / 400.0, 0.3)
+            } else if w <= 1100.0 {
+                ("torus", 0.2 - w / 5000.0, 1.0)
+            } else {
+                ("chaotic", 8.0 + w / 200.0, 1.5)
+            };
+            let x0 = 10.0 + 0.01 * w + if d == "down" { 0.5 } else { 0.0 };
+            let line = match layout {
+                Layout::Old => {
+                    format!("{id},hertz,{d},{w},20,20,500,5000,256,ok,{motion},{x0},{x0},,,,,,,,,,,,,,false")
+                }
+                _ => {
+                    let on = layout == Layout::Lyap;
+                    points_line(&[
+                        ("point_id", id.to_string()),
+                        ("law", "hertz".into()),
+                        ("direction", d.into()),
+                        ("speed_rad_s", w.to_string()),
+                        ("clearance_um", "20".into()),
+                        ("eccentricity_um", "20".into()),
+                        ("mass_kg", "500".into()),
+                        ("status", "ok".into()),
+                        ("motion", motion.into()),
+                        ("settled", "true".into()),
+                        ("settle_revs", "256".into()),
+                        ("lyap1_per_s", if on { l1.to_string() } else { String::new() }),
+                        ("lyap1_stderr_per_s", if on { l1e.to_string() } else { String::new() }),
+                        ("x_half_p2p_um", x0.to_string()),
+                        ("y_half_p2p_um", x0.to_string()),
+                        ("validity_exceeded", "false".into()),
+                        ("backend", "cpu".into()),
+                    ])
+                }
+            };
+            writeln!(pts, "{line}").unwrap();
+            for rev in 0..32 {
+                let r = rev as f64;
+                let x = x0
+                    + match motion {
+                        "P1" => 0.0,
+                        "torus" => 2.0 * (0.9 * r).cos(),
+                        _ => 6.0 * (1.7 * r * r).sin(),
+                    };
+                writeln!(poi, "{id},hertz,{d},{w},20,20,500,{rev},{x},{},0,0", 0.5 * x).unwrap();
+            }
+            id += 1;
+        }
+    }
+    std::fs::write(dir.join(POINTS_CSV), pts).unwrap();
+    std::fs::write(dir.join(POINCARE_CSV), poi).unwrap();
+}
+
+/// The bifurcation diagram of `poincare.csv` in `dir` drawn with no `points.csv` beside it.
+fn bifurcation_without_points(dir: &Path, tag: &str) -> Vec<u8> {
+    let bare = TempDir::new(tag);
+    std::fs::copy(dir.join(POINCARE_CSV), bare.0.join(POINCARE_CSV)).unwrap();
+    let out = bare.0.join("f");
+    plot_poincare(&bare.0.join(POINCARE_CSV), &out, &opts_png_only()).unwrap();
+    std::fs::read(out.join("bifurcation_hertz_x.png")).unwrap()
+}
+
+#[test]
+fn bifurcation_points_are_coloured_by_lyap1() {
+    let d = TempDir::new("bif-lyap");
+    write_speed_sweep(&d.0, Layout::Lyap);
+    let got = names(&plot_dir(&d.0, &opts_png_only()).unwrap());
+    for n in ["bifurcation_hertz_x.png", "bifurcation_hertz_y.png"] {
+        assert!(got.contains(n), "missing {n}: {got:?}");
+        assert_not_blank(&d.0.join(FIGURES_DIR).join(n), FIGURE_SIZE);
+    }
+    // A 1-D sweep: no heatmaps, hence no λ1 map.
+    assert!(!got.iter().any(|n| n.starts_with("lyap1_")), "{got:?}");
+    let p = d.0.join(FIGURES_DIR).join("bifurcation_hertz_x.png");
+    let img = rgb(&p);
+    assert!(count_pixels(&img, PLOT_AREA, reddish) > 300, "no red (chaotic) samples");
+    assert!(count_pixels(&img, PLOT_AREA, bluish) > 300, "no blue (periodic) samples");
+    assert!(count_pixels(&img, SIDE_COLUMN, reddish) > 500, "no colour bar");
+    assert_ne!(std::fs::read(&p).unwrap(), bifurcation_without_points(&d.0, "bif-lyap-bare"));
+}
+
+#[test]
+fn older_csvs_and_lyapunov_off_plot_as_before() {
+    let mut sets = Vec::new();
+    for layout in [Layout::Old, Layout::LyapOff] {
+        // The 2-D fixture: every figure but the λ1 maps.
+        let d = TempDir::new("old");
+        write_points_as(&d.0, layout);
+        write_poincare(&d.0);
+        let got = names(&plot_dir(&d.0, &opts_png_only()).unwrap());
+        assert!(!got.iter().any(|n| n.starts_with("lyap1_")), "{layout:?}: {got:?}");
+        for n in ["motion_hertz_up_speed-clearance.png", "amplitude_cubic_down_y_speed-clearance.png"] {
+            assert!(got.contains(n), "{layout:?}: missing {n}");
+            assert_not_blank(&d.0.join(FIGURES_DIR).join(n), FIGURE_SIZE);
+        }
+        sets.push(got);
+        // Bifurcation diagrams joined to points without λ1 look exactly as without points.csv.
+        let d = TempDir::new("old-bif");
+        write_speed_sweep(&d.0, layout);
+        plot_dir(&d.0, &opts_png_only()).unwrap();
+        let drawn = std::fs::read(d.0.join(FIGURES_DIR).join("bifurcation_hertz_x.png")).unwrap();
+        assert!(drawn == bifurcation_without_points(&d.0, "old-bif-bare"), "{layout:?}: bifurcation look changed");
+    }
+    assert_eq!(sets[0], sets[1]);
+}
+
+#[test]
+fn motion_map_shows_every_class_in_its_fixed_colour() {
+    use super::style::motion_color;
+    let classes = [
+        "P1",
+        "P2",
+        "P3",
+        "P4",
+        "P5",
+        "P6",
+        "P7",
+        "P8",
+        "torus",
+        "torus/P2",
+        "torus/P3",
+        "torus/P4",
+        "torus/P5",
+        "torus/P6",
+        "torus/P7",
+        "torus/P8",
+        "chaotic",
+        "unsettled",
+        "undetermined",
+    ];
+    let d = TempDir::new("motion");
+    let mut s = points_header(Layout::Lyap);
+    s.push('\n');
+    // 10 speeds × 2 clearances: the 19 classes, then one failed run.
+    for i in 0..20 {
+        let (w, cl) = (100.0 * (i % 10 + 1) as f64, if i < 10 { 10.0 } else { 20.0 });
+        let ok = i < classes.len();
+        let motion = if ok { classes[i] } else { "failed" };
+        let sub = motion.parse::<crate::observe::Motion>().ok().and_then(|m| m.subharmonic_order());
+        let f = |v: &str| if ok { v.to_string() } else { String::new() };
+        let line = points_line(&[
+            ("point_id", i.to_string()),
+            ("law", "hertz".into()),
+            ("direction", "none".into()),
+            ("speed_rad_s", w.to_string()),
+            ("clearance_um", cl.to_string()),
+            ("eccentricity_um", "20".into()),
+            ("mass_kg", "500".into()),
+            ("status", if ok { "ok" } else { "diverged" }.into()),
+            ("motion", motion.into()),
+            ("subharmonic_order", sub.map_or(String::new(), |k| k.to_string())),
+            ("settled", (motion != "unsettled").to_string()),
+            ("lyap1_per_s", f("-1")),
+            ("lyap1_stderr_per_s", f("0.1")),
+            ("x_half_p2p_um", f("3")),
+            ("y_half_p2p_um", f("3")),
+            ("validity_exceeded", "false".into()),
+        ]);
+        writeln!(s, "{line}").unwrap();
+    }
+    // subharmonic_order is redundant with the label: the map must not need it.
+    let s = s.replace(",subharmonic_order,", ",subharmonic_order_unused,");
+    std::fs::write(d.0.join(POINTS_CSV), s).unwrap();
+    let out = d.0.join("f");
+    plot_points(&d.0.join(POINTS_CSV), &out, &opts_png_only()).unwrap();
+    let img = rgb(&out.join("motion_hertz_none_speed-clearance.png"));
+    let legend = SIDE_COLUMN;
+    for m in classes {
+        let c = motion_color(m);
+        let exact = |r: i32, g: i32, b: i32| (r, g, b) == (c.0 as i32, c.1 as i32, c.2 as i32);
+        assert!(count_pixels(&img, PLOT_AREA, exact) > 1000, "{m}: no cell in its colour");
+        assert!(count_pixels(&img, legend, exact) > 150, "{m}: no legend swatch in its colour");
+    }
+    // The failed run is hatched (its light grey fill), in the map and the legend.
+    let hatch = |r: i32, g: i32, b: i32| (r, g, b) == (225, 225, 225);
+    assert!(count_pixels(&img, PLOT_AREA, hatch) > 500 && count_pixels(&img, legend, hatch) > 50);
+    // Every class tells from every other and from the hatch fill; unsettled clearly.
+    let dist = |a: (u8, u8, u8), b: (u8, u8, u8)| {
+        let d = |x: u8, y: u8| (x as f64 - y as f64).powi(2);
+        (d(a.0, b.0) + d(a.1, b.1) + d(a.2, b.2)).sqrt()
+    };
+    let rgb3 = |m: &str| {
+        let c = motion_color(m);
+        (c.0, c.1, c.2)
+    };
+    for (i, a) in classes.iter().enumerate() {
+        assert!(dist(rgb3(a), (225, 225, 225)) > 25.0, "{a} vs hatch");
+        for b in &classes[i + 1..] {
+            let min = if *a == "unsettled" || *b == "unsettled" { 60.0 } else { 30.0 };
+            assert!(dist(rgb3(a), rgb3(b)) > min, "{a} vs {b}: too alike");
+        }
+    }
 }

@@ -164,6 +164,7 @@ pub(crate) fn trace_figures(
             subtitle: format!("{time_note}; x horizontal, y vertical (positive downward), mean included"),
             panels: time_panels,
             legend: legend_time,
+            colorbar: None,
             size: TALL_FIGURE_SIZE,
         };
         style::render(&fig, out, &format!("trace-time_{speed_key}"), opts, written)?;
@@ -174,6 +175,7 @@ pub(crate) fn trace_figures(
             subtitle: format!("{window_note}; mean removed; A cos(kωt) shows as A"),
             panels: spec_panels,
             legend: legend_spec,
+            colorbar: None,
             size: TALL_FIGURE_SIZE,
         };
         style::render(&fig, out, &format!("trace-spectrum_{speed_key}"), opts, written)?;
