@@ -568,7 +568,9 @@ pub(crate) fn draw_blank<DB: DrawingBackend>(
 }
 
 /// Stipples pixel rectangle `(x0, y0, x1, y1)` (drawn over a cell of colour `under`) with a
-/// staggered grid of small dots: black on light colours, white on dark ones.
+/// staggered grid of small dots: black on light colours, white on dark ones. A cell
+/// narrower than two dot spacings gets one column of dots down its middle, so that the
+/// thin cells of long sweeps are marked too.
 pub(crate) fn draw_stipple<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     (x0, y0, x1, y1): (i32, i32, i32, i32),
@@ -577,13 +579,19 @@ pub(crate) fn draw_stipple<DB: DrawingBackend>(
     let dot = if luminance(under) < 110.0 { WHITE } else { BLACK };
     let spacing = 11;
     let (xa, xb, ya, yb) = (x0.min(x1), x0.max(x1), y0.min(y1), y0.max(y1));
+    let narrow = xb - xa < 2 * spacing;
     let mut row = 0;
     let mut y = ya + spacing / 2;
     while y < yb - 1 {
-        let mut x = xa + spacing / 2 + if row % 2 == 1 { spacing / 2 } else { 0 };
-        while x < xb - 1 {
+        if narrow {
+            let x = (xa + xb) / 2;
             area.draw(&Rectangle::new([(x - 1, y - 1), (x + 1, y + 1)], dot.filled()))?;
-            x += spacing;
+        } else {
+            let mut x = xa + spacing / 2 + if row % 2 == 1 { spacing / 2 } else { 0 };
+            while x < xb - 1 {
+                area.draw(&Rectangle::new([(x - 1, y - 1), (x + 1, y + 1)], dot.filled()))?;
+                x += spacing;
+            }
         }
         y += spacing;
         row += 1;
