@@ -350,6 +350,31 @@ fn chunk_avx2<const L: usize, F: LawLanes<L>, const K: usize>(
     Chunk::<L, F, K>::new(starts, rev, samples_per_rev).run(revs)
 }
 
+/// `s + f k` per instance (plain loops in an always-inlined function: closures and
+/// `array::from_fn` are not always inlined, which costs the vectorisation).
+#[inline(always)]
+fn axpy<const L: usize>(s: &S<L>, k: &S<L>, f: &V<L>) -> S<L> {
+    let mut a = [[0.0; L]; 4];
+    for i in 0..4 {
+        for l in 0..L {
+            a[i][l] = s[i][l] + f[l] * k[i][l];
+        }
+    }
+    a
+}
+
+/// `s + sixth (k1 + 2 k2 + 2 k3 + k4)` per instance, as `rk4_step_tangent` forms it.
+#[inline(always)]
+fn rk4_combine<const L: usize>(s: &S<L>, sixth: &V<L>, k: [&S<L>; 4]) -> S<L> {
+    let mut out = [[0.0; L]; 4];
+    for i in 0..4 {
+        for l in 0..L {
+            out[i][l] = s[i][l] + sixth[l] * (k[0][i][l] + 2.0 * k[1][i][l] + 2.0 * k[2][i][l] + k[3][i][l]);
+        }
+    }
+    out
+}
+
 /// One value per instance of a chunk.
 type V<const L: usize> = [f64; L];
 /// The state `[x, y, vx, vy]` of every instance (m, m/s).
@@ -622,31 +647,15 @@ impl<const L: usize, F: LawLanes<L>, const K: usize> Chunk<L, F, K> {
     /// One RK4 step of every instance and its tangents: `rk4_step_tangent`'s formulas, per instance.
     #[inline(always)]
     fn rk4(&self, balls: [&[(f64, f64)]; 3], shaft: [(f64, f64); 3]) -> (S<L>, [S<L>; K], V<L>) {
-        // Plain loops rather than `array::from_fn`, whose closures are not always inlined.
-        let add = |s: &S<L>, k: &S<L>, f: &V<L>| -> S<L> {
-            let mut a = [[0.0; L]; 4];
-            for i in 0..4 {
-                for l in 0..L {
-                    a[i][l] = s[i][l] + f[l] * k[i][l];
-                }
-            }
-            a
-        };
+        let (add, combine) = (axpy::<L>, |s: &S<L>, k1: &S<L>, k2: &S<L>, k3: &S<L>, k4: &S<L>| {
+            rk4_combine(s, &self.sixth, [k1, k2, k3, k4])
+        });
         let add_k = |s: &[S<L>; K], k: &[S<L>; K], f: &V<L>| -> [S<L>; K] {
             let mut a = [[[0.0; L]; 4]; K];
             for j in 0..K {
-                a[j] = add(&s[j], &k[j], f);
+                a[j] = axpy(&s[j], &k[j], f);
             }
             a
-        };
-        let combine = |s: &S<L>, k1: &S<L>, k2: &S<L>, k3: &S<L>, k4: &S<L>| -> S<L> {
-            let mut out = [[0.0; L]; 4];
-            for i in 0..4 {
-                for l in 0..L {
-                    out[i][l] = s[i][l] + self.sixth[l] * (k1[i][l] + 2.0 * k2[i][l] + 2.0 * k3[i][l] + k4[i][l]);
-                }
-            }
-            out
         };
         let (s, xi) = (&self.state, &self.xi);
         let (k1, t1, max_d) = self.derivative(s, xi, balls[0], shaft[0]);
