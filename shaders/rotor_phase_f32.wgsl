@@ -68,3 +68,12 @@ fn phase_mid(lp: LaneParams, p0: Phase, p2: Phase) -> Phase {
 fn power_law(d: real, k: real, n: real) -> real {
     return k * pow(d, n);
 }
+
+fn power_stiffness(d: real, k: real, n: real) -> real {
+    return k * n * pow(d, n - real(1.0));
+}
+
+// What the tangent code writes per renormalised vector: ln r_jj, on the device.
+fn growth_value(norm: real) -> real {
+    return log(norm);
+}

@@ -36,3 +36,13 @@ fn phase_mid(lp: LaneParams, p0: Phase, p2: Phase) -> Phase {
 fn power_law(d: real, k: real, n: real) -> real {
     return real(0.0);
 }
+
+fn power_stiffness(d: real, k: real, n: real) -> real {
+    return real(0.0);
+}
+
+// What the tangent code writes per renormalised vector: r_jj itself (f64 has no log; the host
+// takes ln in f64, so nothing is lost).
+fn growth_value(norm: real) -> real {
+    return norm;
+}

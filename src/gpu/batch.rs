@@ -1,4 +1,4 @@
-//! `GpuBatch`: thousands-to-millions of rotor instances integrated on the device (one lane each), split into sub-batches and dispatches that respect adapter limits and llvmpipe's loop cap; returns per-lane steady-state observables.
+//! `GpuBatch`: thousands-to-millions of rotor instances integrated on the device (one lane each, optionally with 1 or 4 tangent vectors), split into sub-batches and dispatches that respect adapter limits and llvmpipe's loop cap; returns per-lane steady-state observables and log growths, and can drop finished lanes.
 
 use std::ops::Range;
 use std::sync::Arc;
@@ -7,11 +7,12 @@ use super::context::{GpuContext, GpuError};
 use super::layout::{Ctrl, LaneAccum, LaneParams, LaneState, Real};
 use super::shader::{assemble, validate, Precision, WORKGROUP_SIZE};
 use crate::integrate::DIVERGENCE_LIMIT_M;
+use crate::lyapunov::{initial_tangents, LyapunovMode};
 use crate::model::{ContactLaw, System};
 
 /// Default bound on RK4 steps (= loop iterations) per invocation per dispatch. llvmpipe stops
 /// every loop of an invocation after 65535 iterations in total; the kernel's only loop is the
-/// step loop (the ball loop is unrolled), so 16384 leaves a 4x margin.
+/// step loop (the ball and tangent loops are unrolled), so 16384 leaves a 4x margin.
 pub const DEFAULT_MAX_STEPS_PER_DISPATCH: u32 = 16384;
 /// Largest number of revolutions one dispatch integrates (bounds the phase table).
 pub const MAX_REVS_PER_DISPATCH: u32 = 4096;
@@ -89,6 +90,9 @@ pub struct BatchConfig {
     pub length_unit_m: f64,
     /// Test hook: the device step counter under-reports by this many steps per dispatch.
     pub debug_drop_steps: u32,
+    /// Tangent vectors each lane carries (`LyapunovMode::vectors`: 0, 1 or 4; MODEL.md §7).
+    /// With `Off` the kernel holds no tangent code at all.
+    pub lyapunov: LyapunovMode,
 }
 
 impl BatchConfig {
@@ -103,6 +107,7 @@ impl BatchConfig {
             record_budget_bytes: DEFAULT_RECORD_BUDGET_BYTES,
             length_unit_m: 1.0,
             debug_drop_steps: 0,
+            lyapunov: LyapunovMode::Off,
         }
     }
 }
@@ -154,6 +159,11 @@ pub struct LaneResult {
     pub health: Health,
     /// RK4 step slots the device counted for this lane in this run (checked = (transient+record)·N).
     pub device_steps: u64,
+    /// `ln r_jj` of each tangent vector at the end of every recording revolution
+    /// (revolution-major, K per revolution; empty when the batch carries none): what
+    /// `lyapunov::renormalize` writes on the CPU. The f32 kernel takes the log on the device,
+    /// the f64 kernel hands back `r_jj` and the host takes it in f64.
+    pub log_growth: Vec<f64>,
 }
 
 /// Sizing chosen for a batch (exposed for tests and logs).
@@ -233,9 +243,41 @@ impl GpuBatch {
         self.engine.set_instances(instances)
     }
 
-    /// Replaces the states ((x, y, vx, vy) in m, m/s) and clears health flags.
+    /// Replaces the states ((x, y, vx, vy) in m, m/s) and clears health flags; the tangent
+    /// vectors are kept ([`GpuBatch::restart_lanes`] resets them).
     pub fn set_states(&mut self, states: &[[f64; 4]]) -> Result<(), GpuError> {
         self.engine.set_states(states)
+    }
+
+    /// Tangent vectors carried per lane (0, 1 or 4).
+    pub fn tangent_vectors(&self) -> usize {
+        self.engine.config().lyapunov.vectors()
+    }
+
+    /// Replaces every lane's tangent vectors (`[δx m, δy m, δvx m/s, δvy m/s]`, as many per lane
+    /// as [`GpuBatch::tangent_vectors`]).
+    pub fn set_tangents(&mut self, tangents: &[Vec<[f64; 4]>]) -> Result<(), GpuError> {
+        self.engine.set_tangents(tangents)
+    }
+
+    /// Reads every lane's tangent vectors back from the device.
+    pub fn tangents(&self) -> Result<Vec<Vec<[f64; 4]>>, GpuError> {
+        self.engine.tangents()
+    }
+
+    /// Restarts lanes `lanes[i]` from `states[i]`: the state replaced, the health cleared and
+    /// the tangent vectors reset to `lyapunov::initial_tangents` at the lane's current speed
+    /// (as the CPU starts a trajectory); other lanes are untouched.
+    pub fn restart_lanes(&mut self, lanes: &[usize], states: &[[f64; 4]]) -> Result<(), GpuError> {
+        self.engine.restart_lanes(lanes, states)
+    }
+
+    /// Keeps only the lanes `keep` (strictly increasing indices), in that order: lane `i` of the
+    /// batch afterwards is lane `keep[i]` before, with its instance, state, health and tangent
+    /// vectors. The dropped lanes cost nothing from then on (fewer invocations per dispatch,
+    /// trailing sub-batches released); the revolution count is shared and goes on.
+    pub fn retain(&mut self, keep: &[usize]) -> Result<(), GpuError> {
+        self.engine.retain(keep)
     }
 
     /// Integrates `transient_revs` then `record_revs` revolutions and returns per-lane results
@@ -252,9 +294,14 @@ impl GpuBatch {
 
 trait Engine {
     fn instances(&self) -> &[GpuInstance];
+    fn config(&self) -> &BatchConfig;
     fn sizing(&self) -> Sizing;
     fn set_instances(&mut self, instances: &[GpuInstance]) -> Result<(), GpuError>;
     fn set_states(&mut self, states: &[[f64; 4]]) -> Result<(), GpuError>;
+    fn set_tangents(&mut self, tangents: &[Vec<[f64; 4]>]) -> Result<(), GpuError>;
+    fn tangents(&self) -> Result<Vec<Vec<[f64; 4]>>, GpuError>;
+    fn restart_lanes(&mut self, lanes: &[usize], states: &[[f64; 4]]) -> Result<(), GpuError>;
+    fn retain(&mut self, keep: &[usize]) -> Result<(), GpuError>;
     fn run(&mut self, transient: u64, record: u64) -> Result<Vec<LaneResult>, GpuError>;
     fn revolutions_done(&self) -> u64;
 }
@@ -264,6 +311,8 @@ struct SubBatch {
     params: wgpu::Buffer,
     states: wgpu::Buffer,
     accums: wgpu::Buffer,
+    /// K tangent vectors per lane (a 16-byte stub when K = 0).
+    tangents: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
 }
 
@@ -276,6 +325,10 @@ struct EngineT<R: Real> {
     phases: wgpu::Buffer,
     poincare: wgpu::Buffer,
     decimated: wgpu::Buffer,
+    /// Per (lane, record slot, tangent vector): ln r_jj (f32) or r_jj (f64).
+    growth: wgpu::Buffer,
+    /// Tangent vectors per lane.
+    k: usize,
     subs: Vec<SubBatch>,
     sizing: Sizing,
     rev_abs: u64,
@@ -330,8 +383,10 @@ fn validate_instances(instances: &[GpuInstance], config: &BatchConfig) -> Result
 ///
 /// Lanes per sub-batch = the largest count such that (a) one 1-D dispatch covers it
 /// (`max_compute_workgroups_per_dimension × WORKGROUP_SIZE`), (b) every per-lane buffer
-/// (`lane_struct_bytes`) fits `max_storage_buffer_binding_size` and `max_buffer_size`, (c) one
-/// record slot per lane fits the record budget, (d) the optional forced cap. Revolutions per
+/// (`lane_struct_bytes`, and the lane's `16 K` reals of tangent vectors) fits
+/// `max_storage_buffer_binding_size` and `max_buffer_size`, (c) one record slot per lane fits
+/// the record budget (the growth record, K reals per slot, is at most the Poincaré record's 4),
+/// (d) the optional forced cap. Revolutions per
 /// dispatch = `max_steps_per_dispatch / max N`, clamped to 1..=MAX_REVS_PER_DISPATCH, so no
 /// invocation runs more than `max_steps_per_dispatch` loop iterations in one dispatch.
 pub fn plan_sizing(
@@ -349,7 +404,8 @@ pub fn plan_sizing(
     }
     let rb = config.precision.bytes() as u64;
     let bind_cap = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
-    let per_lane_max = lane_struct_bytes.into_iter().max().unwrap_or(1) as u64;
+    let tangent_bytes = 4 * config.lyapunov.vectors() as u64 * rb;
+    let per_lane_max = (lane_struct_bytes.into_iter().max().unwrap_or(1) as u64).max(tangent_bytes);
     let record_bytes = config.record_budget_bytes.min(bind_cap).max(64);
     let s = config.record_samples_per_rev as u64;
     let rec_per_lane_slot = (4 * rb).max(2 * s * rb);
@@ -374,7 +430,7 @@ pub fn plan_sizing(
 }
 
 /// The sizing of a batch of `n_instances` lanes on `limits`, and the device memory one
-/// sub-batch holds (lane buffers plus the two record buffers), bytes.
+/// sub-batch holds (lane buffers, tangent vectors, and the record buffers), bytes.
 pub fn memory_plan(
     limits: &wgpu::Limits,
     n_instances: usize,
@@ -389,8 +445,16 @@ pub fn memory_plan(
         Precision::F64 => sizes::<f64>(),
     };
     let sizing = plan_sizing(limits, n_instances, config, max_steps_per_rev, bytes)?;
-    let lane_bytes = bytes.iter().sum::<usize>() as u64 * sizing.lanes_per_sub_batch as u64;
-    Ok((sizing, lane_bytes + 2 * sizing.record_buffer_bytes))
+    let k = config.lyapunov.vectors() as u64;
+    let tangent_bytes = 4 * k * config.precision.bytes() as u64;
+    let lane_bytes = (bytes.iter().sum::<usize>() as u64 + tangent_bytes) * sizing.lanes_per_sub_batch as u64;
+    Ok((sizing, lane_bytes + 2 * sizing.record_buffer_bytes + growth_buffer_bytes(sizing.record_buffer_bytes, k)))
+}
+
+/// Bytes of the growth record: K reals per (lane, slot) where the Poincaré record holds 4 in
+/// `record_bytes` (0 when K = 0).
+fn growth_buffer_bytes(record_bytes: u64, k: u64) -> u64 {
+    (record_bytes / 4 * k).next_multiple_of(16)
 }
 
 fn lane_params<R: Real>(p: &GpuInstance, config: &BatchConfig) -> LaneParams<R> {
@@ -537,7 +601,8 @@ where
         let s = config.record_samples_per_rev as u64;
 
         // ---- shader + pipeline ----
-        let src = assemble(precision, WORKGROUP_SIZE, max_balls)?;
+        let k = config.lyapunov.vectors();
+        let src = assemble(precision, WORKGROUP_SIZE, max_balls, k)?;
         let label = format!("rotor.wgsl ({})", precision.wgsl());
         validate(&src, &label)?;
         let dev = &ctx.device;
@@ -547,7 +612,7 @@ where
                 source: wgpu::ShaderSource::Wgsl(src.clone().into()),
             })
         })?;
-        let bgl_entries = [
+        let mut bgl_entries = vec![
             wgpu::BindGroupLayoutEntry {
                 binding: 0,
                 visibility: wgpu::ShaderStages::COMPUTE,
@@ -565,6 +630,9 @@ where
             storage_entry(5, false),
             storage_entry(6, false),
         ];
+        if k > 0 {
+            bgl_entries.extend([storage_entry(7, false), storage_entry(8, false)]);
+        }
         let (pipeline, bgl) = ctx.scoped(|| {
             let bgl = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
                 label: Some("rotor bgl"),
@@ -597,12 +665,13 @@ where
         };
         use wgpu::BufferUsages as U;
         let st = U::STORAGE | U::COPY_DST | U::COPY_SRC;
-        let (ctrl, phases, poincare, decimated) = ctx.scoped(|| {
+        let (ctrl, phases, poincare, decimated, growth) = ctx.scoped(|| {
             (
                 mk("ctrl", std::mem::size_of::<Ctrl>() as u64, U::UNIFORM | U::COPY_DST),
                 mk("rev phases", 2 * rb * revs_per_dispatch as u64, U::STORAGE | U::COPY_DST),
                 mk("poincare", record_bytes, st),
                 mk("decimated", if s > 0 { record_bytes } else { 16 }, st),
+                mk("log growth", growth_buffer_bytes(record_bytes, k as u64), st),
             )
         })?;
         let mut subs = Vec::with_capacity(n_subs);
@@ -613,20 +682,28 @@ where
                 let params = mk("params", m * std::mem::size_of::<LaneParams<R>>() as u64, st);
                 let states = mk("states", m * std::mem::size_of::<LaneState<R>>() as u64, st);
                 let accums = mk("accums", m * std::mem::size_of::<LaneAccum<R>>() as u64, st);
+                let tangents = mk("tangents", m * 4 * k as u64 * rb, st);
+                let mut entries = vec![
+                    wgpu::BindGroupEntry { binding: 0, resource: ctrl.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 1, resource: params.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 2, resource: states.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 3, resource: accums.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 4, resource: phases.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 5, resource: poincare.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 6, resource: decimated.as_entire_binding() },
+                ];
+                if k > 0 {
+                    entries.extend([
+                        wgpu::BindGroupEntry { binding: 7, resource: tangents.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 8, resource: growth.as_entire_binding() },
+                    ]);
+                }
                 let bind_group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("rotor bind group"),
                     layout: &bgl,
-                    entries: &[
-                        wgpu::BindGroupEntry { binding: 0, resource: ctrl.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 1, resource: params.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 2, resource: states.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 3, resource: accums.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 4, resource: phases.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 5, resource: poincare.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 6, resource: decimated.as_entire_binding() },
-                    ],
+                    entries: &entries,
                 });
-                SubBatch { lanes: range.clone(), params, states, accums, bind_group }
+                SubBatch { lanes: range.clone(), params, states, accums, tangents, bind_group }
             })?;
             subs.push(sub);
         }
@@ -639,6 +716,8 @@ where
             phases,
             poincare,
             decimated,
+            growth,
+            k,
             subs,
             sizing,
             rev_abs: 0,
@@ -646,7 +725,47 @@ where
         };
         e.upload_params()?;
         e.set_states(initial_states)?;
+        let fresh: Vec<Vec<[f64; 4]>> = instances.iter().map(|p| initial_tangents(k, p.speed_rad_s)).collect();
+        e.set_tangents(&fresh)?;
         Ok(e)
+    }
+
+    /// The sub-batch of lane `lane` and the lane's index within it.
+    fn locate(&self, lane: usize) -> (usize, usize) {
+        let per = self.sizing.lanes_per_sub_batch;
+        (lane / per, lane % per)
+    }
+
+    /// The tangent vectors of `lanes` (K each), as the device holds them.
+    fn tangent_reals(&self, tangents: &[Vec<[f64; 4]>]) -> Result<Vec<R>, GpuError> {
+        let mut out = Vec::with_capacity(tangents.len() * 4 * self.k);
+        for (i, t) in tangents.iter().enumerate() {
+            if t.len() != self.k {
+                return Err(GpuError::InvalidInput(format!(
+                    "lane {i}: {} tangent vectors for a batch carrying {}",
+                    t.len(),
+                    self.k
+                )));
+            }
+            out.extend(t.iter().flatten().map(|v| R::from_f64(*v)));
+        }
+        Ok(out)
+    }
+
+    /// Every lane's raw state and tangent reals, read back from the device (lane order).
+    fn read_lanes(&self) -> Result<(Vec<LaneState<R>>, Vec<R>), GpuError> {
+        let (mut states, mut tangents) = (Vec::new(), Vec::new());
+        let tb = 4 * self.k * std::mem::size_of::<R>();
+        for sub in &self.subs {
+            let m = sub.lanes.len();
+            let sb = read_back(&self.ctx, &sub.states, (m * std::mem::size_of::<LaneState<R>>()) as u64)?;
+            states.extend_from_slice(bytemuck::cast_slice::<u8, LaneState<R>>(&sb));
+            if self.k > 0 {
+                let t = read_back(&self.ctx, &sub.tangents, (m * tb) as u64)?;
+                tangents.extend_from_slice(bytemuck::cast_slice::<u8, R>(&t));
+            }
+        }
+        Ok((states, tangents))
     }
 
     fn upload_params(&mut self) -> Result<(), GpuError> {
@@ -804,6 +923,20 @@ where
                 }
             }
         }
+        let k = self.k;
+        if k > 0 {
+            let gb = read_back(&self.ctx, &self.growth, (m * cap * k) as u64 * rb)?;
+            let g: &[R] = bytemuck::cast_slice(&gb);
+            // The f64 kernel writes r_jj (it has no log), the f32 kernel ln r_jj.
+            let ln: fn(f64) -> f64 = match self.config.precision {
+                Precision::F64 => f64::ln,
+                Precision::F32 => std::convert::identity,
+            };
+            for (i, o) in out.iter_mut().enumerate() {
+                let b = i * cap * k;
+                o.log_growth.extend(g[b..b + used * k].iter().map(|v| ln(v.to_f64())));
+            }
+        }
         Ok(())
     }
 }
@@ -816,6 +949,10 @@ where
 {
     fn instances(&self) -> &[GpuInstance] {
         &self.instances
+    }
+
+    fn config(&self) -> &BatchConfig {
+        &self.config
     }
 
     fn sizing(&self) -> Sizing {
@@ -854,6 +991,88 @@ where
             self.ctx.queue.write_buffer(&sub.states, 0, bytemuck::cast_slice(&s));
         }
         self.ctx.take_error()
+    }
+
+    fn set_tangents(&mut self, tangents: &[Vec<[f64; 4]>]) -> Result<(), GpuError> {
+        if tangents.len() != self.instances.len() {
+            return Err(GpuError::InvalidInput(format!(
+                "{} tangent sets for {} lanes",
+                tangents.len(),
+                self.instances.len()
+            )));
+        }
+        let reals = self.tangent_reals(tangents)?;
+        if self.k > 0 {
+            for sub in &self.subs {
+                let r = 4 * self.k;
+                let part = &reals[sub.lanes.start * r..sub.lanes.end * r];
+                self.ctx.queue.write_buffer(&sub.tangents, 0, bytemuck::cast_slice(part));
+            }
+        }
+        self.ctx.take_error()
+    }
+
+    fn tangents(&self) -> Result<Vec<Vec<[f64; 4]>>, GpuError> {
+        let (_, reals) = self.read_lanes()?;
+        let k = self.k;
+        Ok((0..self.instances.len())
+            .map(|i| (0..k).map(|j| std::array::from_fn(|c| reals[(i * k + j) * 4 + c].to_f64())).collect())
+            .collect())
+    }
+
+    fn restart_lanes(&mut self, lanes: &[usize], states: &[[f64; 4]]) -> Result<(), GpuError> {
+        if lanes.len() != states.len() {
+            return Err(GpuError::InvalidInput(format!("{} states for {} lanes", states.len(), lanes.len())));
+        }
+        let l = self.config.length_unit_m;
+        let sb = std::mem::size_of::<LaneState<R>>() as u64;
+        let tb = (4 * self.k * std::mem::size_of::<R>()) as u64;
+        for (&lane, st) in lanes.iter().zip(states) {
+            let Some(p) = self.instances.get(lane) else {
+                return Err(GpuError::InvalidInput(format!("lane {lane} of {}", self.instances.len())));
+            };
+            let (b, i) = self.locate(lane);
+            let sub = &self.subs[b];
+            let fresh = self.tangent_reals(&[initial_tangents(self.k, p.speed_rad_s)])?;
+            self.ctx.queue.write_buffer(&sub.states, i as u64 * sb, bytemuck::bytes_of(&lane_state::<R>(st, l)));
+            if self.k > 0 {
+                self.ctx.queue.write_buffer(&sub.tangents, i as u64 * tb, bytemuck::cast_slice(&fresh));
+            }
+        }
+        self.ctx.take_error()
+    }
+
+    fn retain(&mut self, keep: &[usize]) -> Result<(), GpuError> {
+        let n = self.instances.len();
+        if keep.windows(2).any(|w| w[0] >= w[1]) || keep.last().is_some_and(|&l| l >= n) {
+            return Err(GpuError::InvalidInput(format!(
+                "retain needs strictly increasing lane indices below {n}, got {keep:?}"
+            )));
+        }
+        if keep.len() == n {
+            return Ok(());
+        }
+        let (states, tangents) = self.read_lanes()?;
+        let r = 4 * self.k;
+        let states: Vec<LaneState<R>> = keep.iter().map(|&i| states[i]).collect();
+        let tangents: Vec<R> = keep.iter().flat_map(|&i| tangents[i * r..(i + 1) * r].iter().copied()).collect();
+        self.instances = keep.iter().map(|&i| self.instances[i]).collect();
+        // Sub-batch b keeps its buffers and takes lanes b·per.. of the kept ones: never more than
+        // it held before, so the buffers fit; sub-batches left without lanes are released.
+        let per = self.sizing.lanes_per_sub_batch;
+        let count = self.instances.len().div_ceil(per);
+        self.subs.truncate(count);
+        for (b, sub) in self.subs.iter_mut().enumerate() {
+            sub.lanes = b * per..((b + 1) * per).min(self.instances.len());
+            let lanes = sub.lanes.clone();
+            self.ctx.queue.write_buffer(&sub.states, 0, bytemuck::cast_slice(&states[lanes.clone()]));
+            if r > 0 {
+                let part = &tangents[lanes.start * r..lanes.end * r];
+                self.ctx.queue.write_buffer(&sub.tangents, 0, bytemuck::cast_slice(part));
+            }
+        }
+        self.sizing.sub_batches = count;
+        self.upload_params()
     }
 
     fn run(&mut self, transient: u64, record: u64) -> Result<Vec<LaneResult>, GpuError> {

@@ -32,6 +32,22 @@ mod reference {
         transient: u64,
         record: u64,
     ) -> LaneResult {
+        run_with_tangents(p, kappa, samples_per_rev, state, Vec::new(), r0, transient, record).0
+    }
+
+    /// [`run`] carrying the tangent vectors `tangents` (log growths of the record revolutions
+    /// in `log_growth`), and the tangent vectors at the end.
+    #[allow(clippy::too_many_arguments)]
+    pub fn run_with_tangents(
+        p: &GpuInstance,
+        kappa: f64,
+        samples_per_rev: u32,
+        state: [f64; 4],
+        tangents: Vec<[f64; 4]>,
+        r0: u64,
+        transient: u64,
+        record: u64,
+    ) -> (LaneResult, Vec<[f64; 4]>) {
         let bearing = Bearing { n_balls: p.n_balls, ..Bearing::SKF_6312 };
         assert_eq!(kappa, bearing.cage_ratio(), "the reference uses the SKF 6312 cage ratio");
         let system = System {
@@ -47,10 +63,12 @@ mod reference {
         };
         let mut t = Trajectory::new(&system, p.speed_rad_s, p.steps_per_rev, state);
         t.rev = r0;
+        t.tangents = tangents;
         let empty = CoordStats { min_m: f64::MAX, max_m: -f64::MAX, ..Default::default() };
         let mut out = LaneResult { x: empty, y: empty, ..Default::default() };
         let stride = if samples_per_rev > 0 { p.steps_per_rev / samples_per_rev } else { 0 };
         let result = t.run(transient, |_| {}).and_then(|()| {
+            t.log_growth.clear();
             t.run(record, |v| {
                 let st = *v.state;
                 if v.step == 0 {
@@ -70,7 +88,8 @@ mod reference {
         });
         out.health.diverged = result.is_err();
         out.final_state = t.state;
-        out
+        out.log_growth = std::mem::take(&mut t.log_growth);
+        (out, t.tangents)
     }
 }
 
@@ -177,10 +196,20 @@ fn compare(gpu: &LaneResult, r: &LaneResult) -> Worst {
 fn naga_validates_every_shader_variant() {
     for p in [Precision::F32, Precision::F64] {
         for nb in [3, 8, 13] {
-            let src = assemble(p, WORKGROUP_SIZE, nb).unwrap();
-            validate(&src, "rotor.wgsl").unwrap_or_else(|e| panic!("{p:?} nb={nb}: {e}"));
+            for k in [0, 1, 4] {
+                let src = assemble(p, WORKGROUP_SIZE, nb, k).unwrap();
+                validate(&src, "rotor.wgsl").unwrap_or_else(|e| panic!("{p:?} nb={nb} k={k}: {e}"));
+                // K = 0 carries no tangent code at all; K > 0 one unrolled stiffness sum per ball,
+                // one set of RK4 stages per vector, and no loop but the step loop.
+                assert_eq!(src.matches("contact_stiffness(law, d").count(), if k == 0 { 0 } else { nb as usize });
+                assert_eq!(src.matches("tangent_rate(lp, a4").count(), k);
+                assert_eq!(src.matches("wdot(xi").count(), k * (k + 1) / 2);
+                assert!(!src.contains("for (") && src.matches("loop {").count() == 1);
+                assert!(!src.lines().any(|l| l.starts_with("//@")), "{p:?} k={k}: a marker was left");
+            }
         }
     }
+    assert!(assemble(Precision::F32, WORKGROUP_SIZE, 8, 2).is_err());
     // The snippets alone are not modules; the template must still carry every marker.
     assert!(ROTOR_WGSL.contains("//@STRUCTS") && ROTOR_WGSL.contains("//@BALLS"));
 }
@@ -218,12 +247,12 @@ fn layout_matches_naga_reflection() {
         }
         assert_eq!(T::offsets(real_bytes), rust, "{} generated offsets", T::NAME);
     }
-    let m32 = validate(&assemble(Precision::F32, 64, 8).unwrap(), "f32").unwrap();
+    let m32 = validate(&assemble(Precision::F32, 64, 8, 4).unwrap(), "f32").unwrap();
     check::<LaneParams<f32>>(&m32, 4);
     check::<LaneState<f32>>(&m32, 4);
     check::<LaneAccum<f32>>(&m32, 4);
     check::<Ctrl>(&m32, 4);
-    let m64 = validate(&assemble(Precision::F64, 64, 8).unwrap(), "f64").unwrap();
+    let m64 = validate(&assemble(Precision::F64, 64, 8, 4).unwrap(), "f64").unwrap();
     check::<LaneParams<f64>>(&m64, 8);
     check::<LaneState<f64>>(&m64, 8);
     check::<LaneAccum<f64>>(&m64, 8);
