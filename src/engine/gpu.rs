@@ -1,5 +1,5 @@
-//! The GPU backend: lanes of a plan integrated by the WGSL kernel, all lanes advancing one
-//! speed step per pass with their state kept on the device.
+//! The GPU backend: lanes of a plan integrated by the WGSL kernel window by window, state and
+//! tangent vectors kept on the device, finished lanes dropped from the batch as they pile up.
 
 use super::cpu::start_state;
 use super::settle::{Fed, Settler};
@@ -7,7 +7,16 @@ use super::{Backend, FailureKind, Lane, Raw, Schedule};
 use crate::gpu::{BatchConfig, GpuBatch, GpuContext, GpuInstance, LaneResult, Precision};
 use crate::observe::Extremes;
 use anyhow::{Context, Result};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
+
+/// Compaction rule: after a window, when at least this fraction of the batch's lanes is done
+/// (an independent lane after its record, a continuation lane after its last speed), the batch
+/// is rewritten with the live lanes only ([`GpuBatch::retain`]). Done lanes would otherwise
+/// keep integrating, idle, in every dispatch; a quarter bounds that waste below 25 % of a
+/// dispatch, while the rewrite (a read-back and upload of the live lanes' states and tangent
+/// vectors, no integration) happens at most about log(lanes)/log(4/3) times per run.
+pub const COMPACT_IDLE_FRACTION: f64 = 0.25;
 
 /// Integrates lanes on a wgpu adapter in the chosen precision.
 pub struct GpuBackend {
@@ -15,11 +24,17 @@ pub struct GpuBackend {
     pub precision: Precision,
     /// Test hook: cap on lanes per sub-batch (None: the adapter's limits).
     pub max_lanes_per_sub_batch: Option<usize>,
+    /// Drop done lanes from the batch by [`COMPACT_IDLE_FRACTION`] (default; `false` is a test
+    /// hook: the done lanes then ride along idle, as the results must not depend on it).
+    pub compact: bool,
+    /// Lane-windows dispatched (lanes in the batch, summed over windows) since creation: the
+    /// work compaction saves.
+    pub lane_windows: AtomicU64,
 }
 
 impl GpuBackend {
     pub fn new(ctx: Arc<GpuContext>, precision: Precision) -> Self {
-        GpuBackend { ctx, precision, max_lanes_per_sub_batch: None }
+        GpuBackend { ctx, precision, max_lanes_per_sub_batch: None, compact: true, lane_windows: AtomicU64::new(0) }
     }
 
     /// The label stored with every point this backend integrated.
@@ -41,6 +56,7 @@ impl GpuBackend {
             strobe: r.poincare,
             record_x: r.record.iter().map(|p| p[0]).collect(),
             record_y: r.record.iter().map(|p| p[1]).collect(),
+            log_growth: r.log_growth,
             final_state: r.final_state,
             failure,
             ..Raw::window(first_rev, &self.label())
@@ -63,18 +79,22 @@ impl Backend for GpuBackend {
     }
 
     /// Every lane on the device at once, window by window: after each window the host feeds
-    /// every lane's [`Settler`]; a lane whose point is done moves on to its next speed
-    /// (continuation: from the state reached, or from the equilibrium after a failure) or, at
-    /// the end of its lane, keeps its slot idle.
+    /// every live lane's [`Settler`] (its log growths included, so λ1 is the CPU's); a lane
+    /// whose point is done moves on to its next speed (continuation: from the state and tangent
+    /// vectors reached, or after a failure from the equilibrium with fresh tangents) or, at the
+    /// end of its lane, is done; done lanes are dropped by [`COMPACT_IDLE_FRACTION`].
     fn run(&self, lanes: &[Lane], s: &Schedule, progress: &(dyn Fn(u64) + Sync)) -> Result<Vec<Vec<Raw>>> {
         let Some(first) = lanes.first() else { return Ok(Vec::new()) };
         let kappa = first.jobs[0].system.bearing.cage_ratio();
         let mut config = BatchConfig::new(self.precision, kappa, s.record_samples_per_rev);
         config.max_lanes_per_sub_batch = self.max_lanes_per_sub_batch;
+        config.lyapunov = s.lyapunov;
         let instance = |l: &Lane, i: usize| {
             let j = &l.jobs[i];
             GpuInstance::new(&j.system, j.point.speed_rad_s, j.steps_per_rev)
         };
+        // Batch lane `b` integrates `lanes[slots[b]]`; `instances` is in batch order.
+        let mut slots: Vec<usize> = (0..lanes.len()).collect();
         let mut instances: Vec<GpuInstance> = lanes.iter().map(|l| instance(l, 0)).collect();
         let starts: Vec<[f64; 4]> = lanes.iter().map(|l| start_state(&l.jobs[0])).collect();
         let mut batch = GpuBatch::new(self.ctx.clone(), &instances, &starts, config)
@@ -88,9 +108,10 @@ impl Backend for GpuBackend {
             pass += 1;
             let first_rev = batch.revolutions_done();
             let results = batch.run(0, window).with_context(|| format!("GPU window {pass}"))?;
+            self.lane_windows.fetch_add(slots.len() as u64, Ordering::Relaxed);
             let (mut moved, mut restart) = (false, Vec::new());
-            let mut states: Vec<[f64; 4]> = results.iter().map(|r| r.final_state).collect();
-            for (li, r) in results.into_iter().enumerate() {
+            for (b, r) in results.into_iter().enumerate() {
+                let li = slots[b];
                 let Some(settler) = settlers[li].as_mut() else { continue };
                 let Fed::Done(raw) = settler.feed(self.window(r, first_rev)) else { continue };
                 let failed = raw.failure.is_some();
@@ -98,10 +119,10 @@ impl Backend for GpuBackend {
                 progress(1);
                 let next = out[li].len();
                 settlers[li] = (next < lanes[li].jobs.len()).then(|| {
-                    instances[li] = instance(&lanes[li], next);
+                    instances[b] = instance(&lanes[li], next);
                     moved = true;
                     if failed {
-                        restart.push(li);
+                        restart.push(b);
                     }
                     Settler::new(&lanes[li].jobs[next], false, s)
                 });
@@ -110,11 +131,18 @@ impl Backend for GpuBackend {
                 batch.set_instances(&instances)?;
             }
             if !restart.is_empty() {
-                // A lane that failed restarts from the equilibrium at its new point (as on the CPU).
-                for li in restart {
-                    states[li] = start_state(&lanes[li].jobs[out[li].len()]);
-                }
-                batch.set_states(&states)?;
+                // A lane that failed restarts from the equilibrium at its new point with fresh
+                // tangent vectors at its new speed (as on the CPU).
+                let states: Vec<[f64; 4]> =
+                    restart.iter().map(|&b| start_state(&lanes[slots[b]].jobs[out[slots[b]].len()])).collect();
+                batch.restart_lanes(&restart, &states)?;
+            }
+            let live: Vec<usize> = (0..slots.len()).filter(|&b| settlers[slots[b]].is_some()).collect();
+            let idle = slots.len() - live.len();
+            if self.compact && !live.is_empty() && idle as f64 >= COMPACT_IDLE_FRACTION * slots.len() as f64 {
+                batch.retain(&live)?;
+                slots = live.iter().map(|&b| slots[b]).collect();
+                instances = live.iter().map(|&b| instances[b]).collect();
             }
         }
         Ok(out)
