@@ -38,6 +38,9 @@ fn gpu(precision: Precision) -> Option<GpuBackend> {
 /// 256 points: both laws, 100–1200 rad/s (below the VC resonance to above the unbalance
 /// resonance), four clearances, two masses. Some tori are approached slowly: 300 transient
 /// revolutions leave 1e-3 of transient in a few points, where f32 and f64 then differ.
+/// Fixed transients, so both backends record the same revolutions (a settle decision is a
+/// threshold: a last-digit difference may move a record by a window, and a torus's
+/// observables then differ by the window's coverage; `settle_decisions_agree` checks those).
 const GRID: &str = r#"
 [laws]
 enabled = ["hertz", "cubic"]
@@ -46,7 +49,8 @@ speed_rad_s = { from = 100, to = 1200, steps = 16 }
 clearance_um = [10, 20, 40, 80]
 mass_kg = [250, 1000]
 [integration]
-transient_revs = 600
+settle = "fixed"
+transient_revs = 576
 record_revs = 64
 [output]
 dir = "unused"
@@ -154,8 +158,9 @@ enabled = ["hertz", "cubic"]
 [axes]
 speed_rad_s = { from = 300, to = 850, steps = 12 }
 [integration]
-transient_revs = 300
-settle_revs = 100
+settle = "fixed"
+transient_revs = 320
+settle_revs = 96
 record_revs = 32
 [output]
 dir = "unused"
@@ -187,7 +192,8 @@ enabled = ["hertz", "cubic"]
 [axes]
 speed_rad_s = [250, 450, 900]
 [integration]
-transient_revs = 2400
+settle = "fixed"
+transient_revs = 2432
 record_revs = 64
 [output]
 dir = "unused"
@@ -197,6 +203,34 @@ dir = "unused"
     let (worst, n, _) = compare(&run(&spec, &g), &cpu, &sensitive);
     eprintln!("2464-revolution f32 run: worst relative difference {worst:.2e} over {n} points");
     assert!(n >= 3 && worst < 1e-3, "worst {worst:.3e} over {n}");
+}
+
+#[test]
+fn settle_decisions_agree() {
+    // Detected settling on both backends (f64 kernel): the same points settle, most after the
+    // same number of windows, and their λ1 agree within the CPU's standard error.
+    let Some(g) = gpu(Precision::F64) else { return };
+    let spec = spec(
+        r#"
+[laws]
+enabled = ["hertz", "cubic"]
+[axes]
+speed_rad_s = { from = 200, to = 900, steps = 8 }
+[integration]
+transient_revs = 64
+record_revs = 32
+[output]
+dir = "unused"
+"#,
+    );
+    let (gr, cr) = (run(&spec, &g), run(&spec, &CpuBackend));
+    let same = gr.iter().zip(&cr).filter(|(a, b)| a.settle_revs == b.settle_revs).count();
+    assert!(same * 10 >= cr.len() * 8, "{same} of {} settle after the same revolutions", cr.len());
+    for (a, b) in gr.iter().zip(&cr).filter(|(a, b)| a.settle_revs == b.settle_revs) {
+        let (la, lb) =
+            (a.lyapunov.as_ref().unwrap().largest().unwrap(), b.lyapunov.as_ref().unwrap().largest().unwrap());
+        assert!((la.0 - lb.0).abs() <= lb.1.max(1e-6), "λ1 gpu {la:?} cpu {lb:?}");
+    }
 }
 
 #[test]
