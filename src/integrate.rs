@@ -1,5 +1,5 @@
 //! The f64 reference integrator: fixed-step RK4 with time counted in shaft revolutions and an
-//! integer number of steps per revolution (MODEL.md §6).
+//! integer number of steps per revolution (docs/model.md §6).
 
 use crate::lyapunov::renormalize;
 use crate::model::rhs::rk4_step_tangent;
@@ -100,7 +100,7 @@ pub struct Trajectory {
     pub rev: u64,
     /// Shaft speed, rad/s.
     speed_rad_s: f64,
-    /// Tangent vectors carried with the state (0, 1 or 4; MODEL.md §7), renormalised at the
+    /// Tangent vectors carried with the state (0, 1 or 4; docs/model.md §7), renormalised at the
     /// end of every revolution.
     pub tangents: Vec<State<f64>>,
     /// `ln` growth of each tangent vector per revolution since last taken (revolution-major).

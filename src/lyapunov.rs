@@ -1,4 +1,4 @@
-//! Lyapunov exponents from tangent vectors (MODEL.md §7): the initial basis, the
+//! Lyapunov exponents from tangent vectors (docs/model.md §7): the initial basis, the
 //! once-per-revolution renormalisation (Benettin; modified Gram–Schmidt QR for the spectrum)
 //! and the estimate with its block-average standard error. Every backend renormalises with
 //! these formulas (the WGSL kernel mirrors [`renormalize`]) and hands the log growths to

@@ -60,7 +60,7 @@ pub fn eq3_ball_count_matching_hertz(cb_bearing: f64, ball_diameter_mm: f64) -> 
 pub fn static_report(bearing: &Bearing, out_dir: &Path) -> Result<String> {
     let nb = bearing.n_balls;
     let mut t = String::new();
-    writeln!(t, "Statics of {nb} balls (paper §2, MODEL.md §3)")?;
+    writeln!(t, "Statics of {nb} balls (paper §2, docs/model.md §3)")?;
     writeln!(t, "\nLoad-share factors S(p) = Σ cos^(p+1)(iθ), θ = 360°/{nb}:")?;
     for p in [1.0, 1.5, 2.0, 3.0] {
         writeln!(t, "  S({p}) = {:.4}", load_share_factor(nb, p))?;

@@ -1,4 +1,4 @@
-//! Statics (paper §2, MODEL.md §3): bearing-level fits to per-ball laws, the Aeroengine Design
+//! Statics (paper §2, docs/model.md §3): bearing-level fits to per-ball laws, the Aeroengine Design
 //! Manual stiffness (paper Eq. 3), and the static equilibrium of the shaft.
 
 use crate::model::{Coeffs, ContactLaw, System};

@@ -33,7 +33,7 @@ fn per_ball_laws_recover_the_paper_to_three_figures_except_the_linear_term() {
         ContactLaw::Cubic { a, b, c } => {
             assert!(three_sig(a, -1.59e14), "ae = {a}");
             assert!(three_sig(b, 3.43e11), "be = {b}");
-            // The linear term comes out c/2 = 3.365e7, not the printed 3.67e7 (MODEL.md §3).
+            // The linear term comes out c/2 = 3.365e7, not the printed 3.67e7 (docs/model.md §3).
             assert!((c - 3.365e7).abs() < 1e3, "c/S(1) = {c}");
             assert!(rel(3.67e7, c) > 0.09 && rel(3.67e7, c) < 0.091, "discrepancy {}", rel(3.67e7, c));
         }

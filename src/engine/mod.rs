@@ -350,7 +350,9 @@ pub fn summarize(
                     steady,
                     failure: raw.failure,
                     max_deformation_m: raw.max_deformation_m,
-                    validity_exceeded: raw.max_deformation_m > job.system.law.validity_limit_m(),
+                    // A failed point makes no claim about its deformation (its observables are empty).
+                    validity_exceeded: raw.failure.is_none()
+                        && raw.max_deformation_m > job.system.law.validity_limit_m(),
                     strobe: raw.strobe,
                     spectra,
                     backend: raw.backend,

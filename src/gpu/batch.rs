@@ -90,7 +90,7 @@ pub struct BatchConfig {
     pub length_unit_m: f64,
     /// Test hook: the device step counter under-reports by this many steps per dispatch.
     pub debug_drop_steps: u32,
-    /// Tangent vectors each lane carries (`LyapunovMode::vectors`: 0, 1 or 4; MODEL.md §7).
+    /// Tangent vectors each lane carries (`LyapunovMode::vectors`: 0, 1 or 4; docs/model.md §7).
     /// With `Off` the kernel holds no tangent code at all.
     pub lyapunov: LyapunovMode,
 }

@@ -98,7 +98,7 @@ fn tangent_code(k: usize) -> Vec<(&'static str, String)> {
         return markers.iter().map(|m| (*m, String::new())).collect();
     }
     let mut load = format!(
-        "    // {k} tangent vector(s) (MODEL.md §7) and the weight 1/ω² of their norm.\n    let tb = lane * {}u;\n    let inv_w2 = real(1.0) / (lp.speed_rad_s * lp.speed_rad_s);\n",
+        "    // {k} tangent vector(s) (docs/model.md §7) and the weight 1/ω² of their norm.\n    let tb = lane * {}u;\n    let inv_w2 = real(1.0) / (lp.speed_rad_s * lp.speed_rad_s);\n",
         4 * k
     );
     let (mut step, mut accept, mut store) = (String::new(), String::new(), String::new());

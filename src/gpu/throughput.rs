@@ -21,7 +21,7 @@ pub struct Throughput {
     pub steps_instances_per_s: f64,
 }
 
-/// The paper's SKF 6312 rotor (MODEL.md §4 defaults, 2δ0 = 20 µm) with `law`.
+/// The paper's SKF 6312 rotor (docs/model.md §4 defaults, 2δ0 = 20 µm) with `law`.
 pub fn reference_instance(law: ContactLaw, speed_rad_s: f64, steps_per_rev: u32) -> GpuInstance {
     GpuInstance::new(&System::paper_default(law), speed_rad_s, steps_per_rev)
 }

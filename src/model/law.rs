@@ -1,4 +1,4 @@
-//! Per-ball contact laws (MODEL.md §2): force, stiffness, potential and declared validity range.
+//! Per-ball contact laws (docs/model.md §2): force, stiffness, potential and declared validity range.
 
 use super::Real;
 use crate::error::{finite, positive, InputError};

@@ -1,4 +1,4 @@
-//! The physics of MODEL.md §1–2, written once and generic over `f32`/`f64`.
+//! The physics of docs/model.md §1–2, written once and generic over `f32`/`f64`.
 
 pub mod bearing;
 pub mod law;

@@ -1,4 +1,4 @@
-//! Right-hand side of the equations of motion (MODEL.md §1), generic over precision.
+//! Right-hand side of the equations of motion (docs/model.md §1), generic over precision.
 
 use super::{ContactLaw, Real, System};
 
@@ -115,7 +115,7 @@ impl<T: Real> Coeffs<T> {
     }
 
     /// Time derivative of `state` and of `K` tangent vectors `ξ = [δx, δy, δvx, δvy]` (m, m/s)
-    /// at phases `ph`, and the largest ball deformation in m (MODEL.md §7).
+    /// at phases `ph`, and the largest ball deformation in m (docs/model.md §7).
     ///
     /// The tangent obeys `ξ' = J ξ` with `J = [[0, I], [−K/m, −(c/m) I]]`, `K` the bearing
     /// stiffness at the state: `Σ Q'(δ_j) [cos², cos·sin; cos·sin, sin²]` over the balls in
@@ -189,7 +189,7 @@ pub fn rk4_step<T: Real>(
 
 /// One RK4 step of the state and of `K` tangent vectors carried with it: RK4 applied to the
 /// augmented system, so the tangents advance by exactly the derivative of the RK4 map of the
-/// state (MODEL.md §7). The state part is bit-for-bit [`rk4_step`]'s.
+/// state (docs/model.md §7). The state part is bit-for-bit [`rk4_step`]'s.
 #[inline(always)]
 pub fn rk4_step_tangent<T: Real, const K: usize>(
     co: &Coeffs<T>,

@@ -21,7 +21,7 @@ pub struct Rotor {
 }
 
 impl Default for Rotor {
-    /// MODEL.md §4 starting values: 500 kg, 5000 N·s/m, e = 20 µm, g = 9.81 m/s².
+    /// docs/model.md §4 starting values: 500 kg, 5000 N·s/m, e = 20 µm, g = 9.81 m/s².
     fn default() -> Self {
         Rotor { mass_kg: 500.0, damping_n_s_per_m: 5000.0, eccentricity_m: 20e-6, gravity_m_s2: STANDARD_GRAVITY_M_S2 }
     }
@@ -38,7 +38,7 @@ pub struct System {
 }
 
 impl System {
-    /// The paper's bearing with MODEL.md §4 defaults and clearance `2δ0 = 20 µm`.
+    /// The paper's bearing with docs/model.md §4 defaults and clearance `2δ0 = 20 µm`.
     pub fn paper_default(law: ContactLaw) -> Self {
         System { bearing: Bearing::SKF_6312, law, rotor: Rotor::default(), radial_clearance_m: 20e-6 }
     }

@@ -6,7 +6,7 @@
 //! to recorded revolution `i`), the largest Lyapunov exponent `λ1` with its standard error `σ`
 //! (1/s, or `None` when exponents are off), the spectra of `x` and `y` over the record window,
 //! whether the steady state was detected, and the non-integer forcing orders (× shaft speed;
-//! `Nb κ` = 3.0789 for the SKF 6312). Physics the rule relies on (MODEL.md §7): the
+//! `Nb κ` = 3.0789 for the SKF 6312). Physics the rule relies on (docs/model.md §7): the
 //! variational equation is `ξ'' + (c/m) ξ' + K(t) ξ / m = 0` with `K` symmetric, so
 //! `λ1 ≥ −c/(2m)`, a regular response has `λ1 = −c/(2m) < 0` and chaos has `λ1 > 0`; the forcing
 //! has two incommensurate frequencies (1× and `Nb κ`), so regular non-periodic motion is a
@@ -35,7 +35,7 @@
 //!    P-k orbit: **TorusAround(k)** (**Torus** for `k = 1`; `k` is combined with the spectral
 //!    order of step 5 as there). Otherwise **Period(k)** — including when `λ1` is known but
 //!    not below `−σ`: a finite section is strong evidence, and over a short record the
-//!    finite-time `λ1` of a stable orbit can come out near or above 0 (MODEL.md §7).
+//!    finite-time `λ1` of a stable orbit can come out near or above 0 (docs/model.md §7).
 //! 4. **Curve test** — `k_geo`, the smallest `k` in 1..=8 for which each of the `k` islands
 //!    (with at least `curve_min_island_points` = 24 points each) traces one closed curve, by
 //!    any of:
