@@ -1,4 +1,4 @@
-//! Tests of the GPU core against a small plain-Rust f64 reference of the integration contract (to be replaced by the crate's CPU reference), plus layout, validation, sizing and health checks.
+//! Tests of the GPU core against the crate's f64 reference integrator (observables, tangent vectors, log growths and exponents), plus layout, validation, sizing, lane retention and health checks.
 
 use std::sync::{Arc, OnceLock};
 
@@ -35,6 +35,27 @@ mod reference {
         run_with_tangents(p, kappa, samples_per_rev, state, Vec::new(), r0, transient, record).0
     }
 
+    /// The system of an instance (SKF 6312 geometry with the instance's ball count).
+    pub fn system(p: &GpuInstance) -> System {
+        System {
+            bearing: Bearing { n_balls: p.n_balls, ..Bearing::SKF_6312 },
+            law: p.law,
+            rotor: Rotor {
+                mass_kg: p.mass_kg,
+                damping_n_s_per_m: p.damping_n_s_per_m,
+                eccentricity_m: p.eccentricity_m,
+                gravity_m_s2: p.gravity_m_s2,
+            },
+            radial_clearance_m: 2.0 * p.half_clearance_m,
+        }
+    }
+
+    /// The static equilibrium of an instance at rest (the engine's start state).
+    pub fn equilibrium(p: &GpuInstance) -> [f64; 4] {
+        let eq = crate::statics::equilibrium(&system(p), 0.0).expect("an equilibrium");
+        [eq.x_m, eq.y_m, 0.0, 0.0]
+    }
+
     /// [`run`] carrying the tangent vectors `tangents` (log growths of the record revolutions
     /// in `log_growth`), and the tangent vectors at the end.
     #[allow(clippy::too_many_arguments)]
@@ -48,19 +69,8 @@ mod reference {
         transient: u64,
         record: u64,
     ) -> (LaneResult, Vec<[f64; 4]>) {
-        let bearing = Bearing { n_balls: p.n_balls, ..Bearing::SKF_6312 };
-        assert_eq!(kappa, bearing.cage_ratio(), "the reference uses the SKF 6312 cage ratio");
-        let system = System {
-            bearing,
-            law: p.law,
-            rotor: Rotor {
-                mass_kg: p.mass_kg,
-                damping_n_s_per_m: p.damping_n_s_per_m,
-                eccentricity_m: p.eccentricity_m,
-                gravity_m_s2: p.gravity_m_s2,
-            },
-            radial_clearance_m: 2.0 * p.half_clearance_m,
-        };
+        let system = system(p);
+        assert_eq!(kappa, system.bearing.cage_ratio(), "the reference uses the SKF 6312 cage ratio");
         let mut t = Trajectory::new(&system, p.speed_rad_s, p.steps_per_rev, state);
         t.rev = r0;
         t.tangents = tangents;
@@ -635,5 +645,224 @@ fn a_million_lanes_run_in_sub_batches() {
     for i in [0, z.lanes_per_sub_batch - 1, z.lanes_per_sub_batch, n - 1] {
         assert_eq!(g[i].device_steps, 8);
         assert!(rel(g[i].final_state[1], r.final_state[1], 1e-6) < 1e-9, "lane {i}");
+    }
+}
+
+// ---------------------------------------------------------------- tangent vectors
+
+use crate::lyapunov::{estimate, initial_tangents, LyapunovMode};
+
+/// Regular points of both laws (m = 500 kg, c = 5000 N·s/m, e = 20 µm): Hertz at 500 rad/s
+/// and cubic at 300 rad/s with 2δ0 = 20 µm settle on tori (λ1 ≈ −5/s).
+fn regular_points() -> Vec<GpuInstance> {
+    vec![instance(HERTZ, 500.0), instance(CUBIC, 300.0)]
+}
+
+/// Chaotic points of both laws: 1000 rad/s with 2δ0 = 40 µm (`sweeps/quick.toml` on the CPU:
+/// λ1 = 27 ± 8/s and 22 ± 7/s over 64 revolutions).
+fn chaotic_points() -> Vec<GpuInstance> {
+    [HERTZ, CUBIC].map(|law| GpuInstance { half_clearance_m: 20e-6, ..instance(law, 1000.0) }).to_vec()
+}
+
+fn tangent_config(p: Precision, mode: LyapunovMode) -> BatchConfig {
+    BatchConfig { lyapunov: mode, ..config(p, 0) }
+}
+
+/// The exponents (1/s) and their standard errors of a lane's log growths.
+fn exponents(growth: &[f64], k: usize, p: &GpuInstance) -> (Vec<f64>, Vec<f64>) {
+    let e = estimate(growth, k, std::f64::consts::TAU / p.speed_rad_s).expect("log growths");
+    (e.exponents_per_s, e.stderr_per_s)
+}
+
+/// `|a − b| / max(|b|, floor)`, worst over pairs.
+fn worst_rel(a: &[f64], b: &[f64], floor: f64) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).map(|(x, y)| (x - y).abs() / y.abs().max(floor)).fold(0.0, f64::max)
+}
+
+#[test]
+fn f64_log_growths_and_exponents_match_the_reference() {
+    let Some(c) = ctx_f64() else { return };
+    // A chaotic point amplifies the 1e-16 differences of the phases by e^(λ1 t): 24 revolutions
+    // (0.15 s) from the equilibrium keep them far below the tolerance.
+    for (inst, tr, rec) in [(regular_points(), 16, 48), (chaotic_points(), 0, 24)] {
+        let st: Vec<[f64; 4]> = inst.iter().map(reference::equilibrium).collect();
+        for mode in [LyapunovMode::Largest, LyapunovMode::Spectrum] {
+            let k = mode.vectors();
+            let mut b = GpuBatch::new(c.clone(), &inst, &st, tangent_config(Precision::F64, mode)).unwrap();
+            let g = b.run(tr, rec).unwrap();
+            let tangents = b.tangents().unwrap();
+            let (mut wg, mut wl, mut wt) = (0.0f64, 0.0f64, 0.0f64);
+            for (i, p) in inst.iter().enumerate() {
+                let t0 = initial_tangents(k, p.speed_rad_s);
+                let (r, rt) = reference::run_with_tangents(p, KAPPA, 0, st[i], t0, 0, tr, rec);
+                assert_eq!(g[i].log_growth.len(), rec as usize * k);
+                // Per revolution: relative to the growth, floored at 0.01 (a growth rate of 1/s
+                // over 10 ms), so growths near 0 are held to 1e-11 absolute.
+                let dg = worst_rel(&g[i].log_growth, &r.log_growth, 1e-2);
+                let (gl, gs) = exponents(&g[i].log_growth, k, p);
+                let (cl, cs) = exponents(&r.log_growth, k, p);
+                // Exponents and standard errors: relative, or 1e-9/s absolute.
+                let dl = worst_rel(&gl, &cl, 1.0).max(worst_rel(&gs, &cs, 1.0));
+                // End tangent vectors, relative to the weighted norm (1 after renormalising).
+                let w = p.speed_rad_s;
+                let dt = tangents[i]
+                    .iter()
+                    .flatten()
+                    .zip(rt.iter().flatten())
+                    .enumerate()
+                    .map(|(q, (a, b))| (a - b).abs() / if q % 4 < 2 { 1.0 } else { w })
+                    .fold(0.0, f64::max);
+                eprintln!(
+                "{mode:?} lane {i} ({} {} rad/s): λ = {cl:.4?} ± {cs:.3?} /s; gpu-cpu: growth {dg:.1e}, exponents {dl:.1e}, tangents {dt:.1e}",
+                p.law.name(),
+                p.speed_rad_s
+            );
+                assert!(dg < 1e-9 && dl < 1e-9 && dt < 1e-9, "lane {i}: {dg:e} {dl:e} {dt:e}");
+                if k == 4 {
+                    let (gsum, csum) = (gl.iter().sum::<f64>(), cl.iter().sum::<f64>());
+                    assert!((gsum - csum).abs() < 1e-9, "lane {i}: sum {gsum} vs {csum}");
+                    // Liouville: −2c/m = −20/s, up to the RK4 map's O(ωn (ωn h)^4) (MODEL.md §7).
+                    assert!((csum + 20.0).abs() < 0.2, "lane {i}: sum of exponents {csum}");
+                }
+                (wg, wl, wt) = (wg.max(dg), wl.max(dl), wt.max(dt));
+            }
+            eprintln!("{mode:?}: worst gpu-cpu: growth {wg:.1e}, exponents {wl:.1e}, tangents {wt:.1e}");
+        }
+    }
+}
+
+#[test]
+fn f32_exponents_agree_with_the_reference_within_its_standard_error() {
+    let Some(c) = ctx() else { return };
+    let (tr, rec) = (32, 128);
+    // λ1 on the regular points, and the spectrum's sum (a property of the RK4 map alone, so
+    // round-off cannot move it far even where the trajectory itself is chaotic) on all.
+    for (inst, mode) in [(regular_points(), LyapunovMode::Largest), (chaotic_points(), LyapunovMode::Spectrum)] {
+        let k = mode.vectors();
+        let st: Vec<[f64; 4]> = inst.iter().map(reference::equilibrium).collect();
+        let mut b = GpuBatch::new(c.clone(), &inst, &st, tangent_config(Precision::F32, mode)).unwrap();
+        let g = b.run(tr, rec).unwrap();
+        for (i, p) in inst.iter().enumerate() {
+            let t0 = initial_tangents(k, p.speed_rad_s);
+            let (r, _) = reference::run_with_tangents(p, KAPPA, 0, st[i], t0, 0, tr, rec);
+            let (gl, _) = exponents(&g[i].log_growth, k, p);
+            let (cl, cs) = exponents(&r.log_growth, k, p);
+            let (gsum, csum) = (gl.iter().sum::<f64>(), cl.iter().sum::<f64>());
+            eprintln!(
+                "f32 {mode:?} {} {} rad/s: λ1 gpu {:.5} cpu {:.5} ± {:.3} (|Δ| = {:.2e} = {:.3} stderr); sum gpu {gsum:.6} cpu {csum:.6}",
+                p.law.name(),
+                p.speed_rad_s,
+                gl[0],
+                cl[0],
+                cs[0],
+                (gl[0] - cl[0]).abs(),
+                (gl[0] - cl[0]).abs() / cs[0]
+            );
+            if mode == LyapunovMode::Largest {
+                // Within the CPU's standard error plus 0.05/s; on these tori f32 is in fact
+                // within 1e-5/s (measured 2e-6/s), held here to 1e-3/s.
+                assert!((gl[0] - cl[0]).abs() < cs[0] + 0.05, "{i}: λ1 {} vs {} ± {}", gl[0], cl[0], cs[0]);
+                assert!((gl[0] - cl[0]).abs() < 1e-3, "{i}: λ1 {} vs {}", gl[0], cl[0]);
+            } else {
+                // Measured 3e-5/s.
+                assert!((gsum - csum).abs() < 1e-3, "{i}: sum {gsum} vs {csum}");
+            }
+        }
+    }
+}
+
+#[test]
+fn tangents_carry_over_a_speed_change_and_restarted_lanes_start_afresh() {
+    let Some(c) = ctx_f64() else { return };
+    let inst = regular_points();
+    let st: Vec<[f64; 4]> = inst.iter().map(reference::equilibrium).collect();
+    let mut b = GpuBatch::new(c, &inst, &st, tangent_config(Precision::F64, LyapunovMode::Largest)).unwrap();
+    let g1 = b.run(20, 4).unwrap();
+    let t1 = b.tangents().unwrap();
+    // Continuation: new speeds, the state and the tangent vectors carry on.
+    let new_w: Vec<f64> = inst.iter().map(|p| p.speed_rad_s + 37.0).collect();
+    b.set_speeds(&new_w).unwrap();
+    let g2 = b.run(0, 10).unwrap();
+    for (i, p) in inst.iter().enumerate() {
+        let q = GpuInstance { speed_rad_s: new_w[i], ..*p };
+        let (r, _) = reference::run_with_tangents(&q, KAPPA, 0, g1[i].final_state, t1[i].clone(), 24, 0, 10);
+        let d = worst_rel(&g2[i].log_growth, &r.log_growth, 1e-2);
+        assert!(d < 1e-9, "lane {i}: {d:e}");
+        // Fresh tangents would give another first growth: the carried ones were used.
+        let (fresh, _) = reference::run_with_tangents(
+            &q,
+            KAPPA,
+            0,
+            g1[i].final_state,
+            initial_tangents(1, q.speed_rad_s),
+            24,
+            0,
+            10,
+        );
+        assert!((fresh.log_growth[0] - r.log_growth[0]).abs() > 1e-3);
+    }
+    // Restart lane 1 from its equilibrium: fresh tangents at its speed, lane 0 untouched.
+    let before = b.tangents().unwrap();
+    b.restart_lanes(&[1], &[st[1]]).unwrap();
+    let after = b.tangents().unwrap();
+    assert_eq!(after[0], before[0]);
+    assert_eq!(after[1], initial_tangents(1, new_w[1]));
+    let g3 = b.run(0, 6).unwrap();
+    let q = GpuInstance { speed_rad_s: new_w[1], ..inst[1] };
+    let (r, _) = reference::run_with_tangents(&q, KAPPA, 0, st[1], initial_tangents(1, q.speed_rad_s), 34, 0, 6);
+    assert!(worst_rel(&g3[1].log_growth, &r.log_growth, 1e-2) < 1e-9);
+    assert!(worst_rel(&g3[1].final_state, &r.final_state, 1e-6) < 1e-9);
+    assert!(b.restart_lanes(&[2], &[st[0]]).is_err());
+    assert!(b.set_tangents(&[vec![[1.0; 4]; 2], vec![[1.0; 4]]]).is_err());
+}
+
+#[test]
+fn retained_lanes_go_on_bit_for_bit() {
+    let Some(c) = ctx() else { return };
+    let inst = sweep(7);
+    let st = start_states(inst.len());
+    let mut cfg = tangent_config(Precision::F32, LyapunovMode::Largest);
+    cfg.record_samples_per_rev = 4;
+    cfg.max_lanes_per_sub_batch = Some(3);
+    let mut whole = GpuBatch::new(c.clone(), &inst, &st, cfg.clone()).unwrap();
+    let mut part = GpuBatch::new(c, &inst, &st, cfg).unwrap();
+    assert_eq!(part.sizing().sub_batches, 3);
+    assert_eq!(whole.run(10, 3).unwrap(), part.run(10, 3).unwrap());
+    let keep = [0, 2, 5, 6];
+    part.retain(&keep).unwrap();
+    assert_eq!((part.len(), part.sizing().sub_batches), (4, 2));
+    assert_eq!(part.instances(), keep.map(|i| inst[i]).as_slice());
+    let a = whole.run(0, 5).unwrap();
+    let b = part.run(0, 5).unwrap();
+    assert_eq!(b.len(), keep.len());
+    for (j, &i) in keep.iter().enumerate() {
+        assert_eq!(b[j], a[i], "kept lane {j} (was {i})");
+        assert_eq!(b[j].log_growth.len(), 5);
+    }
+    let (ta, tb) = (whole.tangents().unwrap(), part.tangents().unwrap());
+    assert_eq!(tb, keep.map(|i| ta[i].clone()).to_vec());
+    assert_eq!(part.revolutions_done(), whole.revolutions_done());
+    // Down to one lane, then to none.
+    part.retain(&[3]).unwrap();
+    assert_eq!(part.run(0, 2).unwrap()[0], whole.run(0, 2).unwrap()[6]);
+    assert!(part.retain(&[1]).is_err());
+    part.retain(&[]).unwrap();
+    assert!(part.run(0, 1).unwrap().is_empty());
+    assert!(whole.retain(&[2, 1]).is_err());
+}
+
+#[test]
+fn memory_plan_counts_the_tangent_buffers() {
+    let limits = wgpu::Limits::default();
+    let plan = |mode| memory_plan(&limits, 100_000, &tangent_config(Precision::F64, mode), 256).unwrap();
+    let (z0, b0) = plan(LyapunovMode::Off);
+    for mode in [LyapunovMode::Largest, LyapunovMode::Spectrum] {
+        let k = mode.vectors() as u64;
+        let (z, b) = plan(mode);
+        assert_eq!(z, z0);
+        // 4 K reals per lane, and K reals per (lane, record slot) where the Poincaré record holds 4.
+        let lanes = z.lanes_per_sub_batch as u64;
+        assert_eq!(b - b0, lanes * 4 * k * 8 + (z.record_buffer_bytes / 4 * k).next_multiple_of(16));
     }
 }
