@@ -1,6 +1,7 @@
-//! The WGSL backend against the f64 CPU reference on steady-state observables (issue: GPU
-//! backend). Runs on any adapter; on a machine without one the tests say they were skipped,
-//! unless SWEEP_GPU_REQUIRE_ADAPTER=1 (CI) makes that a failure.
+//! The WGSL backend against the f64 CPU reference on steady-state observables and Lyapunov
+//! exponents, and with and without compaction of done lanes (issue: GPU backend). Runs on any
+//! adapter; on a machine without one the tests say they were skipped, unless
+//! SWEEP_GPU_REQUIRE_ADAPTER=1 (CI) makes that a failure.
 
 mod common;
 use common::*;
@@ -67,7 +68,16 @@ fn axis_error(a: &AxisObservables, b: &AxisObservables) -> f64 {
     .fold(0.0, f64::max)
 }
 
-/// Compares GPU with CPU results, skipping points labelled chaotic or undetermined and the
+/// Whether a point has a steady state on both backends: labelled neither chaotic, undetermined
+/// nor unsettled. An unsettled point at these settings is one whose running λ1 was positive
+/// after 256 revolutions (a chaotic transient, or chaos): the 1e-16 differences of the two
+/// backends' round-off grow there into different records (MODEL.md §6).
+fn steady(g: &PointResult, c: &PointResult) -> bool {
+    let unclear = |m: Motion| matches!(m, Motion::Chaotic | Motion::Undetermined | Motion::Unsettled);
+    matches!((g.steady, c.steady), (Some(gs), Some(cs)) if !unclear(gs.motion) && !unclear(cs.motion))
+}
+
+/// Compares GPU with CPU results, skipping points without a steady state ([`steady`]) and the
 /// `sensitive` ones; returns (worst error, points compared, points skipped).
 fn compare(gpu: &[PointResult], cpu: &[PointResult], sensitive: &[bool]) -> (f64, usize, usize) {
     assert_eq!(gpu.len(), cpu.len());
@@ -76,8 +86,7 @@ fn compare(gpu: &[PointResult], cpu: &[PointResult], sensitive: &[bool]) -> (f64
         assert_eq!(g.job.point, c.job.point);
         assert_eq!(g.failure, c.failure, "failure flags differ at {:?}", c.job.point);
         let (Some(gs), Some(cs)) = (g.steady, c.steady) else { continue };
-        let unclear = |m: Motion| matches!(m, Motion::Chaotic | Motion::Undetermined);
-        if unclear(cs.motion) || unclear(gs.motion) || sens {
+        if !steady(g, c) || sens {
             skipped += 1;
             continue;
         }
@@ -85,6 +94,23 @@ fn compare(gpu: &[PointResult], cpu: &[PointResult], sensitive: &[bool]) -> (f64
         n += 1;
     }
     (worst, n, skipped)
+}
+
+/// λ1 of the points [`compare`] compares: (worst |Δλ1| in units of the CPU's standard error,
+/// points within 1e-9 (relative, or 1e-9/s absolute), points compared).
+fn lyapunov_agreement(gpu: &[PointResult], cpu: &[PointResult], sensitive: &[bool]) -> (f64, usize, usize) {
+    let (mut worst, mut exact, mut n) = (0.0f64, 0, 0);
+    for ((g, c), &sens) in gpu.iter().zip(cpu).zip(sensitive) {
+        if !steady(g, c) || sens {
+            continue;
+        }
+        let lambda = |r: &PointResult| r.lyapunov.as_ref().and_then(|e| e.largest()).expect("λ1 on both backends");
+        let ((gl, _), (cl, cs)) = (lambda(g), lambda(c));
+        worst = worst.max((gl - cl).abs() / cs);
+        exact += ((gl - cl).abs() <= 1e-9 * cl.abs().max(1.0)) as usize;
+        n += 1;
+    }
+    (worst, exact, n)
 }
 
 /// The CPU reference of `spec`, and for each point whether its observables move by more than
@@ -121,14 +147,19 @@ fn f32_kernel_matches_the_f64_reference_on_256_points() {
     let spec = spec(GRID);
     assert_eq!(spec.n_points(), 256);
     let (cpu, sensitive) = reference(&spec);
-    let (worst, n, skipped) = compare(&run(&spec, &g), &cpu, &sensitive);
+    let gpu = run(&spec, &g);
+    let (worst, n, skipped) = compare(&gpu, &cpu, &sensitive);
+    let (lw, _, _) = lyapunov_agreement(&gpu, &cpu, &sensitive);
     eprintln!(
         "f32 GPU vs f64 CPU: worst relative difference {worst:.2e} over {n} points; {skipped} excluded \
-         (chaotic/undetermined, or sensitive to a 1e-7 change of g: {} of 256)",
+         (chaotic/undetermined/unsettled, or sensitive to a 1e-7 change of g: {} of 256); \
+         worst |Δλ1| {lw:.3} CPU standard errors",
         sensitive.iter().filter(|s| **s).count()
     );
     assert!(n >= 160, "too few comparable points: {n}");
     assert!(worst < 1e-3, "worst {worst:.3e}");
+    // The f32 λ1 is the f64 one within its standard error (measured: 0.6 of it at worst).
+    assert!(lw < 1.0, "f32 λ1 off by {lw:.3} standard errors");
 }
 
 #[test]
@@ -136,11 +167,26 @@ fn f64_kernel_matches_the_f64_reference_to_1e_9() {
     let Some(g) = gpu(Precision::F64) else { return };
     let spec = spec(GRID);
     let (cpu, _) = reference(&spec);
-    let (worst, n, skipped) = compare(&run(&spec, &g), &cpu, &vec![false; cpu.len()]);
+    let gpu = run(&spec, &g);
+    let all = vec![false; cpu.len()];
+    let (worst, n, skipped) = compare(&gpu, &cpu, &all);
+    let (lw, exact, ln) = lyapunov_agreement(&gpu, &cpu, &all);
     eprintln!(
-        "f64 GPU vs f64 CPU: worst relative difference {worst:.2e} over {n} points; {skipped} chaotic/undetermined excluded"
+        "f64 GPU vs f64 CPU: worst relative difference {worst:.2e} over {n} points; {skipped} \
+         chaotic/undetermined/unsettled excluded; λ1 within 1e-9 at {exact} of {ln}, worst |Δλ1| {lw:.2e} CPU standard errors"
     );
+    assert!(n >= 180, "too few comparable points: {n}");
     assert!(worst < 1e-9, "worst {worst:.3e}");
+    for (g, c) in gpu.iter().zip(&cpu).filter(|(g, c)| steady(g, c)) {
+        assert_eq!(g.settle_revs, c.settle_revs, "the settler decided alike at {:?}", c.job.point);
+    }
+    // λ1 to 1e-9 wherever the tangent direction remembers no chaotic transient: on a torus whose
+    // exponents are degenerate (λ1 = λ2 = −c/2m) the direction does not converge, so one that a
+    // chaotic transient scattered differently on the two backends stays different (measured: 6
+    // of 189 points, up to 1.3e-4 relative). Everywhere within a small part of the CPU's error
+    // (measured: 4e-4 of it).
+    assert!(exact as f64 >= 0.95 * ln as f64, "λ1 within 1e-9 at only {exact} of {ln} points");
+    assert!(lw < 1e-2, "λ1 off by {lw:.2e} standard errors");
 }
 
 #[test]
@@ -219,4 +265,111 @@ dir = "unused"
     g.max_lanes_per_sub_batch = Some(7);
     let split = run(&spec, &g);
     assert_eq!(whole, split);
+}
+
+#[test]
+fn f64_kernel_gives_the_cpu_lyapunov_spectrum() {
+    let Some(g) = gpu(Precision::F64) else { return };
+    // Tori of both laws reached without a chaotic transient.
+    let spec = spec(
+        r#"
+[laws]
+enabled = ["hertz", "cubic"]
+[axes]
+speed_rad_s = [200, 350, 500]
+[integration]
+transient_revs = 128
+record_revs = 64
+lyapunov = "spectrum"
+[output]
+dir = "unused"
+"#,
+    );
+    let (gr, cr) = (run(&spec, &g), run(&spec, &CpuBackend));
+    let mut worst = 0.0f64;
+    for (a, b) in gr.iter().zip(&cr) {
+        assert_eq!(a.settle_revs, b.settle_revs, "{:?}", b.job.point);
+        assert!(b.settled, "{:?} settles", b.job.point);
+        let (ga, ca) = (a.lyapunov.as_ref().unwrap(), b.lyapunov.as_ref().unwrap());
+        assert_eq!(ca.exponents_per_s.len(), 4);
+        let pairs =
+            ga.exponents_per_s.iter().zip(&ca.exponents_per_s).chain(ga.stderr_per_s.iter().zip(&ca.stderr_per_s));
+        for (x, y) in pairs {
+            // Relative, or 1e-9/s absolute.
+            let d = (x - y).abs() / y.abs().max(1.0);
+            assert!(d < 1e-9, "{:?}: {x} vs {y}", b.job.point);
+            worst = worst.max(d);
+        }
+        // Liouville: the four sum to −2c/m = −20/s (up to the RK4 map's error, MODEL.md §7).
+        let sum: f64 = ga.exponents_per_s.iter().sum();
+        assert!((sum + 20.0).abs() < 0.05, "{:?}: sum {sum}", b.job.point);
+        eprintln!(
+            "{} {} rad/s: λ = {:.4?} /s, sum {sum:.5}",
+            b.job.system.law.name(),
+            b.job.point.speed_rad_s,
+            ca.exponents_per_s
+        );
+    }
+    eprintln!("f64 GPU vs CPU spectrum: worst relative difference {worst:.1e} over {} points", cr.len());
+}
+
+/// Runs `spec` on `g` with and without compaction: the results, and the lane-windows each run
+/// dispatched.
+fn with_and_without_compaction(spec: &sweep_gpu::spec::Spec, g: &mut GpuBackend) -> [(Vec<PointResult>, u64); 2] {
+    [true, false].map(|compact| {
+        g.compact = compact;
+        let before = g.lane_windows.load(std::sync::atomic::Ordering::Relaxed);
+        let r = run(spec, g);
+        (r, g.lane_windows.load(std::sync::atomic::Ordering::Relaxed) - before)
+    })
+}
+
+#[test]
+fn dropping_done_lanes_changes_nothing_but_the_work() {
+    let Some(mut g) = gpu(Precision::F32) else { return };
+    // Independent points settle after 128 to 512 revolutions (windows of 32), and both
+    // continuation branches of both laws take their own time at each speed.
+    let independent = spec(
+        r#"
+[laws]
+enabled = ["hertz", "cubic"]
+[axes]
+speed_rad_s = { from = 300, to = 1000, steps = 8 }
+[integration]
+transient_revs = 128
+max_transient_revs = 512
+record_revs = 32
+[output]
+dir = "unused"
+"#,
+    );
+    let continuation = spec(
+        r#"
+mode = "continuation"
+[laws]
+enabled = ["hertz", "cubic"]
+[axes]
+speed_rad_s = { from = 400, to = 700, steps = 4 }
+[integration]
+transient_revs = 128
+settle_revs = 64
+max_transient_revs = 512
+record_revs = 32
+[output]
+dir = "unused"
+"#,
+    );
+    for (name, spec) in [("independent", independent), ("continuation", continuation)] {
+        let [(packed, packed_work), (idle, idle_work)] = with_and_without_compaction(&spec, &mut g);
+        let mut ends: Vec<u32> = packed.iter().map(|r| r.settle_revs).collect();
+        ends.sort();
+        ends.dedup();
+        eprintln!(
+            "{name}: {} points, settle revolutions {ends:?}; {packed_work} lane-windows with compaction, {idle_work} without",
+            packed.len()
+        );
+        assert!(ends.len() >= 3, "{name}: the points finish at different windows");
+        assert_eq!(packed, idle, "{name}: compaction changed a result");
+        assert!(packed_work < idle_work, "{name}: compaction saved nothing");
+    }
 }
