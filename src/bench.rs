@@ -2,7 +2,7 @@
 //! and points/s of each backend on the paper's 8-ball rotor.
 
 use crate::engine::{cpu::CpuBackend, simd::CpuSimdBackend, Backend, Job, Lane, Schedule};
-use crate::gpu::{measure_throughput, GpuContext, Precision};
+use crate::gpu::{measure_throughput_with, GpuContext, Precision};
 use crate::lyapunov::LyapunovMode;
 use crate::model::{ContactLaw, System};
 use crate::spec::{Direction, Point};
@@ -68,20 +68,22 @@ pub fn cpu(
     })
 }
 
-/// Times the GPU kernel (Hertz) on `instances` lanes of `revolutions` revolutions.
+/// Times the GPU kernel (Hertz) on `instances` lanes of `revolutions` revolutions, carrying the
+/// `lyapunov` tangent vectors.
 pub fn gpu(
     ctx: Arc<GpuContext>,
     precision: Precision,
+    lyapunov: LyapunovMode,
     instances: usize,
     revolutions: u64,
     steps_per_rev: u32,
 ) -> anyhow::Result<Measurement> {
     let name = ctx.summary.name.clone();
-    let t = measure_throughput(ctx, precision, instances, revolutions, steps_per_rev)?;
+    let t = measure_throughput_with(ctx, precision, lyapunov, instances, revolutions, steps_per_rev)?;
     Ok(Measurement {
         backend: format!("gpu {} {}", name, precision.wgsl()),
         law: "hertz",
-        lyapunov: "off",
+        lyapunov: lyapunov.name(),
         instances,
         steps_per_rev,
         revolutions,

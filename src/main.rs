@@ -239,8 +239,11 @@ fn bench_cmd(instances: &[usize], revs: u32, steps_per_rev: u32, which: &str) ->
                     precisions.push(sweep_gpu::gpu::Precision::F64);
                 }
                 for p in precisions {
-                    for &n in instances {
-                        println!("{}", bench::row(&bench::gpu(ctx.clone(), p, n, revs as u64, steps_per_rev)?));
+                    for lyap in [LyapunovMode::Off, LyapunovMode::Largest, LyapunovMode::Spectrum] {
+                        for &n in instances {
+                            let m = bench::gpu(ctx.clone(), p, lyap, n, revs as u64, steps_per_rev)?;
+                            println!("{}", bench::row(&m));
+                        }
                     }
                 }
             }

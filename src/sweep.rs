@@ -3,7 +3,7 @@
 use crate::engine::{self, gpu::GpuBackend, simd::CpuSimdBackend, Backend};
 use crate::error::InputError;
 use crate::gpu::batch::memory_plan;
-use crate::gpu::{measure_throughput, AdapterChoice, BatchConfig, GpuContext};
+use crate::gpu::{measure_throughput_with, AdapterChoice, BatchConfig, GpuContext};
 use crate::lyapunov::LyapunovMode;
 use crate::model::ContactLaw;
 use crate::output::ensure_dir;
@@ -307,19 +307,24 @@ fn gpu_plan(spec: &Spec, lanes: &[engine::Lane], max_steps_per_rev: u32, total_s
         Ok(c) => Arc::new(c),
         Err(e) => return format!("gpu: not available ({e})"),
     };
-    let config = BatchConfig::new(spec.precision, spec.bearing.cage_ratio(), spec.integration.record_samples_per_rev);
+    let lyapunov = spec.integration.lyapunov;
+    let config = BatchConfig {
+        lyapunov,
+        ..BatchConfig::new(spec.precision, spec.bearing.cage_ratio(), spec.integration.record_samples_per_rev)
+    };
     let limits = ctx.device.limits();
     let (sizing, bytes) = match memory_plan(&limits, n_lanes, &config, max_steps_per_rev) {
         Ok(p) => p,
         Err(e) => return format!("gpu {}: cannot run this plan ({e})", ctx.summary.name),
     };
-    let probe = measure_throughput(ctx.clone(), spec.precision, n_lanes.clamp(64, 65536), 2, 64);
+    let probe = measure_throughput_with(ctx.clone(), spec.precision, lyapunov, n_lanes.clamp(64, 65536), 2, 64);
     let estimate = match probe {
         Ok(t) => format!(
-            "estimated {:.1}–{:.1} s at {:.2e} steps/s (probe, plain steps)",
+            "estimated {:.1}–{:.1} s at {:.2e} steps/s (probe, lyapunov = {})",
             total_steps.0 as f64 / t.steps_instances_per_s,
             total_steps.1 as f64 / t.steps_instances_per_s,
-            t.steps_instances_per_s
+            t.steps_instances_per_s,
+            lyapunov.name()
         ),
         Err(e) => format!("probe failed: {e}"),
     };

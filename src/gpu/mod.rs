@@ -1,9 +1,9 @@
-//! GPU compute core: wgpu context, WGSL RK4 kernel (f32/f64), host/device layout, batched runs with on-device observables.
+//! GPU compute core: wgpu context, WGSL RK4 kernel (f32/f64, optional tangent vectors), host/device layout, batched runs with on-device observables and log growths.
 //!
 //! * [`context`]: adapters, device, [`GpuError`].
 //! * [`layout`]: `#[repr(C)]` structs shared with `shaders/rotor.wgsl` (WGSL text generated from them).
-//! * [`shader`]: kernel assembly (precision, ball-loop unrolling) and naga validation.
-//! * [`batch`]: [`GpuBatch`], sub-batching and dispatch sizing, [`LaneResult`].
+//! * [`shader`]: kernel assembly (precision, ball-loop and tangent unrolling) and naga validation.
+//! * [`batch`]: [`GpuBatch`], sub-batching and dispatch sizing, lane retention, [`LaneResult`].
 //! * [`throughput`]: benchmark helper.
 
 pub mod batch;
@@ -18,4 +18,4 @@ mod tests;
 pub use batch::{BatchConfig, CoordStats, GpuBatch, GpuInstance, Health, LaneResult, Sizing};
 pub use context::{list_adapters, AdapterChoice, AdapterSummary, GpuContext, GpuError};
 pub use shader::Precision;
-pub use throughput::{measure_throughput, Throughput};
+pub use throughput::{measure_throughput, measure_throughput_with, Throughput};

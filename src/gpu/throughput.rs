@@ -1,4 +1,4 @@
-//! Throughput helper for benchmarks: RK4 steps·instances per second of a synthetic batch on the device.
+//! Throughput helper for benchmarks: RK4 steps·instances per second of a synthetic batch on the device, with or without tangent vectors.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -6,12 +6,15 @@ use std::time::Instant;
 use super::batch::{BatchConfig, GpuBatch, GpuInstance};
 use super::context::{GpuContext, GpuError};
 use super::shader::Precision;
+use crate::lyapunov::LyapunovMode;
 use crate::model::{Bearing, ContactLaw, System};
 
 /// One throughput measurement.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Throughput {
     pub precision: Precision,
+    /// Tangent vectors carried per lane.
+    pub lyapunov: LyapunovMode,
     pub instances: usize,
     pub revolutions: u64,
     pub steps_per_rev: u32,
@@ -35,6 +38,19 @@ pub fn measure_throughput(
     revolutions: u64,
     steps_per_rev: u32,
 ) -> Result<Throughput, GpuError> {
+    measure_throughput_with(ctx, precision, LyapunovMode::Off, instances, revolutions, steps_per_rev)
+}
+
+/// [`measure_throughput`] with the tangent vectors of `lyapunov` carried (and their log
+/// growths recorded every revolution, as the engine runs).
+pub fn measure_throughput_with(
+    ctx: Arc<GpuContext>,
+    precision: Precision,
+    lyapunov: LyapunovMode,
+    instances: usize,
+    revolutions: u64,
+    steps_per_rev: u32,
+) -> Result<Throughput, GpuError> {
     let law = ContactLaw::PAPER_HERTZ;
     let inst: Vec<GpuInstance> = (0..instances)
         .map(|i| {
@@ -43,11 +59,22 @@ pub fn measure_throughput(
         })
         .collect();
     let states = vec![[0.0, 10e-6, 0.0, 0.0]; instances];
-    let mut batch = GpuBatch::new(ctx, &inst, &states, BatchConfig::new(precision, Bearing::SKF_6312.cage_ratio(), 0))?;
+    let config = BatchConfig { lyapunov, ..BatchConfig::new(precision, Bearing::SKF_6312.cage_ratio(), 0) };
+    let mut batch = GpuBatch::new(ctx, &inst, &states, config)?;
     batch.run(1, 0)?;
+    // With tangent vectors, every revolution is recorded (the engine's windows are records).
+    let (transient, record) = if lyapunov == LyapunovMode::Off { (revolutions, 0) } else { (0, revolutions) };
     let t0 = Instant::now();
-    batch.run(revolutions, 0)?;
+    batch.run(transient, record)?;
     let seconds = t0.elapsed().as_secs_f64();
     let steps = instances as f64 * revolutions as f64 * steps_per_rev as f64;
-    Ok(Throughput { precision, instances, revolutions, steps_per_rev, seconds, steps_instances_per_s: steps / seconds })
+    Ok(Throughput {
+        precision,
+        lyapunov,
+        instances,
+        revolutions,
+        steps_per_rev,
+        seconds,
+        steps_instances_per_s: steps / seconds,
+    })
 }
