@@ -76,7 +76,7 @@ mod reference {
         t.tangents = tangents;
         let empty = CoordStats { min_m: f64::MAX, max_m: -f64::MAX, ..Default::default() };
         let mut out = LaneResult { x: empty, y: empty, ..Default::default() };
-        let stride = if samples_per_rev > 0 { p.steps_per_rev / samples_per_rev } else { 0 };
+        let stride = p.steps_per_rev.checked_div(samples_per_rev).unwrap_or(0);
         let result = t.run(transient, |_| {}).and_then(|()| {
             t.log_growth.clear();
             t.run(record, |v| {
