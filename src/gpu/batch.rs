@@ -383,7 +383,7 @@ fn validate_instances(instances: &[GpuInstance], config: &BatchConfig) -> Result
 ///
 /// Lanes per sub-batch = the largest count such that (a) one 1-D dispatch covers it
 /// (`max_compute_workgroups_per_dimension × WORKGROUP_SIZE`), (b) every per-lane buffer
-/// (`lane_struct_bytes`, and the lane's `16 K` reals of tangent vectors) fits
+/// (`lane_struct_bytes`, and the lane's `4 K` reals of tangent vectors) fits
 /// `max_storage_buffer_binding_size` and `max_buffer_size`, (c) one record slot per lane fits
 /// the record budget (the growth record, K reals per slot, is at most the Poincaré record's 4),
 /// (d) the optional forced cap. Revolutions per
@@ -736,7 +736,7 @@ where
         (lane / per, lane % per)
     }
 
-    /// The tangent vectors of `lanes` (K each), as the device holds them.
+    /// `tangents` (K vectors per lane) as the reals the device holds, checking the count.
     fn tangent_reals(&self, tangents: &[Vec<[f64; 4]>]) -> Result<Vec<R>, GpuError> {
         let mut out = Vec::with_capacity(tangents.len() * 4 * self.k);
         for (i, t) in tangents.iter().enumerate() {
