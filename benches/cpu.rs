@@ -4,12 +4,14 @@
 //! `cargo bench --bench cpu` (release profile); `CPU_BENCH_POINTS` (default 256) and
 //! `CPU_BENCH_REVS` (default 200: half transient, half recorded) size the run;
 //! `CPU_BENCH_ONLY` (e.g. `hertz`, `cubic:8`, `scalar`) narrows it to matching rows;
-//! `CPU_BENCH_ISA` (`avx2`, `baseline`) runs the chunks with narrower vector instructions.
+//! `CPU_BENCH_ISA` (`avx2`, `baseline`) runs the chunks with narrower vector instructions;
+//! `CPU_BENCH_LYAPUNOV` (`largest`, `spectrum`) carries tangent vectors.
 
 use std::time::Instant;
 use sweep_gpu::engine::cpu::CpuBackend;
 use sweep_gpu::engine::simd::{CpuSimdBackend, Isa, WIDTHS};
 use sweep_gpu::engine::{resolve_steps_per_rev, total_steps, Backend, Job, Lane, Schedule};
+use sweep_gpu::lyapunov::LyapunovMode;
 use sweep_gpu::model::{ContactLaw, System};
 use sweep_gpu::spec::{Direction, Point};
 
@@ -59,7 +61,8 @@ fn cpu_time_s() -> Option<f64> {
 /// Best of three runs: steps·instances per wall-clock second, and per CPU second (what the
 /// threads achieve when the machine is shared).
 fn measure(b: &dyn Backend, lanes: &[Lane], s: &Schedule) -> (f64, f64) {
-    let steps = total_steps(lanes, s) as f64;
+    // Fixed transients: the least and the most steps are the same.
+    let steps = total_steps(lanes, s).0 as f64;
     (0..3)
         .map(|_| {
             let (t, c) = (Instant::now(), cpu_time_s());
@@ -77,8 +80,15 @@ fn measure(b: &dyn Backend, lanes: &[Lane], s: &Schedule) -> (f64, f64) {
 
 fn main() {
     let revs = env("CPU_BENCH_REVS", 200);
-    let s =
-        Schedule { transient_revs: revs / 2, settle_revs: 0, record_revs: revs - revs / 2, record_samples_per_rev: 32 };
+    // Fixed transients of one window and a record of one window, no tangent vectors
+    // (`CPU_BENCH_LYAPUNOV=largest|spectrum` adds them).
+    let half = (revs / 2).max(1);
+    let lyapunov = match std::env::var("CPU_BENCH_LYAPUNOV").as_deref() {
+        Ok("largest") => LyapunovMode::Largest,
+        Ok("spectrum") => LyapunovMode::Spectrum,
+        _ => LyapunovMode::Off,
+    };
+    let s = Schedule { window_revs: half, lyapunov, ..Schedule::new(half, 0, half, 32) }.fixed();
     let n = env("CPU_BENCH_POINTS", 256);
     let isa = match std::env::var("CPU_BENCH_ISA").as_deref() {
         Ok("avx2") => Isa::Avx2,
