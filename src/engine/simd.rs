@@ -607,15 +607,23 @@ impl<const L: usize, F: LawLanes<L>, const K: usize> Chunk<L, F, K> {
                 if (F::SKIP_UNTOUCHED || K > 0) && !touch {
                     continue;
                 }
-                for l in b..b + bw {
-                    // Out of contact: force(0) = +0 and a zero stiffness, and adding ±0 leaves
-                    // the sums as they are.
-                    let inside = d[l] > 0.0;
-                    let dl = if inside { d[l] } else { 0.0 };
-                    let f = self.law.force(l, dl);
-                    fx[l] += f * c;
-                    fy[l] += f * s;
-                    if K > 0 {
+                // Out of contact: force(0) = +0 and a zero stiffness, and adding ±0 leaves the
+                // sums as they are. Two loop bodies: with the stiffness folded into the force
+                // loop, LLVM no longer vectorises the plain one (measured: 3× slower).
+                if K == 0 {
+                    for l in b..b + bw {
+                        let dl = if d[l] > 0.0 { d[l] } else { 0.0 };
+                        let f = self.law.force(l, dl);
+                        fx[l] += f * c;
+                        fy[l] += f * s;
+                    }
+                } else {
+                    for l in b..b + bw {
+                        let inside = d[l] > 0.0;
+                        let dl = if inside { d[l] } else { 0.0 };
+                        let f = self.law.force(l, dl);
+                        fx[l] += f * c;
+                        fy[l] += f * s;
                         let kb = if inside { self.law.stiffness(l, dl) } else { 0.0 };
                         kk[0][l] += kb * c * c;
                         kk[1][l] += kb * c * s;
