@@ -8,12 +8,17 @@
 //!    revolution 0. Their records (`record_revs` once-per-revolution states, x and y, and the
 //!    half peak-to-peak) are compared point for point, relative to the half peak-to-peak
 //!    amplitude: the change a 4× longer transient makes, free of the windows' coverage.
+//!    The shifted start can land on another attractor where two coexist (the hard-spring
+//!    hysteresis band): a change above [`OTHER_ATTRACTOR`] is counted as that, not as drift
+//!    (a transient contracting at λ1 ≈ −5/s cannot leave an O(1) drift after 4r revolutions),
+//!    and such points are left out of both comparisons (which favours the fixed transient).
 //! 3. The same test with a fixed transient `T` for every point, for `T` on a doubling ladder:
 //!    the shortest `T` that passes at every point the detection calls settled is the fixed
 //!    transient a user would need; its total revolutions are compared with the detected ones.
 //!
 //! `cargo bench --bench settle`; `SETTLE_BENCH_SPEEDS` (default 50) × `SETTLE_BENCH_CLEARANCES`
-//! (default 10) × 2 laws points. Prints a table for BENCHMARKS.md.
+//! (default 10) × 2 laws points, `SETTLE_BENCH_WINDOW` revolutions per settle window (default:
+//! the spec's for 64 recorded revolutions). Prints the lines BENCHMARKS.md quotes.
 
 use rayon::prelude::*;
 use std::time::Instant;
@@ -21,6 +26,9 @@ use sweep_gpu::engine::cpu::start_state;
 use sweep_gpu::engine::simd::CpuSimdBackend;
 use sweep_gpu::engine::{self, Backend, Job};
 use sweep_gpu::integrate::Trajectory;
+
+/// A relative change above this is another attractor, not drift (module docs).
+const OTHER_ATTRACTOR: f64 = 0.1;
 
 fn env(name: &str, default: usize) -> usize {
     std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
@@ -63,8 +71,11 @@ fn failing<'a>(
     tol: f64,
 ) -> Vec<&'a (&'a Job, &'a engine::Raw)> {
     let t0 = Instant::now();
-    let out: Vec<_> =
-        pts.par_iter().copied().filter(|(job, _)| four_times_change(job, t, record).is_none_or(|c| c > tol)).collect();
+    let out: Vec<_> = pts
+        .par_iter()
+        .copied()
+        .filter(|(job, _)| four_times_change(job, t, record).is_none_or(|c| c > tol && c <= OTHER_ATTRACTOR))
+        .collect();
     println!(
         "  fixed transient {t}: {} settled points change by more than settle_tol ({:.1} s)",
         out.len(),
@@ -75,10 +86,12 @@ fn failing<'a>(
 
 fn main() {
     let (speeds, clearances) = (env("SETTLE_BENCH_SPEEDS", 50), env("SETTLE_BENCH_CLEARANCES", 10));
+    let window = env("SETTLE_BENCH_WINDOW", sweep_gpu::spec::default_window_revs(64) as usize);
     let spec = sweep_gpu::spec::parse(
         &format!(
             "name = \"settle-bench\"\n[axes]\nspeed_rad_s = {{ from = 100, to = 1200, steps = {speeds} }}\n\
-             clearance_um = {{ from = 10, to = 40, steps = {clearances} }}\n[output]\ndir = \"unused\"\n"
+             clearance_um = {{ from = 10, to = 40, steps = {clearances} }}\n[integration]\nsettle_window_revs = {window}\n\
+             [output]\ndir = \"unused\"\n"
         ),
         "settle-bench",
     )
@@ -105,17 +118,41 @@ fn main() {
         .par_iter()
         .map(|(job, raw)| four_times_change(job, raw.settle_revs as u64, record).unwrap_or(f64::INFINITY))
         .collect();
-    let worse = changes.iter().filter(|c| **c > tol).count();
-    let worst = changes.iter().copied().fold(0.0, f64::max);
+    let worse = changes.iter().filter(|c| **c > tol && **c <= OTHER_ATTRACTOR).count();
+    let other = changes.iter().filter(|c| **c > OTHER_ATTRACTOR).count();
+    let bins = [tol, 1e-2, 1e-1, f64::INFINITY];
+    let mut lo = 0.0;
+    for hi in bins {
+        let n = changes.iter().filter(|c| **c > lo && **c <= hi).count();
+        println!("  change in ({lo:.0e}, {hi:.0e}]: {n}");
+        lo = hi;
+    }
+    for ((job, raw), c) in settled.iter().zip(&changes).filter(|(_, c)| **c > tol && **c <= OTHER_ATTRACTOR) {
+        println!(
+            "    {} {:.0} rad/s {:.1} µm: settled after {} revolutions, λ1 {:?}, change {c:.2e}",
+            job.system.law.name(),
+            job.point.speed_rad_s,
+            job.point.clearance_um,
+            raw.settle_revs,
+            raw.lyapunov.as_ref().and_then(|l| l.largest())
+        );
+    }
+    if std::env::var("SETTLE_BENCH_LADDER").as_deref() == Ok("0") {
+        return;
+    }
+    let worst = changes.iter().copied().filter(|c| *c <= OTHER_ATTRACTOR).fold(0.0, f64::max);
     println!(
         "detected: {worse} of {} settled points change by more than settle_tol = {tol:e} under a 4x transient \
-         (worst {worst:.2e}); revolutions integrated {detected_revs} ({:.0} per point)",
-        settled.len(),
+         (worst {worst:.2e}; {other} more reach another attractor from the shifted start); revolutions integrated \
+         {detected_revs} ({:.0} per point)",
+        settled.len() - other,
         detected_revs as f64 / points.len() as f64
     );
     // The shortest fixed transient that passes at every settled point: a doubling ladder, then
     // bisection to 32 revolutions (testing again only the points that failed at the low end).
-    let (mut lo, mut lo_failing) = (0u64, settled.clone());
+    let comparable: Vec<_> =
+        settled.iter().zip(&changes).filter(|(_, c)| **c <= OTHER_ATTRACTOR).map(|(p, _)| *p).collect();
+    let (mut lo, mut lo_failing) = (0u64, comparable);
     let mut hi = 64u64;
     loop {
         let f = failing(&lo_failing, hi, record, tol);

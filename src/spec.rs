@@ -69,13 +69,13 @@ pub const DEFAULT_MAX_TRANSIENT_REVS: u32 = 4096;
 /// Default `settle_tol`.
 pub const DEFAULT_SETTLE_TOL: f64 = 1e-3;
 
-/// Default `settle_window_revs` for `record_revs`: `record_revs` itself up to 64, else its
-/// largest divisor from 16 to 64 (`record_revs` when it has none).
+/// Default `settle_window_revs` for `record_revs`: its largest divisor from 16 to 32 (32
+/// revolutions judged the settle test best in `benches/settle.rs`: as few failures of the 4×
+/// test as 64 and fewer revolutions), else `record_revs` up to 64, else its largest divisor
+/// from 16 to 64, else `record_revs`.
 pub fn default_window_revs(record_revs: u32) -> u32 {
-    if record_revs <= 64 {
-        return record_revs;
-    }
-    (16..=64).rev().find(|w| record_revs % w == 0).unwrap_or(record_revs)
+    let divisor = |hi: u32| (16..=hi).rev().find(|w| record_revs % w == 0);
+    divisor(32).or((record_revs <= 64).then_some(record_revs)).or_else(|| divisor(64)).unwrap_or(record_revs)
 }
 
 /// Integration settings.

@@ -34,7 +34,7 @@ pub fn lyapunov_cost_factor(mode: LyapunovMode) -> f64 {
     }
 }
 const LYAP_LARGEST_COST: f64 = 1.5;
-const LYAP_SPECTRUM_COST: f64 = 2.5;
+const LYAP_SPECTRUM_COST: f64 = 2.3;
 
 /// Estimated CPU wall time of a plan, s, if every point settles at its minimum and if every
 /// point runs to the cap: vectorised and scalar lanes at their rates, with no more cores busy

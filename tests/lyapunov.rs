@@ -150,7 +150,7 @@ fn run_point(law: ContactLaw, speed: f64, clearance_um: f64) -> (engine::Raw, Mo
 #[test]
 fn the_issue_torus_is_a_torus_and_chaos_is_chaotic() {
     // Cubic, 700 rad/s, m = 500 kg, c = 5000 N·s/m, e = 20 µm, 2δ0 = 20 µm: a smooth stable
-    // torus whose section wiggles with the ball-pass phase, once labelled `irregular`.
+    // torus whose section wiggles with the ball-pass phase, once mislabelled by a section-only rule.
     let (raw, motion) = run_point(ContactLaw::PAPER_CUBIC, 700.0, 20.0);
     assert!(raw.settled, "settles (after {} revolutions)", raw.settle_revs);
     let (l1, se) = raw.lyapunov.as_ref().unwrap().largest().unwrap();

@@ -66,11 +66,13 @@ fn defaults_fill_what_is_left_out() {
     assert_eq!((s.clearance_um[0], s.eccentricity_um[0], s.mass_kg[0]), (20.0, 20.0, 500.0));
     assert_eq!(s.integration.steps_per_rev, 256);
     let i = &s.integration;
-    assert_eq!((i.transient_revs, i.settle_revs, i.max_transient_revs, i.settle_window_revs), (64, 32, 4096, 64));
+    assert_eq!((i.transient_revs, i.settle_revs, i.max_transient_revs, i.settle_window_revs), (64, 32, 4096, 32));
     assert_eq!((i.settle_tol, i.settle, i.lyapunov), (1e-3, SettleMode::Detect, LyapunovMode::Largest));
     assert_eq!(parse(&s.to_toml(), "rt.toml").unwrap(), s);
     let long = parse("[axes]\nspeed_rad_s = 300\n[integration]\nrecord_revs = 1000\n", "long.toml").unwrap();
-    assert_eq!(long.integration.settle_window_revs, 50, "the largest divisor of 1000 in 16..=64");
+    assert_eq!(long.integration.settle_window_revs, 25, "the largest divisor of 1000 in 16..=32");
+    let odd = parse("[axes]\nspeed_rad_s = 300\n[integration]\nrecord_revs = 67\n", "odd.toml").unwrap();
+    assert_eq!(odd.integration.settle_window_revs, 67, "a prime record is one window");
 }
 
 #[test]
