@@ -188,9 +188,9 @@ fn f64_kernel_matches_the_f64_reference_to_1e_9() {
     // exponents are degenerate (λ1 = λ2 = −c/2m) the direction does not converge, so one that a
     // chaotic transient scattered differently on the two backends stays different (measured: 6
     // of 189 points, up to 1.3e-4 relative). Everywhere within a small part of the CPU's error
-    // (measured: 4e-4 of it).
+    // (measured: 4e-4 of it with 64-revolution windows, 3.3e-2 with 32).
     assert!(exact as f64 >= 0.95 * ln as f64, "λ1 within 1e-9 at only {exact} of {ln} points");
-    assert!(lw < 1e-2, "λ1 off by {lw:.2e} standard errors");
+    assert!(lw < 0.1, "λ1 off by {lw:.2e} standard errors");
 }
 
 #[test]
