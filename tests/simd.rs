@@ -250,22 +250,50 @@ fn diverging_point_is_flagged_while_its_chunk_neighbours_finish() {
 }
 
 #[test]
-fn continuation_and_power_law_lanes_take_the_scalar_path() {
+fn continuation_lanes_join_the_wave_and_power_law_lanes_take_the_scalar_path() {
     let mut lanes = independent(random_jobs(6, 7));
     lanes.push(Lane {
         direction: Direction::Up,
         jobs: [400.0, 450.0, 500.0].map(|w| job(ContactLaw::PAPER_HERTZ, w, 20.0, 20.0, 500.0)).to_vec(),
     });
+    // A continuation lane whose middle point diverges (5 mm offset on the cubic law at
+    // 1000 rad/s): the next point restarts from its equilibrium on the lane's clock.
+    let diverging = |w: f64| job(ContactLaw::PAPER_CUBIC, w, 20.0, if w == 1000.0 { 5000.0 } else { 15.0 }, 1000.0);
+    lanes.push(Lane { direction: Direction::Down, jobs: [1100.0, 1000.0, 900.0].map(diverging).to_vec() });
     lanes.extend(independent([job(ContactLaw::Power { k: 7.2e9, n: 1.5 }, 500.0, 20.0, 20.0, 500.0)]));
-    assert!(!CpuSimdBackend::vectorises(&lanes[6]));
-    assert!(!CpuSimdBackend::vectorises(&lanes[7]));
+    assert!(CpuSimdBackend::vectorises(&lanes[6]));
+    assert!(CpuSimdBackend::vectorises(&lanes[7]));
+    assert!(!CpuSimdBackend::vectorises(&lanes[8]));
     let scalar = run(&CpuBackend, &lanes);
     let simd = run(&CpuSimdBackend::new(), &lanes);
     assert_eq!(simd[6].len(), 3);
+    assert!(simd[7][1].failure.is_some() && simd[7][2].failure.is_none(), "{:?}", simd[7][1].failure);
+    assert_eq!(simd[6][0].backend, "cpu-simd");
     for (s, v) in scalar.into_iter().zip(simd) {
         let v: Vec<Raw> = v.into_iter().map(anon).collect();
         let s: Vec<Raw> = s.into_iter().map(anon).collect();
         assert_eq!(v, s);
+    }
+}
+
+#[test]
+fn a_continuation_sweep_is_bit_identical_on_both_backends_with_detected_settling() {
+    let spec = sweep_gpu::spec::parse(
+        "mode = \"continuation\"\n[axes]\nspeed_rad_s = { from = 300, to = 850, steps = 8 }\n\
+         clearance_um = [10, 40]\n[output]\ndir = \"unused\"\n",
+        "cont",
+    )
+    .unwrap();
+    let lanes = sweep_gpu::engine::plan(&spec);
+    let s = sweep_gpu::engine::schedule(&spec);
+    assert!(lanes.iter().all(CpuSimdBackend::vectorises) && lanes.len() == 8);
+    let scalar = CpuBackend.run(&lanes, &s, &|_| {}).unwrap();
+    let simd = CpuSimdBackend::new().run(&lanes, &s, &|_| {}).unwrap();
+    for (a, b) in scalar.into_iter().zip(simd) {
+        assert_eq!(a.len(), 8);
+        let a: Vec<Raw> = a.into_iter().map(anon).collect();
+        let b: Vec<Raw> = b.into_iter().map(anon).collect();
+        assert_eq!(a, b);
     }
 }
 

@@ -25,11 +25,12 @@ impl Backend for CpuBackend {
 /// after each.
 pub(crate) fn run_lane(lane: &Lane, s: &Schedule, progress: &(dyn Fn(u64) + Sync)) -> Vec<Raw> {
     let mut traj: Option<Trajectory> = None;
+    let mut clock = 0;
     lane.jobs
         .iter()
         .enumerate()
         .map(|(i, job)| {
-            let raw = run_job(&mut traj, job, i == 0, s);
+            let raw = run_job(&mut traj, &mut clock, job, i == 0, s);
             progress(1);
             raw
         })
@@ -48,20 +49,27 @@ pub fn start_state(job: &Job) -> [f64; 4] {
 /// Integrates one job, continuing `traj` if there is one, window by window until its
 /// [`Settler`] has the record. A failure drops the trajectory, so the next job restarts from
 /// its static equilibrium (with the minimum `settle_revs`, like any later job; only a lane's
-/// `first` job gets `transient_revs`).
-fn run_job(traj: &mut Option<Trajectory>, job: &Job, first: bool, s: &Schedule) -> Raw {
+/// `first` job gets `transient_revs`) on the lane's clock: at `clock`, the revolution where
+/// the failed window would have ended, as the vectorised and GPU backends restart a lane.
+fn run_job(traj: &mut Option<Trajectory>, clock: &mut u64, job: &Job, first: bool, s: &Schedule) -> Raw {
     let speed = job.point.speed_rad_s;
     match traj {
         Some(t) => t.set_speed(&job.system, speed, job.steps_per_rev),
-        None => *traj = Some(start_trajectory(job, s)),
+        None => {
+            let mut t = start_trajectory(job, s);
+            t.rev = *clock;
+            *traj = Some(t);
+        }
     }
     let t = traj.as_mut().expect("set above");
     let mut settler = Settler::new(job, first, s);
     loop {
+        let start = t.rev;
         let w = window(t, settler.window_revs(), settler.recording(), s.record_samples_per_rev);
         if let Fed::Done(raw) = settler.feed(w) {
             if raw.failure.is_some() {
                 *traj = None;
+                *clock = start + settler.window_revs() as u64;
             }
             return *raw;
         }

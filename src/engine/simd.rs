@@ -110,9 +110,9 @@ impl CpuSimdBackend {
         self.width
     }
 
-    /// Whether `lane` is integrated in a chunk (else on the scalar path).
+    /// Whether `lane` is integrated in chunks (else on the scalar path).
     pub fn vectorises(lane: &Lane) -> bool {
-        chunk_key(lane).is_some()
+        lane_fits(lane)
     }
 
     /// The instruction set the chunks run with.
@@ -132,10 +132,8 @@ enum Kind {
 /// and cage ratio (hence the same shaft and cage phases and ball directions).
 type Key = (Kind, u32, u32, u64);
 
-fn chunk_key(lane: &Lane) -> Option<Key> {
-    let [job] = lane.jobs.as_slice() else {
-        return None;
-    };
+/// The chunk key of a job: `None` for a law or bearing the chunks do not handle.
+fn chunk_key(job: &Job) -> Option<Key> {
     let kind = match job.system.law {
         ContactLaw::Hertz { .. } => Kind::Hertz,
         ContactLaw::Cubic { .. } => Kind::Cubic,
@@ -150,9 +148,16 @@ fn chunk_key(lane: &Lane) -> Option<Key> {
     ))
 }
 
-/// A point of the wave being settled: its lane, settler, and integration state.
+/// Whether every job of `lane` fits a chunk (then the lane joins the wave).
+fn lane_fits(lane: &Lane) -> bool {
+    lane.jobs.iter().all(|j| chunk_key(j).is_some())
+}
+
+/// A lane of the wave: its current point (`job`), that point's settler, and the integration
+/// state.
 struct Live {
     lane: usize,
+    job: usize,
     settler: Settler,
     state: [f64; 4],
     tangents: Vec<[f64; 4]>,
@@ -172,12 +177,13 @@ impl Backend for CpuSimdBackend {
         )
     }
 
-    /// Independent lanes advance as one wave, window by window (all at the same revolution, so
-    /// chunks share their phases); after each window the points still settling or recording are
-    /// regrouped into full chunks, so a point that is done frees its slot at once. Other lanes
-    /// run on the scalar path beside the wave.
+    /// Lanes advance as one wave, window by window, all at the same revolution, so chunks share
+    /// their phases whatever speed each lane is at; after each window the lanes still at work
+    /// are regrouped into full chunks by their current point's key, so a point that is done
+    /// frees its slot at once and a continuation lane moves to its next speed in place. Lanes
+    /// with a law the chunks do not handle run on the scalar path beside the wave.
     fn run(&self, lanes: &[Lane], s: &Schedule, progress: &(dyn Fn(u64) + Sync)) -> anyhow::Result<Vec<Vec<Raw>>> {
-        let (wave, scalar): (Vec<usize>, Vec<usize>) = (0..lanes.len()).partition(|&i| chunk_key(&lanes[i]).is_some());
+        let (wave, scalar): (Vec<usize>, Vec<usize>) = (0..lanes.len()).partition(|&i| lane_fits(&lanes[i]));
         let (mut out, scalar_raws) = rayon::join(
             || self.run_wave(lanes, &wave, s, progress),
             || scalar.par_iter().map(|&i| (i, run_lane(&lanes[i], s, progress))).collect::<Vec<_>>(),
@@ -190,7 +196,7 @@ impl Backend for CpuSimdBackend {
 }
 
 impl CpuSimdBackend {
-    /// The independent `lanes[idx]`, settled and recorded window by window (see [`Backend::run`]).
+    /// The `lanes[idx]`, settled and recorded window by window (see [`Backend::run`]).
     fn run_wave(&self, lanes: &[Lane], idx: &[usize], s: &Schedule, progress: &(dyn Fn(u64) + Sync)) -> Vec<Vec<Raw>> {
         let mut out: Vec<Vec<Raw>> = vec![Vec::new(); lanes.len()];
         let k = s.lyapunov.vectors();
@@ -200,6 +206,7 @@ impl CpuSimdBackend {
                 let job = &lanes[lane].jobs[0];
                 Live {
                     lane,
+                    job: 0,
                     settler: Settler::new(job, true, s),
                     state: start_state(job),
                     tangents: initial_tangents(k, job.point.speed_rad_s),
@@ -211,7 +218,7 @@ impl CpuSimdBackend {
             let revs = live[0].settler.window_revs();
             let mut groups: BTreeMap<Key, Vec<usize>> = BTreeMap::new();
             for (i, p) in live.iter().enumerate() {
-                groups.entry(chunk_key(&lanes[p.lane]).expect("vectorised lane")).or_default().push(i);
+                groups.entry(chunk_key(&lanes[p.lane].jobs[p.job]).expect("lane_fits")).or_default().push(i);
             }
             let chunks: Vec<(Kind, usize, Vec<usize>)> = groups
                 .into_iter()
@@ -234,7 +241,7 @@ impl CpuSimdBackend {
                         .map(|&i| {
                             let p = &live[i];
                             Start {
-                                job: &lanes[p.lane].jobs[0],
+                                job: &lanes[p.lane].jobs[p.job],
                                 state: p.state,
                                 tangents: &p.tangents,
                                 record: p.settler.recording(),
@@ -252,9 +259,21 @@ impl CpuSimdBackend {
                 p.state = state;
                 p.tangents = tangents;
                 if let Fed::Done(raw) = p.settler.feed(window) {
-                    out[p.lane] = vec![*raw];
-                    done[i] = true;
+                    let failed = raw.failure.is_some();
+                    out[p.lane].push(*raw);
                     progress(1);
+                    p.job += 1;
+                    match lanes[p.lane].jobs.get(p.job) {
+                        None => done[i] = true,
+                        Some(next) => {
+                            p.settler = Settler::new(next, false, s);
+                            if failed {
+                                // Restart from the equilibrium at the next speed, on the wave's clock.
+                                p.state = start_state(next);
+                                p.tangents = initial_tangents(k, next.point.speed_rad_s);
+                            }
+                        }
+                    }
                 }
             }
             let mut i = 0;
