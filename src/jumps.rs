@@ -1,0 +1,119 @@
+//! Jumps of frequency–amplitude curves: where a run-up or run-down curve jumps between two
+//! consecutive speeds, and the hysteresis band where the two directions disagree.
+//!
+//! A curve is the points of one (law, clearance, eccentricity, mass) and direction, in the
+//! order the speeds were visited. Its amplitude at a point is the larger half peak-to-peak of
+//! x and y. The rule, with the defaults of [`JumpRule::default`]:
+//! - **Jump**: consecutive points of a curve whose amplitudes differ by a factor of at least
+//!   `ratio` (2) and by at least `min_fraction` (10 %) of the curve's largest amplitude (so a
+//!   tiny amplitude doubling far from resonance is not a jump). A failed point breaks the curve.
+//! - **Hysteresis band** (with both directions): the speeds where the run-up and run-down
+//!   amplitudes differ by more than `band_rel_diff` (25 %) of the larger, from the lowest to the
+//!   highest such speed; its edges are known to the speed grid's step.
+//!
+//! Amplitudes are in m as the engine measures them (the CSV writer converts).
+
+use crate::engine::PointResult;
+use crate::spec::Direction;
+use std::collections::BTreeMap;
+
+/// Tolerances of the jump rule (module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JumpRule {
+    /// Smallest amplitude ratio between consecutive points that is a jump.
+    pub ratio: f64,
+    /// Smallest amplitude change, as a fraction of the curve's largest amplitude.
+    pub min_fraction: f64,
+    /// Relative difference of up and down amplitudes inside the hysteresis band.
+    pub band_rel_diff: f64,
+}
+
+impl Default for JumpRule {
+    fn default() -> Self {
+        JumpRule { ratio: 2.0, min_fraction: 0.1, band_rel_diff: 0.25 }
+    }
+}
+
+/// One jump of one curve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Jump {
+    /// Index into the results of the point before the jump (its law and parameters).
+    pub before: usize,
+    /// Index of the point after the jump.
+    pub after: usize,
+    pub direction: Direction,
+    /// Speeds before and after the jump, rad/s.
+    pub speed_before_rad_s: f64,
+    pub speed_after_rad_s: f64,
+    /// Amplitudes (larger half peak-to-peak of x and y) before and after, m.
+    pub amplitude_before_m: f64,
+    pub amplitude_after_m: f64,
+    /// The curve's hysteresis band `(from, to)` in rad/s, when both directions were run and
+    /// they disagree somewhere.
+    pub band_rad_s: Option<(f64, f64)>,
+}
+
+/// The curve a point belongs to: law, clearance, eccentricity and mass (as bits, for ordering).
+type CurveKey = (usize, u64, u64, u64);
+
+fn curve_key(r: &PointResult) -> CurveKey {
+    let p = &r.job.point;
+    (p.law_index, p.clearance_um.to_bits(), p.eccentricity_um.to_bits(), p.mass_kg.to_bits())
+}
+
+/// The amplitude of a finished point, m.
+fn amplitude(r: &PointResult) -> Option<f64> {
+    let s = r.steady.as_ref()?;
+    Some(s.x.half_peak_to_peak?.max(s.y.half_peak_to_peak?))
+}
+
+impl JumpRule {
+    /// The jumps of every continuation curve in `results` (independent points have none).
+    pub fn detect(&self, results: &[PointResult]) -> Vec<Jump> {
+        let mut curves: BTreeMap<(CurveKey, u8), Vec<usize>> = BTreeMap::new();
+        for (i, r) in results.iter().enumerate() {
+            let d = match r.direction {
+                Direction::None => continue,
+                Direction::Up => 0,
+                Direction::Down => 1,
+            };
+            curves.entry((curve_key(r), d)).or_default().push(i);
+        }
+        let mut jumps = Vec::new();
+        for ((key, d), idx) in &curves {
+            let band = curves.get(&(*key, 1 - d)).and_then(|other| self.band(results, idx, other));
+            let amps: Vec<Option<f64>> = idx.iter().map(|&i| amplitude(&results[i])).collect();
+            let largest = amps.iter().flatten().copied().fold(0.0, f64::max);
+            for (w, pair) in idx.windows(2).enumerate() {
+                let (Some(a), Some(b)) = (amps[w], amps[w + 1]) else { continue };
+                let (lo, hi) = (a.min(b), a.max(b));
+                if hi >= self.ratio * lo && hi - lo >= self.min_fraction * largest && hi > 0.0 {
+                    let (r0, r1) = (&results[pair[0]], &results[pair[1]]);
+                    jumps.push(Jump {
+                        before: pair[0],
+                        after: pair[1],
+                        direction: r0.direction,
+                        speed_before_rad_s: r0.job.point.speed_rad_s,
+                        speed_after_rad_s: r1.job.point.speed_rad_s,
+                        amplitude_before_m: a,
+                        amplitude_after_m: b,
+                        band_rad_s: band,
+                    });
+                }
+            }
+        }
+        jumps
+    }
+
+    /// The hysteresis band of a curve from its points `a` and the other direction's `b`.
+    fn band(&self, results: &[PointResult], a: &[usize], b: &[usize]) -> Option<(f64, f64)> {
+        let mut disagree = a.iter().filter_map(|&i| {
+            let w = results[i].job.point.speed_rad_s;
+            let j = b.iter().copied().find(|&j| results[j].job.point.speed_rad_s == w)?;
+            let (x, y) = (amplitude(&results[i])?, amplitude(&results[j])?);
+            ((x - y).abs() > self.band_rel_diff * x.max(y)).then_some(w)
+        });
+        let first = disagree.next()?;
+        Some(disagree.fold((first, first), |(lo, hi), w| (lo.min(w), hi.max(w))))
+    }
+}
