@@ -14,8 +14,28 @@
 //! Amplitudes are in m as the engine measures them (the CSV writer converts).
 
 use crate::engine::PointResult;
-use crate::spec::Direction;
+use crate::spec::{Direction, Point};
 use std::collections::BTreeMap;
+
+/// What the rule needs of one point: its parameters, direction, row and amplitude. Small, so
+/// a sweep keeps one per continuation point while its rows stream to disk.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurvePoint {
+    pub point: Point,
+    pub direction: Direction,
+    /// The point's `point_id` (row of `points.csv`).
+    pub point_id: usize,
+    /// The larger half peak-to-peak of x and y, m; `None` for a failed point.
+    pub amplitude_m: Option<f64>,
+}
+
+impl CurvePoint {
+    /// The curve point of result `r`, row `point_id`.
+    pub fn of(r: &PointResult, point_id: usize) -> Self {
+        let amplitude_m = r.steady.as_ref().and_then(|s| Some(s.x.half_peak_to_peak?.max(s.y.half_peak_to_peak?)));
+        CurvePoint { point: r.job.point, direction: r.direction, point_id, amplitude_m }
+    }
+}
 
 /// Tolerances of the jump rule (module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,10 +57,10 @@ impl Default for JumpRule {
 /// One jump of one curve.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Jump {
-    /// Index into the results of the point before the jump (its law and parameters).
-    pub before: usize,
-    /// Index of the point after the jump.
-    pub after: usize,
+    /// The point before the jump (its law and parameters).
+    pub before: CurvePoint,
+    /// The point after the jump.
+    pub after: CurvePoint,
     pub direction: Direction,
     /// Speeds before and after the jump, rad/s.
     pub speed_before_rad_s: f64,
@@ -56,20 +76,14 @@ pub struct Jump {
 /// The curve a point belongs to: law, clearance, eccentricity and mass (as bits, for ordering).
 type CurveKey = (usize, u64, u64, u64);
 
-fn curve_key(r: &PointResult) -> CurveKey {
-    let p = &r.job.point;
+fn curve_key(p: &Point) -> CurveKey {
     (p.law_index, p.clearance_um.to_bits(), p.eccentricity_um.to_bits(), p.mass_kg.to_bits())
 }
 
-/// The amplitude of a finished point, m.
-fn amplitude(r: &PointResult) -> Option<f64> {
-    let s = r.steady.as_ref()?;
-    Some(s.x.half_peak_to_peak?.max(s.y.half_peak_to_peak?))
-}
-
 impl JumpRule {
-    /// The jumps of every continuation curve in `results` (independent points have none).
-    pub fn detect(&self, results: &[PointResult]) -> Vec<Jump> {
+    /// The jumps of every continuation curve among `points`, each curve's points in the order
+    /// they were integrated (independent points have none).
+    pub fn detect(&self, results: &[CurvePoint]) -> Vec<Jump> {
         let mut curves: BTreeMap<(CurveKey, u8), Vec<usize>> = BTreeMap::new();
         for (i, r) in results.iter().enumerate() {
             let d = match r.direction {
@@ -77,24 +91,24 @@ impl JumpRule {
                 Direction::Up => 0,
                 Direction::Down => 1,
             };
-            curves.entry((curve_key(r), d)).or_default().push(i);
+            curves.entry((curve_key(&r.point), d)).or_default().push(i);
         }
         let mut jumps = Vec::new();
         for ((key, d), idx) in &curves {
             let band = curves.get(&(*key, 1 - d)).and_then(|other| self.band(results, idx, other));
-            let amps: Vec<Option<f64>> = idx.iter().map(|&i| amplitude(&results[i])).collect();
+            let amps: Vec<Option<f64>> = idx.iter().map(|&i| results[i].amplitude_m).collect();
             let largest = amps.iter().flatten().copied().fold(0.0, f64::max);
             for (w, pair) in idx.windows(2).enumerate() {
                 let (Some(a), Some(b)) = (amps[w], amps[w + 1]) else { continue };
                 let (lo, hi) = (a.min(b), a.max(b));
                 if hi >= self.ratio * lo && hi - lo >= self.min_fraction * largest && hi > 0.0 {
-                    let (r0, r1) = (&results[pair[0]], &results[pair[1]]);
+                    let (r0, r1) = (results[pair[0]], results[pair[1]]);
                     jumps.push(Jump {
-                        before: pair[0],
-                        after: pair[1],
+                        before: r0,
+                        after: r1,
                         direction: r0.direction,
-                        speed_before_rad_s: r0.job.point.speed_rad_s,
-                        speed_after_rad_s: r1.job.point.speed_rad_s,
+                        speed_before_rad_s: r0.point.speed_rad_s,
+                        speed_after_rad_s: r1.point.speed_rad_s,
                         amplitude_before_m: a,
                         amplitude_after_m: b,
                         band_rad_s: band,
@@ -106,14 +120,58 @@ impl JumpRule {
     }
 
     /// The hysteresis band of a curve from its points `a` and the other direction's `b`.
-    fn band(&self, results: &[PointResult], a: &[usize], b: &[usize]) -> Option<(f64, f64)> {
+    fn band(&self, results: &[CurvePoint], a: &[usize], b: &[usize]) -> Option<(f64, f64)> {
         let mut disagree = a.iter().filter_map(|&i| {
-            let w = results[i].job.point.speed_rad_s;
-            let j = b.iter().copied().find(|&j| results[j].job.point.speed_rad_s == w)?;
-            let (x, y) = (amplitude(&results[i])?, amplitude(&results[j])?);
+            let w = results[i].point.speed_rad_s;
+            let j = b.iter().copied().find(|&j| results[j].point.speed_rad_s == w)?;
+            let (x, y) = (results[i].amplitude_m?, results[j].amplitude_m?);
             ((x - y).abs() > self.band_rel_diff * x.max(y)).then_some(w)
         });
         let first = disagree.next()?;
         Some(disagree.fold((first, first), |(lo, hi), w| (lo.min(w), hi.max(w))))
     }
+}
+
+/// Columns of `jumps.csv`.
+pub const JUMPS_COLUMNS: &[&str] = &[
+    "law",
+    "clearance_um",
+    "eccentricity_um",
+    "mass_kg",
+    "direction",
+    "point_id_before",
+    "point_id_after",
+    "speed_before_rad_s",
+    "speed_after_rad_s",
+    "amp_before_um",
+    "amp_after_um",
+    "band_from_rad_s",
+    "band_to_rad_s",
+];
+
+/// The rows of `jumps.csv` for `jumps`, laws named by `law_names[law_index]`.
+pub fn rows(jumps: &[Jump], law_names: &[&str]) -> Vec<Vec<String>> {
+    use crate::output::num;
+    jumps
+        .iter()
+        .map(|j| {
+            let p = &j.before.point;
+            let (from, to) = j.band_rad_s.map_or((String::new(), String::new()), |(a, b)| (num(a), num(b)));
+            vec![
+                law_names.get(p.law_index).copied().unwrap_or("?").to_string(),
+                num(p.clearance_um),
+                num(p.eccentricity_um),
+                num(p.mass_kg),
+                j.direction.name().to_string(),
+                j.before.point_id.to_string(),
+                j.after.point_id.to_string(),
+                num(j.speed_before_rad_s),
+                num(j.speed_after_rad_s),
+                num(j.amplitude_before_m * 1e6),
+                num(j.amplitude_after_m * 1e6),
+                from,
+                to,
+            ]
+        })
+        .collect()
 }

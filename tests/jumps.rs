@@ -4,8 +4,13 @@
 mod common;
 use common::{run, spec};
 use sweep_gpu::engine::simd::CpuSimdBackend;
-use sweep_gpu::jumps::JumpRule;
+use sweep_gpu::engine::PointResult;
+use sweep_gpu::jumps::{CurvePoint, JumpRule};
 use sweep_gpu::spec::Direction;
+
+fn curve(res: &[PointResult]) -> Vec<CurvePoint> {
+    res.iter().enumerate().map(|(i, r)| CurvePoint::of(r, i)).collect()
+}
 
 #[test]
 fn run_up_drops_and_run_down_rises_at_the_edges_of_the_hysteresis_band() {
@@ -22,7 +27,7 @@ dir = "unused"
 "#,
     );
     let res = run(&spec, &CpuSimdBackend::new());
-    let jumps = JumpRule::default().detect(&res);
+    let jumps = JumpRule::default().detect(&curve(&res));
     let up: Vec<_> = jumps.iter().filter(|j| j.direction == Direction::Up).collect();
     let down: Vec<_> = jumps.iter().filter(|j| j.direction == Direction::Down).collect();
     assert_eq!((up.len(), down.len()), (1, 1), "{jumps:#?}");
@@ -73,7 +78,7 @@ speed_rad_s = { from = 100, to = 400, steps = 7 }
 dir = "unused"
 "#,
     );
-    assert!(JumpRule::default().detect(&run(&smooth, &CpuSimdBackend::new())).is_empty());
+    assert!(JumpRule::default().detect(&curve(&run(&smooth, &CpuSimdBackend::new()))).is_empty());
     let independent = spec("[axes]\nspeed_rad_s = [300, 700, 1000]\n[output]\ndir = \"unused\"\n");
-    assert!(JumpRule::default().detect(&run(&independent, &CpuSimdBackend::new())).is_empty());
+    assert!(JumpRule::default().detect(&curve(&run(&independent, &CpuSimdBackend::new()))).is_empty());
 }
