@@ -86,6 +86,49 @@ where
     f.commit().map(|_| ())
 }
 
+/// Removes temporary files that a killed process left in `dir`: `.NAME.PID.partial` (this
+/// module) and `.STEM.tmpPID.EXT` (figures), where no process PID runs any more. Returns how
+/// many were removed; a directory that cannot be read is left alone.
+pub fn remove_stale_temporaries(dir: &Path) -> usize {
+    let Ok(entries) = fs::read_dir(dir) else { return 0 };
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if let Some(pid) = temporary_owner(&name) {
+            if pid != std::process::id() && !process_alive(pid) && fs::remove_file(e.path()).is_ok() {
+                removed += 1;
+            }
+        }
+    }
+    removed
+}
+
+/// The process id in a temporary file name of this crate, if `name` is one.
+fn temporary_owner(name: &str) -> Option<u32> {
+    let rest = name.strip_prefix('.')?;
+    if let Some(stem) = rest.strip_suffix(".partial") {
+        return stem.rsplit_once('.')?.1.parse().ok();
+    }
+    let (stem, _ext) = rest.rsplit_once('.')?;
+    stem.rsplit_once(".tmp")?.1.parse().ok()
+}
+
+/// Whether a process with this id exists (conservatively `true` where that cannot be told).
+fn process_alive(pid: u32) -> bool {
+    #[cfg(unix)]
+    {
+        let Ok(pid) = i32::try_from(pid) else { return false };
+        // SAFETY: signal 0 only checks that the process exists.
+        let r = unsafe { libc::kill(pid, 0) };
+        r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = pid;
+        true
+    }
+}
+
 /// Creates `dir` (and parents) if needed.
 pub fn ensure_dir(dir: &Path) -> Result<()> {
     fs::create_dir_all(dir).with_context(|| format!("creating output directory {}", dir.display()))
@@ -122,5 +165,29 @@ mod tests {
         f.commit().unwrap();
         assert_eq!(fs::read_to_string(&path).unwrap(), "a,b\n1,2\n");
         fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn temporaries_of_dead_processes_are_removed_and_others_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let me = std::process::id();
+        // 4194305 is above Linux's largest pid, so no such process exists.
+        let names = [
+            ".points.csv.4194305.partial".to_string(),
+            ".amplitude_hertz.tmp4194305.png".to_string(),
+            format!(".points.csv.{me}.partial"),
+            ".notes.partial".to_string(),
+            "points.csv".to_string(),
+        ];
+        for n in &names {
+            fs::write(dir.path().join(n), "x").unwrap();
+        }
+        assert_eq!(remove_stale_temporaries(dir.path()), 2);
+        let mut left: Vec<String> =
+            fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+        left.sort();
+        let mut want = names[2..].to_vec();
+        want.sort();
+        assert_eq!(left, want);
     }
 }
