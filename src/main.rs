@@ -4,11 +4,16 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, AtomicUsize};
+use std::sync::Arc;
 use sweep_gpu::error::{positive, InputError};
 use sweep_gpu::model::{Bearing, ContactLaw, Rotor, System};
 use sweep_gpu::output::{ensure_dir, num, write_csv};
 use sweep_gpu::plot::{PlotError, PlotOptions};
+use sweep_gpu::provenance::{Overrides, SpecSource};
+use sweep_gpu::rundir::{RunDirError, Verified};
 use sweep_gpu::spec::{BackendChoice, Spec, SpecError};
+use sweep_gpu::sweep::{Interrupted, RunOptions};
 
 #[derive(Parser)]
 #[command(name = "sweep-gpu", version, about = "Nonlinear rotor–ball-bearing dynamics over whole parameter grids")]
@@ -28,19 +33,11 @@ enum Command {
     /// Integrate one rotor per law at one speed and write its steady-state time history.
     Trace(TraceArgs),
     /// Run a sweep spec: integrate every point and write CSV tables, manifest and figures.
-    Run {
-        /// The sweep spec (TOML), e.g. sweeps/quick.toml.
-        spec: PathBuf,
-        /// Backend; overrides the spec's `backend`.
-        #[arg(long, value_enum)]
-        backend: Option<BackendChoice>,
-        /// Output directory; overrides the spec's `output.dir`.
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// No progress bar.
-        #[arg(long, short)]
-        quiet: bool,
-    },
+    ///
+    /// The run is staged beside the output directory and replaces it as a whole at the end.
+    /// SIGINT or SIGTERM stops it at the next chunk boundary (exit 130 or 143) with the
+    /// finished chunks kept; `--resume` continues it. A second signal stops at once.
+    Run(RunArgs),
     /// Redraw every figure of an output directory from its CSV files alone.
     Plot {
         /// A directory written by `run`, `trace` or `static`.
@@ -48,6 +45,9 @@ enum Command {
         /// Logarithmic colour scale for amplitude heatmaps.
         #[arg(long)]
         log_color: bool,
+        /// Draw even if the CSV files do not match the sizes and SHA-256 in manifest.json.
+        #[arg(long)]
+        no_verify: bool,
     },
     /// List the GPU adapters wgpu can see, with type, backend, driver, limits and SHADER_F64.
     Info,
@@ -71,6 +71,34 @@ enum Command {
         /// The sweep spec (TOML).
         spec: PathBuf,
     },
+}
+
+#[derive(Args)]
+struct RunArgs {
+    /// The sweep spec (TOML), e.g. sweeps/quick.toml.
+    #[arg(required_unless_present = "from", conflicts_with = "from")]
+    spec: Option<PathBuf>,
+    /// Rerun the spec stored in a run's manifest.json (its text verbatim, with the
+    /// `--backend`/`--out` it was run with unless given again here).
+    #[arg(long, value_name = "MANIFEST")]
+    from: Option<PathBuf>,
+    /// Continue the interrupted run staged for the output directory (the spec and options
+    /// must be the same); starts it when none is staged.
+    #[arg(long)]
+    resume: bool,
+    /// Backend; overrides the spec's `backend`.
+    #[arg(long, value_enum)]
+    backend: Option<BackendChoice>,
+    /// Output directory; overrides the spec's `output.dir`.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// At most N lanes (independent points or continuation branches) per chunk: an
+    /// interrupt loses at most one chunk. Default: as many as 4 GiB of records allow.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    chunk_lanes: Option<u64>,
+    /// No progress bar.
+    #[arg(long, short)]
+    quiet: bool,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -115,23 +143,58 @@ struct TraceArgs {
     out: PathBuf,
 }
 
-fn main() -> ExitCode {
-    let cli = Cli::parse();
-    // Mesa's Vulkan loader complains on stderr when XDG_RUNTIME_DIR is unset (headless
-    // machines, CI); point it at a private temporary directory.
-    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
-        let dir = std::env::temp_dir().join(format!("sweep-gpu-xdg-{}", std::process::id()));
-        if std::fs::create_dir_all(&dir).is_ok() {
+/// Mesa's Vulkan loader complains on stderr when XDG_RUNTIME_DIR is unset (headless
+/// machines, CI): point it at one private directory per user, `$TMPDIR/sweep-gpu-xdg-UID`
+/// (mode 0700), created once and reused; left unset if that path is not ours.
+fn set_runtime_dir() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_some() {
+        return;
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+        // SAFETY: getuid has no preconditions.
+        let uid = unsafe { libc::getuid() };
+        let dir = std::env::temp_dir().join(format!("sweep-gpu-xdg-{uid}"));
+        let _ = std::fs::DirBuilder::new().mode(0o700).create(&dir);
+        let ours = std::fs::symlink_metadata(&dir)
+            .is_ok_and(|m| m.is_dir() && m.uid() == uid && m.permissions().mode() & 0o077 == 0);
+        if ours {
             std::env::set_var("XDG_RUNTIME_DIR", &dir);
         }
     }
+}
+
+/// Makes SIGINT and SIGTERM ask a run to stop (the returned flag holds the signal number);
+/// a second one ends the process at once with 128 + its number.
+fn stop_on_signals() -> Result<Arc<AtomicUsize>> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let stop = Arc::new(AtomicUsize::new(0));
+    let armed = Arc::new(AtomicBool::new(false));
+    for sig in [SIGINT, SIGTERM] {
+        // Registered first, so it sees the flag as it was before this signal.
+        signal_hook::flag::register_conditional_shutdown(sig, 128 + sig, armed.clone())?;
+        signal_hook::flag::register(sig, armed.clone())?;
+        signal_hook::flag::register_usize(sig, stop.clone(), sig as usize)?;
+    }
+    Ok(stop)
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    set_runtime_dir();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
+            if let Some(i) = e.downcast_ref::<Interrupted>() {
+                eprintln!("{e:#}");
+                return ExitCode::from((128 + i.signal).clamp(0, 255) as u8);
+            }
             eprintln!("error: {e:#}");
             let bad_input = |c: &(dyn std::error::Error + 'static)| {
                 c.is::<InputError>()
                     || c.is::<SpecError>()
+                    || c.is::<RunDirError>()
                     || c.downcast_ref::<PlotError>().is_some_and(PlotError::is_input_error)
             };
             if e.chain().any(bad_input) {
@@ -151,20 +214,21 @@ fn run(cli: Cli) -> Result<()> {
             figures(&out)
         }
         Command::Trace(a) => trace_cmd(&a),
-        Command::Run { spec, backend, out, quiet } => {
-            let mut spec = load_spec(&spec)?;
-            if let Some(b) = backend {
-                spec.backend = b;
-            }
-            if let Some(o) = out {
-                spec.output.dir = o;
-            }
-            let summary = sweep_gpu::sweep::run(&spec, quiet)?;
-            println!("{summary}");
-            Ok(())
-        }
-        Command::Plot { dir, log_color } => {
+        Command::Run(a) => run_cmd(a),
+        Command::Plot { dir, log_color, no_verify } => {
             let opts = PlotOptions { log_color, ..PlotOptions::default() };
+            // Held while drawing: a run replacing `dir` waits for it.
+            let _reading = sweep_gpu::rundir::read_lock(&dir)?;
+            sweep_gpu::output::remove_stale_temporaries(&dir.join(sweep_gpu::plot::FIGURES_DIR));
+            if !no_verify {
+                match sweep_gpu::rundir::verify(&dir)? {
+                    Verified::NoChecksums => eprintln!(
+                        "note: {} predates checksums; the CSV files are not verified",
+                        dir.join("manifest.json").display()
+                    ),
+                    Verified::NoManifest | Verified::Files(_) => {}
+                }
+            }
             let files = sweep_gpu::plot::plot_dir(&dir, &opts)?;
             if files.is_empty() {
                 return Err(InputError::new(
@@ -199,6 +263,61 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 use sweep_gpu::lyapunov::LyapunovMode;
+
+/// `run`: the spec from a file or a manifest, the command-line overrides, then the sweep.
+fn run_cmd(a: RunArgs) -> Result<()> {
+    // The text, its name in messages, the spec path recorded, the overrides so far.
+    let (text, label, path, mut overrides) = match (&a.spec, &a.from) {
+        (Some(p), _) => {
+            let text =
+                std::fs::read_to_string(p).map_err(|source| SpecError::Io { path: p.display().to_string(), source })?;
+            (text, p.display().to_string(), Some(p.display().to_string()), Overrides::default())
+        }
+        (None, Some(m)) => from_manifest(m)?,
+        (None, None) => unreachable!("clap requires one"),
+    };
+    let mut spec = sweep_gpu::spec::parse(&text, &label)?;
+    if let Some(b) = a.backend {
+        overrides.backend = b.to_possible_value().map(|v| v.get_name().to_string());
+    }
+    if let Some(o) = &a.out {
+        overrides.out = Some(o.display().to_string());
+    }
+    if let Some(b) = &overrides.backend {
+        spec.backend = <BackendChoice as ValueEnum>::from_str(b, true)
+            .map_err(|_| InputError::new("overrides.backend", b, "must be auto, gpu or cpu"))?;
+    }
+    if let Some(o) = &overrides.out {
+        spec.output.dir = PathBuf::from(o);
+    }
+    let opts = RunOptions {
+        quiet: a.quiet,
+        resume: a.resume,
+        chunk_lanes: a.chunk_lanes.map(|n| usize::try_from(n).unwrap_or(usize::MAX)),
+        stop: Some(stop_on_signals()?),
+        source: SpecSource { text: Some(text), path, overrides, command_line: std::env::args().collect() },
+        ..RunOptions::default()
+    };
+    let summary = sweep_gpu::sweep::run_with(&spec, &opts)?;
+    println!("{summary}");
+    Ok(())
+}
+
+/// The spec text stored in a run's manifest.json, a name for it in messages, the original
+/// spec path and the overrides it was run with.
+fn from_manifest(path: &std::path::Path) -> Result<(String, String, Option<String>, Overrides)> {
+    let bad = |why: String| InputError::new("--from", path.display(), why);
+    let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot be read: {e}")))?;
+    let m: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| bad(format!("is not a manifest.json of `sweep-gpu run`: {e}")))?;
+    let spec = m["spec_text"].as_str().or(m["spec_toml"].as_str()).ok_or_else(|| {
+        bad("holds no spec_text (it was written by a sweep-gpu before 0.1 provenance); rerun its spec file".into())
+    })?;
+    let overrides: Overrides = serde_json::from_value(m["overrides"].clone()).unwrap_or_default();
+    let original = m["spec_path"].as_str().map(str::to_string);
+    let label = format!("{} (spec_text of {})", original.as_deref().unwrap_or("spec"), path.display());
+    Ok((spec.to_string(), label, original, overrides))
+}
 
 fn bench_cmd(instances: &[usize], revs: u32, steps_per_rev: u32, which: &str) -> Result<()> {
     use sweep_gpu::bench;
@@ -321,6 +440,8 @@ fn trace_cmd(a: &TraceArgs) -> Result<()> {
 
 /// Draws the figures of an output directory and says where they are.
 fn figures(dir: &std::path::Path) -> Result<()> {
+    sweep_gpu::output::remove_stale_temporaries(dir);
+    sweep_gpu::output::remove_stale_temporaries(&dir.join(sweep_gpu::plot::FIGURES_DIR));
     let files = sweep_gpu::plot::plot_dir(dir, &PlotOptions::default())?;
     println!("Wrote {} figures into {}", files.len(), dir.join(sweep_gpu::plot::FIGURES_DIR).display());
     Ok(())

@@ -1,12 +1,18 @@
-//! The files a sweep writes: `points.csv`, `poincare.csv`, `spectra.csv` and `manifest.json`
-//! (each written atomically; columns carry their units).
+//! The files a sweep writes: `points.csv`, `poincare.csv`, `spectra.csv` (appended chunk by
+//! chunk, each chunk's byte range and SHA-256 journaled) and `manifest.json`; columns carry
+//! their units.
 
 use crate::engine::PointResult;
 use crate::observe::AxisObservables;
-use crate::output::{num, write_atomic, AtomicCsv};
+use crate::output::{num, write_atomic};
+use crate::provenance::{hex, Adapter, Build, Event, FileDigest, Host, Overrides};
 use crate::spec::Spec;
-use anyhow::Result;
-use serde::Serialize;
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::fs::{self, File, OpenOptions};
+use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 /// Columns of `points.csv`, in order.
@@ -137,29 +143,143 @@ fn points_row(id: usize, r: &PointResult) -> Vec<String> {
     row
 }
 
-/// `points.csv`, `poincare.csv` and `spectra.csv` (as the spec asks), written as results come
-/// in and renamed into place only by [`TableWriter::commit`].
+/// The tables a spec writes, in order: file name and columns.
+pub fn table_files(spec: &Spec) -> Vec<(&'static str, &'static [&'static str])> {
+    let mut t = vec![("points.csv", POINTS_COLUMNS)];
+    if spec.output.poincare {
+        t.push(("poincare.csv", POINCARE_COLUMNS));
+    }
+    if spec.output.spectra {
+        t.push(("spectra.csv", SPECTRA_COLUMNS));
+    }
+    t
+}
+
+/// Where one chunk ends in one table, and the SHA-256 of its bytes (for the first chunk,
+/// from the start of the file, header included).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Eq)]
+pub struct Segment {
+    pub file: String,
+    pub end: u64,
+    pub sha256: String,
+}
+
+/// A file being appended to, hashing what goes through: the current chunk and the whole.
+struct Hashing {
+    file: BufWriter<File>,
+    /// Taken by [`TableWriter::checkpoint`] through `csv::Writer::get_ref`.
+    segment: std::cell::RefCell<Sha256>,
+    whole: Sha256,
+    len: u64,
+}
+
+impl Write for Hashing {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.file.write(buf)?;
+        self.segment.get_mut().update(&buf[..n]);
+        self.whole.update(&buf[..n]);
+        self.len += n as u64;
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.file.flush()
+    }
+}
+
+struct Table {
+    name: &'static str,
+    path: PathBuf,
+    csv: csv::Writer<Hashing>,
+}
+
+/// `points.csv`, `poincare.csv` and `spectra.csv` (as the spec asks) in a staging directory,
+/// appended as results come in; [`TableWriter::checkpoint`] makes a chunk durable and says
+/// where it ends, so that an interrupted run can be taken up again by
+/// [`TableWriter::resume`] with files byte-identical to an uninterrupted run.
 pub struct TableWriter {
-    points: AtomicCsv,
-    poincare: Option<AtomicCsv>,
-    spectra: Option<AtomicCsv>,
+    tables: Vec<Table>,
     next_id: usize,
 }
 
 impl TableWriter {
+    /// Starts the tables in `dir` with their header rows.
     pub fn create(dir: &Path, spec: &Spec) -> Result<Self> {
-        Ok(TableWriter {
-            points: AtomicCsv::create(&dir.join("points.csv"), POINTS_COLUMNS)?,
-            poincare: match spec.output.poincare {
-                true => Some(AtomicCsv::create(&dir.join("poincare.csv"), POINCARE_COLUMNS)?),
-                false => None,
-            },
-            spectra: match spec.output.spectra {
-                true => Some(AtomicCsv::create(&dir.join("spectra.csv"), SPECTRA_COLUMNS)?),
-                false => None,
-            },
-            next_id: 0,
-        })
+        let mut tables = Vec::new();
+        for (name, columns) in table_files(spec) {
+            let path = dir.join(name);
+            let file = File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+            let h = Hashing { file: BufWriter::new(file), segment: Default::default(), whole: Sha256::new(), len: 0 };
+            let mut csv = csv::Writer::from_writer(h);
+            csv.write_record(columns).with_context(|| format!("writing {}", path.display()))?;
+            tables.push(Table { name, path, csv });
+        }
+        Ok(TableWriter { tables, next_id: 0 })
+    }
+
+    /// Reopens the tables in `dir` of an interrupted run whose chunks were journaled with
+    /// `journal` (one list of segments per chunk, in order) and keeps the leading chunks whose
+    /// bytes still match in every table (a table cut short or changed ends it); the files are
+    /// cut after them. Returns the writer and how many chunks were kept (0: started anew).
+    /// Row ids continue from `rows(k)`, the rows of the first `k` chunks.
+    pub fn resume(
+        dir: &Path,
+        spec: &Spec,
+        journal: &[Vec<Segment>],
+        rows: impl Fn(usize) -> usize,
+    ) -> Result<(Self, usize)> {
+        let names = table_files(spec);
+        let mut kept = journal.len();
+        // Per table: the whole-file hash after each verified chunk.
+        let mut states: Vec<Vec<Sha256>> = Vec::new();
+        for (name, _) in &names {
+            let path = dir.join(name);
+            let mut st = Vec::new();
+            if let Ok(mut f) = File::open(&path) {
+                let (mut whole, mut pos) = (Sha256::new(), 0u64);
+                let mut buf = vec![0u8; 1 << 16];
+                for segs in journal.iter().take(kept) {
+                    let Some(seg) = segs.iter().find(|s| s.file == *name).filter(|s| s.end >= pos) else { break };
+                    let mut part = Sha256::new();
+                    let mut left = seg.end - pos;
+                    while left > 0 {
+                        let k = f.read(&mut buf[..left.min(1 << 16) as usize])?;
+                        if k == 0 {
+                            break;
+                        }
+                        part.update(&buf[..k]);
+                        whole.update(&buf[..k]);
+                        left -= k as u64;
+                    }
+                    if left > 0 || hex(&part.finalize()) != seg.sha256 {
+                        break;
+                    }
+                    pos = seg.end;
+                    st.push(whole.clone());
+                }
+            }
+            kept = kept.min(st.len());
+            states.push(st);
+        }
+        if kept == 0 {
+            return Ok((Self::create(dir, spec)?, 0));
+        }
+        let mut tables = Vec::new();
+        for ((name, _), st) in names.into_iter().zip(states) {
+            let path = dir.join(name);
+            let end = journal[kept - 1].iter().find(|s| s.file == name).expect("verified above").end;
+            let mut file =
+                OpenOptions::new().write(true).open(&path).with_context(|| format!("opening {}", path.display()))?;
+            file.set_len(end)?;
+            file.seek(SeekFrom::Start(end))?;
+            let whole = st[kept - 1].clone();
+            let h = Hashing { file: BufWriter::new(file), segment: Default::default(), whole, len: end };
+            tables.push(Table { name, path, csv: csv::Writer::from_writer(h) });
+        }
+        Ok((TableWriter { tables, next_id: rows(kept) }, kept))
+    }
+
+    fn table(&mut self, name: &str) -> Option<&mut Table> {
+        self.tables.iter_mut().find(|t| t.name == name)
     }
 
     /// Appends `results`, numbering them on from the previous call.
@@ -167,19 +287,22 @@ impl TableWriter {
         for r in results {
             let id = self.next_id;
             self.next_id += 1;
-            self.points.row(points_row(id, r))?;
-            if let Some(f) = &mut self.poincare {
+            let t = self.table("points.csv").expect("always written");
+            t.csv.write_record(points_row(id, r)).with_context(|| format!("writing {}", t.path.display()))?;
+            if let Some(t) = self.table("poincare.csv") {
                 for (rev, s) in r.strobe.iter().enumerate() {
                     let mut row = id_fields(id, r).to_vec();
                     row.extend([rev.to_string(), num(s[0] * UM), num(s[1] * UM), num(s[2] * 1e3), num(s[3] * 1e3)]);
-                    f.row(row)?;
+                    t.csv.write_record(row).with_context(|| format!("writing {}", t.path.display()))?;
                 }
             }
-            if let (Some(f), Some((sx, sy))) = (&mut self.spectra, &r.spectra) {
+            if let (Some(t), Some((sx, sy))) = (self.table("spectra.csv"), &r.spectra) {
                 let ids = id_fields(id, r);
                 for (coord, sp) in [("x", sx), ("y", sy)] {
                     for (order, amp) in sp {
-                        f.row([ids[0].as_str(), &ids[1], &ids[2], coord, &num(*order), &num(amp * UM)])?;
+                        t.csv
+                            .write_record([ids[0].as_str(), &ids[1], &ids[2], coord, &num(*order), &num(amp * UM)])
+                            .with_context(|| format!("writing {}", t.path.display()))?;
                     }
                 }
             }
@@ -187,57 +310,165 @@ impl TableWriter {
         Ok(())
     }
 
-    /// Renames every file into place; returns their paths.
-    pub fn commit(self) -> Result<Vec<PathBuf>> {
-        let mut files = vec![self.points.commit()?];
-        for f in [self.poincare, self.spectra].into_iter().flatten() {
-            files.push(f.commit()?);
+    /// Writes out and syncs everything appended since the previous checkpoint; returns where
+    /// each table now ends and the SHA-256 of what was appended.
+    pub fn checkpoint(&mut self) -> Result<Vec<Segment>> {
+        let mut segs = Vec::new();
+        for t in &mut self.tables {
+            t.csv.flush().with_context(|| format!("writing {}", t.path.display()))?;
+            let h = t.csv.get_ref();
+            h.file.get_ref().sync_data().with_context(|| format!("syncing {}", t.path.display()))?;
+            let sha256 = hex(&h.segment.borrow_mut().finalize_reset());
+            segs.push(Segment { file: t.name.into(), end: h.len, sha256 });
         }
-        Ok(files)
+        Ok(segs)
+    }
+
+    /// Finishes the tables; returns their paths, sizes and SHA-256.
+    pub fn finish(mut self) -> Result<Vec<(PathBuf, FileDigest)>> {
+        self.checkpoint()?;
+        let mut out = Vec::new();
+        for t in self.tables {
+            let h = t.csv.into_inner().map_err(|e| anyhow::anyhow!("writing {}: {}", t.path.display(), e.error()))?;
+            h.file.get_ref().sync_all()?;
+            out.push((t.path, FileDigest { path: t.name.into(), bytes: h.len, sha256: hex(&h.whole.finalize()) }));
+        }
+        Ok(out)
     }
 }
 
 /// A failed point, as listed in the manifest.
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct FailedPoint {
     pub point_id: usize,
-    pub law: &'static str,
-    pub direction: &'static str,
+    pub law: String,
+    pub direction: String,
     pub speed_rad_s: f64,
     pub clearance_um: f64,
     pub eccentricity_um: f64,
     pub mass_kg: f64,
-    pub status: &'static str,
+    pub status: String,
 }
 
-/// `manifest.json`: the spec as run, the backend, timing and failures.
+/// What the manifest counts of one chunk of results (journaled with the chunk, so that a
+/// resumed run's manifest is the same as an uninterrupted one's).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct ChunkStats {
+    pub rows: usize,
+    pub points_by_backend: BTreeMap<String, usize>,
+    pub total_rk4_steps: u64,
+    pub unsettled_rows: usize,
+    pub validity_exceeded_rows: usize,
+    pub failures: Vec<FailedPoint>,
+    /// The backend that integrated the chunk, and the precision it ran in.
+    pub backend: String,
+    pub precision: String,
+    pub notes: Vec<String>,
+}
+
+impl ChunkStats {
+    /// Accounts for `results`, numbered from `first_id` on.
+    pub fn of(results: &[PointResult], first_id: usize, backend: String, precision: String) -> Self {
+        let mut c = ChunkStats { backend, precision, ..Default::default() };
+        for (i, r) in results.iter().enumerate() {
+            c.rows += 1;
+            *c.points_by_backend.entry(r.backend.clone()).or_insert(0) += 1;
+            c.validity_exceeded_rows += r.validity_exceeded as usize;
+            c.unsettled_rows += (r.failure.is_none() && !r.settled) as usize;
+            c.total_rk4_steps += (r.settle_revs as u64 + r.strobe.len() as u64) * r.job.steps_per_rev as u64;
+            if r.failure.is_some() {
+                c.failures.push(FailedPoint {
+                    point_id: first_id + i,
+                    law: r.job.system.law.name().into(),
+                    direction: r.direction.name().into(),
+                    speed_rad_s: r.job.point.speed_rad_s,
+                    clearance_um: r.job.point.clearance_um,
+                    eccentricity_um: r.job.point.eccentricity_um,
+                    mass_kg: r.job.point.mass_kg,
+                    status: r.status().into(),
+                });
+            }
+        }
+        c
+    }
+}
+
+/// How the lanes were cut into chunks.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+pub struct ChunkPlan {
+    pub lanes_per_chunk: usize,
+    pub chunks: usize,
+}
+
+/// `manifest.json`: where the run came from (spec text, command line, build, host, times),
+/// the spec as run, the backend and precision that ran, accounting, and every file's size
+/// and SHA-256.
 #[derive(Debug, Serialize)]
 pub struct Manifest<'a> {
     pub tool: &'static str,
     pub version: &'static str,
+    pub run_id: String,
+    /// The spec file as named, and its text verbatim (`run --from` reruns this text).
+    pub spec_path: Option<String>,
+    pub spec_text: Option<String>,
+    /// Command-line values that replaced the spec's.
+    pub overrides: Overrides,
+    /// The command line that started the run (resumptions are in `history`).
+    pub command_line: Vec<String>,
+    /// UTC, RFC 3339: when the run was first started, and when it was published.
+    pub started_utc: String,
+    pub finished_utc: String,
+    pub build: Build,
+    /// The machine of the invocation that finished the run.
+    pub host: Host,
+    /// Every invocation that worked on the run.
+    pub history: Vec<Event>,
+    /// The spec as run, every default filled in, and the same as TOML.
     pub spec: &'a Spec,
+    pub spec_toml: String,
     pub backend: String,
+    /// The arithmetic that actually ran: `f64` on the CPU, the kernel's on the GPU.
+    pub precision: String,
+    /// The GPU adapter, when one ran.
+    pub adapter: Option<Adapter>,
     /// Number of points integrated by each backend label (e.g. `cpu`, `gpu:…`).
-    pub points_by_backend: std::collections::BTreeMap<String, usize>,
+    pub points_by_backend: BTreeMap<String, usize>,
     pub rows: usize,
     /// RK4 steps·instances integrated (settling and record).
     pub total_rk4_steps: u64,
     /// Rows whose steady state was not detected (column `settled`).
     pub unsettled_rows: usize,
+    /// Wall time of the invocation that finished the run, s.
     pub wall_time_s: f64,
     pub failures: Vec<FailedPoint>,
     /// Rows whose deformation left the law's declared validity range.
     pub validity_exceeded_rows: usize,
+    pub chunks: ChunkPlan,
     pub notes: Vec<String>,
+    /// Every file of the run directory but this one, sorted by path.
+    pub files: Vec<FileDigest>,
 }
 
 impl<'a> Manifest<'a> {
-    pub fn new(spec: &'a Spec, backend: String) -> Self {
+    pub fn new(spec: &'a Spec, chunks: ChunkPlan) -> Self {
         Manifest {
             tool: "sweep-gpu",
             version: env!("CARGO_PKG_VERSION"),
+            run_id: String::new(),
+            spec_path: None,
+            spec_text: None,
+            overrides: Overrides::default(),
+            command_line: Vec::new(),
+            started_utc: String::new(),
+            finished_utc: String::new(),
+            build: Build::current(),
+            host: Host::detect(),
+            history: Vec::new(),
             spec,
-            backend,
+            spec_toml: spec.to_toml(),
+            backend: String::new(),
+            precision: String::new(),
+            adapter: None,
             points_by_backend: Default::default(),
             rows: 0,
             total_rk4_steps: 0,
@@ -245,32 +476,30 @@ impl<'a> Manifest<'a> {
             wall_time_s: 0.0,
             failures: Vec::new(),
             validity_exceeded_rows: 0,
+            chunks,
             notes: Vec::new(),
+            files: Vec::new(),
         }
     }
 
-    /// Accounts for `results`, the rows numbered from `self.rows` on.
-    pub fn add(&mut self, results: &[PointResult]) {
-        for r in results {
-            let id = self.rows;
-            self.rows += 1;
-            *self.points_by_backend.entry(r.backend.clone()).or_insert(0) += 1;
-            self.validity_exceeded_rows += r.validity_exceeded as usize;
-            self.unsettled_rows += (r.failure.is_none() && !r.settled) as usize;
-            self.total_rk4_steps += (r.settle_revs as u64 + r.strobe.len() as u64) * r.job.steps_per_rev as u64;
-            if r.failure.is_some() {
-                self.failures.push(FailedPoint {
-                    point_id: id,
-                    law: r.job.system.law.name(),
-                    direction: r.direction.name(),
-                    speed_rad_s: r.job.point.speed_rad_s,
-                    clearance_um: r.job.point.clearance_um,
-                    eccentricity_um: r.job.point.eccentricity_um,
-                    mass_kg: r.job.point.mass_kg,
-                    status: r.status(),
-                });
+    /// Adds a chunk's accounting (chunks in order).
+    pub fn add(&mut self, c: &ChunkStats) {
+        self.rows += c.rows;
+        for (k, v) in &c.points_by_backend {
+            *self.points_by_backend.entry(k.clone()).or_insert(0) += v;
+        }
+        self.total_rk4_steps += c.total_rk4_steps;
+        self.unsettled_rows += c.unsettled_rows;
+        self.validity_exceeded_rows += c.validity_exceeded_rows;
+        self.failures.extend(c.failures.iter().cloned());
+        for (field, v) in [(&mut self.backend, &c.backend), (&mut self.precision, &c.precision)] {
+            if field.is_empty() {
+                *field = v.clone();
+            } else if !field.ends_with(v.as_str()) {
+                *field = format!("{field} then {v}");
             }
         }
+        self.notes.extend(c.notes.iter().cloned());
     }
 
     /// Writes `manifest.json` into `dir`.
@@ -283,4 +512,29 @@ impl<'a> Manifest<'a> {
         })?;
         Ok(path)
     }
+}
+
+/// Sizes and SHA-256 of every file under `dir/sub` (recursively), paths relative to `dir`.
+pub fn digest_tree(dir: &Path, sub: &str) -> Result<Vec<FileDigest>> {
+    let mut out = Vec::new();
+    let root = dir.join(sub);
+    if !root.is_dir() {
+        return Ok(out);
+    }
+    let mut stack = vec![root];
+    while let Some(d) = stack.pop() {
+        for e in fs::read_dir(&d).with_context(|| format!("listing {}", d.display()))? {
+            let p = e?.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let (bytes, sha256) = crate::provenance::digest_file(&p)?;
+                let rel = p.strip_prefix(dir).expect("under dir");
+                let path = rel.components().map(|c| c.as_os_str().to_string_lossy()).collect::<Vec<_>>().join("/");
+                out.push(FileDigest { path, bytes, sha256 });
+            }
+        }
+    }
+    out.sort_by(|a, b| a.path.cmp(&b.path));
+    Ok(out)
 }

@@ -6,15 +6,20 @@ use crate::gpu::batch::memory_plan;
 use crate::gpu::{measure_throughput_with, AdapterChoice, BatchConfig, GpuContext};
 use crate::lyapunov::LyapunovMode;
 use crate::model::ContactLaw;
-use crate::output::ensure_dir;
-use crate::results::{Manifest, TableWriter};
+use crate::provenance::{now_utc, Adapter, Build, Event, Host, SpecSource};
+use crate::results::{digest_tree, ChunkPlan, ChunkStats, Manifest, Segment, TableWriter};
+use crate::rundir::{Journal, RunDir, RunDirError, Verified};
 use crate::spec::Spec;
 use crate::spec::{BackendChoice, Precision};
-use anyhow::Result;
+use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::mpsc::{self, RecvTimeoutError};
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// Cost model of `check`: RK4 steps·instances/s per core of the scalar f64 path (continuation
 /// and power-law lanes) and of the vectorised path (independent Hertz/cubic points), 8-ball
@@ -73,19 +78,26 @@ const POINT_ROW_BYTES: u64 = 400;
 const POINCARE_ROW_BYTES: u64 = 110;
 const SPECTRUM_ROW_BYTES: u64 = 40;
 
+/// A backend chosen for a spec, with the adapter it runs on and notes on the choice.
+pub struct Selected {
+    pub backend: Box<dyn Backend + Send>,
+    pub adapter: Option<Adapter>,
+    pub notes: Vec<String>,
+}
+
 /// The backend a spec asks for, and notes on how it was chosen.
 ///
 /// `auto` takes a hardware GPU adapter (discrete, integrated or virtual) when one is usable
 /// for the spec's precision and laws, else the CPU; a software adapter such as llvmpipe is
 /// used only when named (`--backend gpu`, or `WGPU_ADAPTER_NAME`), since the CPU path is as
 /// fast there. `gpu` with no usable adapter is an input error (exit code 2).
-pub fn select_backend(spec: &Spec) -> Result<(Box<dyn Backend>, Vec<String>)> {
-    let mut notes = Vec::new();
+pub fn select_backend(spec: &Spec) -> Result<Selected> {
+    let cpu = |notes| Selected { backend: Box::new(CpuSimdBackend::new()), adapter: None, notes };
     if spec.backend == BackendChoice::Cpu {
-        return Ok((Box::new(CpuSimdBackend::new()), notes));
+        return Ok(cpu(Vec::new()));
     }
     let choice = AdapterChoice { require_f64: spec.precision == Precision::F64, ..AdapterChoice::from_env() };
-    let refusal = |why: String| -> Result<(Box<dyn Backend>, Vec<String>)> {
+    let refusal = |why: String| -> Result<Selected> {
         match spec.backend {
             BackendChoice::Gpu => Err(InputError::new(
                 "backend",
@@ -93,7 +105,7 @@ pub fn select_backend(spec: &Spec) -> Result<(Box<dyn Backend>, Vec<String>)> {
                 format!("needs a usable GPU adapter: {why}; use \"cpu\" or \"auto\""),
             )
             .into()),
-            _ => Ok((Box::new(CpuSimdBackend::new()), vec![format!("auto: using the CPU ({why})")])),
+            _ => Ok(cpu(vec![format!("auto: using the CPU ({why})")])),
         }
     };
     if spec.precision == Precision::F64 && spec.laws.iter().any(|l| matches!(l.law, ContactLaw::Power { .. })) {
@@ -106,8 +118,16 @@ pub fn select_backend(spec: &Spec) -> Result<(Box<dyn Backend>, Vec<String>)> {
     if spec.backend == BackendChoice::Auto && ctx.summary.device_type == "Cpu" && choice.name_contains.is_none() {
         return refusal(format!("only the software adapter `{}` was found", ctx.summary.name));
     }
-    notes.push(format!("adapter: {}", ctx.summary.name));
-    Ok((Box::new(GpuBackend::new(Arc::new(ctx), spec.precision)), notes))
+    let s = &ctx.summary;
+    let adapter = Adapter {
+        name: s.name.clone(),
+        device_type: s.device_type.clone(),
+        api: s.backend.clone(),
+        driver: s.driver.clone(),
+        driver_info: s.driver_info.clone(),
+    };
+    let notes = vec![format!("adapter: {}", s.name)];
+    Ok(Selected { backend: Box::new(GpuBackend::new(Arc::new(ctx), spec.precision)), adapter: Some(adapter), notes })
 }
 
 /// Host memory the raw records and results of one chunk of lanes may take, bytes: a sweep of
@@ -122,122 +142,590 @@ fn bytes_per_point(spec: &Spec) -> u64 {
     revs * (2 * s * 8 + 2 * 32) + spectra + 1024
 }
 
+/// How to run a sweep (the options of `sweep-gpu run`).
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// No progress bar.
+    pub quiet: bool,
+    /// Continue the run staged for the output directory ([`crate::rundir`]) if there is one.
+    pub resume: bool,
+    /// Host memory one chunk of lanes may take, bytes.
+    pub chunk_budget_bytes: u64,
+    /// At most this many lanes per chunk: finer steps for interrupt and resume.
+    pub chunk_lanes: Option<usize>,
+    /// Set to a signal number (by a signal handler) to stop the run at the next chunk
+    /// boundary: the chunk being integrated is abandoned, the finished ones stay staged.
+    pub stop: Option<Arc<AtomicUsize>>,
+    /// Where the spec came from, for the manifest.
+    pub source: SpecSource,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions {
+            quiet: false,
+            resume: false,
+            chunk_budget_bytes: CHUNK_BUDGET_BYTES,
+            chunk_lanes: None,
+            stop: None,
+            source: SpecSource::default(),
+        }
+    }
+}
+
+/// A run stopped by a signal; the finished chunks are staged for `run --resume`. The binary
+/// exits with 128 + the signal number (130 for SIGINT, 143 for SIGTERM).
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "interrupted by {}: {done} of {total} chunks are finished and kept in {}; run the same command with --resume to finish the run",
+    signal_name(*.signal),
+    .staging.display()
+)]
+pub struct Interrupted {
+    pub signal: i32,
+    pub done: usize,
+    pub total: usize,
+    pub staging: PathBuf,
+}
+
+/// `SIGINT`, `SIGTERM` or `signal N`.
+pub fn signal_name(signal: i32) -> String {
+    match signal {
+        2 => "SIGINT".into(),
+        15 => "SIGTERM".into(),
+        n => format!("signal {n}"),
+    }
+}
+
+/// `run.json` in the staging directory: what is being run and how it is cut into chunks.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct StagedRun {
+    format: u32,
+    run_id: String,
+    started_utc: String,
+    build: Build,
+    spec_toml: String,
+    source: SpecSource,
+    lanes: usize,
+    rows: u64,
+    chunks: ChunkPlan,
+}
+
+const STAGED_FORMAT: u32 = 1;
+
+impl StagedRun {
+    fn read(staging: &Path) -> Option<StagedRun> {
+        let text = std::fs::read(staging.join("run.json")).ok()?;
+        serde_json::from_slice(&text).ok()
+    }
+}
+
+/// A line of `journal.jsonl`: one finished chunk.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct ChunkRecord {
+    chunk: usize,
+    lanes: [usize; 2],
+    files: Vec<Segment>,
+    stats: ChunkStats,
+}
+
 /// Runs a sweep and writes its files; returns a one-paragraph summary.
 pub fn run(spec: &Spec, quiet: bool) -> Result<String> {
-    run_chunked(spec, quiet, CHUNK_BUDGET_BYTES)
+    run_with(spec, &RunOptions { quiet, ..RunOptions::default() })
 }
 
 /// [`run`] with a chosen host-memory budget per chunk of lanes, bytes.
 pub fn run_chunked(spec: &Spec, quiet: bool, chunk_budget_bytes: u64) -> Result<String> {
-    let (backend, notes) = select_backend(spec)?;
-    run_on(spec, backend, notes, quiet, chunk_budget_bytes)
+    run_with(spec, &RunOptions { quiet, chunk_budget_bytes, ..RunOptions::default() })
+}
+
+/// [`run`] with every option.
+pub fn run_with(spec: &Spec, opts: &RunOptions) -> Result<String> {
+    let sel = select_backend(spec)?;
+    run_on_with(spec, sel.backend, sel.adapter, sel.notes, opts)
 }
 
 /// Runs `spec` on `backend` (chosen by [`select_backend`], or given by a test).
 pub fn run_on(
     spec: &Spec,
-    mut backend: Box<dyn Backend>,
-    mut notes: Vec<String>,
+    backend: Box<dyn Backend + Send>,
+    notes: Vec<String>,
     quiet: bool,
     chunk_budget_bytes: u64,
+) -> Result<String> {
+    run_on_with(spec, backend, None, notes, &RunOptions { quiet, chunk_budget_bytes, ..RunOptions::default() })
+}
+
+/// The precision a backend computes in, from its description.
+fn precision_of(description: &str, spec: &Spec) -> String {
+    if description.starts_with("gpu") {
+        spec.precision.wgsl().to_string()
+    } else {
+        "f64".to_string()
+    }
+}
+
+/// Which signal, if any, asked the run to stop.
+fn stopped(stop: Option<&Arc<AtomicUsize>>) -> Option<i32> {
+    stop.map(|s| s.load(Ordering::SeqCst) as i32).filter(|&s| s != 0)
+}
+
+/// Runs `f` on a thread of its own and waits for it, unless `stop` is raised first: then
+/// the thread is left to itself (the binary exits, ending it) and the signal is returned.
+fn unless_stopped<T: Send + 'static>(
+    stop: Option<&Arc<AtomicUsize>>,
+    f: impl FnOnce() -> T + Send + 'static,
+) -> Result<std::result::Result<T, i32>> {
+    let (tx, rx) = mpsc::channel();
+    let handle = std::thread::Builder::new().name("sweep-chunk".into()).spawn(move || {
+        let _ = tx.send(f());
+    })?;
+    loop {
+        let got = match stop {
+            Some(_) => rx.recv_timeout(Duration::from_millis(25)),
+            None => rx.recv().map_err(|_| RecvTimeoutError::Disconnected),
+        };
+        match got {
+            Ok(v) => {
+                let _ = handle.join();
+                return Ok(Ok(v));
+            }
+            Err(RecvTimeoutError::Timeout) => {
+                if let Some(sig) = stopped(stop) {
+                    return Ok(Err(sig));
+                }
+            }
+            Err(RecvTimeoutError::Disconnected) => {
+                return match handle.join() {
+                    Err(panic) => std::panic::resume_unwind(panic),
+                    Ok(()) => Err(anyhow::anyhow!("the worker thread ended without a result")),
+                };
+            }
+        }
+    }
+}
+
+/// What the worker thread did with a chunk.
+enum Outcome {
+    Done(Result<Vec<engine::PointResult>>),
+    BackendFailed(anyhow::Error),
+}
+
+/// Runs `spec` on `backend` with `opts`: the run is staged beside its output directory,
+/// journaled chunk by chunk, and published as a whole (see [`crate::rundir`]).
+pub fn run_on_with(
+    spec: &Spec,
+    backend: Box<dyn Backend + Send>,
+    adapter: Option<Adapter>,
+    notes: Vec<String>,
+    opts: &RunOptions,
 ) -> Result<String> {
     let started = Instant::now();
     let lanes = engine::plan(spec);
     engine::validate_plan(&lanes)?;
-    let schedule = engine::schedule(spec);
-    let n_jobs: u64 = lanes.iter().map(|l| l.jobs.len() as u64).sum();
-    if !quiet {
-        for n in &notes {
-            eprintln!("note: {n}");
+    let holder = format!(
+        "pid {}, since {}: {}",
+        std::process::id(),
+        now_utc(),
+        if opts.source.command_line.is_empty() {
+            "sweep_gpu::sweep".to_string()
+        } else {
+            opts.source.command_line.join(" ")
         }
-        eprintln!("sweep `{}`: {n_jobs} points on {}", spec.name, backend.describe());
+    );
+    let rundir = RunDir::lock(&spec.output.dir, &holder)?;
+    for n in &rundir.notes {
+        eprintln!("note: {n}");
     }
-    let bar = ProgressBar::with_draw_target(
-        Some(n_jobs),
-        if quiet { ProgressDrawTarget::hidden() } else { ProgressDrawTarget::stderr() },
-    );
-    bar.set_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} points  {elapsed_precise} elapsed, ETA {eta}")
-            .expect("static template"),
-    );
-    let dir = &spec.output.dir;
-    ensure_dir(dir)?;
-    let mut tables = TableWriter::create(dir, spec)?;
-    let mut manifest = Manifest::new(spec, backend.describe());
+    rundir.check_replaceable()?;
+    let staging = rundir.staging();
+    let spec_toml = spec.to_toml();
     let jobs_per_lane = lanes.first().map_or(1, |l| l.jobs.len()) as u64;
-    let lanes_per_chunk = (chunk_budget_bytes / (bytes_per_point(spec) * jobs_per_lane)).max(1) as usize;
-    let mut fell_back = false;
-    let mut integration_s = 0.0;
-    for chunk in lanes.chunks(lanes_per_chunk) {
-        let t0 = Instant::now();
-        let done = bar.position();
-        let raws = match backend.run(chunk, &schedule, &|n| bar.inc(n)) {
-            Ok(r) => r,
-            // Under `auto` a GPU fault (validation, out of memory, lost device) does not lose
-            // the sweep: the CPU integrates this chunk and the rest; the manifest says so.
-            Err(e) if spec.backend == BackendChoice::Auto && !fell_back => {
-                fell_back = true;
-                let note =
-                    format!("GPU run failed ({e:#}); the CPU integrated the points from row {} on", manifest.rows);
-                eprintln!("warning: {note}");
-                notes.push(note);
-                backend = Box::new(CpuSimdBackend::new());
-                manifest.backend = format!("{} then {}", manifest.backend, backend.describe());
-                bar.set_position(done);
-                backend.run(chunk, &schedule, &|n| bar.inc(n))?
+    let by_memory = (opts.chunk_budget_bytes / (bytes_per_point(spec) * jobs_per_lane)).max(1) as usize;
+    let lanes_per_chunk = opts.chunk_lanes.map_or(by_memory, |n| n.clamp(1, by_memory));
+    let n_rows: u64 = lanes.iter().map(|l| l.jobs.len() as u64).sum();
+    let mut staged = None;
+    if opts.resume {
+        match StagedRun::read(&staging) {
+            Some(s) => staged = Some(check_staged(s, &spec_toml, &lanes, n_rows, &rundir)?),
+            None if staging.exists() => {
+                eprintln!(
+                    "note: {} holds no readable run.json; starting the run anew",
+                    rundir.staging_shown().display()
+                )
             }
-            Err(e) => return Err(e),
-        };
-        integration_s += t0.elapsed().as_secs_f64();
-        let results = engine::summarize(chunk, raws, &schedule, spec.output.spectra)?;
-        tables.write(&results)?;
-        manifest.add(&results);
-    }
-    bar.finish_and_clear();
-    let mut files = tables.commit()?;
-    manifest.notes.append(&mut notes);
-    if manifest.validity_exceeded_rows > 0 {
-        let note = format!(
-            "{} rows left their contact law's declared validity range (column validity_exceeded)",
-            manifest.validity_exceeded_rows
-        );
-        eprintln!("warning: {note}");
-        manifest.notes.push(note);
-    }
-    if !manifest.failures.is_empty() {
-        eprintln!("warning: {} points failed (NaN or divergence); see manifest.json", manifest.failures.len());
-    }
-    let mut figures = 0;
-    if spec.output.figures {
-        match crate::plot::plot_dir(dir, &crate::plot::PlotOptions::default()) {
-            Ok(f) => figures = f.len(),
-            Err(e) => {
-                let note = format!("figures could not be drawn: {e}");
-                eprintln!("warning: {note}");
-                manifest.notes.push(note);
+            None => {
+                if completed_here(&rundir.dir, &spec_toml) {
+                    return Ok(format!(
+                        "{} already holds this run, complete (manifest.json); nothing to resume",
+                        rundir.shown.display()
+                    ));
+                }
+                eprintln!("note: no interrupted run is staged for {}; starting it", rundir.shown.display());
             }
         }
+    } else if staging.exists() {
+        eprintln!(
+            "note: discarding the interrupted run staged in {} (`run --resume` would have continued it)",
+            rundir.staging_shown().display()
+        );
     }
-    manifest.wall_time_s = started.elapsed().as_secs_f64();
-    files.push(manifest.write(dir)?);
-    let mut s = String::new();
-    write!(
-        s,
-        "{} rows ({} failed) in {:.2} s on {}; integration {:.2} s at {:.3e} RK4 steps·instances/s\nwrote:",
-        manifest.rows,
-        manifest.failures.len(),
-        manifest.wall_time_s,
-        manifest.backend,
-        integration_s,
-        manifest.total_rk4_steps as f64 / integration_s
-    )?;
-    for f in &files {
-        write!(s, "\n  {}", f.display())?;
+    let fresh = staged.is_none();
+    let staged = match staged {
+        Some(s) => s,
+        None => {
+            if staging.exists() {
+                std::fs::remove_dir_all(&staging).with_context(|| format!("removing {}", staging.display()))?;
+            }
+            std::fs::create_dir(&staging).with_context(|| format!("creating {}", staging.display()))?;
+            let started_utc = now_utc();
+            let s = StagedRun {
+                format: STAGED_FORMAT,
+                run_id: format!("{}-{}", started_utc.replace([':', '-'], ""), std::process::id()),
+                started_utc,
+                build: Build::current(),
+                spec_toml: spec_toml.clone(),
+                source: opts.source.clone(),
+                lanes: lanes.len(),
+                rows: n_rows,
+                chunks: ChunkPlan {
+                    lanes_per_chunk: lanes_per_chunk.min(lanes.len()).max(1),
+                    chunks: lanes.len().div_ceil(lanes_per_chunk),
+                },
+            };
+            crate::output::write_atomic(&staging.join("run.json"), |w| {
+                serde_json::to_writer_pretty(&mut *w, &s)?;
+                Ok(())
+            })?;
+            s
+        }
+    };
+    let mut history: Journal<Event> = Journal::open(&staging.join("history.jsonl"))?;
+    let mut journal: Journal<ChunkRecord> = Journal::open(&staging.join("journal.jsonl"))?;
+    let mut session = Session {
+        spec,
+        opts,
+        staging: staging.clone(),
+        staging_shown: rundir.staging_shown(),
+        total_chunks: staged.chunks.chunks,
+        chunks_done: 0,
+    };
+    history.append(Event {
+        command_line: Some(opts.source.command_line.clone()),
+        backend: Some(backend.describe()),
+        host: Some(Host::detect()),
+        build_commit: Some(Build::current().git_commit),
+        chunks_done: Some(journal.records().len()),
+        ..Event::now(if fresh { "started" } else { "resumed" })
+    })?;
+    let result = session.run(&rundir, &staged, lanes, backend, adapter, notes, &mut journal, &history, started);
+    let end = match &result {
+        Ok(_) => return result,
+        Err(e) => match e.downcast_ref::<Interrupted>() {
+            Some(i) => Event { detail: Some(signal_name(i.signal)), ..Event::now("interrupted") },
+            None => Event { detail: Some(format!("{e:#}")), ..Event::now("failed") },
+        },
+    };
+    let _ = history.append(Event { chunks_done: Some(session.chunks_done), ..end });
+    match result {
+        Err(e) if e.downcast_ref::<Interrupted>().is_none() => {
+            if session.chunks_done == 0 {
+                let _ = std::fs::remove_dir_all(&staging);
+            } else {
+                eprintln!(
+                    "note: {} of {} chunks are finished and kept in {}; `run --resume` continues once the cause is fixed",
+                    session.chunks_done,
+                    session.total_chunks,
+                    session.staging_shown.display()
+                );
+            }
+            Err(e)
+        }
+        other => other,
     }
-    if figures > 0 {
-        write!(s, "\n  {} figures in {}", figures, dir.join(crate::plot::FIGURES_DIR).display())?;
+}
+
+/// Checks that a staged run can be continued with this spec and binary.
+fn check_staged(
+    s: StagedRun,
+    spec_toml: &str,
+    lanes: &[engine::Lane],
+    rows: u64,
+    rundir: &RunDir,
+) -> Result<StagedRun> {
+    let refuse = |why: String| RunDirError::Resume { staging: rundir.staging_shown().display().to_string(), why };
+    if s.format != STAGED_FORMAT {
+        return Err(refuse(format!("it was staged in format {}, this binary reads {STAGED_FORMAT}", s.format)).into());
+    }
+    if s.spec_toml != spec_toml {
+        let diff = s
+            .spec_toml
+            .lines()
+            .zip(spec_toml.lines())
+            .find(|(a, b)| a != b)
+            .map_or("a different number of keys".to_string(), |(a, b)| format!("staged `{a}`, now `{b}`"));
+        return Err(refuse(format!(
+            "the spec differs from the staged one ({diff}); resume with the same spec and options, or run without --resume to start over"
+        ))
+        .into());
+    }
+    let build = Build::current();
+    if (&s.build.version, &s.build.git_commit, &s.build.git_dirty)
+        != (&build.version, &build.git_commit, &build.git_dirty)
+    {
+        return Err(refuse(format!(
+            "it was staged by sweep-gpu {} (commit {}), this is {} (commit {}): the rest of the rows could differ; run without --resume to start over",
+            s.build.version, s.build.git_commit, build.version, build.git_commit
+        ))
+        .into());
+    }
+    if s.lanes != lanes.len() || s.rows != rows {
+        return Err(refuse(format!(
+            "its plan has {} lanes and {} rows, the spec {} and {rows}",
+            s.lanes,
+            s.rows,
+            lanes.len()
+        ))
+        .into());
     }
     Ok(s)
+}
+
+/// Whether `dir` holds a complete run of this spec (its manifest's `spec_toml`).
+fn completed_here(dir: &Path, spec_toml: &str) -> bool {
+    let Ok(text) = std::fs::read(dir.join("manifest.json")) else { return false };
+    let Ok(m) = serde_json::from_slice::<serde_json::Value>(&text) else { return false };
+    m["spec_toml"].as_str() == Some(spec_toml) && crate::rundir::verify(dir).is_ok_and(|v| v != Verified::NoChecksums)
+}
+
+/// The state of one invocation of a staged run.
+struct Session<'a> {
+    spec: &'a Spec,
+    opts: &'a RunOptions,
+    staging: PathBuf,
+    staging_shown: PathBuf,
+    total_chunks: usize,
+    chunks_done: usize,
+}
+
+impl Session<'_> {
+    fn interrupted(&self, signal: i32) -> anyhow::Error {
+        Interrupted { signal, done: self.chunks_done, total: self.total_chunks, staging: self.staging_shown.clone() }
+            .into()
+    }
+
+    fn check_stop(&self) -> Result<()> {
+        match stopped(self.opts.stop.as_ref()) {
+            Some(sig) => Err(self.interrupted(sig)),
+            None => Ok(()),
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn run(
+        &mut self,
+        rundir: &RunDir,
+        staged: &StagedRun,
+        lanes: Vec<engine::Lane>,
+        mut backend: Box<dyn Backend + Send>,
+        adapter: Option<Adapter>,
+        mut notes: Vec<String>,
+        journal: &mut Journal<ChunkRecord>,
+        history: &Journal<Event>,
+        started: Instant,
+    ) -> Result<String> {
+        let (spec, opts) = (self.spec, self.opts);
+        let schedule = engine::schedule(spec);
+        let n_jobs = staged.rows;
+        let plan = staged.chunks;
+        let segments: Vec<Vec<Segment>> = journal.records().iter().map(|r| r.files.clone()).collect();
+        let rows_before = |k: usize| journal.records().iter().take(k).map(|r| r.stats.rows).sum::<usize>();
+        let (mut tables, kept) = if journal.records().is_empty() {
+            (TableWriter::create(&self.staging, spec)?, 0)
+        } else {
+            TableWriter::resume(&self.staging, spec, &segments, rows_before)?
+        };
+        if kept < journal.records().len() {
+            eprintln!("note: the tables of chunk {} on do not match the journal; integrating them again", kept + 1);
+        }
+        journal.truncate(kept)?;
+        self.chunks_done = kept;
+        if kept > 0 {
+            eprintln!(
+                "resuming the run staged in {}: {kept} of {} chunks are done",
+                self.staging_shown.display(),
+                plan.chunks
+            );
+        }
+        if !opts.quiet {
+            for n in &notes {
+                eprintln!("note: {n}");
+            }
+            eprintln!("sweep `{}`: {n_jobs} points on {}", spec.name, backend.describe());
+        }
+        let bar = ProgressBar::with_draw_target(
+            Some(n_jobs),
+            if opts.quiet { ProgressDrawTarget::hidden() } else { ProgressDrawTarget::stderr() },
+        );
+        bar.set_style(
+            ProgressStyle::with_template("{bar:40} {pos}/{len} points  {elapsed_precise} elapsed, ETA {eta}")
+                .expect("static template"),
+        );
+        let mut manifest = Manifest::new(spec, plan);
+        for r in journal.records() {
+            manifest.add(&r.stats);
+        }
+        bar.set_position(manifest.rows as u64);
+        let lanes = Arc::new(lanes);
+        let stop = opts.stop.as_ref();
+        let mut fell_back = false;
+        let mut integration_s = 0.0;
+        let mut steps_here = 0u64;
+        for i in kept..plan.chunks {
+            if let Err(e) = self.check_stop() {
+                bar.finish_and_clear();
+                return Err(e);
+            }
+            let range = (i * plan.lanes_per_chunk, ((i + 1) * plan.lanes_per_chunk).min(lanes.len()));
+            let t0 = Instant::now();
+            let done = bar.position();
+            let mut chunk_notes = Vec::new();
+            let results = loop {
+                let (l, b, s, spectra) = (lanes.clone(), bar.clone(), schedule, spec.output.spectra);
+                let work = move || {
+                    let chunk = &l[range.0..range.1];
+                    let out = match backend.run(chunk, &s, &|n| b.inc(n)) {
+                        Ok(raws) => Outcome::Done(engine::summarize(chunk, raws, &s, spectra)),
+                        Err(e) => Outcome::BackendFailed(e),
+                    };
+                    (backend, out)
+                };
+                let (b, out) = match unless_stopped(stop, work)? {
+                    Ok(v) => v,
+                    Err(sig) => {
+                        bar.finish_and_clear();
+                        return Err(self.interrupted(sig));
+                    }
+                };
+                backend = b;
+                match out {
+                    Outcome::Done(r) => break r?,
+                    // Under `auto` a GPU fault (validation, out of memory, lost device) does
+                    // not lose the sweep: the CPU integrates this chunk and the rest; the
+                    // manifest says so.
+                    Outcome::BackendFailed(e) if spec.backend == BackendChoice::Auto && !fell_back => {
+                        fell_back = true;
+                        let note = format!(
+                            "GPU run failed ({e:#}); the CPU integrated the points from row {} on",
+                            manifest.rows
+                        );
+                        eprintln!("warning: {note}");
+                        chunk_notes.push(note);
+                        backend = Box::new(CpuSimdBackend::new());
+                        bar.set_position(done);
+                    }
+                    Outcome::BackendFailed(e) => return Err(e),
+                }
+            };
+            integration_s += t0.elapsed().as_secs_f64();
+            let describe = backend.describe();
+            let mut stats = ChunkStats::of(&results, manifest.rows, describe.clone(), precision_of(&describe, spec));
+            stats.notes = chunk_notes;
+            steps_here += stats.total_rk4_steps;
+            tables.write(&results)?;
+            let files = tables.checkpoint()?;
+            journal.append(ChunkRecord { chunk: i, lanes: [range.0, range.1], files, stats: stats.clone() })?;
+            manifest.add(&stats);
+            self.chunks_done = i + 1;
+        }
+        bar.finish_and_clear();
+        self.check_stop()?;
+        let csv_files = tables.finish()?;
+        if manifest.backend.is_empty() {
+            manifest.backend = backend.describe();
+            manifest.precision = precision_of(&manifest.backend, spec);
+        }
+        if manifest.validity_exceeded_rows > 0 {
+            let note = format!(
+                "{} rows left their contact law's declared validity range (column validity_exceeded)",
+                manifest.validity_exceeded_rows
+            );
+            eprintln!("warning: {note}");
+            manifest.notes.push(note);
+        }
+        if !manifest.failures.is_empty() {
+            eprintln!("warning: {} points failed (NaN or divergence); see manifest.json", manifest.failures.len());
+        }
+        // Figures from this run's staged tables alone.
+        let fig_dir = self.staging.join(crate::plot::FIGURES_DIR);
+        if fig_dir.exists() {
+            std::fs::remove_dir_all(&fig_dir).with_context(|| format!("removing {}", fig_dir.display()))?;
+        }
+        let mut figures = 0;
+        if spec.output.figures {
+            let dir = self.staging.clone();
+            let drawn = match unless_stopped(stop, move || {
+                crate::plot::plot_dir(&dir, &crate::plot::PlotOptions::default()).map_err(anyhow::Error::from)
+            })? {
+                Ok(d) => d,
+                Err(sig) => return Err(self.interrupted(sig)),
+            };
+            match drawn {
+                Ok(f) => figures = f.len(),
+                Err(e) => {
+                    let note = format!("figures could not be drawn: {e}");
+                    eprintln!("warning: {note}");
+                    manifest.notes.push(note);
+                }
+            }
+        }
+        let mut all_notes = std::mem::take(&mut notes);
+        all_notes.append(&mut manifest.notes);
+        manifest.notes = all_notes;
+        manifest.run_id = staged.run_id.clone();
+        manifest.spec_path = staged.source.path.clone();
+        manifest.spec_text = staged.source.text.clone();
+        manifest.overrides = staged.source.overrides.clone();
+        manifest.command_line = staged.source.command_line.clone();
+        manifest.started_utc = staged.started_utc.clone();
+        manifest.adapter = adapter;
+        manifest.history = history.records().to_vec();
+        manifest.history.push(Event { chunks_done: Some(plan.chunks), ..Event::now("completed") });
+        manifest.finished_utc = manifest.history.last().map(|e| e.utc.clone()).unwrap_or_default();
+        manifest.files = csv_files.iter().map(|(_, d)| d.clone()).collect();
+        manifest.files.extend(digest_tree(&self.staging, crate::plot::FIGURES_DIR)?);
+        manifest.files.sort_by(|a, b| a.path.cmp(&b.path));
+        manifest.wall_time_s = started.elapsed().as_secs_f64();
+        manifest.write(&self.staging)?;
+        self.check_stop()?;
+        // From here on the run completes. The bookkeeping goes first (a kill now leaves a
+        // staging directory that a resume starts anew), then publishing is one rename.
+        for f in ["run.json", "journal.jsonl", "history.jsonl"] {
+            let p = self.staging.join(f);
+            std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
+        }
+        rundir.publish(&self.staging)?;
+        let shown = &rundir.shown;
+        let mut s = String::new();
+        write!(
+            s,
+            "{} rows ({} failed) in {:.2} s on {}; integration {:.2} s at {:.3e} RK4 steps·instances/s\nwrote:",
+            manifest.rows,
+            manifest.failures.len(),
+            manifest.wall_time_s,
+            manifest.backend,
+            integration_s,
+            steps_here as f64 / integration_s
+        )?;
+        for (p, _) in &csv_files {
+            write!(s, "\n  {}", shown.join(p.file_name().expect("a file")).display())?;
+        }
+        write!(s, "\n  {}", shown.join("manifest.json").display())?;
+        if figures > 0 {
+            write!(s, "\n  {} figures in {}", figures, shown.join(crate::plot::FIGURES_DIR).display())?;
+        }
+        Ok(s)
+    }
 }
 
 /// The plan of a spec in words: points, steps, estimated time on each backend, output size.

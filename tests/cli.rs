@@ -130,6 +130,13 @@ fn plot_redraws_from_csv_alone_and_names_a_broken_file() {
     let p = out.join("points.csv");
     let text = std::fs::read_to_string(&p).unwrap().replacen("x_half_p2p_um", "x_half_um", 1);
     std::fs::write(&p, text).unwrap();
-    bin().arg("plot").arg(&out).assert().code(2).stderr(contains("points.csv").and(contains("x_half_p2p_um")));
+    // The edit no longer matches the manifest's checksum; past that check, the column is named.
+    bin().arg("plot").arg(&out).assert().code(2).stderr(contains("points.csv does not match"));
+    bin()
+        .args(["plot", "--no-verify"])
+        .arg(&out)
+        .assert()
+        .code(2)
+        .stderr(contains("points.csv").and(contains("x_half_p2p_um")));
     bin().arg("plot").arg(dir.path().join("empty")).assert().code(2);
 }

@@ -200,18 +200,24 @@ fn under_auto_a_gpu_fault_moves_the_remaining_work_to_the_cpu() {
     let dir = tempfile::tempdir().unwrap();
     let mut spec = spec(CONTINUATION);
     spec.output.figures = false;
-    spec.output.dir = dir.path().to_path_buf();
+    // A directory inside the temporary one: a run stages beside its output directory.
+    spec.output.dir = dir.path().join("run");
     let backend = Box::new(LostDevice(Default::default()));
     // One lane per chunk: the first (run-up) lane runs on the "GPU", the run-down on the CPU.
     let summary = sweep_gpu::sweep::run_on(&spec, backend, vec![], true, 1).unwrap();
     assert!(summary.contains("24 rows (0 failed)"), "{summary}");
     let m: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.path().join("manifest.json")).unwrap()).unwrap();
+        serde_json::from_slice(&std::fs::read(spec.output.dir.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(m["points_by_backend"]["gpu:test"], 12);
     assert_eq!(m["points_by_backend"]["cpu"], 12);
     assert!(m["notes"][0].as_str().unwrap().contains("device lost"), "{}", m["notes"]);
+    assert!(m["backend"].as_str().unwrap().starts_with("gpu (test device) then cpu"), "{}", m["backend"]);
+    assert_eq!(m["precision"], "f32 then f64");
     let mut spec_gpu = spec.clone();
     spec_gpu.backend = sweep_gpu::spec::BackendChoice::Gpu;
     let err = sweep_gpu::sweep::run_on(&spec_gpu, Box::new(LostDevice(Default::default())), vec![], true, 1);
     assert!(err.unwrap_err().to_string().contains("device lost"), "backend = gpu does not fall back");
+    // The chunk finished before the fault stays staged for `run --resume`.
+    let journal = std::fs::read_to_string(dir.path().join(".run.staging/journal.jsonl")).unwrap();
+    assert_eq!(journal.lines().count(), 1);
 }
