@@ -1,0 +1,447 @@
+//! The run directory through the real binary: one run per directory view, the lock,
+//! interrupt (SIGINT, SIGTERM, SIGKILL) and resume to the same bytes, provenance and
+//! `run --from`. Runs use the CPU backend, whose output is deterministic.
+
+use assert_cmd::Command;
+use predicates::prelude::PredicateBooleanExt;
+use predicates::str::contains;
+use serde_json::Value;
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::os::unix::process::ExitStatusExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_sweep-gpu");
+
+fn bin() -> Command {
+    Command::cargo_bin("sweep-gpu").unwrap()
+}
+
+/// sweeps/quick.toml (72 points, about 2 s on two cores) with its figures as asked.
+fn quick_spec(dir: &Path, figures: bool) -> PathBuf {
+    let text = std::fs::read_to_string("sweeps/quick.toml").unwrap() + &format!("figures = {figures}\n");
+    let p = dir.join(format!("quick-{figures}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// `sweep-gpu run SPEC --backend cpu -q --out OUT` plus `extra`, started in the background.
+fn spawn(spec: &Path, out: &Path, extra: &[&str]) -> Child {
+    std::process::Command::new(BIN)
+        .args(["run", "--backend", "cpu", "-q", "--out"])
+        .arg(out)
+        .arg(spec)
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn stderr_of(child: Child) -> (std::process::ExitStatus, String) {
+    let out = child.wait_with_output().unwrap();
+    (out.status, String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+fn staging(out: &Path) -> PathBuf {
+    out.parent().unwrap().join(format!(".{}.staging", out.file_name().unwrap().to_str().unwrap()))
+}
+
+/// Lines in the staged journal (0 while there is none).
+fn journaled(out: &Path) -> usize {
+    std::fs::read_to_string(staging(out).join("journal.jsonl")).map_or(0, |t| t.lines().count())
+}
+
+/// Waits (polling) until `ready` holds; panics after a minute or if `child` ends first.
+fn wait_until(child: &mut Child, what: &str, ready: impl Fn() -> bool) {
+    let t0 = Instant::now();
+    while !ready() {
+        if let Some(s) = child.try_wait().unwrap() {
+            panic!("the run ended ({s}) before {what}");
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn signal(child: &Child, sig: i32) {
+    // SAFETY: sending a signal to our own child process.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, sig) }, 0);
+}
+
+/// Every file under `dir` but manifest.json, relative path → bytes.
+fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p.strip_prefix(dir).unwrap().to_str().unwrap().to_string();
+                if rel != "manifest.json" {
+                    out.insert(rel, std::fs::read(&p).unwrap());
+                }
+            }
+        }
+    }
+    out
+}
+
+fn assert_same_files(a: &Path, b: &Path) {
+    let (fa, fb) = (files(a), files(b));
+    assert_eq!(fa.keys().collect::<Vec<_>>(), fb.keys().collect::<Vec<_>>(), "same file names");
+    for (k, v) in &fa {
+        assert!(v == &fb[k], "{k} differs between {} and {}", a.display(), b.display());
+    }
+    assert!(fa.contains_key("points.csv"));
+}
+
+fn manifest(dir: &Path) -> Value {
+    serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap()
+}
+
+/// The manifest less what differs between two runs of the same spec by nature: when, where
+/// from, on what, and the output directory.
+fn stable(mut m: Value) -> Value {
+    let o = m.as_object_mut().unwrap();
+    for k in [
+        "run_id",
+        "command_line",
+        "started_utc",
+        "finished_utc",
+        "host",
+        "history",
+        "wall_time_s",
+        "overrides",
+        "spec_toml",
+    ] {
+        assert!(o.remove(k).is_some(), "manifest has `{k}`");
+    }
+    o["spec"]["output"].as_object_mut().unwrap().remove("dir");
+    m
+}
+
+fn names_beside(out: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(out.parent().unwrap())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn runs_interrupted_by_sigint_sigterm_and_sigkill_resume_to_the_same_bytes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = quick_spec(tmp.path(), true);
+    let chunks = ["--chunk-lanes", "6"]; // 12 chunks
+    let whole = tmp.path().join("whole");
+    let (status, err) = stderr_of(spawn(&spec, &whole, &chunks));
+    assert!(status.success(), "{err}");
+
+    let out = tmp.path().join("cut");
+    let lock = tmp.path().join(".cut.lock");
+    // SIGINT once two chunks are journaled: exit 130, the chunks stay staged, no lock left.
+    let mut run = spawn(&spec, &out, &chunks);
+    wait_until(&mut run, "2 chunks", || journaled(&out) >= 2);
+    signal(&run, libc::SIGINT);
+    let (status, err) = stderr_of(run);
+    assert_eq!(status.code(), Some(130), "{err}");
+    assert!(err.contains("interrupted by SIGINT") && err.contains("--resume"), "{err}");
+    let first = journaled(&out);
+    assert!((2..12).contains(&first), "{first} chunks journaled");
+    assert!(!out.exists(), "nothing is published before the run completes");
+    assert!(!lock.exists(), "the lock goes with the run");
+
+    // Resume, SIGKILL it mid-run: nothing can clean up, the journal must do.
+    let mut run = spawn(&spec, &out, &["--resume", chunks[0], chunks[1]]);
+    wait_until(&mut run, "2 more chunks", || journaled(&out) >= first + 2);
+    run.kill().unwrap();
+    let (status, _) = stderr_of(run);
+    assert_eq!(status.signal(), Some(libc::SIGKILL));
+    let second = journaled(&out);
+    assert!(second >= first + 2 && second < 12, "{second} chunks journaled");
+    // Damage the record of the second chunk in points.csv and tear the journal's tail, as a
+    // kill during a write could: both must be redone.
+    let st = staging(&out);
+    let journal = std::fs::read_to_string(st.join("journal.jsonl")).unwrap();
+    let rec: Value = serde_json::from_str(journal.lines().next().unwrap()).unwrap();
+    let end0 = rec["files"][0]["end"].as_u64().unwrap() as usize;
+    assert_eq!(rec["files"][0]["file"], "points.csv");
+    let mut points = std::fs::read(st.join("points.csv")).unwrap();
+    points[end0 + 5] ^= 1;
+    std::fs::write(st.join("points.csv"), points).unwrap();
+    std::fs::write(st.join("journal.jsonl"), journal + "{\"chunk\": 9, \"lan").unwrap();
+
+    // Resume: chunk 2 on is integrated again; SIGTERM while the figures are drawn: 143.
+    let mut run = spawn(&spec, &out, &["--resume"]);
+    wait_until(&mut run, "the figures", || st.join("figures").exists());
+    signal(&run, libc::SIGTERM);
+    let (status, err) = stderr_of(run);
+    assert_eq!(status.code(), Some(143), "{err}");
+    assert!(err.contains("chunk 2 on do not match the journal"), "{err}");
+    assert!(err.contains("interrupted by SIGTERM: 12 of 12 chunks"), "{err}");
+    assert!(!out.exists());
+
+    // The last resume finishes: the same bytes as the uninterrupted run.
+    let (status, err) = stderr_of(spawn(&spec, &out, &["--resume"]));
+    assert!(status.success(), "{err}");
+    assert!(err.contains("12 of 12 chunks are done"), "{err}");
+    assert_same_files(&whole, &out);
+    let m = manifest(&out);
+    assert_eq!(stable(m.clone()), stable(manifest(&whole)));
+    let events: Vec<&str> = m["history"].as_array().unwrap().iter().map(|e| e["event"].as_str().unwrap()).collect();
+    assert_eq!(events, ["started", "interrupted", "resumed", "resumed", "interrupted", "resumed", "completed"]);
+    assert_eq!(names_beside(&out), ["cut", "quick-true.toml", "whole"], "no lock, staging or old run left");
+}
+
+#[test]
+fn resume_refuses_another_spec_and_a_fresh_run_discards_the_staged_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = quick_spec(tmp.path(), false);
+    let out = tmp.path().join("d");
+    let mut run = spawn(&spec, &out, &["--chunk-lanes", "6"]);
+    wait_until(&mut run, "a chunk", || journaled(&out) >= 1);
+    signal(&run, libc::SIGINT);
+    assert_eq!(run.wait().unwrap().code(), Some(130));
+    let staged = std::fs::read(staging(&out).join("journal.jsonl")).unwrap();
+    // Another record length is another run.
+    let other = tmp.path().join("other.toml");
+    std::fs::write(&other, std::fs::read_to_string(&spec).unwrap().replace("record_revs = 64", "record_revs = 32"))
+        .unwrap();
+    bin()
+        .args(["run", "--backend", "cpu", "-q", "--resume", "--out"])
+        .arg(&out)
+        .arg(&other)
+        .assert()
+        .code(2)
+        .stderr(contains("the spec differs from the staged one").and(contains("record_revs = 64")));
+    // So is another backend.
+    bin()
+        .args(["run", "--backend", "auto", "-q", "--resume", "--out"])
+        .arg(&out)
+        .arg(&spec)
+        .assert()
+        .code(2)
+        .stderr(contains("backend = \"cpu\""));
+    assert_eq!(std::fs::read(staging(&out).join("journal.jsonl")).unwrap(), staged, "staging untouched");
+    // Without --resume the staged run is discarded, and the new run completes.
+    bin()
+        .args(["run", "--backend", "cpu", "-q", "--out"])
+        .arg(&out)
+        .arg(&other)
+        .assert()
+        .success()
+        .stderr(contains("discarding the interrupted run"));
+    assert_eq!(manifest(&out)["spec"]["integration"]["record_revs"], 32);
+    assert_eq!(names_beside(&out), ["d", "other.toml", "quick-false.toml"]);
+    // --resume on a complete run of the same spec has nothing to do.
+    bin()
+        .args(["run", "--backend", "cpu", "-q", "--resume", "--out"])
+        .arg(&out)
+        .arg(&other)
+        .assert()
+        .success()
+        .stdout(contains("already holds this run, complete"));
+}
+
+#[test]
+fn a_second_run_into_a_busy_directory_fails_at_once_and_a_killed_one_is_cleared() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = quick_spec(tmp.path(), false);
+    let out = tmp.path().join("busy");
+    let mut first = spawn(&spec, &out, &["--chunk-lanes", "2"]);
+    wait_until(&mut first, "a chunk", || journaled(&out) >= 1);
+    let t0 = Instant::now();
+    bin()
+        .args(["run", "--backend", "cpu", "-q", "--out"])
+        .arg(&out)
+        .arg(&spec)
+        .assert()
+        .code(2)
+        .stderr(contains("another sweep-gpu run is writing to").and(contains(format!("pid {}", first.id()))));
+    assert!(t0.elapsed() < Duration::from_secs(10), "refused at once, not after waiting");
+    assert!(first.try_wait().unwrap().is_none(), "the first run goes on");
+    first.kill().unwrap();
+    first.wait().unwrap();
+    assert!(tmp.path().join(".busy.lock").exists() && staging(&out).exists(), "left by the kill");
+    // The next run takes the free lock, clears the stale staging and leaves nothing beside.
+    bin()
+        .args(["run", "--backend", "cpu", "-q", "--out"])
+        .arg(&out)
+        .arg(&spec)
+        .assert()
+        .success()
+        .stderr(contains("discarding"));
+    assert_eq!(names_beside(&out), ["busy", "quick-false.toml"]);
+}
+
+#[test]
+fn a_second_run_replaces_the_first_whole_and_plot_checks_the_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("d");
+    let first = tmp.path().join("first.toml");
+    std::fs::write(
+        &first,
+        "name = \"first\"\n[axes]\nspeed_rad_s = [300, 600, 900]\nclearance_um = [10, 20]\n\
+         [integration]\ntransient_revs = 32\nrecord_revs = 32\n[output]\npoincare = true\nspectra = true\n",
+    )
+    .unwrap();
+    bin().args(["run", "--backend", "cpu", "-q", "--out"]).arg(&out).arg(&first).assert().success();
+    let figs = |d: &Path| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(d.join("figures"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        v.sort();
+        v
+    };
+    assert!(figs(&out).iter().any(|f| f.starts_with("bifurcation_")));
+    assert!(figs(&out).iter().any(|f| f.starts_with("spectrum-map_")));
+    let old_poincare = std::fs::read(out.join("poincare.csv")).unwrap();
+    let second = tmp.path().join("second.toml");
+    std::fs::write(
+        &second,
+        "name = \"second\"\n[axes]\nspeed_rad_s = [400, 800]\nclearance_um = 30\n\
+         [integration]\ntransient_revs = 32\nrecord_revs = 32\n[output]\npoincare = false\nspectra = false\n",
+    )
+    .unwrap();
+    bin().args(["run", "--backend", "cpu", "-q", "--out"]).arg(&out).arg(&second).assert().success();
+    let mut names: Vec<String> =
+        std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    names.sort();
+    assert_eq!(names, ["figures", "manifest.json", "points.csv"], "nothing of the first run is left");
+    let after = figs(&out);
+    assert!(!after.iter().any(|f| f.starts_with("bifurcation_") || f.starts_with("spectrum-map_")), "{after:?}");
+    assert!(after.iter().any(|f| f.starts_with("freq-amp_")), "{after:?}");
+    assert_eq!(manifest(&out)["spec"]["name"], "second");
+    // `plot` accepts the directory as it is, and redraws the same figures.
+    bin().arg("plot").arg(&out).assert().success();
+    assert_eq!(figs(&out), after);
+    // A file of another run beside them is refused, naming it; --no-verify draws anyway.
+    std::fs::write(out.join("poincare.csv"), &old_poincare).unwrap();
+    bin()
+        .arg("plot")
+        .arg(&out)
+        .assert()
+        .code(2)
+        .stderr(contains("poincare.csv").and(contains("not part of the run the manifest describes")));
+    bin().args(["plot", "--no-verify"]).arg(&out).assert().success();
+    std::fs::remove_file(out.join("poincare.csv")).unwrap();
+    // So is an edited table.
+    let p = out.join("points.csv");
+    let text = std::fs::read_to_string(&p).unwrap();
+    std::fs::write(&p, text.replacen(",ok,", ",nan,", 1)).unwrap();
+    bin().arg("plot").arg(&out).assert().code(2).stderr(contains("points.csv does not match").and(contains("SHA-256")));
+}
+
+#[test]
+fn a_directory_of_other_files_is_not_replaced() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("mine");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join("notes.txt"), "keep me").unwrap();
+    bin()
+        .args(["run", "sweeps/quick.toml", "--backend", "cpu", "-q", "--out"])
+        .arg(&out)
+        .assert()
+        .code(2)
+        .stderr(contains("notes.txt").and(contains("not part of a sweep-gpu run")));
+    assert_eq!(std::fs::read_to_string(out.join("notes.txt")).unwrap(), "keep me");
+    assert_eq!(names_beside(&out), ["mine"], "no lock or staging left on the refusal");
+}
+
+#[test]
+fn the_mesa_runtime_directory_is_one_per_user_not_one_per_invocation() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = tmp.path().join("s.toml");
+    std::fs::write(&spec, "backend = \"cpu\"\n[axes]\nspeed_rad_s = 300\n").unwrap();
+    let tmpdir = tmp.path().join("tmp");
+    std::fs::create_dir(&tmpdir).unwrap();
+    for _ in 0..3 {
+        bin().env_remove("XDG_RUNTIME_DIR").env("TMPDIR", &tmpdir).arg("check").arg(&spec).assert().success();
+    }
+    let entries: Vec<_> = std::fs::read_dir(&tmpdir).unwrap().map(|e| e.unwrap()).collect();
+    assert_eq!(entries.len(), 1, "{entries:?}");
+    // SAFETY: getuid has no preconditions.
+    let uid = unsafe { libc::getuid() };
+    assert_eq!(entries[0].file_name().into_string().unwrap(), format!("sweep-gpu-xdg-{uid}"));
+    use std::os::unix::fs::PermissionsExt;
+    assert_eq!(entries[0].metadata().unwrap().permissions().mode() & 0o777, 0o700);
+}
+
+fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+}
+
+#[test]
+fn the_manifest_says_where_a_run_came_from_and_from_reproduces_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = tmp.path().join("prov.toml");
+    let text = "# provenance test\nname = \"prov\"   # a comment kept verbatim\n[axes]\nspeed_rad_s = [300, 700]\n\
+                clearance_um = [10, 20]\n[integration]\ntransient_revs = 32\nrecord_revs = 32\n\
+                [output]\ndir = \"unused\"\npoincare = true\n";
+    std::fs::write(&spec, text).unwrap();
+    let a = tmp.path().join("a");
+    bin().args(["run", "--backend", "cpu", "-q", "--out"]).arg(&a).arg(&spec).assert().success();
+    let m = manifest(&a);
+    assert_eq!(m["spec_text"], text);
+    assert_eq!(m["spec_path"], spec.display().to_string());
+    assert_eq!(m["overrides"]["backend"], "cpu");
+    assert_eq!(m["overrides"]["out"], a.display().to_string());
+    let cl: Vec<&str> = m["command_line"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+    assert_eq!(&cl[1..], ["run", "--backend", "cpu", "-q", "--out", a.to_str().unwrap(), spec.to_str().unwrap()]);
+    assert_eq!(m["precision"], "f64", "the CPU ran in f64");
+    assert_eq!(m["spec"]["precision"], "f32", "what the spec asked of a GPU kernel");
+    assert!(m["backend"].as_str().unwrap().starts_with("cpu"));
+    assert_eq!(m["adapter"], Value::Null);
+    let b = &m["build"];
+    assert_eq!(b["version"], env!("CARGO_PKG_VERSION"));
+    let commit = b["git_commit"].as_str().unwrap();
+    assert!(commit == "unknown" || (commit.len() == 40 && commit.chars().all(|c| c.is_ascii_hexdigit())), "{commit}");
+    if let Ok(o) = std::process::Command::new("git").args(["rev-parse", "HEAD"]).output() {
+        if o.status.success() {
+            assert_eq!(commit, String::from_utf8_lossy(&o.stdout).trim(), "built from this checkout's HEAD");
+        }
+    }
+    assert!(["debug", "release"].contains(&b["profile"].as_str().unwrap()), "{b}");
+    assert!(b["wgpu"].as_str().unwrap().starts_with("30."), "{b}");
+    assert!(b["rustc"].as_str().unwrap().starts_with("rustc "), "{b}");
+    let rfc3339 = |s: &str| {
+        let c: Vec<char> = s.chars().collect();
+        c.len() == 20 && c[4] == '-' && c[10] == 'T' && c[19] == 'Z' && s[..4].parse::<u32>().is_ok_and(|y| y >= 2024)
+    };
+    let (t0, t1) = (m["started_utc"].as_str().unwrap(), m["finished_utc"].as_str().unwrap());
+    assert!(rfc3339(t0) && rfc3339(t1) && t0 <= t1, "{t0} {t1}");
+    assert!(!m["host"]["cpu_model"].as_str().unwrap().is_empty());
+    assert!(m["host"]["logical_cpus"].as_u64().unwrap() >= 1);
+    // Every file but the manifest is listed with its size and SHA-256.
+    let listed: BTreeMap<String, (u64, String)> = m["files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| {
+            (f["path"].as_str().unwrap().into(), (f["bytes"].as_u64().unwrap(), f["sha256"].as_str().unwrap().into()))
+        })
+        .collect();
+    let on_disk = files(&a);
+    assert_eq!(listed.keys().collect::<Vec<_>>(), on_disk.keys().collect::<Vec<_>>());
+    for (k, v) in &on_disk {
+        assert_eq!(listed[k], (v.len() as u64, sha256_hex(v)), "{k}");
+    }
+    assert!(listed.contains_key("poincare.csv") && listed.keys().any(|k| k.starts_with("figures/")));
+    // `run --from` reruns the stored text, with the stored --backend, into another directory.
+    let b_dir = tmp.path().join("b");
+    let from = a.join("manifest.json");
+    bin().args(["run", "-q", "--from"]).arg(&from).arg("--out").arg(&b_dir).assert().success();
+    assert_same_files(&a, &b_dir);
+    let mb = manifest(&b_dir);
+    assert_eq!(mb["spec_text"], text);
+    assert_eq!(mb["overrides"]["backend"], "cpu");
+    assert_eq!(stable(mb), stable(m));
+    bin().args(["run", "--from"]).arg(a.join("points.csv")).assert().code(2).stderr(contains("--from"));
+}
