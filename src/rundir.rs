@@ -535,4 +535,30 @@ mod tests {
             fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
         assert_eq!(left, ["run"], "no lock, staging or old run left beside it");
     }
+
+    #[test]
+    fn a_publish_waits_for_a_reader_of_the_old_run() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path().join("run");
+        fs::create_dir_all(&d).unwrap();
+        fs::write(d.join("points.csv"), "old").unwrap();
+        let rd = RunDir::lock(&d, "t").unwrap();
+        let s = rd.staging();
+        fs::create_dir_all(&s).unwrap();
+        fs::write(s.join("points.csv"), "new").unwrap();
+        let reader = read_lock(&d).unwrap().expect("the directory exists");
+        let publisher = std::thread::spawn(move || {
+            rd.publish(&s).unwrap();
+            std::time::Instant::now()
+        });
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        assert_eq!(fs::read_to_string(d.join("points.csv")).unwrap(), "old", "not replaced under a reader");
+        let released = std::time::Instant::now();
+        drop(reader);
+        let published = publisher.join().unwrap();
+        assert!(published >= released);
+        assert_eq!(fs::read_to_string(d.join("points.csv")).unwrap(), "new");
+        // A reader now locks the new directory.
+        assert!(read_lock(&d).unwrap().is_some());
+    }
 }

@@ -348,21 +348,21 @@ pub fn run_on_with(
     if opts.resume {
         match StagedRun::read(&staging) {
             Some(s) => staged = Some(check_staged(s, &spec_toml, &lanes, n_rows, &rundir)?),
-            None if staging.exists() => {
-                eprintln!(
-                    "note: {} holds no readable run.json; starting the run anew",
-                    rundir.staging_shown().display()
-                )
-            }
-            None => {
-                if completed_here(&rundir.dir, &spec_toml) {
-                    return Ok(format!(
-                        "{} already holds this run, complete (manifest.json); nothing to resume",
-                        rundir.shown.display()
-                    ));
+            // Nothing resumable (or a kill during a publish left the previous run there).
+            None if completed_here(&rundir.dir, &spec_toml) => {
+                if staging.exists() {
+                    std::fs::remove_dir_all(&staging).with_context(|| format!("removing {}", staging.display()))?;
                 }
-                eprintln!("note: no interrupted run is staged for {}; starting it", rundir.shown.display());
+                return Ok(format!(
+                    "{} already holds this run, complete (manifest.json); nothing to resume",
+                    rundir.shown.display()
+                ));
             }
+            None if staging.exists() => eprintln!(
+                "note: {} holds no readable run.json; starting the run anew",
+                rundir.staging_shown().display()
+            ),
+            None => eprintln!("note: no interrupted run is staged for {}; starting it", rundir.shown.display()),
         }
     } else if staging.exists() {
         eprintln!(
