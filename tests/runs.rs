@@ -1,6 +1,7 @@
 //! The run directory through the real binary: one run per directory view, the lock,
 //! interrupt (SIGINT, SIGTERM, SIGKILL) and resume to the same bytes, provenance and
 //! `run --from`. Runs use the CPU backend, whose output is deterministic.
+#![cfg(unix)]
 
 use assert_cmd::Command;
 use predicates::prelude::PredicateBooleanExt;
