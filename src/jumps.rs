@@ -16,6 +16,7 @@
 use crate::engine::PointResult;
 use crate::spec::{Direction, Point};
 use std::collections::BTreeMap;
+use std::path::Path;
 
 /// What the rule needs of one point: its parameters, direction, row and amplitude. Small, so
 /// a sweep keeps one per continuation point while its rows stream to disk.
@@ -174,4 +175,78 @@ pub fn rows(jumps: &[Jump], law_names: &[&str]) -> Vec<Vec<String>> {
             ]
         })
         .collect()
+}
+
+/// File name of the jumps table.
+pub const JUMPS_CSV: &str = "jumps.csv";
+
+/// The curve points of a `points.csv` (continuation rows only), laws indexed as in
+/// `law_names`: the table is the one record every chunk, resumed or not, has written.
+pub fn curve_points(points_csv: &Path, law_names: &[&str]) -> anyhow::Result<Vec<CurvePoint>> {
+    use anyhow::Context;
+    let mut r = csv::Reader::from_path(points_csv).with_context(|| format!("reading {}", points_csv.display()))?;
+    let header = r.headers()?.clone();
+    let col = |name: &str| {
+        header.iter().position(|h| h == name).with_context(|| format!("{}: no column {name}", points_csv.display()))
+    };
+    let c = [
+        "point_id",
+        "law",
+        "direction",
+        "speed_rad_s",
+        "clearance_um",
+        "eccentricity_um",
+        "mass_kg",
+        "x_half_p2p_um",
+        "y_half_p2p_um",
+    ]
+    .map(col);
+    let c: Vec<usize> = c.into_iter().collect::<anyhow::Result<_>>()?;
+    let mut out = Vec::new();
+    for rec in r.records() {
+        let rec = rec?;
+        let direction = match &rec[c[2]] {
+            "up" => Direction::Up,
+            "down" => Direction::Down,
+            _ => continue,
+        };
+        let f = |i: usize| rec[c[i]].parse::<f64>().ok();
+        let bad = || anyhow::anyhow!("{}: a malformed row {:?}", points_csv.display(), rec);
+        let law_index = law_names.iter().position(|n| *n == &rec[c[1]]).ok_or_else(bad)?;
+        let point = Point {
+            law_index,
+            speed_rad_s: f(3).ok_or_else(bad)?,
+            clearance_um: f(4).ok_or_else(bad)?,
+            eccentricity_um: f(5).ok_or_else(bad)?,
+            mass_kg: f(6).ok_or_else(bad)?,
+        };
+        let amplitude_m = match (f(7), f(8)) {
+            (Some(x), Some(y)) => Some(x.max(y) * 1e-6),
+            _ => None,
+        };
+        let point_id = rec[c[0]].parse().map_err(|_| bad())?;
+        out.push(CurvePoint { point, direction, point_id, amplitude_m });
+    }
+    Ok(out)
+}
+
+/// Writes `dir/jumps.csv` from `dir/points.csv` for a continuation sweep (laws named by
+/// `law_names`); returns its path, or `None` for an independent sweep.
+pub fn write(dir: &Path, law_names: &[&str], continuation: bool) -> anyhow::Result<Option<std::path::PathBuf>> {
+    if !continuation {
+        return Ok(None);
+    }
+    let points = curve_points(&dir.join("points.csv"), law_names)?;
+    let jumps = JumpRule::default().detect(&points);
+    let path = dir.join(JUMPS_CSV);
+    crate::output::write_atomic(&path, |w| {
+        let mut c = csv::Writer::from_writer(w);
+        c.write_record(JUMPS_COLUMNS)?;
+        for row in rows(&jumps, law_names) {
+            c.write_record(&row)?;
+        }
+        c.flush()?;
+        Ok(())
+    })?;
+    Ok(Some(path))
 }

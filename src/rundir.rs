@@ -24,12 +24,13 @@ use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 /// Files a sweep run directory holds (besides `figures/`).
-pub const RUN_FILES: &[&str] = &["points.csv", "poincare.csv", "spectra.csv", "manifest.json"];
+pub const RUN_FILES: &[&str] = &["points.csv", "poincare.csv", "spectra.csv", crate::jumps::JUMPS_CSV, "manifest.json"];
 /// The input files `plot` reads; when a manifest is present, each one present must be listed.
 const PLOT_INPUTS: &[&str] = &[
     "points.csv",
     "poincare.csv",
     "spectra.csv",
+    crate::jumps::JUMPS_CSV,
     "trace.csv",
     "fig3_force_deformation.csv",
     "fig4_stiffness_force.csv",

@@ -641,6 +641,9 @@ impl Session<'_> {
         bar.finish_and_clear();
         self.check_stop()?;
         let csv_files = tables.finish()?;
+        // Jumps and hysteresis bands of the continuation curves, from the staged points table.
+        let law_names: Vec<&str> = spec.laws.iter().map(|l| l.name).collect();
+        let jumps = crate::jumps::write(&self.staging, &law_names, spec.mode == crate::spec::Mode::Continuation)?;
         if manifest.backend.is_empty() {
             manifest.backend = backend.describe();
             manifest.precision = precision_of(&manifest.backend, spec);
@@ -693,6 +696,10 @@ impl Session<'_> {
         manifest.history.push(Event { chunks_done: Some(plan.chunks), ..Event::now("completed") });
         manifest.finished_utc = manifest.history.last().map(|e| e.utc.clone()).unwrap_or_default();
         manifest.files = csv_files.iter().map(|(_, d)| d.clone()).collect();
+        if let Some(p) = &jumps {
+            let (bytes, sha256) = crate::provenance::digest_file(p)?;
+            manifest.files.push(crate::provenance::FileDigest { path: crate::jumps::JUMPS_CSV.into(), bytes, sha256 });
+        }
         manifest.files.extend(digest_tree(&self.staging, crate::plot::FIGURES_DIR)?);
         manifest.files.sort_by(|a, b| a.path.cmp(&b.path));
         manifest.wall_time_s = started.elapsed().as_secs_f64();
@@ -717,7 +724,7 @@ impl Session<'_> {
             integration_s,
             steps_here as f64 / integration_s
         )?;
-        for (p, _) in &csv_files {
+        for p in csv_files.iter().map(|(p, _)| p).chain(&jumps) {
             write!(s, "\n  {}", shown.join(p.file_name().expect("a file")).display())?;
         }
         write!(s, "\n  {}", shown.join("manifest.json").display())?;

@@ -82,3 +82,41 @@ dir = "unused"
     let independent = spec("[axes]\nspeed_rad_s = [300, 700, 1000]\n[output]\ndir = \"unused\"\n");
     assert!(JumpRule::default().detect(&curve(&run(&independent, &CpuSimdBackend::new()))).is_empty());
 }
+
+#[test]
+fn a_continuation_run_writes_jumps_csv_and_lists_it_in_the_manifest() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dir.path().join("c.toml");
+    std::fs::write(
+        &spec,
+        "name = \"c\"\nmode = \"continuation\"\n[laws]\nenabled = [\"hertz\"]\n[axes]\n\
+         speed_rad_s = { from = 300, to = 1200, steps = 19 }\n[output]\nfigures = false\npoincare = false\n",
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    assert_cmd::Command::cargo_bin("sweep-gpu")
+        .unwrap()
+        .args(["run", spec.to_str().unwrap(), "--backend", "cpu", "--out", out.to_str().unwrap()])
+        .assert()
+        .success();
+    let text = std::fs::read_to_string(out.join("jumps.csv")).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next().unwrap(), sweep_gpu::jumps::JUMPS_COLUMNS.join(","));
+    let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(str::to_string).collect()).collect();
+    assert_eq!(rows.len(), 2, "{text}");
+    let points = sweep_gpu::jumps::curve_points(&out.join("points.csv"), &["hertz"]).unwrap();
+    for row in &rows {
+        // Each jump joins two consecutive rows of one curve whose amplitudes differ by 2× or more.
+        let (a, b): (usize, usize) = (row[5].parse().unwrap(), row[6].parse().unwrap());
+        assert_eq!(b, a + 1);
+        let (pa, pb) =
+            (points.iter().find(|p| p.point_id == a).unwrap(), points.iter().find(|p| p.point_id == b).unwrap());
+        assert_eq!((pa.direction.name(), pb.direction.name()), (row[4].as_str(), row[4].as_str()));
+        let (x, y) = (pa.amplitude_m.unwrap(), pb.amplitude_m.unwrap());
+        assert!(x.max(y) >= 2.0 * x.min(y));
+    }
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let listed = manifest["files"].as_array().unwrap().iter().find(|f| f["path"] == "jumps.csv").expect("listed");
+    assert_eq!(listed["bytes"].as_u64().unwrap(), text.len() as u64);
+}
