@@ -209,7 +209,8 @@ fn under_auto_a_gpu_fault_moves_the_remaining_work_to_the_cpu() {
     let m: serde_json::Value =
         serde_json::from_slice(&std::fs::read(spec.output.dir.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(m["points_by_backend"]["gpu:test"], 12);
-    assert_eq!(m["points_by_backend"]["cpu"], 12);
+    // The fallback is the vectorised CPU path, which now takes continuation lanes too.
+    assert_eq!(m["points_by_backend"]["cpu-simd"], 12, "{}", m["points_by_backend"]);
     assert!(m["notes"][0].as_str().unwrap().contains("device lost"), "{}", m["notes"]);
     assert!(m["backend"].as_str().unwrap().starts_with("gpu (test device) then cpu"), "{}", m["backend"]);
     assert_eq!(m["precision"], "f32 then f64");
