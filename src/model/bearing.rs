@@ -17,6 +17,10 @@ pub struct Bearing {
     pub outer_race_radius_mm: f64,
 }
 
+/// How much a ball may exceed the radial gap `ro − ri` between the raceways, as a fraction of
+/// the gap (rounding of catalogue dimensions); see [`Bearing::validate`].
+pub const GAP_ALLOWANCE: f64 = 0.01;
+
 impl Bearing {
     /// SKF 6312 (paper Table 1): 8 balls of 22.02 mm, raceway diameters 73.62 / 117.67 mm.
     pub const SKF_6312: Bearing =
@@ -32,7 +36,15 @@ impl Bearing {
         self.n_balls as f64 * self.cage_ratio()
     }
 
-    /// Rejects geometry that cannot be a bearing.
+    /// Rejects geometry that cannot be a bearing: besides counts and signs, a ball must fit
+    /// between the raceways and the balls must not overlap around the pitch circle.
+    ///
+    /// The raceway radii are taken at the groove bottoms, so a ball fits when
+    /// `Db ≤ ro − ri`; catalogue dimensions are rounded, so `Db` may exceed the gap by
+    /// [`GAP_ALLOWANCE`] of it (the clearance the model integrates is `axes.clearance_um`, not
+    /// this difference). Neighbouring ball centres on the pitch circle (radius `(ri + ro)/2`)
+    /// are a chord `(ri + ro) sin(π/Nb)` apart, which must be at least `Db` (to first order
+    /// `Nb · Db ≤ π (ri + ro)`).
     pub fn validate(&self, prefix: &str) -> Result<(), InputError> {
         if self.n_balls < 3 || self.n_balls > 64 {
             return Err(InputError::new(format!("{prefix}n_balls"), self.n_balls, "must be an integer from 3 to 64"));
@@ -45,6 +57,40 @@ impl Bearing {
                 format!("{prefix}inner_race_radius_mm"),
                 self.inner_race_radius_mm,
                 format!("must be smaller than outer_race_radius_mm = {}", self.outer_race_radius_mm),
+            ));
+        }
+        let gap = self.outer_race_radius_mm - self.inner_race_radius_mm;
+        if self.ball_diameter_mm > gap * (1.0 + GAP_ALLOWANCE) {
+            return Err(InputError::new(
+                format!("{prefix}ball_diameter_mm"),
+                self.ball_diameter_mm,
+                format!(
+                    "the ball must fit between the raceways: at most {prefix}outer_race_radius_mm − \
+                     {prefix}inner_race_radius_mm = {gap} mm (+{}% for rounding)",
+                    GAP_ALLOWANCE * 100.0
+                ),
+            ));
+        }
+        let chord = (self.inner_race_radius_mm + self.outer_race_radius_mm)
+            * (std::f64::consts::PI / self.n_balls as f64).sin();
+        if self.ball_diameter_mm > chord {
+            let most = (1..=self.n_balls)
+                .rev()
+                .find(|&n| {
+                    self.ball_diameter_mm
+                        <= (self.inner_race_radius_mm + self.outer_race_radius_mm)
+                            * (std::f64::consts::PI / n as f64).sin()
+                })
+                .unwrap_or(0);
+            return Err(InputError::new(
+                format!("{prefix}n_balls"),
+                self.n_balls,
+                format!(
+                    "{} balls of {prefix}ball_diameter_mm = {} overlap around the pitch circle (neighbouring \
+                     centres {chord:.4} mm apart, from {prefix}inner_race_radius_mm and \
+                     {prefix}outer_race_radius_mm); at most {most} balls of that size fit",
+                    self.n_balls, self.ball_diameter_mm
+                ),
             ));
         }
         Ok(())
