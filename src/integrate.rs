@@ -10,21 +10,101 @@ use std::f64::consts::{PI, TAU};
 /// The step never exceeds `1/STEPS_PER_LINEAR_PERIOD` of the fastest linearised period.
 pub const STEPS_PER_LINEAR_PERIOD: f64 = 32.0;
 
+/// Bound on `|h μ|` for the faster real eigenvalue `μ` of an overdamped mode: RK4 is stable on
+/// the negative real axis up to `|h μ| ≈ 2.785`; 2 keeps a margin. That component decays within
+/// a few steps, so only stability is asked of it (the slower one is held to the accuracy bound).
+pub const RK4_REAL_STABILITY_BOUND: f64 = 2.0;
+
 /// A displacement beyond this (m) means the point has diverged (the bearing would be gone).
 pub const DIVERGENCE_LIMIT_M: f64 = 1e-2;
 
-/// Fewest steps per revolution at `speed_rad_s` so that `h ≤ T_min / STEPS_PER_LINEAR_PERIOD`.
-///
-/// `T_min = 2π/ω_max`, with `ω_max` the larger linearised natural frequency at the static
-/// equilibrium under the peak load `m (g + e ω²)`, a stiffer point than gravity alone.
+/// What sets the step floor of a point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FloorReason {
+    /// An oscillatory mode (or the slower root of an overdamped one) of this rate, 1/s, held
+    /// to `STEPS_PER_LINEAR_PERIOD` steps per `2π/rate`.
+    Oscillation { rate_per_s: f64 },
+    /// The fast decay `μ` (1/s) of an overdamped mode, which the damping `c/m` creates, held to
+    /// `|h μ| ≤ RK4_REAL_STABILITY_BOUND`.
+    Damping { rate_per_s: f64 },
+    /// No static equilibrium under the peak load `load_n` (N): nothing to linearise about.
+    NoEquilibrium { load_n: f64 },
+}
+
+/// The step floor of a point and why.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepFloor {
+    /// Fewest steps per revolution (saturating at `u32::MAX`).
+    pub steps_per_rev: u32,
+    pub reason: FloorReason,
+}
+
+impl std::fmt::Display for StepFloor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.reason {
+            FloorReason::Oscillation { rate_per_s } => write!(
+                f,
+                "the step is held below 1/{STEPS_PER_LINEAR_PERIOD} of the fastest linearised period \
+                 (2π/{rate_per_s:.4e} s)"
+            ),
+            FloorReason::Damping { rate_per_s } => write!(
+                f,
+                "the damping makes an overdamped mode decaying at {rate_per_s:.4e}/s, and RK4 is only stable \
+                 for h · {rate_per_s:.4e}/s ≤ {RK4_REAL_STABILITY_BOUND}"
+            ),
+            FloorReason::NoEquilibrium { load_n } => {
+                write!(f, "the bearing has no static equilibrium under the peak load m (g + e ω²) = {load_n:.4e} N")
+            }
+        }
+    }
+}
+
+/// Fewest steps per revolution at `speed_rad_s` for a stable and accurate step; see
+/// [`step_floor`].
 pub fn min_steps_per_rev(system: &System, speed_rad_s: f64) -> u32 {
+    step_floor(system, speed_rad_s).steps_per_rev
+}
+
+/// The step floor at `speed_rad_s` from the eigenvalues `μ` of the whole linearised
+/// first-order system `[[0, I], [−K/m, −(c/m) I]]`, `K` the bearing stiffness at the static
+/// equilibrium under the peak load `m (g + e ω²)` (a stiffer point than gravity alone).
+///
+/// With isotropic damping each stiffness eigenvalue `k` gives `μ² + (c/m) μ + k/m = 0`. An
+/// oscillatory pair (`|μ| = √(k/m)`) and the slower root of a real pair must satisfy
+/// `|h μ| ≤ 2π / STEPS_PER_LINEAR_PERIOD` (32 steps per period: the rule for undamped and
+/// lightly damped rotors, unchanged), the faster real root `|h μ| ≤ RK4_REAL_STABILITY_BOUND`.
+pub fn step_floor(system: &System, speed_rad_s: f64) -> StepFloor {
     let r = &system.rotor;
     let load = r.mass_kg * (r.gravity_m_s2.abs() + r.eccentricity_m * speed_rad_s * speed_rad_s);
-    let omega_max = match equilibrium_under(system, 0.0, [0.0, load]) {
-        Ok(eq) => eq.natural_freq_rad_s[1],
-        Err(_) => return u32::MAX,
+    let omegas = match equilibrium_under(system, 0.0, [0.0, load]) {
+        Ok(eq) => eq.natural_freq_rad_s,
+        Err(_) => return StepFloor { steps_per_rev: u32::MAX, reason: FloorReason::NoEquilibrium { load_n: load } },
     };
-    (STEPS_PER_LINEAR_PERIOD * omega_max / speed_rad_s).ceil().max(1.0) as u32
+    // Half the damping rate c/(2m), 1/s.
+    let zeta = 0.5 * r.damping_n_s_per_m / r.mass_kg;
+    // Each mode as an equivalent angular rate for the accuracy rule: the step must be at most
+    // 2π/(STEPS_PER_LINEAR_PERIOD · rate).
+    let stability_as_rate = std::f64::consts::TAU / STEPS_PER_LINEAR_PERIOD / RK4_REAL_STABILITY_BOUND;
+    let mut worst = (0.0, FloorReason::Oscillation { rate_per_s: 0.0 });
+    for w in omegas {
+        let disc = zeta * zeta - w * w;
+        let (rate, reason) = if disc <= 0.0 {
+            (w, FloorReason::Oscillation { rate_per_s: w })
+        } else {
+            let fast = zeta + disc.sqrt();
+            let slow = w * w / fast;
+            if fast * stability_as_rate > slow {
+                (fast * stability_as_rate, FloorReason::Damping { rate_per_s: fast })
+            } else {
+                (slow, FloorReason::Oscillation { rate_per_s: slow })
+            }
+        };
+        if rate > worst.0 {
+            worst = (rate, reason);
+        }
+    }
+    let steps = (STEPS_PER_LINEAR_PERIOD * worst.0 / speed_rad_s).ceil().max(1.0);
+    StepFloor { steps_per_rev: if steps.is_nan() { u32::MAX } else { steps as u32 }, reason: worst.1 }
 }
 
 /// RK4 step size in s at `speed_rad_s` with `steps_per_rev` steps per revolution.
