@@ -20,9 +20,24 @@ impl fmt::Display for InputError {
 }
 
 impl InputError {
+    /// An error for `key`; a value longer than [`MAX_VALUE_CHARS`] is elided in the middle.
     pub fn new(key: impl Into<String>, value: impl fmt::Display, allowed: impl Into<String>) -> Self {
-        Self { key: key.into(), value: value.to_string(), allowed: allowed.into() }
+        Self { key: key.into(), value: elide(&value.to_string(), MAX_VALUE_CHARS), allowed: allowed.into() }
     }
+}
+
+/// Longest value text an error message repeats in full.
+pub const MAX_VALUE_CHARS: usize = 120;
+
+/// `text` if it has at most `max` characters, else its start and end around `… (N characters) …`.
+pub fn elide(text: &str, max: usize) -> String {
+    let n = text.chars().count();
+    if n <= max {
+        return text.to_string();
+    }
+    let head: String = text.chars().take(max * 2 / 3).collect();
+    let tail: String = text.chars().skip(n - max / 4).collect();
+    format!("{head} … ({n} characters) … {tail}")
 }
 
 /// Checks that `value` is finite and strictly positive.

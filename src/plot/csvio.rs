@@ -74,7 +74,7 @@ impl Table {
             file: self.file.clone(),
             line,
             column: self.name(c).to_string(),
-            value: value.to_string(),
+            value: crate::error::elide(value, crate::error::MAX_VALUE_CHARS),
             expected,
         }
     }
@@ -129,7 +129,20 @@ impl Table {
         }
     }
 
-    /// A non-empty free word (e.g. a point id or a law name).
+    /// A name that may become part of a file name (a law): 1 to 64 ASCII letters, digits, `_`
+    /// or `-`; returned lower-cased. Anything else (a path, `..`) is an error.
+    pub fn file_word(&self, line: u64, rec: &csv::StringRecord, c: Col) -> Result<String, PlotError> {
+        let s = self.str(rec, c);
+        let ok =
+            (1..=64).contains(&s.len()) && s.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-');
+        if ok {
+            Ok(s.to_ascii_lowercase())
+        } else {
+            Err(self.bad(line, c, s, "a name of 1 to 64 letters, digits, `_` or `-`"))
+        }
+    }
+
+    /// A non-empty free word (e.g. a point id).
     pub fn nonempty(&self, line: u64, rec: &csv::StringRecord, c: Col) -> Result<String, PlotError> {
         let s = self.str(rec, c);
         if s.is_empty() {

@@ -176,7 +176,7 @@ pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
         let (lyap1, lyap1_stderr) = (opt(c_l1)?, opt(c_l1_err)?);
         out.push(PointRow {
             point_id: t.nonempty(line, rec, c_id)?,
-            law: t.nonempty(line, rec, c_law)?.to_ascii_lowercase(),
+            law: t.file_word(line, rec, c_law)?,
             direction: t.word(line, rec, c_dir, &DIRECTIONS, "none, up or down")?,
             p,
             ok,
@@ -225,7 +225,7 @@ pub(crate) fn load_poincare(path: &Path) -> Result<Vec<PoincareRow>, PlotError> 
         };
         out.push(PoincareRow {
             point_id: c_id.map(|c| t.str(rec, c)).filter(|s| !s.is_empty()).map(str::to_string),
-            law: t.nonempty(line, rec, c_law)?.to_ascii_lowercase(),
+            law: t.file_word(line, rec, c_law)?,
             direction: t.word(line, rec, c_dir, &DIRECTIONS, "none, up or down")?,
             p,
             x,
@@ -266,7 +266,7 @@ pub(crate) fn load_spectra(path: &Path) -> Result<Vec<SpectrumRow>, PlotError> {
         };
         out.push(SpectrumRow {
             point_id: t.nonempty(line, rec, c_id)?,
-            law: t.nonempty(line, rec, c_law)?.to_ascii_lowercase(),
+            law: t.file_word(line, rec, c_law)?,
             direction: t.word(line, rec, c_dir, &DIRECTIONS, "none, up or down")?,
             coord,
             order: t.f64(line, rec, c_order)?,
@@ -297,7 +297,7 @@ pub(crate) fn load_trace(path: &Path) -> Result<Vec<TraceRow>, PlotError> {
     for (line, rec) in &t.rows {
         let line = *line;
         out.push(TraceRow {
-            law: t.nonempty(line, rec, c_law)?.to_ascii_lowercase(),
+            law: t.file_word(line, rec, c_law)?,
             speed: t.f64(line, rec, c_speed)?,
             t: t.f64(line, rec, c_t)?,
             x: t.f64(line, rec, c_x)?,

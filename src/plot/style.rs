@@ -276,6 +276,19 @@ fn commit(tmp: &Path, dest: &Path) -> Result<(), PlotError> {
     })
 }
 
+/// `stem` as one file name inside the figures directory: every character but ASCII letters,
+/// digits, `_`, `-` and `.` becomes `_`, and a leading `.` gets a `_` before it (no separator,
+/// no `..`, no hidden file). Stems are built from fixed words and validated CSV values; this is the last
+/// guard that no figure is written outside its directory.
+pub(crate) fn file_stem(stem: &str) -> String {
+    let mut out: String =
+        stem.chars().map(|c| if c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.') { c } else { '_' }).collect();
+    if out.is_empty() || out.starts_with('.') {
+        out.replace_range(0..0, "_");
+    }
+    out
+}
+
 /// Draws `fig` to `dir/stem.png` (and `dir/stem.svg` when `opts.svg`), each written to a
 /// temporary name in `dir` first and renamed into place; pushes the paths to `written`.
 pub(crate) fn render<F: Figure>(
@@ -286,6 +299,7 @@ pub(crate) fn render<F: Figure>(
     written: &mut Vec<PathBuf>,
 ) -> Result<(), PlotError> {
     init_font();
+    let stem = &file_stem(stem);
     let size = fig.size();
     let png = dir.join(format!("{stem}.png"));
     let tmp = tmp_name(dir, stem, "png");
@@ -597,4 +611,24 @@ pub(crate) fn draw_stipple<DB: DrawingBackend>(
         row += 1;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod file_stem_tests {
+    use super::file_stem;
+
+    #[test]
+    fn a_stem_is_one_plain_file_name() {
+        assert_eq!(
+            file_stem("amplitude_hertz_none_x_speed_rad_s-clearance_um"),
+            "amplitude_hertz_none_x_speed_rad_s-clearance_um"
+        );
+        for evil in ["../../etc/x", "/abs/x", "..", ".", "a\\b", "", "a/../../b", "x\0y"] {
+            let s = file_stem(evil);
+            assert!(!s.contains('/') && !s.contains('\\') && !s.contains('\0'), "{evil:?} -> {s:?}");
+            assert!(!s.is_empty() && !s.starts_with('.'), "{evil:?} -> {s:?}");
+            let p = std::path::Path::new("figs").join(format!("{s}.png"));
+            assert_eq!(p.parent(), Some(std::path::Path::new("figs")), "{evil:?} -> {}", p.display());
+        }
+    }
 }
