@@ -75,7 +75,7 @@ pub fn default_window_revs(record_revs: u32) -> u32 {
     if record_revs <= 64 {
         return record_revs;
     }
-    (16..=64).rev().find(|w| record_revs % w == 0).unwrap_or(record_revs)
+    (16..=64).rev().find(|w| record_revs.is_multiple_of(*w)).unwrap_or(record_revs)
 }
 
 /// Integration settings.
@@ -222,8 +222,8 @@ impl Spec {
             t.push_str(&l);
             t.push('\n');
         };
-        line(format!("name = {:?}", self.name));
-        line(format!("description = {:?}", self.description));
+        line(format!("name = {}", toml_string(&self.name)));
+        line(format!("description = {}", toml_string(&self.description)));
         line(format!("mode = \"{}\"", if self.mode == Mode::Continuation { "continuation" } else { "independent" }));
         if self.mode == Mode::Continuation {
             let d = match self.directions.as_slice() {
@@ -279,32 +279,33 @@ impl Spec {
         line(format!("lyapunov = \"{}\"", i.lyapunov.name()));
         let o = &self.output;
         line("\n[output]".into());
-        line(format!("dir = {:?}", o.dir.display().to_string()));
+        line(format!("dir = {}", toml_string(&o.dir.display().to_string())));
         line(format!("poincare = {}", o.poincare));
         line(format!("spectra = {}", o.spectra));
         line(format!("figures = {}", o.figures));
         t
     }
 
-    /// Number of parameter points (all laws, one direction).
+    /// Number of parameter points (all laws, one direction); saturates at `usize::MAX` (a
+    /// parsed spec holds at most [`MAX_POINTS`]).
     pub fn n_points(&self) -> usize {
-        self.laws.len()
-            * self.speed_rad_s.len()
-            * self.clearance_um.len()
-            * self.eccentricity_um.len()
-            * self.mass_kg.len()
+        [self.speed_rad_s.len(), self.clearance_um.len(), self.eccentricity_um.len(), self.mass_kg.len()]
+            .iter()
+            .fold(self.laws.len(), |n, &k| n.saturating_mul(k))
     }
 }
 
 /// A spec error: an invalid value, or a TOML syntax error with its line.
 #[derive(Debug, thiserror::Error)]
 pub enum SpecError {
-    #[error("{path}: {source}")]
-    Input { path: String, source: InputError },
+    /// A value not allowed; `line` is where the key stands in the file (when it does).
+    #[error("{path}:{} {source}", line_prefix(*.line))]
+    Input { path: String, line: Option<usize>, source: InputError },
     #[error("{path}: unknown key `{key}` (line {line}){hint}")]
     UnknownKey { path: String, key: String, line: usize, hint: String },
-    #[error("{path}: malformed TOML: {message}")]
-    Syntax { path: String, message: String },
+    /// A TOML syntax error at `line`, `column` (1-based), with the line shown around it.
+    #[error("{path}: malformed TOML at line {line}, column {column}: {message}\n  | {snippet}\n  | {caret}")]
+    Syntax { path: String, line: usize, column: usize, message: String, snippet: String, caret: String },
     #[error("cannot read spec {path}: {source}")]
     Io { path: String, source: std::io::Error },
 }
@@ -353,6 +354,36 @@ const OUTPUT_KEYS: &[&str] = &["dir", "poincare", "spectra", "figures"];
 
 /// Largest number of points a spec may expand to (a guard against typos like `steps = 1e9`).
 pub const MAX_POINTS: usize = 50_000_000;
+/// Most points of one range axis.
+pub const MAX_AXIS_STEPS: usize = 10_000_000;
+
+/// An axis as written: its values, or a range not yet expanded.
+enum AxisDef {
+    Values(Vec<f64>),
+    Range { from: f64, to: f64, steps: usize, log: bool },
+}
+
+impl AxisDef {
+    fn len(&self) -> usize {
+        match self {
+            AxisDef::Values(v) => v.len(),
+            AxisDef::Range { steps, .. } => *steps,
+        }
+    }
+}
+
+/// Longest `name` accepted.
+pub const MAX_NAME_CHARS: usize = 100;
+
+/// Whether `name` may name a run: 1 to [`MAX_NAME_CHARS`] ASCII letters, digits, `_`, `-` or
+/// `.`, and not `.` or `..`, so that `out/<name>` is one directory inside `out/`.
+pub fn is_identifier(name: &str) -> bool {
+    !name.is_empty()
+        && name.len() <= MAX_NAME_CHARS
+        && name != "."
+        && name != ".."
+        && name.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'))
+}
 
 /// Reads, parses and validates a spec file.
 pub fn load(path: &Path) -> Result<Spec, SpecError> {
@@ -363,12 +394,55 @@ pub fn load(path: &Path) -> Result<Spec, SpecError> {
 
 /// Parses and validates spec text; `path` is used in messages only.
 pub fn parse(text: &str, path: &str) -> Result<Spec, SpecError> {
-    let table: Table = text.parse().map_err(|e: toml::de::Error| SpecError::Syntax {
-        path: path.to_string(),
-        message: e.to_string().trim_end().replace('\n', "\n  "),
-    })?;
+    let table: Table = text.parse().map_err(|e: toml::de::Error| syntax_error(text, path, &e))?;
     let p = Parser { text, path };
     p.spec(&table)
+}
+
+/// `" line N:"` for an error at line `N`, nothing when the line is not known.
+fn line_prefix(line: Option<usize>) -> String {
+    line.map_or(String::new(), |l| format!(" line {l}:"))
+}
+
+/// Characters of the offending line shown on either side of a syntax error.
+const SNIPPET_CHARS: usize = 60;
+
+/// A syntax error with its line and column, and at most `2 × SNIPPET_CHARS` characters of the
+/// line around the column (a spec may hold a very long line).
+fn syntax_error(text: &str, path: &str, e: &toml::de::Error) -> SpecError {
+    let at = e.span().map_or(text.len(), |s| s.start).min(text.len());
+    let at = (0..=at).rev().find(|&i| text.is_char_boundary(i)).unwrap_or(0);
+    let line_start = text[..at].rfind('\n').map_or(0, |i| i + 1);
+    let line_end = text[at..].find('\n').map_or(text.len(), |i| at + i);
+    let line_text = &text[line_start..line_end];
+    let column = text[line_start..at].chars().count();
+    let first = column.saturating_sub(SNIPPET_CHARS);
+    let snippet: String = line_text.chars().skip(first).take(2 * SNIPPET_CHARS).collect();
+    let lead = if first > 0 { "…" } else { "" };
+    let trail = if line_text.chars().count() > first + 2 * SNIPPET_CHARS { "…" } else { "" };
+    SpecError::Syntax {
+        path: path.to_string(),
+        line: text[..line_start].matches('\n').count() + 1,
+        column: column + 1,
+        message: crate::error::elide(e.message().trim_end(), 300).replace('\n', "; "),
+        snippet: format!("{lead}{snippet}{trail}"),
+        caret: format!("{}^", " ".repeat(lead.chars().count() + column - first)),
+    }
+}
+
+/// The line (1-based) where the key of path `key` (e.g. `["axes", "speed_rad_s", "steps"]`) is
+/// written, also inside inline tables and dotted keys; `None` when it is not in the text.
+fn key_line<'k>(text: &str, key: impl IntoIterator<Item = &'k str>) -> Option<usize> {
+    let doc = toml_edit::ImDocument::parse(text).ok()?;
+    let mut item = doc.as_item();
+    let mut span = None;
+    for part in key {
+        let (k, next) = item.as_table_like()?.get_key_value(part)?;
+        span = k.span().or_else(|| next.span()).or(span);
+        item = next;
+    }
+    let start = span?.start.min(text.len());
+    Some(text.as_bytes()[..start].iter().filter(|&&b| b == b'\n').count() + 1)
 }
 
 struct Parser<'a> {
@@ -378,7 +452,9 @@ struct Parser<'a> {
 
 impl Parser<'_> {
     fn err(&self, e: InputError) -> SpecError {
-        SpecError::Input { path: self.path.to_string(), source: e }
+        // The key as written: its first word (`axes.mass_kg` of `axes.mass_kg × …`).
+        let key = e.key.split([' ', ',']).next().unwrap_or_default();
+        SpecError::Input { path: self.path.to_string(), line: key_line(self.text, key.split('.')), source: e }
     }
 
     fn bad(&self, key: &str, v: impl std::fmt::Display, allowed: impl Into<String>) -> SpecError {
@@ -397,15 +473,8 @@ impl Parser<'_> {
                     }
                     _ => format!("; allowed keys: {}", allowed.join(", ")),
                 };
-                let line = self
-                    .text
-                    .lines()
-                    .position(|l| {
-                        let l = l.trim_start();
-                        l.strip_prefix(key.as_str()).is_some_and(|r| r.trim_start().starts_with('='))
-                            || l.trim_start_matches('[').trim_end_matches(']') == qualified(section, key)
-                    })
-                    .map_or(0, |i| i + 1);
+                let path = section.split('.').filter(|p| !p.is_empty()).chain([key.as_str()]);
+                let line = key_line(self.text, path).unwrap_or(0);
                 return Err(SpecError::UnknownKey {
                     path: self.path.to_string(),
                     key: qualified(section, key),
@@ -496,6 +565,16 @@ impl Parser<'_> {
     fn spec(&self, t: &Table) -> Result<Spec, SpecError> {
         self.check_keys(t, "", TOP_KEYS)?;
         let name = self.str_or(t, "name", "sweep")?.to_string();
+        if !is_identifier(&name) {
+            return Err(self.bad(
+                "name",
+                format!("{name:?}"),
+                format!(
+                    "must be an identifier of 1 to {MAX_NAME_CHARS} letters, digits, `_`, `-` or `.` (not `.` or `..`): \
+                     it names the default output directory out/<name>"
+                ),
+            ));
+        }
         let description = self.str_or(t, "description", "")?.to_string();
         let mode = match self.choice(t, "mode", "independent", &["independent", "continuation"])? {
             "continuation" => Mode::Continuation,
@@ -536,6 +615,28 @@ impl Parser<'_> {
         let clearance_um = self.axis(axes, "clearance_um", Some(20.0), 0.0, 1e4)?;
         let eccentricity_um = self.axis(axes, "eccentricity_um", Some(20.0), 0.0, 1e4)?;
         let mass_kg = self.axis(axes, "mass_kg", Some(500.0), 1e-6, 1e7)?;
+        // The grid's size, in checked arithmetic, before any range is expanded.
+        let sizes = [laws.len(), speed_rad_s.len(), clearance_um.len(), eccentricity_um.len(), mass_kg.len()];
+        let n_points = sizes.iter().try_fold(1usize, |n, &k| n.checked_mul(k));
+        if n_points.is_none_or(|n| n > MAX_POINTS) {
+            return Err(self.bad(
+                "axes",
+                format!(
+                    "{} laws × {} speeds × {} clearances × {} eccentricities × {} masses = {}",
+                    sizes[0],
+                    sizes[1],
+                    sizes[2],
+                    sizes[3],
+                    sizes[4],
+                    n_points.map_or("more than 2^64".to_string(), |n| n.to_string())
+                ),
+                format!("the grid may hold at most {MAX_POINTS} points"),
+            ));
+        }
+        let speed_rad_s = self.axis_values("speed_rad_s", speed_rad_s)?;
+        let clearance_um = self.axis_values("clearance_um", clearance_um)?;
+        let eccentricity_um = self.axis_values("eccentricity_um", eccentricity_um)?;
+        let mass_kg = self.axis_values("mass_kg", mass_kg)?;
 
         let it = self.section(t, "integration", INTEGRATION_KEYS)?;
         let record_samples_per_rev = self.u32_or(it, "integration", "record_samples_per_rev", 32, 8, 1024)?;
@@ -616,9 +717,6 @@ impl Parser<'_> {
             integration,
             output,
         };
-        if spec.n_points() > MAX_POINTS {
-            return Err(self.bad("axes", spec.n_points(), format!("the grid may hold at most {MAX_POINTS} points")));
-        }
         Ok(spec)
     }
 
@@ -704,8 +802,10 @@ impl Parser<'_> {
         Ok(out)
     }
 
-    /// An axis: a number, a list of numbers, or `{ from, to, steps, scale = "linear"|"log" }`.
-    fn axis(&self, t: &Table, key: &str, default: Option<f64>, min: f64, max: f64) -> Result<Vec<f64>, SpecError> {
+    /// An axis: a number, a list of numbers, or `{ from, to, steps, scale = "linear"|"log" }`;
+    /// a range is only checked here, its values made by [`Parser::axis_values`] once the
+    /// grid's size is known to be allowed.
+    fn axis(&self, t: &Table, key: &str, default: Option<f64>, min: f64, max: f64) -> Result<AxisDef, SpecError> {
         let k = format!("axes.{key}");
         let range_msg = format!("values must be numbers from {min} to {max}");
         let check = |v: f64| -> Result<f64, SpecError> {
@@ -715,15 +815,16 @@ impl Parser<'_> {
                 Err(self.bad(&k, v, range_msg.clone()))
             }
         };
-        let values: Vec<f64> = match t.get(key) {
+        let def = match t.get(key) {
             None => match default {
-                Some(d) => vec![d],
+                Some(d) => AxisDef::Values(vec![d]),
                 None => return Err(self.bad(&k, "(missing)", "is required: a number, a list, or { from, to, steps }")),
             },
-            Some(Value::Array(a)) if !a.is_empty() => a
-                .iter()
-                .map(|v| number(v).ok_or_else(|| self.bad(&k, v, range_msg.clone())).and_then(check))
-                .collect::<Result<_, _>>()?,
+            Some(Value::Array(a)) if !a.is_empty() => AxisDef::Values(
+                a.iter()
+                    .map(|v| number(v).ok_or_else(|| self.bad(&k, v, range_msg.clone())).and_then(check))
+                    .collect::<Result<_, _>>()?,
+            ),
             Some(Value::Table(r)) => {
                 self.check_keys(r, &k, RANGE_KEYS)?;
                 let get = |f: &str| match r.get(f) {
@@ -732,8 +833,14 @@ impl Parser<'_> {
                 };
                 let (from, to) = (check(get("from")?)?, check(get("to")?)?);
                 let steps = match r.get("steps") {
-                    Some(Value::Integer(n)) if *n >= 1 && *n <= 10_000_000 => *n as usize,
-                    Some(v) => return Err(self.bad(&format!("{k}.steps"), v, "must be an integer from 1 to 10000000")),
+                    Some(Value::Integer(n)) if *n >= 1 && *n <= MAX_AXIS_STEPS as i64 => *n as usize,
+                    Some(v) => {
+                        return Err(self.bad(
+                            &format!("{k}.steps"),
+                            v,
+                            format!("must be an integer from 1 to {MAX_AXIS_STEPS}"),
+                        ))
+                    }
                     None => {
                         return Err(self.bad(&format!("{k}.steps"), "(missing)", "a range needs from, to and steps"))
                     }
@@ -750,34 +857,69 @@ impl Parser<'_> {
                 if steps == 1 && from != to {
                     return Err(self.bad(&format!("{k}.steps"), 1, "must be >= 2 when from != to"));
                 }
-                (0..steps)
-                    .map(|i| {
-                        let f = if steps == 1 { 0.0 } else { i as f64 / (steps - 1) as f64 };
-                        if log {
-                            (from.ln() + f * (to.ln() - from.ln())).exp()
-                        } else {
-                            from + f * (to - from)
-                        }
-                    })
-                    .collect()
+                if steps > 1 && from == to {
+                    return Err(self.bad(&format!("{k}.to"), to, format!("must differ from {k}.from when steps > 1")));
+                }
+                AxisDef::Range { from, to, steps, log }
             }
             Some(v) => match number(v) {
-                Some(x) => vec![check(x)?],
+                Some(x) => AxisDef::Values(vec![check(x)?]),
                 None => return Err(self.bad(&k, v, "must be a number, a non-empty list, or { from, to, steps }")),
             },
         };
-        if key == "speed_rad_s" {
-            for &v in &values {
-                positive(&k, v).map_err(|e| self.err(e))?;
+        if let AxisDef::Values(values) = &def {
+            if key == "speed_rad_s" {
+                for &v in values {
+                    positive(&k, v).map_err(|e| self.err(e))?;
+                }
+            }
+            let mut sorted = values.clone();
+            sorted.sort_by(f64::total_cmp);
+            if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+                return Err(self.bad(&k, w[0], "values must be distinct (this one appears more than once)"));
             }
         }
-        let mut sorted = values.clone();
-        sorted.sort_by(f64::total_cmp);
-        if sorted.windows(2).any(|w| w[0] == w[1]) {
-            return Err(self.bad(&k, format!("{values:?}"), "values must be distinct"));
+        Ok(def)
+    }
+
+    /// The values of an axis checked by [`Parser::axis`]: a range's values must come out
+    /// distinct (a range too fine for f64 does not).
+    fn axis_values(&self, key: &str, def: AxisDef) -> Result<Vec<f64>, SpecError> {
+        let (from, to, steps, log) = match def {
+            AxisDef::Values(v) => return Ok(v),
+            AxisDef::Range { from, to, steps, log } => (from, to, steps, log),
+        };
+        // The ends exactly as written (`from + 1 · (to − from)` or `exp(ln to)` may round past
+        // `to`, out of the axis' range), the inside evenly spaced.
+        let values: Vec<f64> = (0..steps)
+            .map(|i| {
+                let f = if steps == 1 { 0.0 } else { i as f64 / (steps - 1) as f64 };
+                if i == 0 {
+                    from
+                } else if i + 1 == steps {
+                    to
+                } else if log {
+                    (from.ln() + f * (to.ln() - from.ln())).exp()
+                } else {
+                    from + f * (to - from)
+                }
+            })
+            .collect();
+        let monotone = |w: &[f64]| if from < to { w[0] < w[1] } else { w[0] > w[1] };
+        if let Some(w) = values.windows(2).find(|w| !monotone(w)) {
+            return Err(self.bad(
+                &format!("axes.{key}.steps"),
+                steps,
+                format!("gives repeated values (near {}): the range is too fine for f64; use fewer steps", w[0]),
+            ));
         }
         Ok(values)
     }
+}
+
+/// `s` as a TOML string literal (escapes as TOML has them, which Rust's `{:?}` does not).
+fn toml_string(s: &str) -> String {
+    Value::String(s.to_string()).to_string()
 }
 
 /// The serde (lowercase) name of a unit enum value.
