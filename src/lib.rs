@@ -6,6 +6,7 @@ pub mod engine;
 pub mod error;
 pub mod gpu;
 pub mod integrate;
+pub mod limits;
 pub mod lyapunov;
 pub mod model;
 pub mod observe;

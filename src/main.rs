@@ -5,6 +5,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use sweep_gpu::error::{positive, InputError};
+use sweep_gpu::limits::MemoryLimit;
 use sweep_gpu::model::{Bearing, ContactLaw, Rotor, System};
 use sweep_gpu::output::{ensure_dir, num, write_csv};
 use sweep_gpu::plot::{PlotError, PlotOptions};
@@ -40,6 +41,10 @@ enum Command {
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
+        /// Host memory the run may hold (e.g. 8G, 512M; K/M/G/T are powers of 1024); a run
+        /// estimated over it is refused before it starts. Default: the memory available.
+        #[arg(long, value_parser = memory_size)]
+        memory_limit: Option<u64>,
     },
     /// Redraw every figure of an output directory from its CSV files alone.
     Plot {
@@ -70,6 +75,9 @@ enum Command {
     Check {
         /// The sweep spec (TOML).
         spec: PathBuf,
+        /// Host memory the run may hold, as for `run`; a plan over it is an error.
+        #[arg(long, value_parser = memory_size)]
+        memory_limit: Option<u64>,
     },
 }
 
@@ -128,7 +136,7 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_text(&e));
             let bad_input = |c: &(dyn std::error::Error + 'static)| {
                 c.is::<InputError>()
                     || c.is::<SpecError>()
@@ -143,6 +151,28 @@ fn main() -> ExitCode {
     }
 }
 
+/// The error and its causes joined by `: `, each once: a cause whose text its parent's message
+/// already ends with (a `SpecError` quoting its `InputError`, an I/O error quoted by its
+/// context) is not repeated.
+fn error_text(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let c = cause.to_string();
+        if text.is_empty() {
+            text = c;
+        } else if !text.ends_with(&c) {
+            text.push_str(": ");
+            text.push_str(&c);
+        }
+    }
+    text
+}
+
+/// `--memory-limit`: a size such as `8G` (clap reports a bad one with exit code 2).
+fn memory_size(s: &str) -> Result<u64, String> {
+    sweep_gpu::limits::parse_size(s)
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Static { out } => {
@@ -151,7 +181,7 @@ fn run(cli: Cli) -> Result<()> {
             figures(&out)
         }
         Command::Trace(a) => trace_cmd(&a),
-        Command::Run { spec, backend, out, quiet } => {
+        Command::Run { spec, backend, out, quiet, memory_limit } => {
             let mut spec = load_spec(&spec)?;
             if let Some(b) = backend {
                 spec.backend = b;
@@ -159,7 +189,8 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(o) = out {
                 spec.output.dir = o;
             }
-            let summary = sweep_gpu::sweep::run(&spec, quiet)?;
+            let limit = MemoryLimit::from_flag(memory_limit);
+            let summary = sweep_gpu::sweep::run_limited(&spec, quiet, &limit)?;
             println!("{summary}");
             Ok(())
         }
@@ -190,28 +221,57 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bench { instances, revs, steps_per_rev, backend } => {
             bench_cmd(&instances, revs, steps_per_rev, &backend)
         }
-        Command::Check { spec } => {
+        Command::Check { spec, memory_limit } => {
             let spec = load_spec(&spec)?;
-            print!("{}", sweep_gpu::sweep::check(&spec)?);
+            print!("{}", sweep_gpu::sweep::check_limited(&spec, &MemoryLimit::from_flag(memory_limit))?);
             Ok(())
         }
     }
 }
 
+use sweep_gpu::engine::MAX_STEPS_PER_REV;
 use sweep_gpu::lyapunov::LyapunovMode;
+
+/// Bounds of `bench`'s arguments: instance counts per list and per count, revolutions, and
+/// RK4 steps·instances per measurement.
+const MAX_BENCH_SIZES: usize = 16;
+const MAX_BENCH_INSTANCES: usize = 1 << 22;
+const MAX_BENCH_REVS: u32 = 100_000;
+const MAX_BENCH_STEPS: f64 = 1e11;
 
 fn bench_cmd(instances: &[usize], revs: u32, steps_per_rev: u32, which: &str) -> Result<()> {
     use sweep_gpu::bench;
     if !["cpu", "gpu", "all"].contains(&which) {
         return Err(InputError::new("--backend", which, "must be cpu, gpu or all").into());
     }
-    if revs < 2 || steps_per_rev < 8 || instances.contains(&0) {
-        return Err(InputError::new(
-            "--revs/--steps-per-rev/--instances",
-            format!("{revs}/{steps_per_rev}/{instances:?}"),
-            "need revs >= 2, steps >= 8, instances >= 1",
-        )
-        .into());
+    if !(2..=MAX_BENCH_REVS).contains(&revs) {
+        return Err(InputError::new("--revs", revs, format!("must be an integer from 2 to {MAX_BENCH_REVS}")).into());
+    }
+    if !(8..=MAX_STEPS_PER_REV).contains(&steps_per_rev) {
+        let allowed = format!("must be an integer from 8 to {MAX_STEPS_PER_REV}");
+        return Err(InputError::new("--steps-per-rev", steps_per_rev, allowed).into());
+    }
+    if instances.is_empty() || instances.len() > MAX_BENCH_SIZES {
+        let allowed = format!("must list 1 to {MAX_BENCH_SIZES} instance counts");
+        return Err(InputError::new("--instances", format!("{} counts", instances.len()), allowed).into());
+    }
+    for &n in instances {
+        if !(1..=MAX_BENCH_INSTANCES).contains(&n) {
+            let allowed = format!("each count must be an integer from 1 to {MAX_BENCH_INSTANCES}");
+            return Err(InputError::new("--instances", n, allowed).into());
+        }
+        let steps = n as f64 * revs as f64 * steps_per_rev as f64;
+        if steps > MAX_BENCH_STEPS {
+            return Err(InputError::new(
+                "--instances",
+                n,
+                format!(
+                    "× --revs {revs} × --steps-per-rev {steps_per_rev} = {steps:.3e} RK4 steps·instances per \
+                     measurement; at most {MAX_BENCH_STEPS:.0e} (minutes on the CPU)"
+                ),
+            )
+            .into());
+        }
     }
     println!(
         "machine: {} logical CPUs; sweep-gpu {}",
@@ -260,10 +320,36 @@ fn load_spec(path: &std::path::Path) -> Result<Spec> {
     Ok(sweep_gpu::spec::load(path)?)
 }
 
+/// Fastest speed `trace` accepts, rad/s (the spec's `axes.speed_rad_s` limit).
+const MAX_TRACE_SPEED_RAD_S: f64 = 1e5;
+
 fn trace_cmd(a: &TraceArgs) -> Result<()> {
-    positive("speed_rad_s", a.speed_rad_s)?;
-    if a.steps_per_rev < 4 {
-        return Err(InputError::new("steps_per_rev", a.steps_per_rev, "must be an integer >= 4").into());
+    use sweep_gpu::trace;
+    positive("--speed-rad-s", a.speed_rad_s)?;
+    if a.speed_rad_s > MAX_TRACE_SPEED_RAD_S {
+        let allowed = format!("must be a number from 0.001 to {MAX_TRACE_SPEED_RAD_S:e} (as axes.speed_rad_s)");
+        return Err(InputError::new("--speed-rad-s", a.speed_rad_s, allowed).into());
+    }
+    if !(4..=MAX_STEPS_PER_REV).contains(&a.steps_per_rev) {
+        let allowed = format!("must be an integer from 4 to {MAX_STEPS_PER_REV}");
+        return Err(InputError::new("--steps-per-rev", a.steps_per_rev, allowed).into());
+    }
+    if !(1..=trace::MAX_TRACE_RECORD_REVS).contains(&a.record_revs) {
+        let allowed = format!("must be an integer from 1 to {}", trace::MAX_TRACE_RECORD_REVS);
+        return Err(InputError::new("--record-revs", a.record_revs, allowed).into());
+    }
+    if a.transient_revs > trace::MAX_TRACE_TRANSIENT_REVS {
+        let allowed = format!("must be an integer from 0 to {}", trace::MAX_TRACE_TRANSIENT_REVS);
+        return Err(InputError::new("--transient-revs", a.transient_revs, allowed).into());
+    }
+    for (flag, v, max) in [
+        ("--mass-kg", a.mass_kg, 1e7),
+        ("--eccentricity-um", a.eccentricity_um, 1e4),
+        ("--clearance-um", a.clearance_um, 1e4),
+    ] {
+        if !(v.is_finite() && v <= max) {
+            return Err(InputError::new(flag, v, format!("must be a finite number up to {max:e}")).into());
+        }
     }
     let laws = match a.law {
         LawChoice::Hertz => vec![ContactLaw::PAPER_HERTZ],
@@ -274,7 +360,7 @@ fn trace_cmd(a: &TraceArgs) -> Result<()> {
         speed_rad_s: a.speed_rad_s,
         steps_per_rev: a.steps_per_rev,
         transient_revs: a.transient_revs,
-        record_revs: a.record_revs.max(1),
+        record_revs: a.record_revs,
     };
     ensure_dir(&a.out)?;
     let mut rows = Vec::new();

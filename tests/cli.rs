@@ -73,7 +73,7 @@ fn a_broken_spec_exits_2_naming_the_key() {
 #[test]
 fn bad_trace_arguments_exit_2() {
     bin().args(["trace", "--speed-rad-s", "0.01"]).assert().code(2).stderr(contains("too slow"));
-    bin().args(["trace", "--speed-rad-s", "-3"]).assert().code(2).stderr(contains("speed_rad_s"));
+    bin().args(["trace", "--speed-rad-s", "-3"]).assert().code(2).stderr(contains("--speed-rad-s"));
     bin()
         .args(["trace", "--speed-rad-s", "300", "--mass-kg", "-1"])
         .assert()

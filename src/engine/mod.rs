@@ -7,11 +7,11 @@ pub mod settle;
 pub mod simd;
 
 use crate::error::InputError;
-use crate::integrate::min_steps_per_rev;
+use crate::integrate::{min_steps_per_rev, step_floor, FloorReason, StepFloor};
 use crate::lyapunov::{Estimate, LyapunovMode};
 use crate::model::System;
 use crate::observe::{Extremes, LabelRule, Motion, SpectrumAnalyzer, SteadyState};
-use crate::spec::{Direction, Point, Spec};
+use crate::spec::{Direction, Mode, Point, Spec};
 use rayon::prelude::*;
 
 /// One point of a lane, ready to integrate.
@@ -174,15 +174,25 @@ pub fn resolve_steps_per_rev(system: &System, speed_rad_s: f64, requested: u32, 
 /// Most RK4 steps per revolution a point may need (the spec's `steps_per_rev` limit).
 pub const MAX_STEPS_PER_REV: u32 = 1 << 20;
 
-/// The error for a speed whose stability floor exceeds [`MAX_STEPS_PER_REV`] steps per
-/// revolution (a speed far below the natural frequencies), under the key `key`.
-pub fn too_slow(key: &str, speed_rad_s: f64) -> InputError {
+/// The error for a point whose step floor exceeds [`MAX_STEPS_PER_REV`] steps per revolution
+/// (a speed far below the natural frequencies, a heavy damping, no equilibrium), under the
+/// key `key`, with the reason.
+pub fn too_slow(key: &str, speed_rad_s: f64, floor: &StepFloor) -> InputError {
+    let needs = match floor.steps_per_rev {
+        u32::MAX => format!("more than {MAX_STEPS_PER_REV}"),
+        n => n.to_string(),
+    };
+    let hint = match floor.reason {
+        FloorReason::NoEquilibrium { .. } => "lower the load (speed, eccentricity or mass) or change the law",
+        FloorReason::Damping { .. } => "raise the lowest speed, lower rotor.damping_n_s_per_m or raise the mass",
+        FloorReason::Oscillation { .. } => "raise the lowest speed",
+    };
     InputError::new(
         key,
         speed_rad_s,
         format!(
-            "is too slow for this rotor: a stable step needs more than {MAX_STEPS_PER_REV} steps per revolution \
-             (the step is held below 1/32 of the fastest linearised period); raise the lowest speed"
+            "is too slow for this rotor: a stable step needs {needs} steps per revolution, over the limit of \
+             {MAX_STEPS_PER_REV}, because {floor}; {hint}"
         ),
     )
 }
@@ -190,40 +200,139 @@ pub fn too_slow(key: &str, speed_rad_s: f64) -> InputError {
 /// Rejects a plan with a point that is [`too_slow`].
 pub fn validate_plan(lanes: &[Lane]) -> Result<(), InputError> {
     match lanes.iter().flat_map(|l| &l.jobs).find(|j| j.steps_per_rev > MAX_STEPS_PER_REV) {
-        Some(j) => Err(too_slow("axes.speed_rad_s", j.point.speed_rad_s)),
+        Some(j) => Err(job_too_slow(j)),
         None => Ok(()),
     }
 }
 
-/// The lanes of a spec, for every continuation direction (run-down reverses the speeds).
-pub fn plan(spec: &Spec) -> Vec<Lane> {
+/// [`too_slow`] for a job, with the reason recomputed.
+pub fn job_too_slow(j: &Job) -> InputError {
+    too_slow("axes.speed_rad_s", j.point.speed_rad_s, &step_floor(&j.system, j.point.speed_rad_s))
+}
+
+/// The job of `point`: its system and steps per revolution.
+pub fn job(spec: &Spec, point: Point) -> Job {
     let it = &spec.integration;
-    let base: Vec<Vec<Job>> = spec
-        .lanes()
+    let system = spec.system(&point);
+    let steps_per_rev = resolve_steps_per_rev(&system, point.speed_rad_s, it.steps_per_rev, it.record_samples_per_rev);
+    Job { point, system, steps_per_rev }
+}
+
+/// The lanes of a spec, for every continuation direction (run-down reverses the speeds), in
+/// the order of [`Spec::lanes`] within each direction.
+pub fn plan(spec: &Spec) -> Vec<Lane> {
+    let mut base: Vec<Vec<Job>> = (0..base_lanes(spec))
         .into_par_iter()
-        .map(|points| {
-            points
-                .into_iter()
-                .map(|point| {
-                    let system = spec.system(&point);
-                    let steps_per_rev =
-                        resolve_steps_per_rev(&system, point.speed_rad_s, it.steps_per_rev, it.record_samples_per_rev);
-                    Job { point, system, steps_per_rev }
-                })
-                .collect()
-        })
+        .map(|i| base_lane(spec, i).into_iter().map(|p| job(spec, p)).collect())
         .collect();
-    let mut lanes = Vec::with_capacity(base.len() * spec.directions.len());
-    for &direction in &spec.directions {
-        for jobs in &base {
-            let mut jobs = jobs.clone();
-            if direction == Direction::Down {
-                jobs.reverse();
-            }
-            lanes.push(Lane { direction, jobs });
+    let n_dirs = spec.directions.len();
+    let mut lanes = Vec::with_capacity(base.len() * n_dirs);
+    for (i, &direction) in spec.directions.iter().enumerate() {
+        if i + 1 == n_dirs {
+            // The last direction takes the jobs themselves, so no copy outlives the plan.
+            lanes.extend(std::mem::take(&mut base).into_iter().map(|jobs| lane(direction, jobs)));
+        } else {
+            lanes.extend(base.iter().map(|jobs| lane(direction, jobs.clone())));
         }
     }
     lanes
+}
+
+/// A lane of `jobs` in sweep order, run in `direction`.
+pub fn lane(direction: Direction, mut jobs: Vec<Job>) -> Lane {
+    if direction == Direction::Down {
+        jobs.reverse();
+    }
+    Lane { direction, jobs }
+}
+
+/// Lanes of a spec per direction: every (law, mass, eccentricity, clearance), times the speeds
+/// in independent mode (saturating; a parsed spec has at most [`crate::spec::MAX_POINTS`]).
+pub fn base_lanes(spec: &Spec) -> usize {
+    let combos = [spec.mass_kg.len(), spec.eccentricity_um.len(), spec.clearance_um.len()]
+        .iter()
+        .fold(spec.laws.len(), |n, &k| n.saturating_mul(k));
+    match spec.mode {
+        Mode::Continuation => combos,
+        Mode::Independent => combos.saturating_mul(spec.speed_rad_s.len()),
+    }
+}
+
+/// The points of base lane `i` (`i < base_lanes(spec)`), in sweep order: `spec.lanes()[i]`
+/// without building the others.
+pub fn base_lane(spec: &Spec, i: usize) -> Vec<Point> {
+    let speeds: Vec<u64> = match spec.mode {
+        Mode::Continuation => (0..spec.speed_rad_s.len() as u64).collect(),
+        Mode::Independent => vec![0],
+    };
+    base_lane_points(spec, i, &speeds)
+}
+
+/// The points of base lane `i` at the positions `at` along it (in continuation, indices into
+/// the speeds; an independent lane has the one position 0).
+pub fn base_lane_points(spec: &Spec, i: usize, at: &[u64]) -> Vec<Point> {
+    let n_speeds = spec.speed_rad_s.len();
+    let (combo, first_speed) = match spec.mode {
+        Mode::Continuation => (i, 0),
+        Mode::Independent => (i / n_speeds, i % n_speeds),
+    };
+    let nc = spec.clearance_um.len();
+    let ne = spec.eccentricity_um.len();
+    let nm = spec.mass_kg.len();
+    let clearance_um = spec.clearance_um[combo % nc];
+    let eccentricity_um = spec.eccentricity_um[combo / nc % ne];
+    let mass_kg = spec.mass_kg[combo / nc / ne % nm];
+    let law_index = combo / nc / ne / nm;
+    at.iter()
+        .map(|&s| Point {
+            law_index,
+            speed_rad_s: spec.speed_rad_s[first_speed + s as usize],
+            clearance_um,
+            eccentricity_um,
+            mass_kg,
+        })
+        .collect()
+}
+
+/// Lanes and points of a plan, counted without building it (checked arithmetic: an overflow
+/// is an input error naming the axes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PlanShape {
+    /// Lanes per direction.
+    pub base_lanes: u64,
+    /// Directions (1, or 2 for a run-up and run-down).
+    pub directions: u64,
+    /// Points per lane (the speeds in continuation, else 1).
+    pub jobs_per_lane: u64,
+}
+
+impl PlanShape {
+    /// The shape of `spec`'s plan.
+    pub fn of(spec: &Spec) -> Result<Self, InputError> {
+        let overflow = || InputError::new("axes", "(grid size overflows)", "the grid is too large to count");
+        let combos = [spec.laws.len(), spec.mass_kg.len(), spec.eccentricity_um.len(), spec.clearance_um.len()]
+            .iter()
+            .try_fold(1u64, |n, &k| n.checked_mul(k as u64))
+            .ok_or_else(overflow)?;
+        let speeds = spec.speed_rad_s.len() as u64;
+        let (base_lanes, jobs_per_lane) = match spec.mode {
+            Mode::Continuation => (combos, speeds),
+            Mode::Independent => (combos.checked_mul(speeds).ok_or_else(overflow)?, 1),
+        };
+        let shape = PlanShape { base_lanes, directions: spec.directions.len() as u64, jobs_per_lane };
+        shape.jobs().ok_or_else(overflow)?;
+        Ok(shape)
+    }
+
+    /// Lanes over all directions.
+    pub fn lanes(&self) -> Option<u64> {
+        self.base_lanes.checked_mul(self.directions)
+    }
+
+    /// Points (rows) over all directions.
+    pub fn jobs(&self) -> Option<u64> {
+        self.lanes()?.checked_mul(self.jobs_per_lane)
+    }
 }
 
 /// The schedule of a spec.
@@ -242,23 +351,49 @@ pub fn schedule(spec: &Spec) -> Schedule {
 }
 
 /// RK4 steps one lane takes at least (every point settling at its minimum) and at most (every
-/// point running to the cap), both in whole windows.
+/// point running to the cap), both in whole windows; saturating at `u64::MAX` (see
+/// [`lane_steps_checked`]).
 pub fn lane_steps(lane: &Lane, s: &Schedule) -> (u64, u64) {
+    lane_steps_checked(lane, s).unwrap_or((u64::MAX, u64::MAX))
+}
+
+/// [`lane_steps`] in checked arithmetic: `None` when a count overflows `u64`.
+pub fn lane_steps_checked(lane: &Lane, s: &Schedule) -> Option<(u64, u64)> {
     let w = s.window_revs.max(1) as u64;
     let fixed = s.settle_tol.is_none();
-    lane.jobs.iter().enumerate().fold((0, 0), |(lo, hi), (i, j)| {
+    lane.jobs.iter().enumerate().try_fold((0u64, 0u64), |(lo, hi), (i, j)| {
         let min = (if i == 0 { s.transient_revs } else { s.settle_revs }) as u64;
         let min = min.div_ceil(w) * w;
         let max = if fixed { min } else { (s.max_transient_revs as u64 / w * w).max(min) };
         let n = j.steps_per_rev as u64;
         let rec = s.record_revs as u64;
-        (lo + (min + rec) * n, hi + (max + rec) * n)
+        Some((lo.checked_add((min + rec).checked_mul(n)?)?, hi.checked_add((max + rec).checked_mul(n)?)?))
     })
 }
 
-/// Total RK4 steps (per instance, summed over instances) a plan takes at least and at most.
+/// Total RK4 steps (per instance, summed over instances) a plan takes at least and at most
+/// (saturating at `u64::MAX`).
 pub fn total_steps(lanes: &[Lane], s: &Schedule) -> (u64, u64) {
-    lanes.iter().map(|l| lane_steps(l, s)).fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+    lanes.iter().map(|l| lane_steps(l, s)).fold((0, 0), |a, b| (a.0.saturating_add(b.0), a.1.saturating_add(b.1)))
+}
+
+/// The error for a plan whose RK4 step count overflows `u64` (centuries of computing: a typo).
+pub fn too_many_steps() -> InputError {
+    InputError::new(
+        "integration",
+        "(RK4 steps × points overflow 2^64)",
+        "the plan needs more than 1.8e19 RK4 steps: lower integration.max_transient_revs, record_revs, \
+         steps_per_rev or the number of points",
+    )
+}
+
+/// Rejects a plan whose step count overflows (run counts every step it takes in a `u64`).
+pub fn validate_steps(lanes: &[Lane], s: &Schedule) -> Result<(), InputError> {
+    lanes
+        .iter()
+        .try_fold(0u64, |t, l| lane_steps_checked(l, s).and_then(|(_, hi)| t.checked_add(hi)))
+        .map(|_| ())
+        .ok_or_else(too_many_steps)
 }
 
 /// A one-sided amplitude spectrum: `(order, amplitude m)` per bin, DC excluded.
