@@ -7,6 +7,7 @@ pub mod error;
 pub mod gpu;
 pub mod integrate;
 pub mod jumps;
+pub mod limits;
 pub mod lyapunov;
 pub mod model;
 pub mod observe;
