@@ -77,8 +77,10 @@ fn values_read_from_csv_never_form_paths() {
         std::fs::write(&points, text.replace(",hertz,", &format!(",{evil},"))).unwrap();
         std::fs::remove_dir_all(out.join("figures")).ok();
         let before = tree(dir.path());
+        // `--no-verify`: the edit is deliberate (the manifest check would refuse it first).
         bin()
             .arg("plot")
+            .arg("--no-verify")
             .arg(&out)
             .assert()
             .code(2)
@@ -90,7 +92,7 @@ fn values_read_from_csv_never_form_paths() {
     }
     // A well-formed other law still draws, under its own name inside figures/.
     std::fs::write(&points, text.replace(",hertz,", ",Mine-2,")).unwrap();
-    bin().arg("plot").arg(&out).assert().success();
+    bin().arg("plot").arg("--no-verify").arg(&out).assert().success();
     assert!(tree(&out.join("figures")).iter().any(|p| p.to_string_lossy().contains("mine-2")));
 }
 
