@@ -19,8 +19,10 @@
 //!   `drift_k = min(residual_k, q · drift_(k−1))`, with λ1 the larger of the last two
 //!   windows' finite-time values (cautious: they scatter by ~1/s).
 //! - With `scale = max(x, y half peak-to-peak of the window, 1 nm)`, the point has settled
-//!   once past the minimum when `drift ≤ settle_tol · scale` and the drift still to come,
-//!   `drift · q/(1 − q)`, is within the same bound: a λ1 close to 0⁻ means a slow approach,
+//!   once past the minimum when, in two consecutive windows, `drift ≤ settle_tol · scale` and
+//!   the drift still to come, `drift · q/(1 − q)`, is within the same bound (one passing window
+//!   let 11 of 1557 points of `benches/settle.rs` stop early near folds, two let 5, at 10 %
+//!   more revolutions): a λ1 close to 0⁻ means a slow approach,
 //!   and `q ≥ 1` never settles. Without λ1 (`lyapunov = "off"`) `q = 1`: the residual itself
 //!   must be within the bound, which a rough torus may never reach (it is then reported
 //!   `unsettled`).
@@ -70,6 +72,8 @@ pub struct Settler {
     window_lyap: [Option<f64>; 2],
     /// Bound on the drift of the section over the last window, m (module docs).
     drift: f64,
+    /// Consecutive windows that passed the settle test.
+    passes: u32,
     /// The record gathered so far (`Some` once settling is over), and windows still to record.
     record: Option<Raw>,
     record_left: u32,
@@ -99,6 +103,7 @@ impl Settler {
             prev: None,
             window_lyap: [None; 2],
             drift: f64::INFINITY,
+            passes: 0,
             record: None,
             record_left: 0,
         }
@@ -164,6 +169,11 @@ impl Settler {
                 let chaotic = self.window_lyap.iter().all(|l| l.is_some_and(|l| l > 0.0))
                     && self.windows * self.window_revs >= CHAOS_STOP_REVS;
                 if self.drift <= bound && (to_come <= bound || lyap.is_none()) {
+                    self.passes += 1;
+                } else {
+                    self.passes = 0;
+                }
+                if self.passes >= 2 {
                     done = Some(true);
                 } else if chaotic {
                     done = Some(false);
