@@ -310,20 +310,8 @@ pub enum SpecError {
     Io { path: String, source: std::io::Error },
 }
 
-const TOP_KEYS: &[&str] = &[
-    "name",
-    "description",
-    "mode",
-    "direction",
-    "backend",
-    "precision",
-    "bearing",
-    "laws",
-    "rotor",
-    "axes",
-    "integration",
-    "output",
-];
+/// The top level's value keys (its other keys are the sections of [`SECTIONS`]).
+const TOP_VALUE_KEYS: &[&str] = &["name", "description", "mode", "direction", "backend", "precision"];
 const BEARING_KEYS: &[&str] =
     &["preset", "n_balls", "ball_diameter_mm", "inner_race_radius_mm", "outer_race_radius_mm"];
 const LAW_KEYS: &[&str] = &[
@@ -337,7 +325,8 @@ const LAW_KEYS: &[&str] = &[
 ];
 const ROTOR_KEYS: &[&str] = &["damping_n_s_per_m", "gravity_m_s2"];
 const AXIS_KEYS: &[&str] = &["speed_rad_s", "clearance_um", "eccentricity_um", "mass_kg"];
-const RANGE_KEYS: &[&str] = &["from", "to", "steps", "scale"];
+/// The keys of an axis range `{ from, to, steps, scale }`.
+pub const RANGE_KEYS: &[&str] = &["from", "to", "steps", "scale"];
 const INTEGRATION_KEYS: &[&str] = &[
     "steps_per_rev",
     "transient_revs",
@@ -351,6 +340,18 @@ const INTEGRATION_KEYS: &[&str] = &[
     "record_samples_per_rev",
 ];
 const OUTPUT_KEYS: &[&str] = &["dir", "poincare", "spectra", "figures"];
+
+/// Every key a spec knows, by section (`""`: the top level's values), for tools that generate
+/// or check specs (the fuzzer in `tests/fuzz.rs`).
+pub const SECTIONS: &[(&str, &[&str])] = &[
+    ("", TOP_VALUE_KEYS),
+    ("bearing", BEARING_KEYS),
+    ("laws", LAW_KEYS),
+    ("rotor", ROTOR_KEYS),
+    ("axes", AXIS_KEYS),
+    ("integration", INTEGRATION_KEYS),
+    ("output", OUTPUT_KEYS),
+];
 
 /// Largest number of points a spec may expand to (a guard against typos like `steps = 1e9`).
 pub const MAX_POINTS: usize = 50_000_000;
@@ -563,7 +564,8 @@ impl Parser<'_> {
     }
 
     fn spec(&self, t: &Table) -> Result<Spec, SpecError> {
-        self.check_keys(t, "", TOP_KEYS)?;
+        let top: Vec<&str> = TOP_VALUE_KEYS.iter().copied().chain(SECTIONS[1..].iter().map(|s| s.0)).collect();
+        self.check_keys(t, "", &top)?;
         let name = self.str_or(t, "name", "sweep")?.to_string();
         if !is_identifier(&name) {
             return Err(self.bad(

@@ -15,47 +15,11 @@ use std::cell::{Cell, RefCell};
 use std::sync::OnceLock;
 use sweep_gpu::engine;
 use sweep_gpu::limits::{self, LimitSource, MemoryLimit};
-use sweep_gpu::spec::{parse, BackendChoice, Spec, SpecError};
+use sweep_gpu::spec::{parse, BackendChoice, Spec, SpecError, RANGE_KEYS, SECTIONS};
 use sweep_gpu::sweep;
 use toml::{Table, Value};
 
 const PATH: &str = "fuzz.toml";
-
-/// Every key the spec knows, by section ("" = top level), plus a range's keys.
-const SECTIONS: &[(&str, &[&str])] = &[
-    ("", &["name", "description", "mode", "direction", "backend", "precision"]),
-    ("bearing", &["preset", "n_balls", "ball_diameter_mm", "inner_race_radius_mm", "outer_race_radius_mm"]),
-    (
-        "laws",
-        &[
-            "enabled",
-            "hertz_cb_n_per_m1_5",
-            "cubic_a_n_per_m3",
-            "cubic_b_n_per_m2",
-            "cubic_c_n_per_m",
-            "power_k_n_per_m_pow_n",
-            "power_exponent",
-        ],
-    ),
-    ("rotor", &["damping_n_s_per_m", "gravity_m_s2"]),
-    ("axes", &["speed_rad_s", "clearance_um", "eccentricity_um", "mass_kg"]),
-    (
-        "integration",
-        &[
-            "steps_per_rev",
-            "transient_revs",
-            "settle_revs",
-            "max_transient_revs",
-            "settle_window_revs",
-            "settle_tol",
-            "settle",
-            "lyapunov",
-            "record_revs",
-            "record_samples_per_rev",
-        ],
-    ),
-    ("output", &["dir", "poincare", "spectra", "figures"]),
-];
 
 /// Words the spec gives meaning to, so that generated strings sometimes hit them.
 const WORDS: &[&str] = &[
@@ -89,7 +53,7 @@ const WORDS: &[&str] = &[
 fn all_keys() -> Vec<&'static str> {
     let mut k: Vec<&str> =
         SECTIONS.iter().flat_map(|(s, keys)| std::iter::once(*s).chain(keys.iter().copied())).collect();
-    k.extend(["from", "to", "steps", "scale"]);
+    k.extend(RANGE_KEYS);
     k.retain(|s| !s.is_empty());
     k
 }
