@@ -163,9 +163,9 @@ struct Live {
     tangents: Vec<[f64; 4]>,
 }
 
-/// What a chunk hands back per instance after a window: the window, and the state and tangent
-/// vectors it ended in.
-type Ended = (Raw, [f64; 4], Vec<[f64; 4]>);
+/// What a chunk hands back per instance after a window: the window (its `final_state` is the
+/// state it ended in) and the tangent vectors it ended with.
+type Ended = (Raw, Vec<[f64; 4]>);
 
 impl Backend for CpuSimdBackend {
     fn describe(&self) -> String {
@@ -254,9 +254,9 @@ impl CpuSimdBackend {
                 .collect();
             rev += revs as u64;
             let mut done = vec![false; live.len()];
-            for (i, (window, state, tangents)) in ended {
+            for (i, (window, tangents)) in ended {
                 let p = &mut live[i];
-                p.state = state;
+                p.state = window.final_state;
                 p.tangents = tangents;
                 if let Fed::Done(raw) = p.settler.feed(window) {
                     let failed = raw.failure.is_some();
@@ -556,7 +556,7 @@ impl<const L: usize, F: LawLanes<L>, const K: usize> Chunk<L, F, K> {
         }
     }
 
-    /// Integrates `revs` revolutions; returns the window, end state and tangents of every
+    /// Integrates `revs` revolutions; returns the window (with its end state) and tangents of every
     /// real instance.
     #[inline(always)]
     fn run(mut self, revs: u32) -> Vec<Ended> {
@@ -570,10 +570,7 @@ impl<const L: usize, F: LawLanes<L>, const K: usize> Chunk<L, F, K> {
         self.raws
             .into_iter()
             .enumerate()
-            .map(|(l, raw)| {
-                let state = raw.final_state;
-                (raw, state, (0..K).map(|j| std::array::from_fn(|i| xi[j][i][l])).collect())
-            })
+            .map(|(l, raw)| (raw, (0..K).map(|j| std::array::from_fn(|i| xi[j][i][l])).collect()))
             .collect()
     }
 
