@@ -171,6 +171,9 @@ pub const JUMPS_COLUMNS: &[&str] = &[
     "amp_after_um",
     col::BAND_FROM_RAD_S,
     col::BAND_TO_RAD_S,
+    "edge_before_rad_s",
+    "edge_after_rad_s",
+    "refine_points",
 ];
 
 /// Columns of `trace.csv`.

@@ -12,6 +12,23 @@
 //!   highest such speed; its edges are known to the speed grid's step. Only speeds where both
 //!   points reached a steady state count: an `unsettled` point has no amplitude to compare
 //!   (right after a jump a point may still be on its way, and be stopped so).
+//! - **Refinement** (`jump_tol_rad_s`): the grid says a curve jumps between two speeds, but
+//!   a coarse speed step can itself knock a response off a branch whose basin shrinks
+//!   towards its fold (on the paper's rotor a 50 rad/s step leaves the run-up branch 30 rad/s
+//!   and more before its end). So a refinement level walks a short continuation lane per jump,
+//!   in the curve's direction, from a state on the branch before the jump, in steps of
+//!   1/[`REFINE_SECTIONS`] of the last one through twice the last bracket; the first speed
+//!   whose amplitude is nearer (in log) the amplitude after the jump than the one before is
+//!   the new far edge, the speed before it the near edge and its state the next seed; a lane
+//!   that never jumps walks on at the same step. All jumps of a run go as one batch on the
+//!   sweep's backend; levels repeat until the step that found the jump is within the
+//!   tolerance (at most [`MAX_REFINE_POINTS`] points a jump). The edges are then the end of
+//!   the branch for a quasi-static sweep at that speed step. The seed is the recorded
+//!   once-per-revolution state whose ball-pass phase is nearest 0, the phase a lane starts
+//!   with (the shaft's is 0 at every revolution), so the restart sees the forcing it had to
+//!   within 1/(2·record revolutions) of a ball pass. A failed point stops its jump's
+//!   refinement. The hysteresis band's edges are the jumps of the two directions, so they
+//!   are known to the same tolerance from the refined jumps.
 //!
 //! Amplitudes are in m as the engine measures them (the CSV writer converts).
 
@@ -19,7 +36,7 @@ use crate::engine::PointResult;
 use crate::observe::Motion;
 use crate::spec::{Direction, Point, Start};
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// What the rule needs of one point: its parameters, direction, row and amplitude. Small, so
 /// a sweep keeps one per continuation point while its rows stream to disk.
@@ -87,6 +104,11 @@ fn curve_key(p: &Point) -> CurveKey {
     (p.law_index, p.clearance_um.to_bits(), p.eccentricity_um.to_bits(), p.mass_kg.to_bits())
 }
 
+/// Whether two points lie on one curve (the same law, clearance, eccentricity and mass).
+pub fn same_curve(a: &Point, b: &Point) -> bool {
+    curve_key(a) == curve_key(b)
+}
+
 impl JumpRule {
     /// The jumps of every continuation curve among `points`, each curve's points in the order
     /// they were integrated (independent points have none).
@@ -144,14 +166,23 @@ impl JumpRule {
 
 pub use crate::format::{JUMPS_COLUMNS, JUMPS_CSV};
 
-/// The rows of `jumps.csv` for `jumps`, laws named by `law_names[law_index]`.
-pub fn rows(jumps: &[Jump], law_names: &[&str]) -> Vec<Vec<String>> {
+/// The rows of `jumps.csv` for `jumps` (with their refined `edges`, if refined), laws named
+/// by `law_names[law_index]`.
+pub fn rows(jumps: &[Jump], edges: Option<&[Edge]>, law_names: &[&str]) -> Vec<Vec<String>> {
     use crate::output::num;
     jumps
         .iter()
-        .map(|j| {
+        .enumerate()
+        .map(|(i, j)| {
             let p = &j.before.point;
             let (from, to) = j.band_rad_s.map_or((String::new(), String::new()), |(a, b)| (num(a), num(b)));
+            let grid = Edge {
+                before_rad_s: j.speed_before_rad_s,
+                after_rad_s: Some(j.speed_after_rad_s),
+                points: 0,
+                complete: false,
+            };
+            let e = edges.map_or(grid, |e| e[i]);
             vec![
                 law_names.get(p.law_index).copied().unwrap_or("?").to_string(),
                 num(p.clearance_um),
@@ -166,6 +197,9 @@ pub fn rows(jumps: &[Jump], law_names: &[&str]) -> Vec<Vec<String>> {
                 num(j.amplitude_after_m * 1e6),
                 from,
                 to,
+                num(e.before_rad_s),
+                e.after_rad_s.map_or(String::new(), num),
+                e.points.to_string(),
             ]
         })
         .collect()
@@ -196,23 +230,160 @@ pub fn curve_points(points_csv: &Path, law_names: &[&str]) -> anyhow::Result<Vec
     Ok(out)
 }
 
-/// Writes `dir/jumps.csv` from `dir/points.csv` for a continuation sweep (laws named by
-/// `law_names`); returns its path, or `None` for an independent sweep.
-pub fn write(dir: &Path, law_names: &[&str], continuation: bool) -> anyhow::Result<Option<std::path::PathBuf>> {
-    if !continuation {
-        return Ok(None);
-    }
+/// The jumps of the continuation curves in `dir/points.csv` (laws named by `law_names`).
+pub fn detect_in(dir: &Path, law_names: &[&str]) -> anyhow::Result<Vec<Jump>> {
     let points = curve_points(&dir.join(crate::format::POINTS_CSV), law_names)?;
-    let jumps = JumpRule::default().detect(&points);
+    Ok(JumpRule::default().detect(&points))
+}
+
+/// Writes `dir/jumps.csv` for `jumps` (refined to `edges`, if given); returns its path.
+pub fn write(dir: &Path, jumps: &[Jump], edges: Option<&[Edge]>, law_names: &[&str]) -> anyhow::Result<PathBuf> {
     let path = dir.join(JUMPS_CSV);
     crate::output::write_atomic(&path, |w| {
         let mut c = csv::Writer::from_writer(w);
         c.write_record(JUMPS_COLUMNS)?;
-        for row in rows(&jumps, law_names) {
+        for row in rows(jumps, edges, law_names) {
             c.write_record(&row)?;
         }
         c.flush()?;
         Ok(())
     })?;
-    Ok(Some(path))
+    Ok(path)
+}
+
+/// Sections a refinement level cuts its step into (module docs).
+pub const REFINE_SECTIONS: u32 = 8;
+
+/// Most points one jump's refinement integrates (module docs).
+pub const MAX_REFINE_POINTS: u32 = 256;
+
+/// Where one jump happens after refinement (module docs), rad/s: the last speed still on the
+/// branch before the jump and the first one after it, reached in steps within the tolerance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Edge {
+    pub before_rad_s: f64,
+    /// `None`: no jump within [`MAX_REFINE_POINTS`] (the branch goes on past `before_rad_s`).
+    pub after_rad_s: Option<f64>,
+    /// Extra points integrated to find it.
+    pub points: u32,
+    /// Whether the edges are within the tolerance (a failed point, or the point cap, stops
+    /// the refinement short of it).
+    pub complete: bool,
+}
+
+/// One short continuation lane of a refinement level: from `seed` (a state on the branch
+/// before the jump, m and m/s, at a revolution whose forcing phases are those of a lane's
+/// start) through `speeds_rad_s` in order, at the parameters of `template`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Probe {
+    pub template: Point,
+    pub direction: Direction,
+    pub seed: [f64; 4],
+    pub speeds_rad_s: Vec<f64>,
+}
+
+/// What a probe found at one of its speeds: the amplitude (m; `None`: failed) and the state to
+/// continue from (`None`: failed).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Probed {
+    pub amplitude_m: Option<f64>,
+    pub seed: Option<[f64; 4]>,
+}
+
+/// Refines every jump of `jumps` until it is known to `tol_rad_s` (module docs): `seeds[i]` is
+/// the state on the branch before jump `i` (at its speed before), and `probe` integrates one
+/// level's lanes (one batch on the sweep's backend). A jump without a seed keeps its grid
+/// speeds (`complete = false`).
+pub fn refine(
+    jumps: &[Jump],
+    seeds: &[Option<[f64; 4]>],
+    tol_rad_s: f64,
+    mut probe: impl FnMut(&[Probe]) -> anyhow::Result<Vec<Vec<Probed>>>,
+) -> anyhow::Result<Vec<Edge>> {
+    /// A jump still being refined: its seed (at `Edge::before_rad_s`) and signed step, rad/s.
+    struct Open {
+        jump: usize,
+        seed: [f64; 4],
+        step: f64,
+    }
+    let within = |step: f64| step.abs() <= tol_rad_s * (1.0 + 1e-12);
+    let mut edges: Vec<Edge> = jumps
+        .iter()
+        .map(|j| Edge {
+            before_rad_s: j.speed_before_rad_s,
+            after_rad_s: Some(j.speed_after_rad_s),
+            points: 0,
+            complete: within(j.speed_after_rad_s - j.speed_before_rad_s),
+        })
+        .collect();
+    let mut open: Vec<Open> = seeds
+        .iter()
+        .enumerate()
+        .filter_map(|(i, s)| {
+            let j = &jumps[i];
+            let step = (j.speed_after_rad_s - j.speed_before_rad_s) / REFINE_SECTIONS as f64;
+            Some(Open { jump: i, seed: (*s)?, step })
+        })
+        .filter(|o| !edges[o.jump].complete)
+        .collect();
+    while !open.is_empty() {
+        // Each level walks twice the last bracket in its new step: a branch that a coarse step
+        // fell off may go on under finer steps.
+        let probes: Vec<Probe> = open
+            .iter()
+            .map(|o| {
+                let (j, from) = (&jumps[o.jump], edges[o.jump].before_rad_s);
+                Probe {
+                    template: j.before.point,
+                    direction: j.direction,
+                    seed: o.seed,
+                    speeds_rad_s: (1..=2 * REFINE_SECTIONS).map(|k| from + k as f64 * o.step).collect(),
+                }
+            })
+            .collect();
+        let found = probe(&probes)?;
+        let mut next = Vec::new();
+        for ((mut o, p), got) in open.into_iter().zip(&probes).zip(found) {
+            let j = &jumps[o.jump];
+            let e = &mut edges[o.jump];
+            e.points += got.len() as u32;
+            // Which branch a probe point is on: the nearer of the two amplitudes, in log.
+            let (lb, la) = (j.amplitude_before_m.ln(), j.amplitude_after_m.ln());
+            let (mut failed, mut after) = (false, None);
+            for (&speed, g) in p.speeds_rad_s.iter().zip(&got) {
+                let (Some(a), Some(seed)) = (g.amplitude_m, g.seed) else {
+                    failed = true;
+                    break;
+                };
+                if (a.ln() - la).abs() < (a.ln() - lb).abs() {
+                    after = Some(speed);
+                    break;
+                }
+                e.before_rad_s = speed;
+                o.seed = seed;
+            }
+            e.after_rad_s = after;
+            match after {
+                Some(_) if within(o.step) => e.complete = true,
+                Some(_) => o.step /= REFINE_SECTIONS as f64,
+                None => {}
+            }
+            if !failed && !e.complete && e.points < MAX_REFINE_POINTS {
+                next.push(o);
+            }
+        }
+        open = next;
+    }
+    Ok(edges)
+}
+
+/// The state of `strobe` (once-per-revolution states from revolution `first_rev` of a lane,
+/// ball-pass order `vc_order`) whose ball-pass phase is nearest a lane's start (phase 0), the
+/// seed a refinement lane starts from (module docs).
+pub fn seed_of(strobe: &[[f64; 4]], first_rev: u64, vc_order: f64) -> Option<[f64; 4]> {
+    let off = |i: usize| {
+        let f = ((first_rev + i as u64) as f64 * vc_order).rem_euclid(1.0);
+        f.min(1.0 - f)
+    };
+    (0..strobe.len()).min_by(|&a, &b| off(a).total_cmp(&off(b))).map(|i| strobe[i])
 }

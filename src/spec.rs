@@ -152,6 +152,9 @@ pub struct Spec {
     pub mode: Mode,
     /// Continuation directions run (empty in independent mode).
     pub directions: Vec<Direction>,
+    /// Continuation only: refine every detected jump until the speeds on either side of it
+    /// are this close, rad/s (src/jumps.rs); `None`: the jumps are known to the speed grid.
+    pub jump_tol_rad_s: Option<f64>,
     pub backend: BackendChoice,
     pub precision: Precision,
     pub bearing: Bearing,
@@ -362,6 +365,9 @@ impl Spec {
                 _ => "both",
             };
             line(format!("direction = \"{d}\""));
+            if let Some(tol) = self.jump_tol_rad_s {
+                line(format!("jump_tol_rad_s = {tol:?}"));
+            }
         }
         line(format!("backend = \"{}\"", enum_name(&self.backend)));
         line(format!("precision = \"{}\"", enum_name(&self.precision)));
@@ -470,7 +476,7 @@ pub enum SpecError {
 }
 
 /// The top level's value keys (its other keys are the sections of [`SECTIONS`]).
-const TOP_VALUE_KEYS: &[&str] = &["name", "description", "mode", "direction", "backend", "precision"];
+const TOP_VALUE_KEYS: &[&str] = &["name", "description", "mode", "direction", "jump_tol_rad_s", "backend", "precision"];
 const BEARING_KEYS: &[&str] = &[
     "preset",
     "n_balls",
@@ -786,6 +792,16 @@ impl Parser<'_> {
                 _ => vec![Direction::Up, Direction::Down],
             },
         };
+        let jump_tol_rad_s = match (mode, t.get("jump_tol_rad_s")) {
+            (_, None) => None,
+            (Mode::Independent, Some(v)) => {
+                return Err(self.bad("jump_tol_rad_s", v, "is only allowed with mode = \"continuation\""))
+            }
+            (Mode::Continuation, Some(v)) => match number(v) {
+                Some(tol) if tol.is_finite() && tol > 0.0 => Some(tol),
+                _ => return Err(self.bad("jump_tol_rad_s", v, "must be a positive number of rad/s")),
+            },
+        };
         let backend = match self.choice(t, "backend", "auto", &BackendChoice::ALL.map(|c| c.name()))? {
             "gpu" => BackendChoice::Gpu,
             "cpu" => BackendChoice::Cpu,
@@ -928,6 +944,7 @@ impl Parser<'_> {
             description,
             mode,
             directions,
+            jump_tol_rad_s,
             backend,
             precision,
             bearing,

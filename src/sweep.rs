@@ -558,6 +558,86 @@ impl Session<'_> {
             .into()
     }
 
+    /// Refines the jumps `found` to `tol_rad_s` with short continuation lanes on `backend`
+    /// ([`crate::jumps::refine`]), each starting from the seed of its jump's point before
+    /// (`seeds`, by row). A resumed run integrated some chunks in another process: their seeds
+    /// come from their lanes again, integrated up to the point before the jump (the same
+    /// deterministic trajectory).
+    fn refine_jumps(
+        &self,
+        found: &[crate::jumps::Jump],
+        tol_rad_s: f64,
+        seeds: &std::collections::HashMap<usize, [f64; 4]>,
+        backend: &(dyn Backend + Send),
+        schedule: &engine::Schedule,
+    ) -> Result<Vec<crate::jumps::Edge>> {
+        use crate::jumps::{seed_of, Probed};
+        let spec = self.spec;
+        // One batch of lanes on the backend, each lane's results in order.
+        let integrate = |lanes: Vec<engine::Lane>| -> Result<Vec<Vec<engine::PointResult>>> {
+            self.check_stop()?;
+            let raws = backend.run(&lanes, schedule, &|_| {})?;
+            let mut res = engine::summarize(&lanes, raws, schedule, false)?.into_iter();
+            Ok(lanes.iter().map(|l| res.by_ref().take(l.jobs.len()).collect()).collect())
+        };
+        let seed_here =
+            |r: &engine::PointResult| seed_of(&r.strobe, r.strobe_first_rev, r.job.system.bearing.vc_order());
+        let mut seed: Vec<Option<[f64; 4]>> = found.iter().map(|j| seeds.get(&j.before.point_id).copied()).collect();
+        let missing: Vec<usize> = (0..found.len()).filter(|&i| seed[i].is_none()).collect();
+        if !missing.is_empty() {
+            let plan = engine::plan(spec);
+            let lanes: Vec<engine::Lane> = missing
+                .iter()
+                .filter_map(|&i| {
+                    let j = &found[i];
+                    let lane = plan.iter().find(|l| {
+                        l.direction == j.direction
+                            && l.jobs.first().is_some_and(|x| crate::jumps::same_curve(&x.point, &j.before.point))
+                    })?;
+                    let n = lane.jobs.iter().position(|x| x.point.speed_rad_s == j.speed_before_rad_s)? + 1;
+                    Some(engine::Lane { direction: lane.direction, jobs: lane.jobs[..n].to_vec() })
+                })
+                .collect();
+            if lanes.len() == missing.len() {
+                for (&i, res) in missing.iter().zip(integrate(lanes)?) {
+                    seed[i] = res.last().filter(|r| r.failure.is_none()).and_then(seed_here);
+                }
+            }
+        }
+        let probe = |probes: &[crate::jumps::Probe]| -> Result<Vec<Vec<Probed>>> {
+            let lanes = probes
+                .iter()
+                .map(|p| {
+                    let [x, y, vx, vy] = p.seed;
+                    let start = crate::spec::Start::State {
+                        x_um: x * 1e6,
+                        y_um: y * 1e6,
+                        vx_mm_s: vx * 1e3,
+                        vy_mm_s: vy * 1e3,
+                    };
+                    let jobs = p
+                        .speeds_rad_s
+                        .iter()
+                        .map(|&w| engine::job(spec, crate::spec::Point { speed_rad_s: w, start, ..p.template }))
+                        .collect();
+                    engine::Lane { direction: p.direction, jobs }
+                })
+                .collect();
+            Ok(integrate(lanes)?
+                .into_iter()
+                .map(|res| {
+                    res.iter()
+                        .map(|r| Probed {
+                            amplitude_m: crate::jumps::CurvePoint::of(r, 0).amplitude_m,
+                            seed: if r.failure.is_none() { seed_here(r) } else { None },
+                        })
+                        .collect()
+                })
+                .collect())
+        };
+        crate::jumps::refine(found, &seed, tol_rad_s, probe)
+    }
+
     fn check_stop(&self) -> Result<()> {
         match stopped(self.opts.stop.as_ref()) {
             Some(sig) => Err(self.interrupted(sig)),
@@ -625,6 +705,8 @@ impl Session<'_> {
         let mut fell_back = false;
         let mut integration_s = 0.0;
         let mut steps_here = 0u64;
+        // With `jump_tol_rad_s`: per row, the state a jump refinement continues from.
+        let mut seeds: std::collections::HashMap<usize, [f64; 4]> = Default::default();
         for i in kept..plan.chunks {
             if let Err(e) = self.check_stop() {
                 bar.finish_and_clear();
@@ -680,6 +762,14 @@ impl Session<'_> {
             let mut stats = ChunkStats::of(&results, manifest.rows, describe.clone(), precision_of(&describe, spec));
             stats.notes = chunk_notes;
             steps_here += stats.total_rk4_steps;
+            if spec.jump_tol_rad_s.is_some() {
+                for (k, r) in results.iter().enumerate() {
+                    let seed = crate::jumps::seed_of(&r.strobe, r.strobe_first_rev, r.job.system.bearing.vc_order());
+                    if let (Some(seed), None) = (seed, r.failure) {
+                        seeds.insert(manifest.rows + k, seed);
+                    }
+                }
+            }
             tables.write(&results)?;
             let files = tables.checkpoint()?;
             journal.append(ChunkRecord { chunk: i, lanes: [range.0, range.1], files, stats: stats.clone() })?;
@@ -691,7 +781,35 @@ impl Session<'_> {
         let csv_files = tables.finish()?;
         // Jumps and hysteresis bands of the continuation curves, from the staged points table.
         let law_names: Vec<&str> = spec.laws.iter().map(|l| l.name).collect();
-        let jumps = crate::jumps::write(&self.staging, &law_names, spec.mode == crate::spec::Mode::Continuation)?;
+        let jumps = match spec.mode {
+            crate::spec::Mode::Continuation => {
+                let found = crate::jumps::detect_in(&self.staging, &law_names)?;
+                let edges = match spec.jump_tol_rad_s {
+                    Some(tol) => {
+                        let edges = self.refine_jumps(&found, tol, &seeds, backend.as_ref(), &schedule)?;
+                        let points: u32 = edges.iter().map(|e| e.points).sum();
+                        let open = edges.iter().filter(|e| !e.complete).count();
+                        let mut note = format!(
+                            "{} jumps refined to jump_tol_rad_s = {tol} with {points} extra points (jumps.csv edge_*)",
+                            edges.len()
+                        );
+                        if open > 0 {
+                            let _ = write!(
+                                note,
+                                "; {open} stopped short of it (a failed point, or no jump within {} points)",
+                                crate::jumps::MAX_REFINE_POINTS
+                            );
+                            eprintln!("warning: {note}");
+                        }
+                        manifest.notes.push(note);
+                        Some(edges)
+                    }
+                    None => None,
+                };
+                Some(crate::jumps::write(&self.staging, &found, edges.as_deref(), &law_names)?)
+            }
+            crate::spec::Mode::Independent => None,
+        };
         if manifest.backend.is_empty() {
             manifest.backend = backend.describe();
             manifest.precision = precision_of(&manifest.backend, spec);

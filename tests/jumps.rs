@@ -121,3 +121,148 @@ fn a_continuation_run_writes_jumps_csv_and_lists_it_in_the_manifest() {
     let listed = manifest["files"].as_array().unwrap().iter().find(|f| f["path"] == "jumps.csv").expect("listed");
     assert_eq!(listed["bytes"].as_u64().unwrap(), text.len() as u64);
 }
+
+/// A speed schedule: `coarse` then `fine`, in increasing order, without repeats.
+fn speeds(coarse: impl Iterator<Item = f64>, fine: impl Iterator<Item = f64>) -> String {
+    let mut v: Vec<f64> = coarse.chain(fine).collect();
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    format!("{v:?}")
+}
+
+/// The first pair of consecutive points of a continuation curve (in visiting order), at most
+/// `step` rad/s apart, whose amplitudes differ by 1.5× or more: where it left its branch in
+/// the finely stepped part of its schedule.
+fn branch_end(res: &[PointResult], step: f64) -> (f64, f64) {
+    let c = curve(res);
+    c.windows(2)
+        .find(|w| {
+            let (a, b) = (w[0].amplitude_m.unwrap(), w[1].amplitude_m.unwrap());
+            (w[1].point.speed_rad_s - w[0].point.speed_rad_s).abs() <= step && a.max(b) >= 1.5 * a.min(b)
+        })
+        .map(|w| (w[0].point.speed_rad_s, w[1].point.speed_rad_s))
+        .expect("the curve leaves its branch")
+}
+
+#[test]
+fn refined_jumps_are_the_branch_ends_a_fine_continuation_meets() {
+    // The coarse grid (50 rad/s) of the test above, refined to 2 rad/s.
+    let tol = 2.0;
+    let dir = tempfile::tempdir().unwrap();
+    let spec_path = dir.path().join("r.toml");
+    std::fs::write(
+        &spec_path,
+        format!(
+            "name = \"r\"\nmode = \"continuation\"\njump_tol_rad_s = {tol}\n[laws]\nenabled = [\"hertz\"]\n[axes]\n\
+             speed_rad_s = {{ from = 300, to = 1200, steps = 19 }}\n[output]\nfigures = false\npoincare = false\n"
+        ),
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    assert_cmd::Command::cargo_bin("sweep-gpu")
+        .unwrap()
+        .args(["run", spec_path.to_str().unwrap(), "--backend", "cpu", "--out", out.to_str().unwrap()])
+        .assert()
+        .success();
+    let text = std::fs::read_to_string(out.join("jumps.csv")).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let row = |d: &str| -> Vec<String> {
+        let l = text.lines().find(|l| l.split(',').nth(col("direction")) == Some(d)).expect("a jump each way");
+        l.split(',').map(str::to_string).collect()
+    };
+    let edges = |d: &str| {
+        let r = row(d);
+        let f = |c: &str| r[col(c)].parse::<f64>().unwrap();
+        (f("speed_before_rad_s"), f("speed_after_rad_s"), f("edge_before_rad_s"), f("edge_after_rad_s"))
+    };
+    // Fine continuations (2 rad/s run-up, 1 rad/s run-down) past where the grid saw each jump.
+    let fine = |direction: &str, schedule: String, step: f64| {
+        let s = spec(&format!(
+            "mode = \"continuation\"\ndirection = \"{direction}\"\n[laws]\nenabled = [\"hertz\"]\n[axes]\n\
+             speed_rad_s = {schedule}\n[output]\ndir = \"unused\"\n"
+        ));
+        branch_end(&run(&s, &CpuSimdBackend::new()), step)
+    };
+    let up_fine =
+        fine("up", speeds((0..=13).map(|i| 300.0 + 50.0 * i as f64), (1..=100).map(|i| 950.0 + 2.0 * i as f64)), 2.0);
+    let down_fine =
+        fine("down", speeds((0..=12).map(|i| 600.0 + 50.0 * i as f64), (0..=120).map(|i| 480.0 + i as f64)), 1.0);
+    for ((before, after, e0, e1), (f0, f1), what) in
+        [(edges("up"), up_fine, "run-up"), (edges("down"), down_fine, "run-down")]
+    {
+        // The refined edges are a step of at most the tolerance apart, on the curve's side of
+        // the grid's speed before the jump ...
+        assert!((e1 - e0).abs() <= tol * (1.0 + 1e-9), "{what}: {e0} {e1}");
+        assert!((e0 - before) * (after - before) >= 0.0, "{what}: {before} {e0}");
+        // ... and where the fine continuation leaves the branch, to the tolerance plus its step.
+        let fine_step = (f1 - f0).abs();
+        assert!(
+            (0.5 * (e0 + e1) - 0.5 * (f0 + f1)).abs() <= tol + fine_step,
+            "{what}: refined {e0}..{e1}, fine {f0}..{f1}"
+        );
+    }
+    // The coarse run-up fell off its branch early: the 50 rad/s step from 950 rad/s knocked it
+    // off at 1000 rad/s, where a finer walk stays on the branch.
+    let (_, up_after, up_edge, _) = edges("up");
+    assert!(up_edge > up_after, "{up_edge} {up_after}");
+}
+
+#[test]
+fn jump_tol_is_refused_outside_continuation_and_when_not_positive() {
+    let base = "[laws]\nenabled = [\"hertz\"]\n[axes]\nspeed_rad_s = [300, 400]\n[output]\ndir = \"unused\"\n";
+    let err = sweep_gpu::spec::parse(&format!("jump_tol_rad_s = 1\n{base}"), "t.toml").unwrap_err().to_string();
+    assert!(err.contains("jump_tol_rad_s") && err.contains("only allowed with mode = \"continuation\""), "{err}");
+    for bad in ["0", "-1", "\"fine\""] {
+        let text = format!("mode = \"continuation\"\njump_tol_rad_s = {bad}\n{base}");
+        let err = sweep_gpu::spec::parse(&text, "t.toml").unwrap_err().to_string();
+        assert!(
+            err.contains("jump_tol_rad_s") && err.contains(bad) && err.contains("positive number of rad/s"),
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn a_resumed_run_refines_its_jumps_to_the_same_bytes() {
+    // Run-up and run-down in one chunk each; the run is stopped once the first is journaled,
+    // so the resumed process has no seeds for that chunk's jumps and integrates its lane again.
+    let dir = tempfile::tempdir().unwrap();
+    let spec_path = dir.path().join("r.toml");
+    std::fs::write(
+        &spec_path,
+        "name = \"r\"\nmode = \"continuation\"\njump_tol_rad_s = 5\n[laws]\nenabled = [\"hertz\"]\n[axes]\n\
+         speed_rad_s = { from = 300, to = 1200, steps = 19 }\n[output]\nfigures = false\npoincare = false\n",
+    )
+    .unwrap();
+    let run = |out: &std::path::Path, extra: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_sweep-gpu"))
+            .args(["run", "--backend", "cpu", "-q", "--chunk-lanes", "1", "--out"])
+            .arg(out)
+            .arg(&spec_path)
+            .args(extra)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let whole = dir.path().join("whole");
+    assert!(run(&whole, &[]).wait().unwrap().success());
+    let cut = dir.path().join("cut");
+    let journal = dir.path().join(".cut.staging").join("journal.jsonl");
+    let mut child = run(&cut, &[]);
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(&journal).map_or(0, |t| t.lines().count()) < 1 {
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before its first chunk was journaled");
+        assert!(t0.elapsed().as_secs() < 120, "timed out waiting for the first chunk");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    // SAFETY: sending a signal to our own child process.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
+    assert_eq!(child.wait().unwrap().code(), Some(130));
+    assert!(run(&cut, &["--resume"]).wait().unwrap().success());
+    let jumps = |d: &std::path::Path| std::fs::read_to_string(d.join("jumps.csv")).unwrap();
+    let refined = jumps(&whole);
+    assert!(refined.lines().skip(1).all(|l| !l.ends_with(",0")), "every jump refined: {refined}");
+    assert_eq!(jumps(&cut), refined);
+}

@@ -462,6 +462,8 @@ pub struct PointResult {
     /// Whether any of them was exceeded (column `validity_exceeded`).
     pub validity_exceeded: bool,
     pub strobe: Vec<[f64; 4]>,
+    /// Revolution of the lane's clock at `strobe[0]` (the forcing phases of each strobe state).
+    pub strobe_first_rev: u64,
     /// One-sided spectra of x and y, when asked for.
     pub spectra: Option<(OneSided, OneSided)>,
     pub backend: String,
@@ -592,6 +594,7 @@ pub fn summarize(
                     limits_exceeded: limits,
                     validity_exceeded: limits.any(),
                     strobe: raw.strobe,
+                    strobe_first_rev: raw.first_rev,
                     spectra,
                     backend: raw.backend,
                     settle_revs: raw.settle_revs,

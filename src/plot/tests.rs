@@ -389,7 +389,7 @@ fn jumps_csv_marks_the_frequency_amplitude_curves() {
     write_points(&plain.0);
     write_points(&marked.0);
     let jumps = format!(
-        "{}\nhertz,{cl},{e},500,up,2,3,{w1},{w2},1,1,{w1},{w3}\n",
+        "{}\nhertz,{cl},{e},500,up,2,3,{w1},{w2},1,1,{w1},{w3},{w1},{w2},0\n",
         crate::format::JUMPS_COLUMNS.join(","),
         cl = CLEARANCES[0],
         e = ECCS[0],
@@ -417,7 +417,7 @@ fn jumps_csv_marks_the_frequency_amplitude_curves() {
     // A malformed direction is an error naming the file and column.
     std::fs::write(
         marked.0.join(crate::format::JUMPS_CSV),
-        format!("{}\nhertz,1,1,1,sideways,2,3,1,2,1,1,,\n", crate::format::JUMPS_COLUMNS.join(",")),
+        format!("{}\nhertz,1,1,1,sideways,2,3,1,2,1,1,,,1,2,0\n", crate::format::JUMPS_COLUMNS.join(",")),
     )
     .unwrap();
     let err = plot_dir(&marked.0, &opts).unwrap_err().to_string();
