@@ -280,12 +280,16 @@ use super::sizing::BatchConfig;
 use crate::integrate::DIVERGENCE_LIMIT_M;
 use crate::model::ContactLaw;
 
-/// WGSL law code of a contact law (the `law` branch in `shaders/rotor.wgsl`).
+/// The kernel's law codes, by the name of the WGSL constant each is emitted as (the `law`
+/// branch of `contact_force` in `shaders/rotor.wgsl`): the one home of the numbering.
+pub const LAW_CODES: [(&str, u32); 3] = [("LAW_HERTZ", 0), ("LAW_CUBIC", 1), ("LAW_POWER", 2)];
+
+/// WGSL law code of a contact law ([`LAW_CODES`]).
 pub fn law_code(law: &ContactLaw) -> u32 {
     match law {
-        ContactLaw::Hertz { .. } => 0,
-        ContactLaw::Cubic { .. } => 1,
-        ContactLaw::Power { .. } => 2,
+        ContactLaw::Hertz { .. } => LAW_CODES[0].1,
+        ContactLaw::Cubic { .. } => LAW_CODES[1].1,
+        ContactLaw::Power { .. } => LAW_CODES[2].1,
     }
 }
 

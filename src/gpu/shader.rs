@@ -145,6 +145,15 @@ fn tangent_code(k: usize) -> Vec<(&'static str, String)> {
     markers.into_iter().zip(code).collect()
 }
 
+/// The generated constants: the workgroup size and the law codes ([`super::layout::LAW_CODES`]).
+pub fn wgsl_consts(workgroup_size: u32) -> String {
+    let mut c = format!("const WG_SIZE: u32 = {workgroup_size}u;\n");
+    for (name, code) in super::layout::LAW_CODES {
+        c.push_str(&format!("const {name}: u32 = {code}u;\n"));
+    }
+    c
+}
+
 /// The generated struct declarations.
 pub fn wgsl_structs() -> String {
     [
@@ -178,7 +187,7 @@ pub fn assemble(
         return Err(GpuError::InvalidInput(format!("tangent vectors must be 0, 1 or 4, got {tangents}")));
     }
     let src = replace_once(ROTOR_WGSL, "alias real = f32;", &format!("alias real = {};", precision.wgsl()))?;
-    let src = replace_once(&src, "const WG_SIZE: u32 = 64u;", &format!("const WG_SIZE: u32 = {workgroup_size}u;"))?;
+    let src = replace_once(&src, "//@CONSTS", &wgsl_consts(workgroup_size))?;
     let src = replace_once(&src, "//@STRUCTS", &wgsl_structs())?;
     let phase = match precision {
         Precision::F32 => PHASE_F32_WGSL,
