@@ -15,13 +15,21 @@
 // Contact stiffness Q'(δ) of one ball in contact (δ > 0) in N/m: Hertz 1.5 c0 √δ, cubic
 // 3 c0 δ² + 2 c1 δ + c2, power c0 c1 δ^(c1 − 1) (f32 only).
 fn contact_stiffness(law: u32, d: real, c0: real, c1: real, c2: real) -> real {
-    if (law == 0u) {
+    if (law == LAW_HERTZ) {
         return real(1.5) * c0 * sqrt(d);
     }
-    if (law == 1u) {
+    if (law == LAW_CUBIC) {
         return (real(3.0) * c0 * d + real(2.0) * c1) * d + c2;
     }
     return power_stiffness(d, c0, c1);
+}
+
+// Adds the stiffness of a ball in contact (deformation d > 0, direction (c, s)) to `b`.
+fn add_ball_stiffness(b: ptr<function, Balls>, lp: LaneParams, d: real, c: real, s: real) {
+    let kb = contact_stiffness(lp.law, d, lp.c0, lp.c1, lp.c2);
+    (*b).kxx = (*b).kxx + kb * c * c;
+    (*b).kxy = (*b).kxy + kb * c * s;
+    (*b).kyy = (*b).kyy + kb * s * s;
 }
 
 // ξ' = (δvx, δvy, −(c δvx + Kxx δx + Kxy δy)/m, −(c δvy + Kxy δx + Kyy δy)/m) with the

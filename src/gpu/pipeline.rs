@@ -134,11 +134,13 @@ mod tests {
 
     #[test]
     fn the_law_codes_reach_the_kernel_as_constants() {
-        let src = assemble(Precision::F32, WORKGROUP_SIZE, 8, 0).unwrap();
-        for (name, code) in crate::gpu::layout::LAW_CODES {
-            assert!(src.contains(&format!("const {name}: u32 = {code}u;")), "{name}");
+        for k in [0, 4] {
+            let src = assemble(Precision::F32, WORKGROUP_SIZE, 8, k).unwrap();
+            for (name, code) in crate::gpu::layout::LAW_CODES {
+                assert!(src.contains(&format!("const {name}: u32 = {code}u;")), "{name}");
+            }
+            assert!(src.contains(&format!("const WG_SIZE: u32 = {WORKGROUP_SIZE}u;")));
+            assert!(!src.contains("law == 0u") && !src.contains("law == 1u"), "no literal law code in the kernel");
         }
-        assert!(src.contains(&format!("const WG_SIZE: u32 = {WORKGROUP_SIZE}u;")));
-        assert!(!src.contains("law == 0u") && !src.contains("law == 1u"), "no literal law code in the kernel");
     }
 }

@@ -29,41 +29,23 @@ pub fn unsupported_law(precision: Precision, law: &ContactLaw) -> Option<&'stati
 /// Workgroup size of the kernel (invocations per workgroup, 1-D).
 pub const WORKGROUP_SIZE: u32 = 64;
 
-/// The unrolled ball loop for up to `max_balls` balls (balls 3.. guarded by `nb > j`); with
-/// `stiffness`, it also sums the bearing stiffness `kxx, kxy, kyy` of the balls in contact.
-fn ball_code(max_balls: u32, stiffness: bool) -> String {
-    let mut s = String::new();
-    if stiffness {
-        s.push_str("    var kxx = real(0.0);\n    var kxy = real(0.0);\n    var kyy = real(0.0);\n");
-    }
+/// The ball loop for up to `max_balls` balls, unrolled (llvmpipe counts loop iterations):
+/// calls of `add_ball` and `next_ball` in `shaders/rotor.wgsl`, where the body lives; balls 3..
+/// guarded by `nb > j`.
+fn ball_code(max_balls: u32) -> String {
+    let mut s = String::from("    var b: Balls;\n");
     for j in 0..max_balls {
-        let ind = if j >= 3 { "        " } else { "    " };
-        if j >= 3 {
-            s.push_str(&format!("    if (nb > {j}u) {{\n"));
-        }
-        s.push_str(&format!("{ind}{{ // ball {j}\n"));
-        s.push_str(&format!("{ind}    let d = x * c + y * s - d0;\n"));
-        s.push_str(&format!("{ind}    if (d > real(0.0)) {{\n"));
-        s.push_str(&format!("{ind}        let f = contact_force(law, d, lp.c0, lp.c1, lp.c2);\n"));
-        s.push_str(&format!("{ind}        fx = fx + f * c;\n"));
-        s.push_str(&format!("{ind}        fy = fy + f * s;\n"));
-        s.push_str(&format!("{ind}        dmax = max(dmax, d);\n"));
-        if stiffness {
-            s.push_str(&format!("{ind}        let kb = contact_stiffness(law, d, lp.c0, lp.c1, lp.c2);\n"));
-            s.push_str(&format!("{ind}        kxx = kxx + kb * c * c;\n"));
-            s.push_str(&format!("{ind}        kxy = kxy + kb * c * s;\n"));
-            s.push_str(&format!("{ind}        kyy = kyy + kb * s * s;\n"));
-        }
-        s.push_str(&format!("{ind}    }}\n"));
+        let (open, ind, close) = if j >= 3 {
+            (format!("    if (nb > {j}u) {{\n"), "        ", "    }\n")
+        } else {
+            (String::new(), "    ", "")
+        };
+        s.push_str(&open);
+        s.push_str(&format!("{ind}add_ball(&b, lp, x, y, c, s); // ball {j}\n"));
         if j + 1 < max_balls {
-            s.push_str(&format!("{ind}    let cn = c * cr - s * sr;\n"));
-            s.push_str(&format!("{ind}    s = s * cr + c * sr;\n"));
-            s.push_str(&format!("{ind}    c = cn;\n"));
+            s.push_str(&format!("{ind}next_ball(&c, &s, cr, sr);\n"));
         }
-        s.push_str(&format!("{ind}}}\n"));
-        if j >= 3 {
-            s.push_str("    }\n");
-        }
+        s.push_str(close);
     }
     s
 }
@@ -74,6 +56,8 @@ fn ball_code(max_balls: u32, stiffness: bool) -> String {
 fn tangent_code(k: usize) -> Vec<(&'static str, String)> {
     let markers = [
         "//@TANGENT",
+        "//@BALL_K_FIELDS",
+        "//@BALL_K_ADD",
         "//@ACC_K_FIELDS",
         "//@ACC_K_SET",
         "//@XI_LOAD",
@@ -132,10 +116,13 @@ fn tangent_code(k: usize) -> Vec<(&'static str, String)> {
         renorm.push_str(&format!("                growth[gb + {j}u] = growth_value(norm{j});\n"));
     }
     renorm.push_str("            }\n");
+    let fields = "    kxx: real,\n    kxy: real,\n    kyy: real,\n";
     let code = [
         TANGENT_WGSL.to_string(),
-        "    kxx: real,\n    kxy: real,\n    kyy: real,\n".to_string(),
-        "    a.kxx = kxx;\n    a.kxy = kxy;\n    a.kyy = kyy;\n".to_string(),
+        fields.to_string(),
+        "        add_ball_stiffness(b, lp, d, c, s);\n".to_string(),
+        fields.to_string(),
+        "    a.kxx = b.kxx;\n    a.kxy = b.kxy;\n    a.kyy = b.kyy;\n".to_string(),
         load,
         step,
         accept,
@@ -197,7 +184,7 @@ pub fn assemble(
     for (marker, code) in tangent_code(tangents) {
         src = replace_once(&src, marker, &code)?;
     }
-    replace_once(&src, "//@BALLS", &ball_code(max_balls, tangents > 0))
+    replace_once(&src, "//@BALLS", &ball_code(max_balls))
 }
 
 /// Parses and validates WGSL with naga (FLOAT64 enabled); errors quote the offending line.

@@ -188,9 +188,12 @@ fn naga_validates_every_shader_variant() {
             for k in [0, 1, 4] {
                 let src = assemble(p, WORKGROUP_SIZE, nb, k).unwrap();
                 validate(&src, "rotor.wgsl").unwrap_or_else(|e| panic!("{p:?} nb={nb} k={k}: {e}"));
-                // K = 0 carries no tangent code at all; K > 0 one unrolled stiffness sum per ball,
-                // one set of RK4 stages per vector, and no loop but the step loop.
-                assert_eq!(src.matches("contact_stiffness(law, d").count(), if k == 0 { 0 } else { nb as usize });
+                // One unrolled call of the ball body per ball; K = 0 carries no tangent code at
+                // all, K > 0 the stiffness sum in the ball body, one set of RK4 stages per
+                // vector, and no loop but the step loop.
+                assert_eq!(src.matches("add_ball(&b, ").count(), nb as usize);
+                assert_eq!(src.matches("add_ball_stiffness(b, ").count(), usize::from(k > 0));
+                assert_eq!(src.contains("contact_stiffness("), k > 0);
                 assert_eq!(src.matches("tangent_rate(lp, a4").count(), k);
                 assert_eq!(src.matches("wdot(xi").count(), k * (k + 1) / 2);
                 assert!(!src.contains("for (") && src.matches("loop {").count() == 1);

@@ -16,7 +16,7 @@ pub const CUBIC_FIT_RANGE_M: f64 = 1000e-6;
 /// `coefficients`, `cast`, `force`, `stiffness` and `potential`; its keys in `src/spec.rs`
 /// (`laws.*`, parsing and the resolved coefficients); the per-bearing scaling in
 /// `src/statics.rs`; the chunk key in `src/engine/simd.rs` (or it runs on the scalar path);
-/// `law_code` and `scaled_coefficients` in `src/gpu/layout.rs`, `unsupported_law` in
+/// `LAW_CODES`, `law_code` and `scaled_coefficients` in `src/gpu/layout.rs`, `unsupported_law` in
 /// `src/gpu/shader.rs`, and a branch in `contact_force` (`shaders/rotor.wgsl`) and
 /// `contact_stiffness` (`shaders/rotor_tangent.wgsl`) with its helpers in
 /// `shaders/rotor_phase_f32.wgsl` / `rotor_phase_f64.wgsl`; its colour (`law_color` in
