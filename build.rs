@@ -40,7 +40,14 @@ fn main() {
                     .map(|s| s.success());
                 (c, clean.map_or("unknown", |c| if c { "false" } else { "true" }).to_string())
             }
-            None => ("unknown".to_string(), "unknown".to_string()),
+            None => {
+                // git failed (not a checkout, no git, or a transient failure): look again once
+                // the repository changes, rather than keep "unknown" until build.rs does.
+                if dir.join(".git").exists() {
+                    println!("cargo:rerun-if-changed={}", dir.join(".git").display());
+                }
+                ("unknown".to_string(), "unknown".to_string())
+            }
         },
     };
     println!("cargo:rustc-env=SWEEP_GPU_GIT_COMMIT={commit}");
