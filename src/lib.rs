@@ -19,6 +19,8 @@ pub mod provenance;
 pub mod report;
 pub mod results;
 pub mod rundir;
+pub mod shard;
+pub mod slurm;
 pub mod spec;
 pub mod statics;
 pub mod sweep;

@@ -1,6 +1,6 @@
 //! The `sweep-gpu` command line: a thin layer over the library.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -65,6 +65,20 @@ enum Command {
         #[arg(long, default_value = "all")]
         backend: String,
     },
+    /// Join the shard directories of a sharded run (`run --shard K/N`) into one run directory,
+    /// byte for byte the files of an unsharded run (jumps.csv and figures made from the
+    /// joined tables).
+    Merge {
+        /// The run directory to write (replaced whole, as `run` replaces its output).
+        out: PathBuf,
+        /// Every shard directory of the run, in any order, each once.
+        #[arg(required = true, value_name = "SHARD_DIR")]
+        shards: Vec<PathBuf>,
+    },
+    /// Write Slurm batch scripts for a sweep: a job array of N shards (`run --shard
+    /// $SLURM_ARRAY_TASK_ID/N --resume`), a merge job after it (`--dependency=afterok`), and
+    /// `submit.sh`, which submits both (`submit.sh K` resubmits shard K alone).
+    Slurm(SlurmArgs),
     /// Validate a sweep spec and print its plan (points, steps, estimated time and output size).
     Check {
         /// The sweep spec (TOML).
@@ -105,6 +119,57 @@ struct RunArgs {
     /// estimated over it is refused before it starts. Default: the memory available.
     #[arg(long, value_parser = memory_size)]
     memory_limit: Option<u64>,
+    /// Run shard K of N (1 ≤ K ≤ N, numbered as `sbatch --array=1-N` numbers
+    /// SLURM_ARRAY_TASK_ID): a contiguous run of whole lanes balanced by step count, written
+    /// with its own manifest to OUT.shards/K-of-N beside the run's output directory OUT
+    /// (`--out` or the spec's). `merge OUT OUT.shards/*` joins the shards.
+    #[arg(long, value_name = "K/N", value_parser = shard_arg)]
+    shard: Option<sweep_gpu::shard::Shard>,
+    /// The GPU adapter to run on, by its number in `sweep-gpu info` (from 0); the same as
+    /// setting SWEEP_GPU_ADAPTER. One per process on a multi-GPU node.
+    #[arg(long, value_name = "N")]
+    adapter: Option<usize>,
+}
+
+/// `slurm`: the job array and merge job of a sharded sweep.
+#[derive(Args)]
+struct SlurmArgs {
+    /// The sweep spec (TOML); its text is copied beside the scripts.
+    spec: PathBuf,
+    /// Number of shards (array tasks).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    shards: u64,
+    /// Slurm partition of every job.
+    #[arg(long)]
+    partition: Option<String>,
+    /// Time limit of each job (sbatch --time: minutes, HH:MM:SS, D-HH:MM, ...).
+    #[arg(long)]
+    time: Option<String>,
+    /// GPUs per shard (`--gres=gpu:G`); each task then takes the first GPU Slurm gave it
+    /// (SWEEP_GPU_ADAPTER).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    gpus_per_shard: Option<u32>,
+    /// CPUs per shard (`--cpus-per-task`).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    cpus_per_shard: Option<u32>,
+    /// Backend of every shard; overrides the spec's `backend`.
+    #[arg(long, value_enum)]
+    backend: Option<BackendArg>,
+    /// The merged run directory; default the spec's `output.dir`. Shards go to OUT.shards/,
+    /// scripts and logs to OUT.slurm/.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Where to write the scripts (default OUT.slurm beside the output directory).
+    #[arg(long)]
+    scripts: Option<PathBuf>,
+    /// Also submit: run submit.sh (sbatch --parsable) and print the job ids.
+    #[arg(long)]
+    submit: bool,
+}
+
+/// `--shard K/N`.
+fn shard_arg(s: &str) -> Result<sweep_gpu::shard::Shard, String> {
+    sweep_gpu::shard::Shard::parse("--shard", s).map_err(|e| e.allowed)
 }
 
 /// `--backend`: the command line's names for [`BackendChoice`] (the library's enum carries no
@@ -280,6 +345,7 @@ fn main() -> ExitCode {
             let bad_input = |c: &(dyn std::error::Error + 'static)| {
                 c.is::<InputError>()
                     || c.is::<SpecError>()
+                    || c.is::<sweep_gpu::shard::MergeError>()
                     || c.is::<RunDirError>()
                     || c.downcast_ref::<PlotError>().is_some_and(PlotError::is_input_error)
             };
@@ -315,6 +381,8 @@ fn memory_size(s: &str) -> Result<u64, String> {
 }
 
 fn run(cli: Cli) -> Result<()> {
+    // A SWEEP_GPU_ADAPTER that is not a number is refused, never ignored.
+    sweep_gpu::gpu::adapter_index_from_env()?;
     match cli.command {
         Command::Static(a) => static_cmd(&a),
         Command::Trace(a) => trace_cmd(&a),
@@ -350,11 +418,16 @@ fn run(cli: Cli) -> Result<()> {
             if adapters.is_empty() {
                 println!("no GPU adapters (install a Vulkan driver; mesa-vulkan-drivers gives llvmpipe)");
             }
-            for a in adapters {
-                println!("{a}");
+            for (i, a) in adapters.iter().enumerate() {
+                println!("{i}: {a}");
             }
             Ok(())
         }
+        Command::Merge { out, shards } => {
+            println!("{}", sweep_gpu::shard::merge(&out, &shards, std::env::args().collect())?);
+            Ok(())
+        }
+        Command::Slurm(a) => slurm_cmd(&a),
         Command::Bench { instances, revs, steps_per_rev, backend } => {
             bench_cmd(&instances, revs, steps_per_rev, &backend)
         }
@@ -389,8 +462,22 @@ fn run_cmd(a: RunArgs) -> Result<()> {
         spec.backend = BackendChoice::from_name(b)
             .ok_or_else(|| InputError::new("overrides.backend", b, "must be auto, gpu or cpu"))?;
     }
+    if let Some(sh) = a.shard {
+        overrides.shard = Some(sh.to_string());
+    }
+    let shard = match &overrides.shard {
+        Some(s) => Some(sweep_gpu::shard::Shard::parse("overrides.shard", s)?),
+        None => None,
+    };
     if let Some(o) = &overrides.out {
         spec.output.dir = PathBuf::from(o);
+    }
+    if let Some(sh) = shard {
+        // The output directory is the whole run's; its shards go beside it.
+        spec.output.dir = sweep_gpu::shard::shards_dir(&spec.output.dir).join(sh.dir_name());
+    }
+    if let Some(n) = a.adapter {
+        std::env::set_var(sweep_gpu::gpu::ADAPTER_ENV, n.to_string());
     }
     let opts = RunOptions {
         quiet: a.quiet,
@@ -399,6 +486,7 @@ fn run_cmd(a: RunArgs) -> Result<()> {
         stop: Some(stop_on_signals()?),
         source: SpecSource { text: Some(text), path, overrides, command_line: std::env::args().collect() },
         memory_limit: MemoryLimit::from_flag(a.memory_limit),
+        shard,
         ..RunOptions::default()
     };
     let summary = sweep_gpu::sweep::run_with(&spec, &opts)?;
@@ -420,6 +508,49 @@ fn from_manifest(path: &std::path::Path) -> Result<(String, String, Option<Strin
     let original = m["spec_path"].as_str().map(str::to_string);
     let label = format!("{} (spec_text of {})", original.as_deref().unwrap_or("spec"), path.display());
     Ok((spec.to_string(), label, original, overrides))
+}
+
+/// `slurm`: writes the scripts (and submits them with `--submit`).
+fn slurm_cmd(a: &SlurmArgs) -> Result<()> {
+    let text = std::fs::read_to_string(&a.spec)
+        .map_err(|source| SpecError::Io { path: a.spec.display().to_string(), source })?;
+    let mut spec = sweep_gpu::spec::parse(&text, &a.spec.display().to_string())?;
+    if let Some(b) = a.backend {
+        spec.backend = b.into();
+    }
+    let job = sweep_gpu::slurm::SlurmJob {
+        spec_text: text,
+        shards: usize::try_from(a.shards).unwrap_or(usize::MAX),
+        partition: a.partition.clone(),
+        time: a.time.clone(),
+        gpus_per_shard: a.gpus_per_shard,
+        cpus_per_shard: a.cpus_per_shard,
+        backend: a.backend.map(BackendChoice::from),
+        out: a.out.clone().unwrap_or_else(|| spec.output.dir.clone()),
+        scripts: a.scripts.clone(),
+        binary: std::env::current_exe().context("locating the sweep-gpu binary")?,
+        workdir: std::env::current_dir().context("reading the working directory")?,
+    };
+    let w = sweep_gpu::slurm::write(&job, &spec)?;
+    println!("wrote {}, {} and {}", w.shards_sbatch.display(), w.merge_sbatch.display(), w.submit.display());
+    println!("shards go to {}/K-of-{}, the merged run to {}", w.shards_dir.display(), job.shards, w.out.display());
+    if a.submit {
+        let out = std::process::Command::new(&w.submit)
+            .output()
+            .with_context(|| format!("running {}", w.submit.display()))?;
+        if !out.status.success() {
+            anyhow::bail!(
+                "{} failed ({}): {}",
+                w.submit.display(),
+                out.status,
+                String::from_utf8_lossy(&out.stderr).trim()
+            );
+        }
+        print!("{}", String::from_utf8_lossy(&out.stdout));
+    } else {
+        println!("submit with: {}", w.submit.display());
+    }
+    Ok(())
 }
 
 fn bench_cmd(instances: &[usize], revs: u32, steps_per_rev: u32, which: &str) -> Result<()> {

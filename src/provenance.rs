@@ -87,11 +87,14 @@ pub struct Adapter {
     pub driver_info: String,
 }
 
-/// Command-line values that replaced the spec's `backend` and `output.dir`.
+/// Command-line values that replaced the spec's `backend` and `output.dir`, and the shard
+/// (`K/N`) a `run --shard` ran.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct Overrides {
     pub backend: Option<String>,
     pub out: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<String>,
 }
 
 /// Where a run's spec came from.

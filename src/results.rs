@@ -194,8 +194,9 @@ pub struct TableWriter {
 }
 
 impl TableWriter {
-    /// Starts the tables in `dir` with their header rows.
-    pub fn create(dir: &Path, spec: &Spec) -> Result<Self> {
+    /// Starts the tables in `dir` with their header rows; rows are numbered from `first_id`
+    /// (0, or the first row of a shard: [`crate::shard`]).
+    pub fn create(dir: &Path, spec: &Spec, first_id: usize) -> Result<Self> {
         let mut tables = Vec::new();
         for (name, columns) in table_files(spec) {
             let path = dir.join(name);
@@ -205,18 +206,19 @@ impl TableWriter {
             csv.write_record(&columns).with_context(|| format!("writing {}", path.display()))?;
             tables.push(Table { name, path, csv });
         }
-        Ok(TableWriter { tables, next_id: 0, ensemble: spec.initial.is_some() })
+        Ok(TableWriter { tables, next_id: first_id, ensemble: spec.initial.is_some() })
     }
 
     /// Reopens the tables in `dir` of an interrupted run whose chunks were journaled with
     /// `journal` (one list of segments per chunk, in order) and keeps the leading chunks whose
     /// bytes still match in every table (a table cut short or changed ends it); the files are
     /// cut after them. Returns the writer and how many chunks were kept (0: started anew).
-    /// Row ids continue from `rows(k)`, the rows of the first `k` chunks.
+    /// Row ids continue from `first_id + rows(k)`, `rows(k)` the rows of the first `k` chunks.
     pub fn resume(
         dir: &Path,
         spec: &Spec,
         journal: &[Vec<Segment>],
+        first_id: usize,
         rows: impl Fn(usize) -> usize,
     ) -> Result<(Self, usize)> {
         let names = table_files(spec);
@@ -253,7 +255,7 @@ impl TableWriter {
             states.push(st);
         }
         if kept == 0 {
-            return Ok((Self::create(dir, spec)?, 0));
+            return Ok((Self::create(dir, spec, first_id)?, 0));
         }
         let mut tables = Vec::new();
         for ((name, _), st) in names.into_iter().zip(states) {
@@ -267,7 +269,7 @@ impl TableWriter {
             let h = Hashing { file: BufWriter::new(file), segment: Default::default(), whole, len: end };
             tables.push(Table { name, path, csv: csv::Writer::from_writer(h) });
         }
-        Ok((TableWriter { tables, next_id: rows(kept), ensemble: spec.initial.is_some() }, kept))
+        Ok((TableWriter { tables, next_id: first_id + rows(kept), ensemble: spec.initial.is_some() }, kept))
     }
 
     fn table(&mut self, name: &str) -> Option<&mut Table> {
@@ -455,6 +457,12 @@ pub struct Manifest<'a> {
     pub notes: Vec<String>,
     /// Every file of the run directory but this one, sorted by path.
     pub files: Vec<FileDigest>,
+    /// A shard's place in its sweep (`run --shard K/N` only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shard: Option<crate::shard::ShardInfo>,
+    /// The shards a `merge` joined, in order (merged runs only).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub merged_from: Vec<crate::shard::MergedShard>,
 }
 
 impl<'a> Manifest<'a> {
@@ -489,6 +497,8 @@ impl<'a> Manifest<'a> {
             chunks,
             notes: Vec::new(),
             files: Vec::new(),
+            shard: None,
+            merged_from: Vec::new(),
         }
     }
 

@@ -7,6 +7,7 @@ use crate::limits::{self, MemoryLimit};
 use crate::provenance::{now_utc, Adapter, Build, Event, Host, SpecSource};
 use crate::results::{digest_tree, ChunkPlan, ChunkStats, Manifest, Segment, TableWriter};
 use crate::rundir::{Journal, RunDir, RunDirError, Verified};
+use crate::shard::{Shard, ShardInfo, ShardPlan};
 use crate::spec::Spec;
 use crate::spec::{BackendChoice, Direction};
 use anyhow::{Context, Result};
@@ -191,6 +192,9 @@ pub struct RunOptions {
     pub source: SpecSource,
     /// Host memory the run may hold ([`limits::fit`]); chunks shrink to fit it.
     pub memory_limit: MemoryLimit,
+    /// Run only this shard of the plan ([`crate::shard`]): its tables and manifest, no jumps
+    /// and no figures.
+    pub shard: Option<Shard>,
 }
 
 impl Default for RunOptions {
@@ -203,6 +207,7 @@ impl Default for RunOptions {
             stop: None,
             source: SpecSource::default(),
             memory_limit: MemoryLimit::available(),
+            shard: None,
         }
     }
 }
@@ -243,6 +248,9 @@ struct StagedRun {
     lanes: usize,
     rows: u64,
     chunks: ChunkPlan,
+    /// The shard staged (`run --shard`); `lanes` and `rows` are then its own.
+    #[serde(default)]
+    shard: Option<Shard>,
 }
 
 const STAGED_FORMAT: u32 = 1;
@@ -360,9 +368,18 @@ pub fn run_on_with(
     opts: &RunOptions,
 ) -> Result<String> {
     let started = Instant::now();
-    let lanes = engine::plan(spec);
+    let mut lanes = engine::plan(spec);
     engine::validate_plan(&lanes)?;
     engine::validate_steps(&lanes, &engine::schedule(spec))?;
+    let shard = match opts.shard {
+        Some(sh) => {
+            let p = crate::shard::plan(spec, &lanes, sh)?;
+            lanes.truncate(p.lanes[1]);
+            lanes.drain(..p.lanes[0]);
+            Some(p)
+        }
+        None => None,
+    };
     let holder = format!(
         "pid {}, since {}: {}",
         std::process::id(),
@@ -391,9 +408,9 @@ pub fn run_on_with(
     let mut staged = None;
     if opts.resume {
         match StagedRun::read(&staging) {
-            Some(s) => staged = Some(check_staged(s, &spec_toml, &lanes, n_rows, &rundir)?),
+            Some(s) => staged = Some(check_staged(s, &spec_toml, &lanes, n_rows, opts.shard, &rundir)?),
             // Nothing resumable (or a kill during a publish left the previous run there).
-            None if completed_here(&rundir.dir, &spec_toml) => {
+            None if completed_here(&rundir.dir, &spec_toml, opts.shard) => {
                 if staging.exists() {
                     std::fs::remove_dir_all(&staging).with_context(|| format!("removing {}", staging.display()))?;
                 }
@@ -436,6 +453,7 @@ pub fn run_on_with(
                     lanes_per_chunk: lanes_per_chunk.min(lanes.len()).max(1),
                     chunks: lanes.len().div_ceil(lanes_per_chunk),
                 },
+                shard: opts.shard,
             };
             crate::output::write_atomic(&staging.join("run.json"), |w| {
                 serde_json::to_writer_pretty(&mut *w, &s)?;
@@ -453,6 +471,7 @@ pub fn run_on_with(
         staging_shown: rundir.staging_shown(),
         total_chunks: staged.chunks.chunks,
         chunks_done: 0,
+        shard,
     };
     history.append(Event {
         command_line: Some(opts.source.command_line.clone()),
@@ -495,6 +514,7 @@ fn check_staged(
     spec_toml: &str,
     lanes: &[engine::Lane],
     rows: u64,
+    shard: Option<Shard>,
     rundir: &RunDir,
 ) -> Result<StagedRun> {
     let refuse = |why: String| RunDirError::Resume { staging: rundir.staging_shown().display().to_string(), why };
@@ -523,6 +543,15 @@ fn check_staged(
         ))
         .into());
     }
+    if s.shard != shard {
+        let name = |s: Option<Shard>| s.map_or("the whole sweep".to_string(), |s| format!("shard {s}"));
+        return Err(refuse(format!(
+            "it holds {}, this is {}; resume with the same --shard, or run without --resume to start over",
+            name(s.shard),
+            name(shard)
+        ))
+        .into());
+    }
     if s.lanes != lanes.len() || s.rows != rows {
         return Err(refuse(format!(
             "its plan has {} lanes and {} rows, the spec {} and {rows}",
@@ -535,11 +564,52 @@ fn check_staged(
     Ok(s)
 }
 
-/// Whether `dir` holds a complete run of this spec (its manifest's `spec_toml`).
-fn completed_here(dir: &Path, spec_toml: &str) -> bool {
+/// Whether `dir` holds a complete run of this spec (its manifest's `spec_toml`) and shard.
+fn completed_here(dir: &Path, spec_toml: &str, shard: Option<Shard>) -> bool {
     let Ok(text) = std::fs::read(dir.join(crate::format::MANIFEST_JSON)) else { return false };
     let Ok(m) = serde_json::from_slice::<serde_json::Value>(&text) else { return false };
-    m["spec_toml"].as_str() == Some(spec_toml) && crate::rundir::verify(dir).is_ok_and(|v| v != Verified::NoChecksums)
+    let held = serde_json::from_value::<Option<ShardInfo>>(m["shard"].clone()).ok().flatten().map(|i| i.shard());
+    m["spec_toml"].as_str() == Some(spec_toml)
+        && held == shard
+        && crate::rundir::verify(dir).is_ok_and(|v| v != Verified::NoChecksums)
+}
+
+/// Adds the notes a run's manifest ends with, from its accounting: which rows left a declared
+/// validity limit (also printed as a warning), and a warning on failed points.
+pub(crate) fn finish_manifest_notes(manifest: &mut Manifest, spec: &Spec) {
+    if manifest.validity_exceeded_rows > 0 {
+        let mut limits = Vec::new();
+        if manifest.contact_pressure_exceeded_rows > 0 {
+            limits.push(format!(
+                "{} above the contact pressure limit bearing.contact_pressure_limit_mpa = {} MPa (column \
+                 max_contact_pressure_mpa)",
+                manifest.contact_pressure_exceeded_rows, spec.bearing.contact_pressure_limit_mpa
+            ));
+        }
+        if manifest.deformation_range_exceeded_rows > 0 {
+            let ranges: Vec<String> = spec
+                .laws
+                .iter()
+                .filter(|l| l.law.validity_limit_m().is_finite())
+                .map(|l| format!("{} {} µm", l.name, l.law.validity_limit_m() * 1e6))
+                .collect();
+            limits.push(format!(
+                "{} beyond their law's fit range of deformation ({}; column max_deformation_um)",
+                manifest.deformation_range_exceeded_rows,
+                ranges.join(", ")
+            ));
+        }
+        let note = format!(
+            "{} rows left a declared validity limit (column validity_exceeded): {}",
+            manifest.validity_exceeded_rows,
+            limits.join("; ")
+        );
+        eprintln!("warning: {note}");
+        manifest.notes.push(note);
+    }
+    if !manifest.failures.is_empty() {
+        eprintln!("warning: {} points failed (NaN or divergence); see manifest.json", manifest.failures.len());
+    }
 }
 
 /// The state of one invocation of a staged run.
@@ -550,6 +620,7 @@ struct Session<'a> {
     staging_shown: PathBuf,
     total_chunks: usize,
     chunks_done: usize,
+    shard: Option<ShardPlan>,
 }
 
 impl Session<'_> {
@@ -584,10 +655,12 @@ impl Session<'_> {
         let plan = staged.chunks;
         let segments: Vec<Vec<Segment>> = journal.records().iter().map(|r| r.files.clone()).collect();
         let rows_before = |k: usize| journal.records().iter().take(k).map(|r| r.stats.rows).sum::<usize>();
+        // Row ids are the whole run's: a shard's start at its first row.
+        let first_id = self.shard.map_or(0, |p| p.rows[0] as usize);
         let (mut tables, kept) = if journal.records().is_empty() {
-            (TableWriter::create(&self.staging, spec)?, 0)
+            (TableWriter::create(&self.staging, spec, first_id)?, 0)
         } else {
-            TableWriter::resume(&self.staging, spec, &segments, rows_before)?
+            TableWriter::resume(&self.staging, spec, &segments, first_id, rows_before)?
         };
         if kept < journal.records().len() {
             eprintln!("note: the tables of chunk {} on do not match the journal; integrating them again", kept + 1);
@@ -605,7 +678,19 @@ impl Session<'_> {
             for n in &notes {
                 eprintln!("note: {n}");
             }
-            eprintln!("sweep `{}`: {n_jobs} points on {}", spec.name, backend.describe());
+            match &self.shard {
+                Some(p) => eprintln!(
+                    "sweep `{}`, shard {}: lanes {}..{} of {}, {n_jobs} of {} points on {}",
+                    spec.name,
+                    p.shard,
+                    p.lanes[0],
+                    p.lanes[1],
+                    p.total_lanes,
+                    p.total_rows,
+                    backend.describe()
+                ),
+                None => eprintln!("sweep `{}`: {n_jobs} points on {}", spec.name, backend.describe()),
+            }
         }
         let bar = ProgressBar::with_draw_target(
             Some(n_jobs),
@@ -677,7 +762,8 @@ impl Session<'_> {
             };
             integration_s += t0.elapsed().as_secs_f64();
             let describe = backend.describe();
-            let mut stats = ChunkStats::of(&results, manifest.rows, describe.clone(), precision_of(&describe, spec));
+            let mut stats =
+                ChunkStats::of(&results, first_id + manifest.rows, describe.clone(), precision_of(&describe, spec));
             stats.notes = chunk_notes;
             steps_here += stats.total_rk4_steps;
             tables.write(&results)?;
@@ -691,51 +777,21 @@ impl Session<'_> {
         let csv_files = tables.finish()?;
         // Jumps and hysteresis bands of the continuation curves, from the staged points table.
         let law_names: Vec<&str> = spec.laws.iter().map(|l| l.name).collect();
-        let jumps = crate::jumps::write(&self.staging, &law_names, spec.mode == crate::spec::Mode::Continuation)?;
+        // A shard has neither: both are made from the whole sweep by `merge`.
+        let continuation = spec.mode == crate::spec::Mode::Continuation && self.shard.is_none();
+        let jumps = crate::jumps::write(&self.staging, &law_names, continuation)?;
         if manifest.backend.is_empty() {
             manifest.backend = backend.describe();
             manifest.precision = precision_of(&manifest.backend, spec);
         }
-        if manifest.validity_exceeded_rows > 0 {
-            let mut limits = Vec::new();
-            if manifest.contact_pressure_exceeded_rows > 0 {
-                limits.push(format!(
-                    "{} above the contact pressure limit bearing.contact_pressure_limit_mpa = {} MPa (column \
-                     max_contact_pressure_mpa)",
-                    manifest.contact_pressure_exceeded_rows, spec.bearing.contact_pressure_limit_mpa
-                ));
-            }
-            if manifest.deformation_range_exceeded_rows > 0 {
-                let ranges: Vec<String> = spec
-                    .laws
-                    .iter()
-                    .filter(|l| l.law.validity_limit_m().is_finite())
-                    .map(|l| format!("{} {} µm", l.name, l.law.validity_limit_m() * 1e6))
-                    .collect();
-                limits.push(format!(
-                    "{} beyond their law's fit range of deformation ({}; column max_deformation_um)",
-                    manifest.deformation_range_exceeded_rows,
-                    ranges.join(", ")
-                ));
-            }
-            let note = format!(
-                "{} rows left a declared validity limit (column validity_exceeded): {}",
-                manifest.validity_exceeded_rows,
-                limits.join("; ")
-            );
-            eprintln!("warning: {note}");
-            manifest.notes.push(note);
-        }
-        if !manifest.failures.is_empty() {
-            eprintln!("warning: {} points failed (NaN or divergence); see manifest.json", manifest.failures.len());
-        }
+        finish_manifest_notes(&mut manifest, spec);
         // Figures from this run's staged tables alone.
         let fig_dir = self.staging.join(crate::format::FIGURES_DIR);
         if fig_dir.exists() {
             std::fs::remove_dir_all(&fig_dir).with_context(|| format!("removing {}", fig_dir.display()))?;
         }
         let mut figures = 0;
-        if spec.output.figures {
+        if spec.output.figures && self.shard.is_none() {
             let dir = self.staging.clone();
             let drawn = match unless_stopped(stop, move || {
                 crate::plot::plot_dir(&dir, &crate::plot::PlotOptions::default()).map_err(anyhow::Error::from)
@@ -751,6 +807,19 @@ impl Session<'_> {
                     manifest.notes.push(note);
                 }
             }
+        }
+        if let Some(p) = &self.shard {
+            manifest.shard = Some(ShardInfo {
+                index: p.shard.index,
+                count: p.shard.count,
+                spec_sha256: crate::shard::spec_sha256(spec),
+                lanes: p.lanes,
+                total_lanes: p.total_lanes,
+                rows: p.rows,
+                total_rows: p.total_rows,
+                selection_notes: notes.clone(),
+                chunk_stats: journal.records().iter().map(|r| r.stats.clone()).collect(),
+            });
         }
         let mut all_notes = std::mem::take(&mut notes);
         all_notes.append(&mut manifest.notes);

@@ -25,7 +25,8 @@ pub struct Selected {
 ///
 /// `auto` takes a hardware GPU adapter (discrete, integrated or virtual) when one is usable
 /// for the spec's precision and laws, else the CPU; a software adapter such as llvmpipe is
-/// used only when named (`--backend gpu`, or `WGPU_ADAPTER_NAME`), since the CPU path is as
+/// used only when named (`--backend gpu`, `WGPU_ADAPTER_NAME`, or its number in
+/// `SWEEP_GPU_ADAPTER` / `--adapter`), since the CPU path is as
 /// fast there. `gpu` with no usable adapter is an input error (exit code 2).
 pub fn select_backend(spec: &Spec) -> Result<Selected> {
     let cpu = |notes| Selected { backend: Box::new(CpuSimdBackend::new()), adapter: None, notes };
@@ -51,7 +52,8 @@ pub fn select_backend(spec: &Spec) -> Result<Selected> {
         Ok(c) => c,
         Err(e) => return refusal(format!("no usable GPU adapter: {e}")),
     };
-    if spec.backend == BackendChoice::Auto && ctx.summary.device_type == "Cpu" && choice.name_contains.is_none() {
+    let named = choice.name_contains.is_some() || choice.index.is_some();
+    if spec.backend == BackendChoice::Auto && ctx.summary.device_type == "Cpu" && !named {
         return refusal(format!("only the software adapter `{}` was found", ctx.summary.name));
     }
     let s = &ctx.summary;

@@ -141,14 +141,40 @@ pub struct AdapterChoice {
     pub name_contains: Option<String>,
     /// Refuse adapters without SHADER_F64.
     pub require_f64: bool,
+    /// This adapter of the list `sweep-gpu info` prints (numbered from 0), e.g. from
+    /// [`ADAPTER_ENV`]: one GPU per process on a multi-GPU node.
+    pub index: Option<usize>,
+}
+
+/// The environment variable naming the adapter by its number in `sweep-gpu info` (from 0);
+/// `run --adapter N` sets it.
+pub const ADAPTER_ENV: &str = "SWEEP_GPU_ADAPTER";
+
+/// The adapter number in [`ADAPTER_ENV`]: `Ok(None)` when unset or empty, an error naming the
+/// variable when it is not a whole number.
+pub fn adapter_index_from_env() -> Result<Option<usize>, crate::error::InputError> {
+    match std::env::var(ADAPTER_ENV) {
+        Ok(v) if v.trim().is_empty() => Ok(None),
+        Ok(v) => v.trim().parse().map(Some).map_err(|_| {
+            crate::error::InputError::new(
+                ADAPTER_ENV,
+                format!("\"{v}\""),
+                "must be an adapter number from `sweep-gpu info` (0, 1, ...)",
+            )
+        }),
+        Err(_) => Ok(None),
+    }
 }
 
 impl AdapterChoice {
-    /// Name filter from the `WGPU_ADAPTER_NAME` environment variable, if set.
+    /// Name filter from the `WGPU_ADAPTER_NAME` environment variable and adapter number from
+    /// [`ADAPTER_ENV`], if set (an unreadable number is left out here; the binary refuses it
+    /// at start-up with [`adapter_index_from_env`]).
     pub fn from_env() -> Self {
         AdapterChoice {
             name_contains: std::env::var("WGPU_ADAPTER_NAME").ok().filter(|s| !s.is_empty()),
             require_f64: false,
+            index: adapter_index_from_env().ok().flatten(),
         }
     }
 }
@@ -195,6 +221,18 @@ impl GpuContext {
             ));
         }
         let names: Vec<String> = all.iter().map(|a| a.get_info().name).collect();
+        let all = match choice.index {
+            None => all,
+            Some(i) if i < all.len() => all.into_iter().skip(i).take(1).collect(),
+            Some(i) => {
+                let listed: Vec<String> = names.iter().enumerate().map(|(k, n)| format!("{k}: {n}")).collect();
+                return Err(GpuError::NoAdapter(format!(
+                    "adapter number {i} ({ADAPTER_ENV} or --adapter) does not exist; wgpu sees {} ({})",
+                    names.len(),
+                    listed.join(", ")
+                )));
+            }
+        };
         let mut cands: Vec<wgpu::Adapter> = all
             .into_iter()
             .filter(compute_capable)
@@ -219,8 +257,9 @@ impl GpuContext {
         });
         let Some(adapter) = cands.into_iter().next() else {
             return Err(GpuError::NoAdapter(format!(
-                "no compute-capable adapter matches{}; adapters seen: {}",
+                "no compute-capable adapter matches{}{}; adapters seen: {}",
                 choice.name_contains.as_ref().map(|n| format!(" name `{n}`")).unwrap_or_default(),
+                choice.index.map(|i| format!(" number {i}")).unwrap_or_default(),
                 names.join(", ")
             )));
         };

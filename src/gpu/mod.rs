@@ -21,5 +21,7 @@ mod tests;
 
 pub use crate::model::Precision;
 pub use batch::{BatchConfig, CoordStats, GpuBatch, GpuInstance, Health, LaneResult, Sizing};
-pub use context::{list_adapters, AdapterChoice, AdapterSummary, GpuContext, GpuError};
+pub use context::{
+    adapter_index_from_env, list_adapters, AdapterChoice, AdapterSummary, GpuContext, GpuError, ADAPTER_ENV,
+};
 pub use throughput::{measure_throughput, measure_throughput_with, Throughput};

@@ -264,8 +264,21 @@ fn adapter_listing_and_context() {
     let none = GpuContext::new(&super::context::AdapterChoice {
         name_contains: Some("no-such-adapter-xyz".into()),
         require_f64: false,
+        index: None,
     });
     assert!(matches!(none, Err(GpuError::NoAdapter(_))));
+    // By number, as `info` lists them: each compute-capable one opens as itself.
+    for (i, a) in all.iter().enumerate() {
+        let choice = super::context::AdapterChoice { index: Some(i), ..Default::default() };
+        if let Ok(ctx) = GpuContext::new(&choice) {
+            assert_eq!(ctx.summary.name, a.name, "adapter {i}");
+        }
+    }
+    let past = GpuContext::new(&super::context::AdapterChoice { index: Some(all.len()), ..Default::default() });
+    match past {
+        Err(GpuError::NoAdapter(m)) => assert!(m.contains(&format!("adapter number {}", all.len())), "{m}"),
+        other => panic!("expected no adapter, got {other:?}"),
+    }
 }
 
 #[test]

@@ -1,0 +1,639 @@
+//! Sharding a sweep over processes or cluster nodes: which lanes shard `K/N` runs, the spec
+//! hash that ties shards together, and `merge`, which joins shard directories into the run an
+//! unsharded sweep writes, byte for byte.
+//!
+//! **The rule.** Shards are numbered from 1 to N (`K/N`, as `sbatch --array=1-N` numbers
+//! `SLURM_ARRAY_TASK_ID`). Shard `K` runs one contiguous range of the plan's lanes, cut only
+//! between ensembles (an independent point with all its initial states, or a whole
+//! continuation branch), so no lane and no ensemble is ever split. The cuts fall where the
+//! running sum of the engine's step count ([`engine::lane_steps`], the midpoint of its least
+//! and most RK4 steps, plus one per lane) crosses `K/N` of the total; each shard gets at least
+//! one ensemble, so a spec of `E` ensembles has at most `E` shards. The rule reads the spec
+//! only: every shard, on any machine, computes the same cuts.
+//!
+//! A shard directory holds the tables of its lanes (row ids as in the whole run) and a
+//! `manifest.json` whose `shard` records `K/N`, the lanes and rows, the spec hash and each
+//! chunk's accounting; it has no `jumps.csv` and no figures (both need the whole sweep).
+//! Contiguous shards make the merge a concatenation: each table is the first shard's header
+//! followed by every shard's rows in shard order, which are the whole run's rows in its order.
+//! `jumps.csv` and the figures are then made from the merged tables exactly as a run makes
+//! them from its own.
+
+use crate::engine::{self, Lane, Schedule};
+use crate::error::InputError;
+use crate::provenance::{now_utc, Adapter, Build, Event, FileDigest, Host, Overrides};
+use crate::results::{digest_tree, table_files, ChunkPlan, ChunkStats, Manifest};
+use crate::rundir::RunDir;
+use crate::spec::Spec;
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::fmt;
+use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// One shard of a sweep: number `index` (from 1) of `count`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl fmt::Display for Shard {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+/// Most shards of one sweep (far above any job array a scheduler allows).
+pub const MAX_SHARDS: usize = 1_000_000;
+
+impl Shard {
+    /// Parses `K/N` (1 ≤ K ≤ N) given for `key`.
+    pub fn parse(key: &str, text: &str) -> Result<Shard, InputError> {
+        let bad = |why: String| InputError::new(key, format!("\"{text}\""), why);
+        let form = "must be K/N with whole numbers 1 ≤ K ≤ N, e.g. 2/4 (shards are numbered from 1, as \
+                    `sbatch --array=1-N` numbers SLURM_ARRAY_TASK_ID)";
+        let Some((k, n)) = text.trim().split_once('/') else { return Err(bad(form.into())) };
+        let (Ok(index), Ok(count)) = (k.trim().parse::<usize>(), n.trim().parse::<usize>()) else {
+            return Err(bad(form.into()));
+        };
+        if count == 0 || count > MAX_SHARDS {
+            return Err(bad(format!("the shard count N must be from 1 to {MAX_SHARDS}")));
+        }
+        if index == 0 {
+            return Err(bad(format!(
+                "shards are numbered from 1: K must be from 1 to {count} (for a 0-based array index use \
+                 `sbatch --array=1-{count}`)"
+            )));
+        }
+        if index > count {
+            return Err(bad(format!("K must be from 1 to N = {count}")));
+        }
+        Ok(Shard { index, count })
+    }
+
+    /// The directory name of this shard beside the others: `K-of-N`.
+    pub fn dir_name(&self) -> String {
+        format!("{}-of-{}", self.index, self.count)
+    }
+}
+
+/// Where the shards of a run into `out` go by default: `OUT.shards/` beside it.
+pub fn shards_dir(out: &Path) -> PathBuf {
+    let mut name = out.file_name().map(|n| n.to_os_string()).unwrap_or_else(|| "out".into());
+    name.push(".shards");
+    out.with_file_name(name)
+}
+
+/// The cost of a lane for the balance: the midpoint of its least and most RK4 steps, plus one
+/// for the work a point takes besides stepping.
+fn lane_cost(lane: &Lane, s: &Schedule) -> u128 {
+    let (lo, hi) = engine::lane_steps(lane, s);
+    (lo as u128 + hi as u128) / 2 + 1
+}
+
+/// The lane boundaries of `count` shards: `count + 1` increasing lane indices from 0 to
+/// `lanes.len()`, each a multiple of `unit` (the ensemble size) or the end, by the rule of this
+/// module. `Err(units)` when there are fewer than `count` ensembles to share.
+pub fn boundaries(lanes: &[Lane], s: &Schedule, unit: usize, count: usize) -> Result<Vec<usize>, usize> {
+    let unit = unit.max(1);
+    let units = lanes.len().div_ceil(unit);
+    if count == 0 || count > units {
+        return Err(units);
+    }
+    let mut prefix = Vec::with_capacity(units + 1);
+    prefix.push(0u128);
+    for u in lanes.chunks(unit) {
+        let c: u128 = u.iter().map(|l| lane_cost(l, s)).sum();
+        prefix.push(prefix.last().expect("non-empty") + c);
+    }
+    let total = prefix[units];
+    let mut cuts = vec![0usize];
+    for k in 1..count {
+        let target = total * k as u128 / count as u128;
+        let mut i = prefix.partition_point(|&p| p < target);
+        if i > 0 && target - prefix[i - 1] < prefix[i].saturating_sub(target) {
+            i -= 1;
+        }
+        let prev = *cuts.last().expect("non-empty");
+        cuts.push(i.clamp(prev + 1, units - (count - k)));
+    }
+    cuts.push(units);
+    Ok(cuts.into_iter().map(|u| (u * unit).min(lanes.len())).collect())
+}
+
+/// What one shard runs of a plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ShardPlan {
+    pub shard: Shard,
+    /// Lanes `[first, end)` of the whole plan.
+    pub lanes: [usize; 2],
+    pub total_lanes: usize,
+    /// Row ids `[first, end)` of the whole run.
+    pub rows: [u64; 2],
+    pub total_rows: u64,
+}
+
+/// The lanes and rows of `shard` in `lanes`, the whole plan of `spec`; an input error naming
+/// `--shard` when the spec has fewer ensembles than shards.
+pub fn plan(spec: &Spec, lanes: &[Lane], shard: Shard) -> Result<ShardPlan, InputError> {
+    let unit = crate::ensemble::ensemble_size(spec);
+    let cuts = boundaries(lanes, &engine::schedule(spec), unit, shard.count).map_err(|units| {
+        InputError::new(
+            "--shard",
+            shard,
+            format!(
+                "the spec has {units} {} to share out, so at most {units} shards",
+                if unit > 1 { "ensembles (parameter points with all their initial states)" } else { "lanes" }
+            ),
+        )
+    })?;
+    let (a, b) = (cuts[shard.index - 1], cuts[shard.index]);
+    let rows = |r: std::ops::Range<usize>| lanes[r].iter().map(|l| l.jobs.len() as u64).sum::<u64>();
+    let before = rows(0..a);
+    Ok(ShardPlan {
+        shard,
+        lanes: [a, b],
+        total_lanes: lanes.len(),
+        rows: [before, before + rows(a..b)],
+        total_rows: rows(0..lanes.len()),
+    })
+}
+
+/// SHA-256 of the spec as resolved TOML with its output directory left out: the same for
+/// every shard of one sweep wherever each was written, different for any other spec or
+/// backend choice.
+pub fn spec_sha256(spec: &Spec) -> String {
+    let mut s = spec.clone();
+    s.output.dir = PathBuf::new();
+    crate::provenance::hex(&Sha256::digest(s.to_toml().as_bytes()))
+}
+
+/// `shard` in a shard's `manifest.json`: its place in the sweep and what the merge needs to
+/// write the whole run's manifest.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ShardInfo {
+    /// `K` (from 1) and `N`.
+    pub index: usize,
+    pub count: usize,
+    /// [`spec_sha256`] of the spec it ran.
+    pub spec_sha256: String,
+    /// Lanes `[first, end)` of the whole plan, and the plan's lanes.
+    pub lanes: [usize; 2],
+    pub total_lanes: usize,
+    /// Row ids `[first, end)` of the whole run, and the run's rows.
+    pub rows: [u64; 2],
+    pub total_rows: u64,
+    /// The notes on how the backend was chosen (the run's first notes).
+    pub selection_notes: Vec<String>,
+    /// Each chunk's accounting, in order.
+    pub chunk_stats: Vec<ChunkStats>,
+}
+
+impl ShardInfo {
+    pub fn shard(&self) -> Shard {
+        Shard { index: self.index, count: self.count }
+    }
+}
+
+/// One entry of a merged run's `merged_from`: where and when a shard ran.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct MergedShard {
+    /// `K/N`.
+    pub shard: String,
+    /// The shard directory as given to `merge`.
+    pub dir: String,
+    pub run_id: String,
+    pub lanes: [usize; 2],
+    pub rows: [u64; 2],
+    pub started_utc: String,
+    pub finished_utc: String,
+    /// Wall time of the invocation that finished the shard, s.
+    pub wall_time_s: f64,
+    pub host: Host,
+    pub backend: String,
+    pub adapter: Option<Adapter>,
+    pub chunks: ChunkPlan,
+    pub history: Vec<Event>,
+}
+
+/// Why shards cannot be merged. The binary exits with code 2 on it.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot merge: {0}")]
+pub struct MergeError(pub String);
+
+/// The fields of a shard's `manifest.json` the merge reads.
+#[derive(Debug, Deserialize)]
+struct ShardManifest {
+    run_id: String,
+    spec_path: Option<String>,
+    spec_text: Option<String>,
+    #[serde(default)]
+    overrides: Overrides,
+    started_utc: String,
+    finished_utc: String,
+    build: Build,
+    host: Host,
+    #[serde(default)]
+    history: Vec<Event>,
+    spec_toml: String,
+    backend: String,
+    adapter: Option<Adapter>,
+    wall_time_s: f64,
+    chunks: ChunkPlan,
+    shard: Option<ShardInfo>,
+}
+
+/// A shard directory given to `merge`, read and checked.
+struct Given {
+    dir: PathBuf,
+    m: ShardManifest,
+    info: ShardInfo,
+}
+
+fn read_shard(dir: &Path) -> Result<Given> {
+    let bad = |why: String| MergeError(format!("{}: {why}", dir.display()));
+    let mpath = dir.join(crate::format::MANIFEST_JSON);
+    let text = match std::fs::read(&mpath) {
+        Ok(t) => t,
+        Err(e) => {
+            let staged = dir.file_name().map(|n| {
+                let mut s = std::ffi::OsString::from(".");
+                s.push(n);
+                s.push(".staging");
+                dir.with_file_name(s)
+            });
+            let why = if staged.is_some_and(|s| s.exists()) {
+                "holds no manifest.json: the shard is unfinished (its run is staged beside it); run it again \
+                 with `run --shard K/N --resume` (or resubmit its array task) to finish it"
+                    .to_string()
+            } else {
+                format!("holds no manifest.json ({e}): not a finished shard; run or resubmit it")
+            };
+            return Err(bad(why).into());
+        }
+    };
+    let m: ShardManifest = serde_json::from_slice(&text)
+        .map_err(|e| bad(format!("manifest.json is not one of a `sweep-gpu run --shard` ({e})")))?;
+    let Some(info) = m.shard.clone() else {
+        return Err(bad("is a whole run, not a shard (its manifest.json has no `shard`)".into()).into());
+    };
+    crate::rundir::verify(dir)?;
+    Ok(Given { dir: dir.to_path_buf(), m, info })
+}
+
+/// Checks that `given` are the shards of one sweep, each once, all of them; returns them in
+/// shard order.
+fn check_cover(mut given: Vec<Given>) -> Result<Vec<Given>> {
+    let first = &given[0];
+    let (count, hash, build) = (first.info.count, first.info.spec_sha256.clone(), first.m.build.clone());
+    for g in &given[1..] {
+        let (a, b) = (first.dir.display(), g.dir.display());
+        if g.info.spec_sha256 != hash {
+            return Err(MergeError(format!(
+                "{b} is a shard of another spec than {a} (spec_sha256 {}… and {}…); merge the shards of one spec",
+                &g.info.spec_sha256[..12.min(g.info.spec_sha256.len())],
+                &hash[..12.min(hash.len())]
+            ))
+            .into());
+        }
+        if g.info.count != count {
+            return Err(MergeError(format!(
+                "{b} is shard {} but {a} is shard {}: the shards must be of one split",
+                g.info.shard(),
+                first.info.shard()
+            ))
+            .into());
+        }
+        if (&g.m.build.version, &g.m.build.git_commit, &g.m.build.git_dirty)
+            != (&build.version, &build.git_commit, &build.git_dirty)
+        {
+            return Err(MergeError(format!(
+                "{b} was run by sweep-gpu {} (commit {}), {a} by {} (commit {}): the rows could differ; run \
+                 every shard with one build",
+                g.m.build.version, g.m.build.git_commit, build.version, build.git_commit
+            ))
+            .into());
+        }
+    }
+    given.sort_by_key(|g| g.info.index);
+    let mut missing = Vec::new();
+    let mut k = 0;
+    for index in 1..=count {
+        let same: Vec<&Given> = given[k..].iter().take_while(|g| g.info.index == index).collect();
+        match same.len() {
+            0 => missing.push(index.to_string()),
+            1 => {}
+            _ => {
+                let dirs: Vec<String> = same.iter().map(|g| g.dir.display().to_string()).collect();
+                return Err(MergeError(format!(
+                    "shard {index}/{count} is given {} times: {}",
+                    dirs.len(),
+                    dirs.join(", ")
+                ))
+                .into());
+            }
+        }
+        k += same.len();
+    }
+    if !missing.is_empty() {
+        return Err(MergeError(format!(
+            "shard{} {} of {count} missing (given: {}); run or resubmit {} and merge all {count}",
+            if missing.len() > 1 { "s" } else { "" },
+            missing.join(", "),
+            given.iter().map(|g| g.info.index.to_string()).collect::<Vec<_>>().join(", "),
+            if missing.len() > 1 { "them" } else { "it" },
+        ))
+        .into());
+    }
+    // The cuts are the spec's; shards that disagree on them were made by another rule.
+    let (mut lane, mut row) = (0, 0);
+    for g in &given {
+        if g.info.lanes[0] != lane
+            || g.info.rows[0] != row
+            || g.info.total_lanes != first_total(&given).0
+            || g.info.total_rows != first_total(&given).1
+        {
+            return Err(MergeError(format!(
+                "{} holds lanes {}..{} (rows {}..{}), where lane {lane} (row {row}) was expected next",
+                g.dir.display(),
+                g.info.lanes[0],
+                g.info.lanes[1],
+                g.info.rows[0],
+                g.info.rows[1]
+            ))
+            .into());
+        }
+        (lane, row) = (g.info.lanes[1], g.info.rows[1]);
+    }
+    let (lanes, rows) = first_total(&given);
+    if lane != lanes || row != rows {
+        return Err(MergeError(format!("the shards cover {lane} of {lanes} lanes ({row} of {rows} rows)")).into());
+    }
+    Ok(given)
+}
+
+fn first_total(given: &[Given]) -> (usize, u64) {
+    (given[0].info.total_lanes, given[0].info.total_rows)
+}
+
+/// Appends table `name` of every shard to `out`: the first shard's header once, then every
+/// shard's rows. Returns the bytes written.
+fn concatenate(name: &str, given: &[Given], out: &Path) -> Result<()> {
+    let file = std::fs::File::create(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut w = BufWriter::new(file);
+    let mut header: Option<Vec<u8>> = None;
+    for g in given {
+        let p = g.dir.join(name);
+        let f = std::fs::File::open(&p)
+            .map_err(|e| MergeError(format!("{}: {e} (the spec writes {name})", p.display())))?;
+        let mut r = BufReader::with_capacity(1 << 20, f);
+        let mut h = Vec::new();
+        r.read_until(b'\n', &mut h).with_context(|| format!("reading {}", p.display()))?;
+        match &header {
+            None => {
+                w.write_all(&h)?;
+                header = Some(h);
+            }
+            Some(first) if *first != h => {
+                return Err(MergeError(format!(
+                    "{} has another header than {}",
+                    p.display(),
+                    given[0].dir.join(name).display()
+                ))
+                .into())
+            }
+            Some(_) => {}
+        }
+        std::io::copy(&mut r, &mut w).with_context(|| format!("copying {} into {}", p.display(), out.display()))?;
+    }
+    let file = w.into_inner().map_err(|e| anyhow::anyhow!("writing {}: {}", out.display(), e.error()))?;
+    file.sync_all().with_context(|| format!("syncing {}", out.display()))?;
+    Ok(())
+}
+
+/// Joins the shard directories `dirs` into the run directory `out` (staged beside it and
+/// published whole, as a run is): the tables concatenated, `jumps.csv` and the figures made
+/// from them, and a manifest equal to an unsharded run's but for its times, hosts, command
+/// line, history, chunk plan and `merged_from`. `command_line` is recorded in the manifest.
+pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>) -> Result<String> {
+    let started = Instant::now();
+    if dirs.is_empty() {
+        return Err(MergeError("no shard directories given".into()).into());
+    }
+    let given = check_cover(dirs.iter().map(|d| read_shard(d)).collect::<Result<Vec<_>>>()?)?;
+    let first = &given[0];
+    let label = format!("spec_toml of {}", first.dir.join(crate::format::MANIFEST_JSON).display());
+    let mut spec = crate::spec::parse(&first.m.spec_toml, &label)?;
+    if spec_sha256(&spec) != first.info.spec_sha256 {
+        return Err(MergeError(format!(
+            "the spec stored in {} does not hash to its spec_sha256; the manifest was edited or written by another \
+             build",
+            first.dir.display()
+        ))
+        .into());
+    }
+    spec.output.dir = out.to_path_buf();
+    let holder = format!("pid {}, since {}: {}", std::process::id(), now_utc(), command_line.join(" "));
+    let rundir = RunDir::lock(out, &holder)?;
+    for n in &rundir.notes {
+        eprintln!("note: {n}");
+    }
+    rundir.check_replaceable()?;
+    let staging = rundir.staging();
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging).with_context(|| format!("removing {}", staging.display()))?;
+    }
+    std::fs::create_dir(&staging).with_context(|| format!("creating {}", staging.display()))?;
+    let made = (|| -> Result<Manifest> {
+        let mut files = Vec::new();
+        for (name, _) in table_files(&spec) {
+            let p = staging.join(name);
+            concatenate(name, &given, &p)?;
+            let (bytes, sha256) = crate::provenance::digest_file(&p)?;
+            files.push(FileDigest { path: name.into(), bytes, sha256 });
+        }
+        let law_names: Vec<&str> = spec.laws.iter().map(|l| l.name).collect();
+        let jumps = crate::jumps::write(&staging, &law_names, spec.mode == crate::spec::Mode::Continuation)?;
+        let chunks = ChunkPlan {
+            lanes_per_chunk: given.iter().map(|g| g.m.chunks.lanes_per_chunk).max().unwrap_or(1),
+            chunks: given.iter().map(|g| g.m.chunks.chunks).sum(),
+        };
+        let mut manifest = Manifest::new(&spec, chunks);
+        for g in &given {
+            for c in &g.info.chunk_stats {
+                manifest.add(c);
+            }
+        }
+        crate::sweep::finish_manifest_notes(&mut manifest, &spec);
+        if spec.output.figures {
+            if let Err(e) = crate::plot::plot_dir(&staging, &crate::plot::PlotOptions::default()) {
+                let note = format!("figures could not be drawn: {e}");
+                eprintln!("warning: {note}");
+                manifest.notes.push(note);
+            }
+        }
+        let mut notes: Vec<String> = Vec::new();
+        for n in given.iter().flat_map(|g| &g.info.selection_notes) {
+            if !notes.contains(n) {
+                notes.push(n.clone());
+            }
+        }
+        notes.append(&mut manifest.notes);
+        manifest.notes = notes;
+        let first = &given[0];
+        let started_utc = given.iter().map(|g| g.m.started_utc.clone()).min().unwrap_or_default();
+        manifest.run_id = format!("{}-{}", now_utc().replace([':', '-'], ""), std::process::id());
+        manifest.spec_path = first.m.spec_path.clone();
+        manifest.spec_text = first.m.spec_text.clone();
+        manifest.overrides =
+            Overrides { out: Some(out.display().to_string()), shard: None, ..first.m.overrides.clone() };
+        manifest.command_line = command_line.clone();
+        manifest.started_utc = started_utc;
+        let adapter = first.m.adapter.clone();
+        manifest.adapter = adapter.filter(|a| given.iter().all(|g| g.m.adapter.as_ref() == Some(a)));
+        let merged = Event {
+            command_line: Some(command_line.clone()),
+            host: Some(Host::detect()),
+            build_commit: Some(Build::current().git_commit),
+            detail: Some(format!("{} shards", given.len())),
+            ..Event::now("merged")
+        };
+        manifest.finished_utc = merged.utc.clone();
+        manifest.history = vec![merged];
+        manifest.merged_from = given
+            .iter()
+            .map(|g| MergedShard {
+                shard: g.info.shard().to_string(),
+                dir: g.dir.display().to_string(),
+                run_id: g.m.run_id.clone(),
+                lanes: g.info.lanes,
+                rows: g.info.rows,
+                started_utc: g.m.started_utc.clone(),
+                finished_utc: g.m.finished_utc.clone(),
+                wall_time_s: g.m.wall_time_s,
+                host: g.m.host.clone(),
+                backend: g.m.backend.clone(),
+                adapter: g.m.adapter.clone(),
+                chunks: g.m.chunks,
+                history: g.m.history.clone(),
+            })
+            .collect();
+        manifest.files = files;
+        if let Some(p) = &jumps {
+            let (bytes, sha256) = crate::provenance::digest_file(p)?;
+            manifest.files.push(FileDigest { path: crate::format::JUMPS_CSV.into(), bytes, sha256 });
+        }
+        manifest.files.extend(digest_tree(&staging, crate::format::FIGURES_DIR)?);
+        manifest.files.sort_by(|a, b| a.path.cmp(&b.path));
+        manifest.wall_time_s = started.elapsed().as_secs_f64();
+        manifest.write(&staging)?;
+        Ok(manifest)
+    })();
+    let manifest = match made {
+        Ok(m) => m,
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&staging);
+            return Err(e);
+        }
+    };
+    rundir.publish(&staging)?;
+    let figures = manifest.files.iter().filter(|f| f.path.starts_with(crate::format::FIGURES_DIR)).count();
+    Ok(format!(
+        "merged {} shards into {}: {} rows ({} failed), {} files and {figures} figures in {:.2} s",
+        given.len(),
+        rundir.shown.display(),
+        manifest.rows,
+        manifest.failures.len(),
+        manifest.files.len() - figures,
+        manifest.wall_time_s
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shard_numbers_are_one_based_and_bad_ones_are_named() {
+        assert_eq!(Shard::parse("--shard", "2/4").unwrap(), Shard { index: 2, count: 4 });
+        assert_eq!(Shard::parse("--shard", " 4 / 4 ").unwrap(), Shard { index: 4, count: 4 });
+        for (text, says) in [
+            ("0/4", "numbered from 1"),
+            ("5/4", "from 1 to N = 4"),
+            ("1/0", "from 1 to"),
+            ("2", "must be K/N"),
+            ("a/4", "must be K/N"),
+            ("-1/4", "must be K/N"),
+            ("1/4/2", "must be K/N"),
+        ] {
+            let e = Shard::parse("--shard", text).unwrap_err();
+            let msg = e.to_string();
+            assert!(msg.contains("--shard") && msg.contains(text) && msg.contains(says), "{text}: {msg}");
+        }
+    }
+
+    fn spec(extra: &str) -> Spec {
+        let text = format!(
+            "name = \"t\"\nmode = \"independent\"\n[axes]\nspeed_rad_s = {{ from = 100, to = 1200, steps = 12 }}\n\
+             clearance_um = [10, 20, 40]\neccentricity_um = 20\nmass_kg = 500\n[integration]\nsteps_per_rev = 256\n\
+             transient_revs = 64\nrecord_revs = 64\n{extra}"
+        );
+        crate::spec::parse(&text, "t.toml").unwrap()
+    }
+
+    #[test]
+    fn shards_cover_the_plan_once_in_whole_ensembles_balanced_by_steps() {
+        let s = spec("");
+        let lanes = engine::plan(&s);
+        let sched = engine::schedule(&s);
+        let cost = |r: std::ops::Range<usize>| lanes[r].iter().map(|l| lane_cost(l, &sched)).sum::<u128>();
+        let total = cost(0..lanes.len());
+        let biggest = lanes.iter().map(|l| lane_cost(l, &sched)).max().unwrap();
+        for n in [1, 2, 3, 4, 7, lanes.len()] {
+            let cuts = boundaries(&lanes, &sched, 1, n).unwrap();
+            assert_eq!((cuts.len(), cuts[0], cuts[n]), (n + 1, 0, lanes.len()));
+            for k in 0..n {
+                assert!(cuts[k] < cuts[k + 1], "shard {} of {n} is empty: {cuts:?}", k + 1);
+                // Each shard within one lane of its share.
+                let share = cost(cuts[k]..cuts[k + 1]) as f64;
+                assert!((share - total as f64 / n as f64).abs() <= 1.5 * biggest as f64, "{n}: {cuts:?}");
+            }
+        }
+        assert_eq!(boundaries(&lanes, &sched, 1, lanes.len() + 1), Err(lanes.len()));
+        // Ensembles of 3 lanes: cuts at multiples of 3.
+        let cuts = boundaries(&lanes, &sched, 3, 5).unwrap();
+        assert!(cuts.iter().all(|c| c % 3 == 0), "{cuts:?}");
+        assert_eq!(boundaries(&lanes, &sched, 3, lanes.len() / 3 + 1), Err(lanes.len() / 3));
+    }
+
+    #[test]
+    fn too_many_shards_is_an_error_naming_the_lanes() {
+        let s = spec("");
+        let lanes = engine::plan(&s);
+        let e = plan(&s, &lanes, Shard { index: 1, count: 100 }).unwrap_err();
+        assert!(e.to_string().contains("--shard") && e.to_string().contains("at most 72 shards"), "{e}");
+        let p = plan(&s, &lanes, Shard { index: 4, count: 4 }).unwrap();
+        assert_eq!((p.lanes[1], p.rows[1], p.total_rows), (72, 72, 72));
+    }
+
+    #[test]
+    fn the_spec_hash_ignores_the_output_directory_only() {
+        let a = spec("[output]\ndir = \"x\"\n");
+        let b = spec("[output]\ndir = \"y/z\"\n");
+        let c = spec("[output]\ndir = \"x\"\nspectra = true\n");
+        assert_eq!(spec_sha256(&a), spec_sha256(&b));
+        assert_ne!(spec_sha256(&a), spec_sha256(&c));
+    }
+
+    #[test]
+    fn the_resolved_toml_parses_back_to_itself() {
+        // The merge rebuilds the spec from a shard's spec_toml.
+        let a = spec("[output]\ndir = \"x\"\npoincare = true\n");
+        let b = crate::spec::parse(&a.to_toml(), "again").unwrap();
+        assert_eq!(a.to_toml(), b.to_toml());
+        assert_eq!(spec_sha256(&a), spec_sha256(&b));
+    }
+}

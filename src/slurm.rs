@@ -1,0 +1,271 @@
+//! The Slurm job scripts of `sweep-gpu slurm`: a job array running one shard of a sweep per
+//! task (each with `--resume`, so a resubmitted task continues where it stopped), the merge job
+//! that runs once every task has succeeded, and the script that submits both.
+//!
+//! For a merged run directory `OUT` the files are, beside it:
+//! * `OUT.slurm/`: `spec.toml` (the spec's text, frozen, so every shard runs the same spec),
+//!   `shards.sbatch`, `merge.sbatch`, `submit.sh` and `logs/` (one log per task, one for the
+//!   merge);
+//! * `OUT.shards/K-of-N/`: shard `K`'s directory ([`crate::shard`]).
+//!
+//! `submit.sh` submits the array with `sbatch --parsable` and the merge with
+//! `--dependency=afterok:<array job id>`; `submit.sh 3` (any `--array` list) submits those
+//! tasks alone and a new merge after them.
+
+use crate::error::InputError;
+use crate::shard::{shards_dir, Shard};
+use crate::spec::{BackendChoice, Spec};
+use anyhow::{Context, Result};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// What `sweep-gpu slurm` was asked for.
+#[derive(Debug, Clone)]
+pub struct SlurmJob {
+    /// The spec's text (written to `spec.toml`).
+    pub spec_text: String,
+    pub shards: usize,
+    pub partition: Option<String>,
+    /// Time limit per task, in a form `sbatch --time` takes.
+    pub time: Option<String>,
+    pub gpus_per_shard: Option<u32>,
+    pub cpus_per_shard: Option<u32>,
+    pub backend: Option<BackendChoice>,
+    /// The merged run directory (absolute or relative to `workdir`).
+    pub out: PathBuf,
+    /// Where the scripts go (default `OUT.slurm`).
+    pub scripts: Option<PathBuf>,
+    /// The `sweep-gpu` binary the tasks run.
+    pub binary: PathBuf,
+    /// The directory the tasks run in.
+    pub workdir: PathBuf,
+}
+
+/// The scripts written.
+#[derive(Debug, Clone)]
+pub struct Written {
+    pub dir: PathBuf,
+    pub shards_sbatch: PathBuf,
+    pub merge_sbatch: PathBuf,
+    pub submit: PathBuf,
+    pub out: PathBuf,
+    pub shards_dir: PathBuf,
+}
+
+/// Checks an `sbatch --time` value: `M`, `M:S`, `H:M:S`, `D-H`, `D-H:M`, `D-H:M:S` (whole
+/// numbers) or `UNLIMITED`.
+pub fn check_time(t: &str) -> Result<(), InputError> {
+    let bad = || {
+        InputError::new(
+            "--time",
+            format!("\"{t}\""),
+            "must be a Slurm time limit: minutes, MM:SS, HH:MM:SS, D-HH, D-HH:MM, D-HH:MM:SS or UNLIMITED",
+        )
+    };
+    if t.eq_ignore_ascii_case("unlimited") || t.eq_ignore_ascii_case("infinite") {
+        return Ok(());
+    }
+    let (days, rest) = match t.split_once('-') {
+        Some((d, r)) => (Some(d), r),
+        None => (None, t),
+    };
+    let fields: Vec<&str> = rest.split(':').collect();
+    let numeric = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    let ok = days.is_none_or(numeric)
+        && fields.iter().all(|f| numeric(f))
+        && match days {
+            Some(_) => (1..=3).contains(&fields.len()),
+            None => (1..=3).contains(&fields.len()),
+        };
+    if ok {
+        Ok(())
+    } else {
+        Err(bad())
+    }
+}
+
+/// Checks a partition name (a comma-separated list of names of letters, digits, `_ . -`).
+pub fn check_partition(p: &str) -> Result<(), InputError> {
+    let ok = !p.is_empty()
+        && p.split(',').all(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_alphanumeric() || b"_.-".contains(&b)));
+    if ok {
+        Ok(())
+    } else {
+        Err(InputError::new(
+            "--partition",
+            format!("\"{p}\""),
+            "must be a partition name (letters, digits, `_`, `.`, `-`; several separated by commas)",
+        ))
+    }
+}
+
+/// `s` quoted for a POSIX shell.
+fn quote(s: &str) -> String {
+    format!("'{}'", s.replace('\'', r"'\''"))
+}
+
+fn quote_path(p: &Path) -> String {
+    quote(&p.display().to_string())
+}
+
+/// `name` with anything but letters, digits, `_ . -` replaced by `_` (a job name).
+fn job_name(name: &str) -> String {
+    name.chars().map(|c| if c.is_ascii_alphanumeric() || "_.-".contains(c) { c } else { '_' }).collect()
+}
+
+/// `dir` + `suffix` as a sibling name: `a/b` → `a/b.suffix`.
+fn beside(dir: &Path, suffix: &str) -> PathBuf {
+    let mut name = dir.file_name().map(|n| n.to_os_string()).unwrap_or_else(|| "out".into());
+    name.push(suffix);
+    dir.with_file_name(name)
+}
+
+/// Writes the scripts of `job` for `spec` (parsed from `job.spec_text`); refuses more shards
+/// than the spec has ensembles, a bad `--time` or `--partition`.
+pub fn write(job: &SlurmJob, spec: &Spec) -> Result<Written> {
+    if let Some(t) = &job.time {
+        check_time(t)?;
+    }
+    if let Some(p) = &job.partition {
+        check_partition(p)?;
+    }
+    let n = job.shards;
+    Shard::parse("--shards", &format!("1/{n}"))?;
+    let shape = crate::engine::PlanShape::of(spec)?;
+    let lanes = shape.lanes().ok_or_else(crate::engine::too_many_steps)?;
+    let units = lanes.div_ceil(crate::ensemble::ensemble_size(spec) as u64);
+    if n as u64 > units {
+        return Err(InputError::new(
+            "--shards",
+            n,
+            format!("the spec has {units} lanes (or ensembles) to share out, so at most {units} shards"),
+        )
+        .into());
+    }
+    let abs = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { job.workdir.join(p) };
+    let out = abs(&job.out);
+    let shards = shards_dir(&out);
+    let dir = abs(&job.scripts.clone().unwrap_or_else(|| beside(&out, ".slurm")));
+    let logs = dir.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
+    let spec_path = dir.join("spec.toml");
+    crate::output::write_atomic(&spec_path, |w| Ok(w.write_all(job.spec_text.as_bytes())?))?;
+    let name = job_name(&spec.name);
+    let bin = quote_path(&job.binary);
+    let head = |s: &mut String, what: &str, job_name: &str, log: &str| {
+        let _ = writeln!(s, "#!/usr/bin/env bash");
+        let _ = writeln!(s, "# Written by `sweep-gpu slurm` for spec `{}` ({n} shards): {what}.", spec.name);
+        let _ = writeln!(s, "# Submit with submit.sh beside it.");
+        let _ = writeln!(s, "#SBATCH --job-name={job_name}");
+        let _ = writeln!(s, "#SBATCH --output={}", logs.join(log).display());
+        let _ = writeln!(s, "#SBATCH --ntasks=1");
+        if let Some(p) = &job.partition {
+            let _ = writeln!(s, "#SBATCH --partition={p}");
+        }
+        if let Some(t) = &job.time {
+            let _ = writeln!(s, "#SBATCH --time={t}");
+        }
+    };
+    let mut sh = String::new();
+    head(&mut sh, "one shard per array task", &format!("sweep-{name}"), "shard-%a.out");
+    let _ = writeln!(sh, "#SBATCH --array=1-{n}");
+    if let Some(c) = job.cpus_per_shard {
+        let _ = writeln!(sh, "#SBATCH --cpus-per-task={c}");
+    }
+    if let Some(g) = job.gpus_per_shard {
+        let _ = writeln!(sh, "#SBATCH --gres=gpu:{g}");
+    }
+    let _ = writeln!(sh, "set -euo pipefail");
+    let _ = writeln!(sh, "cd {}", quote_path(&job.workdir));
+    let _ = writeln!(
+        sh,
+        "k=${{SLURM_ARRAY_TASK_ID:?submit this script with sbatch (submit.sh), which sets SLURM_ARRAY_TASK_ID}}"
+    );
+    if job.gpus_per_shard.is_some() {
+        let _ = writeln!(
+            sh,
+            "# Each task takes the first GPU Slurm gave it, by its number on the node, unless\n\
+             # {env} is set (this assumes wgpu lists the node's GPUs in Slurm's order;\n\
+             # `sweep-gpu info` shows the list).\n\
+             if [ -z \"${{{env}:-}}\" ]; then\n  gpus=${{SLURM_STEP_GPUS:-${{SLURM_JOB_GPUS:-}}}}\n  \
+             if [ -n \"$gpus\" ]; then export {env}=\"${{gpus%%,*}}\"; fi\nfi",
+            env = crate::gpu::ADAPTER_ENV
+        );
+    }
+    let backend = job.backend.map(|b| format!(" --backend {}", b.name())).unwrap_or_default();
+    let _ = writeln!(
+        sh,
+        "exec {bin} run {} --shard \"$k/{n}\" --resume --quiet --out {}{backend}",
+        quote_path(&spec_path),
+        quote_path(&out)
+    );
+    let mut merge = String::new();
+    head(&mut merge, "the merge of the shards", &format!("sweep-{name}-merge"), "merge-%j.out");
+    let _ = writeln!(merge, "set -euo pipefail");
+    let _ = writeln!(merge, "cd {}", quote_path(&job.workdir));
+    let _ = writeln!(merge, "shards=()");
+    let _ = writeln!(merge, "for k in $(seq 1 {n}); do shards+=({}/\"$k-of-{n}\"); done", quote_path(&shards));
+    let _ = writeln!(merge, "exec {bin} merge {} \"${{shards[@]}}\"", quote_path(&out));
+    let submit = format!(
+        "#!/usr/bin/env bash\n\
+         # Submits the shards of `{spec}` as a job array (all {n}, or the array indices given, e.g.\n\
+         # `submit.sh 3` or `submit.sh 2,5-7`: a resubmitted shard resumes) and the merge job after\n\
+         # them; prints `shards=<job id> merge=<job id>`. Cancel a merge left waiting on a failed array\n\
+         # (`scancel <job id>`) before resubmitting.\n\
+         set -euo pipefail\n\
+         here=$(cd \"$(dirname \"$0\")\" && pwd)\n\
+         array=${{1:-1-{n}}}\n\
+         shards=$(sbatch --parsable --array=\"$array\" \"$here/shards.sbatch\")\n\
+         shards=${{shards%%;*}}\n\
+         merge=$(sbatch --parsable --dependency=afterok:\"$shards\" \"$here/merge.sbatch\")\n\
+         merge=${{merge%%;*}}\n\
+         echo \"shards=$shards merge=$merge\"\n",
+        spec = spec.name
+    );
+    let w = Written {
+        shards_sbatch: dir.join("shards.sbatch"),
+        merge_sbatch: dir.join("merge.sbatch"),
+        submit: dir.join("submit.sh"),
+        dir,
+        out,
+        shards_dir: shards,
+    };
+    for (p, text) in [(&w.shards_sbatch, sh), (&w.merge_sbatch, merge), (&w.submit, submit)] {
+        crate::output::write_atomic(p, |f| Ok(f.write_all(text.as_bytes())?))?;
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(p, std::fs::Permissions::from_mode(0o755))
+                .with_context(|| format!("making {} executable", p.display()))?;
+        }
+    }
+    Ok(w)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn time_limits_and_partitions_are_checked() {
+        for t in ["30", "10:00", "1:00:00", "2-0", "2-12:00", "1-00:00:00", "UNLIMITED"] {
+            check_time(t).unwrap_or_else(|e| panic!("{t}: {e}"));
+        }
+        for t in ["", "1h", "1:2:3:4", "-5", "1-", "a:00", "1-2:3:4:5", "10 00"] {
+            let e = check_time(t).unwrap_err().to_string();
+            assert!(e.contains("--time") && e.contains("HH:MM:SS"), "{t}: {e}");
+        }
+        check_partition("gpu").unwrap();
+        check_partition("gpu,debug").unwrap();
+        for p in ["", "a b", "x;rm", "a,,b", "p\n"] {
+            assert!(check_partition(p).unwrap_err().to_string().contains("--partition"), "{p:?}");
+        }
+    }
+
+    #[test]
+    fn shell_quoting_survives_quotes() {
+        assert_eq!(quote("a b"), "'a b'");
+        assert_eq!(quote("it's"), r"'it'\''s'");
+        assert_eq!(job_name("quick map/2"), "quick_map_2");
+    }
+}
