@@ -1,0 +1,314 @@
+//! Sharded runs through the real binary, without a scheduler: `run --shard K/N` and `merge`
+//! give the unsharded run's files byte for byte (1, 2, 4 shards; continuation with jumps;
+//! ensembles with basins), a shard killed mid-run and resumed changes nothing, bad shard
+//! values and bad merges are errors naming what is wrong, and the scripts `slurm` writes run a
+//! sweep when Slurm's variables are set by hand. CPU backend: its output is deterministic.
+#![cfg(unix)]
+
+mod common;
+use common::assert_same_run;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_sweep-gpu");
+
+fn sweep(args: &[&str]) -> Output {
+    Command::new(BIN).args(args).output().unwrap()
+}
+
+fn ok(args: &[&str]) -> String {
+    let o = sweep(args);
+    assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// The error text of a command that must exit with code 2.
+fn refused(args: &[&str]) -> String {
+    let o = sweep(args);
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(2), "{args:?} should exit 2: {err}");
+    err
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// sweeps/quick.toml with figures.
+fn quick(dir: &Path) -> PathBuf {
+    let p = dir.join("quick.toml");
+    std::fs::write(&p, std::fs::read_to_string("sweeps/quick.toml").unwrap() + "figures = true\n").unwrap();
+    p
+}
+
+/// The whole run of `spec` into `dir/whole`.
+fn whole(spec: &Path, dir: &Path) -> PathBuf {
+    let out = dir.join("whole");
+    ok(&["run", s(spec), "--backend", "cpu", "-q", "--out", s(&out)]);
+    out
+}
+
+/// Runs every shard of `n` into `OUT.shards/` for the run directory `out`.
+fn shards(spec: &Path, out: &Path, n: usize) -> Vec<PathBuf> {
+    (1..=n)
+        .map(|k| {
+            ok(&["run", s(spec), "--backend", "cpu", "-q", "--out", s(out), "--shard", &format!("{k}/{n}")]);
+            out.with_file_name(format!("{}.shards", out.file_name().unwrap().to_str().unwrap()))
+                .join(format!("{k}-of-{n}"))
+        })
+        .collect()
+}
+
+fn merge(out: &Path, dirs: &[PathBuf]) -> Output {
+    let mut c = Command::new(BIN);
+    c.arg("merge").arg(out).args(dirs);
+    c.output().unwrap()
+}
+
+fn merged(out: &Path, dirs: &[PathBuf]) {
+    let o = merge(out, dirs);
+    assert!(o.status.success(), "merge: {}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn merges_of_one_two_and_four_shards_are_the_single_run_and_a_killed_shard_resumes_to_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = quick(tmp.path());
+    let single = whole(&spec, tmp.path());
+    assert!(single.join("figures").read_dir().unwrap().count() > 10, "figures drawn");
+    for n in [1, 2, 4] {
+        let out = tmp.path().join(format!("by{n}"));
+        let dirs = shards(&spec, &out, n);
+        // A shard holds its rows only, numbered as in the whole run, and no figures.
+        let m = common::manifest(&dirs[n - 1]);
+        assert_eq!(m["shard"]["index"], n);
+        assert_eq!(m["shard"]["rows"][1], 72);
+        assert!(!dirs[n - 1].join("figures").exists());
+        let rows = std::fs::read_to_string(dirs[n - 1].join("points.csv")).unwrap();
+        assert_eq!(rows.lines().count() - 1, (72 - m["shard"]["rows"][0].as_u64().unwrap()) as usize);
+        // Given in any order.
+        let mut given = dirs.clone();
+        given.reverse();
+        merged(&out, &given);
+        assert_same_run(&single, &out);
+        let m = common::manifest(&out);
+        assert_eq!(m["merged_from"].as_array().unwrap().len(), n);
+        assert_eq!(m["rows"], 72);
+    }
+
+    // Shard 2 of 4 again, killed after two of its nine chunks, its journal then torn by
+    // cutting its last line short: resumed, the merge is still the single run.
+    let out = tmp.path().join("by4");
+    let shard2 = out.with_file_name("by4.shards").join("2-of-4");
+    let staging = shard2.with_file_name(".2-of-4.staging");
+    let journal = staging.join("journal.jsonl");
+    let args = |extra: &[&str]| {
+        let mut a: Vec<String> = ["run", s(&spec), "--backend", "cpu", "-q", "--out", s(&out), "--shard", "2/4"]
+            .iter()
+            .map(|x| x.to_string())
+            .collect();
+        a.extend(["--chunk-lanes".to_string(), "2".to_string()]);
+        a.extend(extra.iter().map(|x| x.to_string()));
+        a
+    };
+    let mut child = Command::new(BIN).args(args(&[])).stderr(Stdio::null()).spawn().unwrap();
+    let t0 = Instant::now();
+    while std::fs::read_to_string(&journal).map_or(0, |t| t.lines().count()) < 2 {
+        assert!(child.try_wait().unwrap().is_none(), "the shard ended before two chunks were journaled");
+        assert!(t0.elapsed() < Duration::from_secs(60), "no journal after a minute");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let text = std::fs::read(&journal).unwrap();
+    let lines = text.iter().filter(|&&b| b == b'\n').count();
+    assert!(lines >= 2 && lines < 9, "killed mid-run: {lines} of 9 chunks journaled");
+    std::fs::write(&journal, &text[..text.len() - 7]).unwrap();
+    let o = Command::new(BIN).args(args(&["--resume"])).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains(&format!("{} of 9 chunks are done", lines - 1)), "{err}");
+    assert!(!staging.exists());
+    let dirs: Vec<PathBuf> = (1..=4).map(|k| out.with_file_name("by4.shards").join(format!("{k}-of-4"))).collect();
+    let again = tmp.path().join("again");
+    merged(&again, &dirs);
+    assert_same_run(&single, &again);
+    // A resubmitted shard that is complete does nothing.
+    let o = Command::new(BIN).args(args(&["--resume"])).output().unwrap();
+    assert!(String::from_utf8_lossy(&o.stdout).contains("nothing to resume"));
+}
+
+#[test]
+fn continuation_and_ensemble_shards_merge_to_the_single_run_with_jumps_and_basins() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cont = tmp.path().join("cont.toml");
+    std::fs::write(
+        &cont,
+        "name = \"cont\"\nmode = \"continuation\"\ndirection = \"both\"\n[axes]\n\
+         speed_rad_s = { from = 500, to = 1100, steps = 7 }\nclearance_um = [10, 40]\n\
+         [integration]\nsteps_per_rev = 128\ntransient_revs = 32\nsettle_revs = 16\nrecord_revs = 32\n\
+         [output]\nfigures = true\n",
+    )
+    .unwrap();
+    let ens = tmp.path().join("ens.toml");
+    std::fs::write(
+        &ens,
+        "name = \"ens\"\n[laws]\nenabled = [\"hertz\"]\n[axes]\nspeed_rad_s = [300, 800, 900]\n[initial]\n\
+         states = [\"equilibrium\", \"orbit\"]\norbit_radius_um = 650\nbasin_x0_um = [-50, 50]\nbasin_y0_um = 0\n\
+         [integration]\nsteps_per_rev = 128\ntransient_revs = 32\nrecord_revs = 32\n\
+         [output]\nfigures = true\npoincare = false\nspectra = false\n",
+    )
+    .unwrap();
+    for (spec, n, file) in [(&cont, 3, "jumps.csv"), (&ens, 3, "basins.csv")] {
+        let dir = tmp.path().join(spec.file_stem().unwrap());
+        let single = whole(spec, &dir);
+        assert!(single.join(file).is_file(), "{file}");
+        let out = dir.join("merged");
+        let dirs = shards(spec, &out, n);
+        assert!(!dirs[0].join("jumps.csv").exists(), "a shard has no jumps.csv");
+        merged(&out, &dirs);
+        assert_same_run(&single, &out);
+    }
+    // Three parameter points of four starts each: at most three shards, each of whole ensembles.
+    let err = refused(&["run", s(&ens), "--backend", "cpu", "-q", "--shard", "1/4"]);
+    assert!(err.contains("--shard") && err.contains("at most 3 shards") && err.contains("ensembles"), "{err}");
+}
+
+#[test]
+fn bad_shard_values_are_refused_naming_the_flag_and_what_is_allowed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("o");
+    for (value, says) in [
+        ("0/4", "numbered from 1"),
+        ("5/4", "K must be from 1 to N = 4"),
+        ("1/0", "shard count N must be from 1"),
+        ("two/4", "must be K/N"),
+        ("3", "must be K/N"),
+    ] {
+        let err = refused(&["run", "sweeps/quick.toml", "--backend", "cpu", "-q", "--out", s(&out), "--shard", value]);
+        assert!(err.contains("--shard") && err.contains(value) && err.contains(says), "{value}: {err}");
+    }
+    let err = refused(&["run", "sweeps/quick.toml", "--backend", "cpu", "-q", "--out", s(&out), "--shard", "1/73"]);
+    assert!(err.contains("1/73") && err.contains("72 lanes") && err.contains("at most 72 shards"), "{err}");
+    let err = refused(&["slurm", "sweeps/quick.toml", "--shards", "73", "--out", s(&out)]);
+    assert!(err.contains("--shards") && err.contains("at most 72 shards"), "{err}");
+    let err = refused(&["slurm", "sweeps/quick.toml", "--shards", "4", "--time", "1h", "--out", s(&out)]);
+    assert!(err.contains("--time") && err.contains("HH:MM:SS"), "{err}");
+    let err = refused(&["slurm", "sweeps/quick.toml", "--shards", "4", "--partition", "a;b", "--out", s(&out)]);
+    assert!(err.contains("--partition"), "{err}");
+    let o = Command::new(BIN).args(["check", "sweeps/quick.toml"]).env("SWEEP_GPU_ADAPTER", "first").output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("SWEEP_GPU_ADAPTER") && err.contains("first") && err.contains("sweep-gpu info"), "{err}");
+    assert!(!out.exists() && !tmp.path().join("o.shards").exists(), "nothing written");
+}
+
+#[test]
+fn a_merge_names_missing_duplicate_foreign_and_unfinished_shards() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = tmp.path().join("small.toml");
+    let text = "name = \"small\"\n[laws]\nenabled = [\"hertz\"]\n[axes]\nspeed_rad_s = [400, 600, 800, 1000]\n\
+                [integration]\nsteps_per_rev = 128\ntransient_revs = 32\nrecord_revs = 32\n[output]\nfigures = false\n";
+    std::fs::write(&spec, text).unwrap();
+    let other = tmp.path().join("other.toml");
+    std::fs::write(&other, text.replace("1000]", "1100]")).unwrap();
+    let out = tmp.path().join("run");
+    let d = shards(&spec, &out, 4);
+    let target = tmp.path().join("merged");
+    let err_of = |dirs: &[PathBuf]| {
+        let o = merge(&target, dirs);
+        assert_eq!(o.status.code(), Some(2), "{dirs:?}");
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let err = err_of(&[d[0].clone(), d[1].clone(), d[3].clone()]);
+    assert!(err.contains("shard 3 of 4 missing") && err.contains("given: 1, 2, 4"), "{err}");
+    let err = err_of(&[d[0].clone(), d[1].clone(), d[1].clone(), d[2].clone(), d[3].clone()]);
+    assert!(err.contains("shard 2/4 is given 2 times"), "{err}");
+    let o2 = tmp.path().join("two");
+    let two = shards(&spec, &o2, 2);
+    let err = err_of(&[d[0].clone(), d[1].clone(), two[1].clone()]);
+    assert!(err.contains("shard 2/2") && err.contains("one split"), "{err}");
+    let foreign = shards(&other, &tmp.path().join("other"), 4);
+    let err = err_of(&[d[0].clone(), d[1].clone(), d[2].clone(), foreign[3].clone()]);
+    assert!(err.contains("another spec"), "{err}");
+    let single = whole(&spec, tmp.path());
+    let err = err_of(&[single]);
+    assert!(err.contains("a whole run, not a shard"), "{err}");
+    // A shard whose table was changed after it ran.
+    let mut rows = std::fs::read_to_string(d[2].join("points.csv")).unwrap();
+    rows.push('\n');
+    std::fs::write(d[2].join("points.csv"), &rows).unwrap();
+    let err = err_of(&d);
+    assert!(err.contains("points.csv") && err.contains("does not match"), "{err}");
+    rows.pop();
+    std::fs::write(d[2].join("points.csv"), &rows).unwrap();
+    // An unfinished shard: staged, not published.
+    std::fs::remove_dir_all(&d[3]).unwrap();
+    std::fs::create_dir(d[3].with_file_name(".4-of-4.staging")).unwrap();
+    let err = err_of(&d);
+    assert!(err.contains("4-of-4") && err.contains("unfinished") && err.contains("--resume"), "{err}");
+    assert!(!target.exists(), "no failed merge leaves a run");
+}
+
+#[test]
+fn the_slurm_scripts_run_the_shards_and_the_merge_when_slurm_sets_the_task_id() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = tmp.path().join("small.toml");
+    std::fs::write(
+        &spec,
+        "name = \"small-map\"\n[laws]\nenabled = [\"hertz\", \"cubic\"]\n[axes]\nspeed_rad_s = [400, 700, 1000]\n\
+         [integration]\nsteps_per_rev = 128\ntransient_revs = 32\nrecord_revs = 32\n[output]\nfigures = true\n",
+    )
+    .unwrap();
+    let single = whole(&spec, tmp.path());
+    let out = tmp.path().join("cluster run");
+    let o = sweep(&[
+        "slurm",
+        s(&spec),
+        "--shards",
+        "3",
+        "--partition",
+        "gpu",
+        "--time",
+        "0:30:00",
+        "--gpus-per-shard",
+        "1",
+        "--backend",
+        "cpu",
+        "--out",
+        s(&out),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let dir = tmp.path().join("cluster run.slurm");
+    let array = std::fs::read_to_string(dir.join("shards.sbatch")).unwrap();
+    for line in [
+        "#SBATCH --array=1-3",
+        "#SBATCH --partition=gpu",
+        "#SBATCH --time=0:30:00",
+        "#SBATCH --gres=gpu:1",
+        "#SBATCH --job-name=sweep-small-map",
+        "--shard \"$k/3\" --resume",
+        "SWEEP_GPU_ADAPTER",
+    ] {
+        assert!(array.contains(line), "shards.sbatch lacks `{line}`:\n{array}");
+    }
+    let submit = std::fs::read_to_string(dir.join("submit.sh")).unwrap();
+    assert!(submit.contains("sbatch --parsable --array=\"$array\""), "{submit}");
+    assert!(submit.contains("--dependency=afterok:\"$shards\""), "{submit}");
+    // The tasks as Slurm would start them, the last one first, then the merge.
+    for k in [3, 1, 2] {
+        let o = Command::new("bash")
+            .arg(dir.join("shards.sbatch"))
+            .env("SLURM_ARRAY_TASK_ID", k.to_string())
+            .env("SLURM_JOB_GPUS", "")
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "task {k}: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    let o = Command::new("bash").arg(dir.join("shards.sbatch")).env_remove("SLURM_ARRAY_TASK_ID").output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("SLURM_ARRAY_TASK_ID"));
+    let o = Command::new("bash").arg(dir.join("merge.sbatch")).output().unwrap();
+    assert!(o.status.success(), "merge: {}", String::from_utf8_lossy(&o.stderr));
+    assert_same_run(&single, &out);
+}
