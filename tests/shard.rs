@@ -201,6 +201,14 @@ fn bad_shard_values_are_refused_naming_the_flag_and_what_is_allowed() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("SWEEP_GPU_ADAPTER") && err.contains("first") && err.contains("sweep-gpu info"), "{err}");
+    // An adapter number past wgpu's list (or no adapter at all) under `--backend gpu`.
+    let err = refused(&["run", "sweeps/quick.toml", "--backend", "gpu", "-q", "--out", s(&out), "--adapter", "99"]);
+    assert!(err.contains("needs a usable GPU adapter"), "{err}");
+    assert!(
+        err.contains("adapter number 99 (SWEEP_GPU_ADAPTER or --adapter) does not exist")
+            || err.contains("no adapters"),
+        "{err}"
+    );
     assert!(!out.exists() && !tmp.path().join("o.shards").exists(), "nothing written");
 }
 
