@@ -89,24 +89,30 @@ pub fn shards_dir(out: &Path) -> PathBuf {
 
 /// The cost of a lane for the balance: the midpoint of its least and most RK4 steps, plus one
 /// for the work a point takes besides stepping.
-fn lane_cost(lane: &Lane, s: &Schedule) -> u128 {
+fn lane_cost(lane: &Lane, s: &Schedule) -> u64 {
     let (lo, hi) = engine::lane_steps(lane, s);
-    (lo as u128 + hi as u128) / 2 + 1
+    ((lo as u128 + hi as u128) / 2 + 1).min(u64::MAX as u128) as u64
 }
 
-/// The lane boundaries of `count` shards: `count + 1` increasing lane indices from 0 to
-/// `lanes.len()`, each a multiple of `unit` (the ensemble size) or the end, by the rule of this
-/// module. `Err(units)` when there are fewer than `count` ensembles to share.
+/// The lane boundaries of `count` shards of `lanes`: see [`cuts`].
 pub fn boundaries(lanes: &[Lane], s: &Schedule, unit: usize, count: usize) -> Result<Vec<usize>, usize> {
+    let costs: Vec<u64> = lanes.iter().map(|l| lane_cost(l, s)).collect();
+    cuts(&costs, unit, count)
+}
+
+/// The lane boundaries of `count` shards of lanes costing `costs`: `count + 1` increasing lane
+/// indices from 0 to `costs.len()`, each a multiple of `unit` (the ensemble size) or the end, by
+/// the rule of this module. `Err(units)` when there are fewer than `count` ensembles to share.
+pub fn cuts(costs: &[u64], unit: usize, count: usize) -> Result<Vec<usize>, usize> {
     let unit = unit.max(1);
-    let units = lanes.len().div_ceil(unit);
+    let units = costs.len().div_ceil(unit);
     if count == 0 || count > units {
         return Err(units);
     }
     let mut prefix = Vec::with_capacity(units + 1);
     prefix.push(0u128);
-    for u in lanes.chunks(unit) {
-        let c: u128 = u.iter().map(|l| lane_cost(l, s)).sum();
+    for u in costs.chunks(unit) {
+        let c: u128 = u.iter().map(|&c| c as u128).sum();
         prefix.push(prefix.last().expect("non-empty") + c);
     }
     let total = prefix[units];
@@ -121,7 +127,7 @@ pub fn boundaries(lanes: &[Lane], s: &Schedule, unit: usize, count: usize) -> Re
         cuts.push(i.clamp(prev + 1, units - (count - k)));
     }
     cuts.push(units);
-    Ok(cuts.into_iter().map(|u| (u * unit).min(lanes.len())).collect())
+    Ok(cuts.into_iter().map(|u| (u * unit).min(costs.len())).collect())
 }
 
 /// What one shard runs of a plan.
@@ -139,8 +145,15 @@ pub struct ShardPlan {
 /// The lanes and rows of `shard` in `lanes`, the whole plan of `spec`; an input error naming
 /// `--shard` when the spec has fewer ensembles than shards.
 pub fn plan(spec: &Spec, lanes: &[Lane], shard: Shard) -> Result<ShardPlan, InputError> {
+    let costs: Vec<u64> = lanes.iter().map(|l| lane_cost(l, &engine::schedule(spec))).collect();
+    let jobs: Vec<u64> = lanes.iter().map(|l| l.jobs.len() as u64).collect();
+    plan_of(spec, &costs, &jobs, shard)
+}
+
+/// [`plan`] from each lane's cost and number of points.
+fn plan_of(spec: &Spec, costs: &[u64], jobs: &[u64], shard: Shard) -> Result<ShardPlan, InputError> {
     let unit = crate::ensemble::ensemble_size(spec);
-    let cuts = boundaries(lanes, &engine::schedule(spec), unit, shard.count).map_err(|units| {
+    let cuts = cuts(costs, unit, shard.count).map_err(|units| {
         InputError::new(
             "--shard",
             shard,
@@ -151,15 +164,63 @@ pub fn plan(spec: &Spec, lanes: &[Lane], shard: Shard) -> Result<ShardPlan, Inpu
         )
     })?;
     let (a, b) = (cuts[shard.index - 1], cuts[shard.index]);
-    let rows = |r: std::ops::Range<usize>| lanes[r].iter().map(|l| l.jobs.len() as u64).sum::<u64>();
+    let rows = |r: std::ops::Range<usize>| jobs[r].iter().sum::<u64>();
     let before = rows(0..a);
     Ok(ShardPlan {
         shard,
         lanes: [a, b],
-        total_lanes: lanes.len(),
+        total_lanes: costs.len(),
         rows: [before, before + rows(a..b)],
-        total_rows: rows(0..lanes.len()),
+        total_rows: rows(0..costs.len()),
     })
+}
+
+/// The plan of `shard` and its lanes, without holding the whole plan: every lane of the spec is
+/// built to be costed (and checked, as [`engine::validate_plan`] and
+/// [`engine::validate_steps`] check a whole plan, so every shard of a spec gives the same
+/// verdict) and dropped; only the shard's own lanes are kept.
+pub fn plan_lanes(spec: &Spec, shard: Shard) -> Result<(ShardPlan, Vec<Lane>), InputError> {
+    use rayon::prelude::*;
+    let s = engine::schedule(spec);
+    let base = engine::base_lanes(spec);
+    let dirs = spec.directions.clone();
+    let lane_of = |d: usize, i: usize| {
+        engine::lane(dirs[d], engine::base_lane(spec, i).into_iter().map(|p| engine::job(spec, p)).collect())
+    };
+    // Per base lane and direction: (cost, points, most steps), or the first job too slow.
+    type Costed = Result<Vec<(u64, u64, Option<u64>)>, InputError>;
+    let costed: Vec<Costed> = (0..base)
+        .into_par_iter()
+        .map(|i| {
+            let jobs: Vec<engine::Job> = engine::base_lane(spec, i).into_iter().map(|p| engine::job(spec, p)).collect();
+            if let Some(j) = jobs.iter().find(|j| j.steps_per_rev > engine::MAX_STEPS_PER_REV) {
+                return Err(engine::job_too_slow(j));
+            }
+            Ok(dirs
+                .iter()
+                .map(|&d| {
+                    let lane = engine::lane(d, jobs.clone());
+                    let hi = engine::lane_steps_checked(&lane, &s).map(|(_, hi)| hi);
+                    (lane_cost(&lane, &s), lane.jobs.len() as u64, hi)
+                })
+                .collect())
+        })
+        .collect();
+    let n = base * dirs.len();
+    let (mut costs, mut jobs, mut total) = (vec![0u64; n], vec![0u64; n], Some(0u64));
+    for (i, c) in costed.into_iter().enumerate() {
+        for (d, (cost, points, hi)) in c?.into_iter().enumerate() {
+            costs[d * base + i] = cost;
+            jobs[d * base + i] = points;
+            total = total.and_then(|t| t.checked_add(hi?));
+        }
+    }
+    if total.is_none() {
+        return Err(engine::too_many_steps());
+    }
+    let p = plan_of(spec, &costs, &jobs, shard)?;
+    let lanes = (p.lanes[0]..p.lanes[1]).into_par_iter().map(|l| lane_of(l / base, l % base)).collect();
+    Ok((p, lanes))
 }
 
 /// SHA-256 of the spec as resolved TOML with its output directory left out: the same for
@@ -575,13 +636,16 @@ mod tests {
         }
     }
 
-    fn spec(extra: &str) -> Spec {
-        let text = format!(
-            "name = \"t\"\nmode = \"independent\"\n[axes]\nspeed_rad_s = {{ from = 100, to = 1200, steps = 12 }}\n\
+    fn spec_text(extra: &str) -> String {
+        format!(
+            "name = \"t\"\n[axes]\nspeed_rad_s = {{ from = 100, to = 1200, steps = 12 }}\n\
              clearance_um = [10, 20, 40]\neccentricity_um = 20\nmass_kg = 500\n[integration]\nsteps_per_rev = 256\n\
              transient_revs = 64\nrecord_revs = 64\n{extra}"
-        );
-        crate::spec::parse(&text, "t.toml").unwrap()
+        )
+    }
+
+    fn spec(extra: &str) -> Spec {
+        crate::spec::parse(&spec_text(extra), "t.toml").unwrap()
     }
 
     #[test]
@@ -589,7 +653,7 @@ mod tests {
         let s = spec("");
         let lanes = engine::plan(&s);
         let sched = engine::schedule(&s);
-        let cost = |r: std::ops::Range<usize>| lanes[r].iter().map(|l| lane_cost(l, &sched)).sum::<u128>();
+        let cost = |r: std::ops::Range<usize>| lanes[r].iter().map(|l| lane_cost(l, &sched) as u128).sum::<u128>();
         let total = cost(0..lanes.len());
         let biggest = lanes.iter().map(|l| lane_cost(l, &sched)).max().unwrap();
         for n in [1, 2, 3, 4, 7, lanes.len()] {
@@ -607,6 +671,23 @@ mod tests {
         let cuts = boundaries(&lanes, &sched, 3, 5).unwrap();
         assert!(cuts.iter().all(|c| c % 3 == 0), "{cuts:?}");
         assert_eq!(boundaries(&lanes, &sched, 3, lanes.len() / 3 + 1), Err(lanes.len() / 3));
+    }
+
+    #[test]
+    fn a_shard_built_alone_is_its_slice_of_the_whole_plan() {
+        for extra in ["", "mode = \"continuation\"\ndirection = \"both\"\n"] {
+            let s = crate::spec::parse(&format!("{extra}{}", spec_text("")), "t.toml").unwrap();
+            let lanes = engine::plan(&s);
+            for n in [1, 3, 5] {
+                for k in 1..=n {
+                    let sh = Shard { index: k, count: n };
+                    let whole = plan(&s, &lanes, sh).unwrap();
+                    let (alone, own) = plan_lanes(&s, sh).unwrap();
+                    assert_eq!(alone, whole, "{sh} {extra}");
+                    assert_eq!(own, lanes[whole.lanes[0]..whole.lanes[1]], "{sh} {extra}");
+                }
+            }
+        }
     }
 
     #[test]

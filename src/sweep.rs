@@ -368,17 +368,18 @@ pub fn run_on_with(
     opts: &RunOptions,
 ) -> Result<String> {
     let started = Instant::now();
-    let mut lanes = engine::plan(spec);
-    engine::validate_plan(&lanes)?;
-    engine::validate_steps(&lanes, &engine::schedule(spec))?;
-    let shard = match opts.shard {
+    // A shard holds its own lanes only (the others are built to be costed, then dropped).
+    let (lanes, shard) = match opts.shard {
         Some(sh) => {
-            let p = crate::shard::plan(spec, &lanes, sh)?;
-            lanes.truncate(p.lanes[1]);
-            lanes.drain(..p.lanes[0]);
-            Some(p)
+            let (p, lanes) = crate::shard::plan_lanes(spec, sh)?;
+            (lanes, Some(p))
         }
-        None => None,
+        None => {
+            let lanes = engine::plan(spec);
+            engine::validate_plan(&lanes)?;
+            engine::validate_steps(&lanes, &engine::schedule(spec))?;
+            (lanes, None)
+        }
     };
     let holder = format!(
         "pid {}, since {}: {}",

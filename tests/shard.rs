@@ -97,7 +97,7 @@ fn merges_of_one_two_and_four_shards_are_the_single_run_and_a_killed_shard_resum
         assert_eq!(m["rows"], 72);
     }
 
-    // Shard 2 of 4 again, killed after two of its nine chunks, its journal then torn by
+    // Shard 2 of 4 again, killed after two of its eighteen chunks, its journal then torn by
     // cutting its last line short: resumed, the merge is still the single run.
     let out = tmp.path().join("by4");
     let shard2 = out.with_file_name("by4.shards").join("2-of-4");
@@ -108,7 +108,7 @@ fn merges_of_one_two_and_four_shards_are_the_single_run_and_a_killed_shard_resum
             .iter()
             .map(|x| x.to_string())
             .collect();
-        a.extend(["--chunk-lanes".to_string(), "2".to_string()]);
+        a.extend(["--chunk-lanes".to_string(), "1".to_string()]);
         a.extend(extra.iter().map(|x| x.to_string()));
         a
     };
@@ -123,12 +123,12 @@ fn merges_of_one_two_and_four_shards_are_the_single_run_and_a_killed_shard_resum
     child.wait().unwrap();
     let text = std::fs::read(&journal).unwrap();
     let lines = text.iter().filter(|&&b| b == b'\n').count();
-    assert!(lines >= 2 && lines < 9, "killed mid-run: {lines} of 9 chunks journaled");
+    assert!((2..18).contains(&lines), "killed mid-run: {lines} of 18 chunks journaled");
     std::fs::write(&journal, &text[..text.len() - 7]).unwrap();
     let o = Command::new(BIN).args(args(&["--resume"])).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
-    assert!(err.contains(&format!("{} of 9 chunks are done", lines - 1)), "{err}");
+    assert!(err.contains(&format!("{} of 18 chunks are done", lines - 1)), "{err}");
     assert!(!staging.exists());
     let dirs: Vec<PathBuf> = (1..=4).map(|k| out.with_file_name("by4.shards").join(format!("{k}-of-4"))).collect();
     let again = tmp.path().join("again");
