@@ -87,6 +87,11 @@ fn merges_of_one_two_and_four_shards_are_the_single_run_and_a_killed_shard_resum
         assert!(!dirs[n - 1].join("figures").exists());
         let rows = std::fs::read_to_string(dirs[n - 1].join("points.csv")).unwrap();
         assert_eq!(rows.lines().count() - 1, (72 - m["shard"]["rows"][0].as_u64().unwrap()) as usize);
+        // `run --from` a shard's manifest runs that shard again.
+        let from = tmp.path().join(format!("from{n}"));
+        ok(&["run", "--from", s(&dirs[0].join("manifest.json")), "-q", "--out", s(&from)]);
+        let again = from.with_file_name(format!("from{n}.shards")).join(format!("1-of-{n}"));
+        assert_eq!(common::files(&again), common::files(&dirs[0]), "shard 1/{n} from its manifest");
         // Given in any order.
         let mut given = dirs.clone();
         given.reverse();

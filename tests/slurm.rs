@@ -177,7 +177,19 @@ fn a_sharded_sweep_on_slurm_with_a_killed_shard_resubmitted_merges_to_the_single
     std::fs::create_dir_all(blocker.parent().unwrap()).unwrap();
     std::fs::write(&blocker, "in the way").unwrap();
 
-    let (array, merge) = cluster.submit(&submit, &[]);
+    // `slurm --submit` writes the same scripts again and submits them.
+    let o = cluster
+        .cmd(BIN)
+        .args(["slurm", "sweeps/quick.toml", "--shards", "4", "--backend", "cpu", "--time", "10", "--submit", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let id = |k: &str| {
+        said.split_whitespace().find_map(|w| w.strip_prefix(k)).unwrap_or_else(|| panic!("{said}")).to_string()
+    };
+    let (array, merge) = (id("shards="), id("merge="));
     // The merge waits on the array and can never start once task 3 failed.
     cluster.wait(&array, |_| false);
     for k in [1, 2, 4] {
