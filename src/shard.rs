@@ -440,8 +440,8 @@ fn first_total(given: &[Given]) -> (usize, u64) {
     (given[0].info.total_lanes, given[0].info.total_rows)
 }
 
-/// Appends table `name` of every shard to `out`: the first shard's header once, then every
-/// shard's rows. Returns the bytes written.
+/// Writes table `name` of every shard into `out`: the first shard's header once, then every
+/// shard's rows in order (a shard with another header is refused).
 fn concatenate(name: &str, given: &[Given], out: &Path) -> Result<()> {
     let file = std::fs::File::create(out).with_context(|| format!("creating {}", out.display()))?;
     let mut w = BufWriter::new(file);
@@ -485,6 +485,16 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>) -> Result<
         return Err(MergeError("no shard directories given".into()).into());
     }
     let given = check_cover(dirs.iter().map(|d| read_shard(d)).collect::<Result<Vec<_>>>()?)?;
+    let same =
+        |a: &Path, b: &Path| matches!((std::fs::canonicalize(a), std::fs::canonicalize(b)), (Ok(x), Ok(y)) if x == y);
+    if let Some(g) = given.iter().find(|g| same(&g.dir, out)) {
+        return Err(MergeError(format!(
+            "the output directory {} is shard {} itself; merge into another directory",
+            out.display(),
+            g.info.shard()
+        ))
+        .into());
+    }
     let first = &given[0];
     let label = format!("spec_toml of {}", first.dir.join(crate::format::MANIFEST_JSON).display());
     let mut spec = crate::spec::parse(&first.m.spec_toml, &label)?;

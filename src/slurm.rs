@@ -13,7 +13,7 @@
 //! tasks alone and a new merge after them.
 
 use crate::error::InputError;
-use crate::shard::{shards_dir, Shard};
+use crate::shard::{shards_dir, MAX_SHARDS};
 use crate::spec::{BackendChoice, Spec};
 use anyhow::{Context, Result};
 use std::fmt::Write as _;
@@ -130,7 +130,9 @@ pub fn write(job: &SlurmJob, spec: &Spec) -> Result<Written> {
         check_partition(p)?;
     }
     let n = job.shards;
-    Shard::parse("--shards", &format!("1/{n}"))?;
+    if n == 0 || n > MAX_SHARDS {
+        return Err(InputError::new("--shards", n, format!("must be from 1 to {MAX_SHARDS}")).into());
+    }
     let shape = crate::engine::PlanShape::of(spec)?;
     let lanes = shape.lanes().ok_or_else(crate::engine::too_many_steps)?;
     let units = lanes.div_ceil(crate::ensemble::ensemble_size(spec) as u64);
@@ -147,6 +149,16 @@ pub fn write(job: &SlurmJob, spec: &Spec) -> Result<Written> {
     let shards = shards_dir(&out);
     let dir = abs(&job.scripts.clone().unwrap_or_else(|| beside(&out, ".slurm")));
     let logs = dir.join("logs");
+    // `#SBATCH` lines take no shell quoting, and `%` starts one of Slurm's file name patterns.
+    if let Some(c) = logs.to_string_lossy().chars().find(|c| c.is_whitespace() || "\"'\\%".contains(*c)) {
+        let key = if job.scripts.is_some() { "--scripts" } else { "--out" };
+        return Err(InputError::new(
+            key,
+            format!("\"{}\"", dir.display()),
+            format!("the scripts' directory is named in #SBATCH lines, so it may not hold {c:?} (whitespace, quotes, `\\` or `%`); choose another --scripts or --out"),
+        )
+        .into());
+    }
     std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
     let spec_path = dir.join("spec.toml");
     crate::output::write_atomic(&spec_path, |w| Ok(w.write_all(job.spec_text.as_bytes())?))?;

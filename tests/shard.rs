@@ -234,6 +234,9 @@ fn a_merge_names_missing_duplicate_foreign_and_unfinished_shards() {
         assert_eq!(o.status.code(), Some(2), "{dirs:?}");
         String::from_utf8_lossy(&o.stderr).into_owned()
     };
+    let o = merge(&d[0], &d);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.code() == Some(2) && err.contains("is shard 1/4 itself"), "{err}");
     let err = err_of(&[d[0].clone(), d[1].clone(), d[3].clone()]);
     assert!(err.contains("shard 3 of 4 missing") && err.contains("given: 1, 2, 4"), "{err}");
     let err = err_of(&[d[0].clone(), d[1].clone(), d[1].clone(), d[2].clone(), d[3].clone()]);
@@ -275,7 +278,10 @@ fn the_slurm_scripts_run_the_shards_and_the_merge_when_slurm_sets_the_task_id() 
     )
     .unwrap();
     let single = whole(&spec, tmp.path());
-    let out = tmp.path().join("cluster run");
+    let err = refused(&["slurm", s(&spec), "--shards", "3", "--out", s(&tmp.path().join("a b"))]);
+    assert!(err.contains("--out") && err.contains("#SBATCH"), "{err}");
+    // Shell-special characters in paths are quoted in the scripts' bodies.
+    let out = tmp.path().join("cluster$run&x");
     let o = sweep(&[
         "slurm",
         s(&spec),
@@ -293,7 +299,7 @@ fn the_slurm_scripts_run_the_shards_and_the_merge_when_slurm_sets_the_task_id() 
         s(&out),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let dir = tmp.path().join("cluster run.slurm");
+    let dir = tmp.path().join("cluster$run&x.slurm");
     let array = std::fs::read_to_string(dir.join("shards.sbatch")).unwrap();
     for line in [
         "#SBATCH --array=1-3",
