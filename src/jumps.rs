@@ -259,7 +259,7 @@ pub const MAX_REFINE_POINTS: u32 = 256;
 
 /// Where one jump happens after refinement (module docs), rad/s: the last speed still on the
 /// branch before the jump and the first one after it, reached in steps within the tolerance.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Edge {
     pub before_rad_s: f64,
     /// `None`: no jump within [`MAX_REFINE_POINTS`] (the branch goes on past `before_rad_s`).
@@ -375,6 +375,24 @@ pub fn refine(
         open = next;
     }
     Ok(edges)
+}
+
+/// The manifest's note on a refinement to `tol_rad_s` that gave `edges` (a warning is printed
+/// when some stopped short of it).
+pub fn refinement_note(edges: &[Edge], tol_rad_s: f64) -> String {
+    let points: u32 = edges.iter().map(|e| e.points).sum();
+    let mut note = format!(
+        "{} jumps refined to jump_tol_rad_s = {tol_rad_s} with {points} extra points (jumps.csv edge_*)",
+        edges.len()
+    );
+    let open = edges.iter().filter(|e| !e.complete).count();
+    if open > 0 {
+        note.push_str(&format!(
+            "; {open} stopped short of it (a failed point, or no jump within {MAX_REFINE_POINTS} points)"
+        ));
+        eprintln!("warning: {note}");
+    }
+    note
 }
 
 /// The state of `strobe` (once-per-revolution states from revolution `first_rev` of a lane,
