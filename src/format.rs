@@ -13,6 +13,10 @@ pub const SPECTRA_CSV: &str = "spectra.csv";
 pub const JUMPS_CSV: &str = "jumps.csv";
 /// `basins.csv`: the attractor of every cell of the basin grids (with `[initial]`).
 pub const BASINS_CSV: &str = "basins.csv";
+/// `table2.csv`: paper Table 2 beside this run's values (`output.table2`).
+pub const TABLE2_CSV: &str = "table2.csv";
+/// `table2.md`: the same as a markdown table, with the spectral convention.
+pub const TABLE2_MD: &str = "table2.md";
 /// `manifest.json`: provenance, accounting and every file's SHA-256.
 pub const MANIFEST_JSON: &str = "manifest.json";
 /// Time history written by the `trace` command.
@@ -25,7 +29,8 @@ pub const FIG4_CSV: &str = "fig4_stiffness_force.csv";
 pub const FIGURES_DIR: &str = "figures";
 
 /// Files a sweep run directory holds (besides [`FIGURES_DIR`]).
-pub const RUN_FILES: &[&str] = &[POINTS_CSV, POINCARE_CSV, SPECTRA_CSV, JUMPS_CSV, BASINS_CSV, MANIFEST_JSON];
+pub const RUN_FILES: &[&str] =
+    &[POINTS_CSV, POINCARE_CSV, SPECTRA_CSV, JUMPS_CSV, BASINS_CSV, TABLE2_CSV, TABLE2_MD, MANIFEST_JSON];
 /// The input files `plot` reads.
 pub const PLOT_INPUTS: &[&str] =
     &[POINTS_CSV, POINCARE_CSV, SPECTRA_CSV, JUMPS_CSV, BASINS_CSV, TRACE_CSV, FIG3_CSV, FIG4_CSV];
@@ -173,6 +178,36 @@ pub const JUMPS_COLUMNS: &[&str] = &[
     col::BAND_TO_RAD_S,
 ];
 
+/// Columns of `table2.csv`: the parameter point, then for each of the four amplitudes (x and y
+/// of Hertz and cubic, µm) this run's value, the paper's and `(run/paper − 1)·100`, then for
+/// the two Hertz-vs-cubic relative errors (%) this run's, the paper's and the difference in
+/// percentage points. Paper fields are empty at speeds it did not print.
+pub const TABLE2_COLUMNS: &[&str] = &[
+    col::SPEED_RAD_S,
+    col::CLEARANCE_UM,
+    col::ECCENTRICITY_UM,
+    col::MASS_KG,
+    "damping_n_s_per_m",
+    "x_hertz_um",
+    "paper_x_hertz_um",
+    "x_hertz_diff_pct",
+    "y_hertz_um",
+    "paper_y_hertz_um",
+    "y_hertz_diff_pct",
+    "x_cubic_um",
+    "paper_x_cubic_um",
+    "x_cubic_diff_pct",
+    "y_cubic_um",
+    "paper_y_cubic_um",
+    "y_cubic_diff_pct",
+    "x_rel_err_pct",
+    "paper_x_rel_err_pct",
+    "x_rel_err_diff_pp",
+    "y_rel_err_pct",
+    "paper_y_rel_err_pct",
+    "y_rel_err_diff_pp",
+];
+
 /// Columns of `trace.csv`.
 pub const TRACE_COLUMNS: &[&str] = &[col::LAW, col::SPEED_RAD_S, col::T_S, col::X_UM, col::Y_UM, "vx_mm_s", "vy_mm_s"];
 
@@ -226,6 +261,7 @@ mod tests {
             (SPECTRA_CSV, SPECTRA_COLUMNS),
             (JUMPS_CSV, JUMPS_COLUMNS),
             (BASINS_CSV, BASINS_COLUMNS),
+            (TABLE2_CSV, TABLE2_COLUMNS),
         ] {
             let start = readme.find(&format!("\n- `{file}`")).unwrap_or_else(|| panic!("no bullet for {file}"));
             let rest = &readme[start + 3..];

@@ -22,4 +22,5 @@ pub mod rundir;
 pub mod spec;
 pub mod statics;
 pub mod sweep;
+pub mod table2;
 pub mod trace;

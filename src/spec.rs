@@ -142,6 +142,10 @@ pub struct Output {
     pub spectra: bool,
     /// Draw figures at the end of the run.
     pub figures: bool,
+    /// Write `table2.csv` and `table2.md`: paper Table 2 (per speed, the largest spectral
+    /// amplitude of x and y of each law, the Hertz-vs-cubic errors, the paper's values beside
+    /// them; [`crate::table2`]).
+    pub table2: bool,
 }
 
 /// A validated sweep.
@@ -436,6 +440,7 @@ impl Spec {
         line(format!("poincare = {}", o.poincare));
         line(format!("spectra = {}", o.spectra));
         line(format!("figures = {}", o.figures));
+        line(format!("table2 = {}", o.table2));
         t
     }
 
@@ -513,7 +518,7 @@ const INTEGRATION_KEYS: &[&str] = &[
     "record_revs",
     "record_samples_per_rev",
 ];
-const OUTPUT_KEYS: &[&str] = &["dir", "poincare", "spectra", "figures"];
+const OUTPUT_KEYS: &[&str] = &["dir", "poincare", "spectra", "figures", "table2"];
 const INITIAL_KEYS: &[&str] = &[
     "states",
     "orbit_radius_um",
@@ -922,7 +927,23 @@ impl Parser<'_> {
             poincare: self.bool_or(out, "output", "poincare", true)?,
             spectra: self.bool_or(out, "output", "spectra", false)?,
             figures: self.bool_or(out, "output", "figures", true)?,
+            table2: self.bool_or(out, "output", "table2", false)?,
         };
+        if output.table2 {
+            let names: Vec<&str> = laws.iter().map(|l| l.name).collect();
+            let why = if mode != Mode::Independent {
+                Some("needs mode = \"independent\" (one row per speed, each from its static equilibrium)")
+            } else if initial.is_some() {
+                Some("cannot be combined with [initial] (Table 2 has one response per speed and law)")
+            } else if !(names.contains(&"hertz") && names.contains(&"cubic")) {
+                Some("needs both \"hertz\" and \"cubic\" in laws.enabled (it compares the two)")
+            } else {
+                None
+            };
+            if let Some(why) = why {
+                return Err(self.bad("output.table2", true, why));
+            }
+        }
         let spec = Spec {
             name,
             description,

@@ -692,6 +692,8 @@ impl Session<'_> {
         // Jumps and hysteresis bands of the continuation curves, from the staged points table.
         let law_names: Vec<&str> = spec.laws.iter().map(|l| l.name).collect();
         let jumps = crate::jumps::write(&self.staging, &law_names, spec.mode == crate::spec::Mode::Continuation)?;
+        // Paper Table 2 beside this run's spectral peaks, from the staged points table.
+        let table2 = if spec.output.table2 { crate::table2::write(&self.staging, spec)? } else { Vec::new() };
         if manifest.backend.is_empty() {
             manifest.backend = backend.describe();
             manifest.precision = precision_of(&manifest.backend, spec);
@@ -766,9 +768,10 @@ impl Session<'_> {
         manifest.history.push(Event { chunks_done: Some(plan.chunks), ..Event::now("completed") });
         manifest.finished_utc = manifest.history.last().map(|e| e.utc.clone()).unwrap_or_default();
         manifest.files = csv_files.iter().map(|(_, d)| d.clone()).collect();
-        if let Some(p) = &jumps {
+        for p in jumps.iter().chain(&table2) {
             let (bytes, sha256) = crate::provenance::digest_file(p)?;
-            manifest.files.push(crate::provenance::FileDigest { path: crate::format::JUMPS_CSV.into(), bytes, sha256 });
+            let path = p.file_name().expect("a file").to_string_lossy().into_owned();
+            manifest.files.push(crate::provenance::FileDigest { path, bytes, sha256 });
         }
         manifest.files.extend(digest_tree(&self.staging, crate::format::FIGURES_DIR)?);
         manifest.files.sort_by(|a, b| a.path.cmp(&b.path));
@@ -794,7 +797,7 @@ impl Session<'_> {
             integration_s,
             steps_here as f64 / integration_s
         )?;
-        for p in csv_files.iter().map(|(p, _)| p).chain(&jumps) {
+        for p in csv_files.iter().map(|(p, _)| p).chain(&jumps).chain(&table2) {
             write!(s, "\n  {}", shown.join(p.file_name().expect("a file")).display())?;
         }
         write!(s, "\n  {}", shown.join(crate::format::MANIFEST_JSON).display())?;
