@@ -17,6 +17,10 @@ pub const BASINS_CSV: &str = "basins.csv";
 pub const TABLE2_CSV: &str = "table2.csv";
 /// `table2.md`: the same as a markdown table, with the spectral convention.
 pub const TABLE2_MD: &str = "table2.md";
+/// `evaluations.csv`: every parameter set a `fit` evaluated, its objective and observables.
+pub const FIT_EVALUATIONS_CSV: &str = "evaluations.csv";
+/// `fit.json`: the best parameter set of a `fit`, its objective and the near-best set.
+pub const FIT_JSON: &str = "fit.json";
 /// `manifest.json`: provenance, accounting and every file's SHA-256.
 pub const MANIFEST_JSON: &str = "manifest.json";
 /// Time history written by the `trace` command.
@@ -28,12 +32,22 @@ pub const FIG4_CSV: &str = "fig4_stiffness_force.csv";
 /// Sub-directory of an output directory that receives the figures.
 pub const FIGURES_DIR: &str = "figures";
 
-/// Files a sweep run directory holds (besides [`FIGURES_DIR`]).
-pub const RUN_FILES: &[&str] =
-    &[POINTS_CSV, POINCARE_CSV, SPECTRA_CSV, JUMPS_CSV, BASINS_CSV, TABLE2_CSV, TABLE2_MD, MANIFEST_JSON];
+/// Files a run directory (of `run` or `fit`) holds (besides [`FIGURES_DIR`]).
+pub const RUN_FILES: &[&str] = &[
+    POINTS_CSV,
+    POINCARE_CSV,
+    SPECTRA_CSV,
+    JUMPS_CSV,
+    BASINS_CSV,
+    TABLE2_CSV,
+    TABLE2_MD,
+    FIT_EVALUATIONS_CSV,
+    FIT_JSON,
+    MANIFEST_JSON,
+];
 /// The input files `plot` reads.
 pub const PLOT_INPUTS: &[&str] =
-    &[POINTS_CSV, POINCARE_CSV, SPECTRA_CSV, JUMPS_CSV, BASINS_CSV, TRACE_CSV, FIG3_CSV, FIG4_CSV];
+    &[POINTS_CSV, POINCARE_CSV, SPECTRA_CSV, JUMPS_CSV, BASINS_CSV, TRACE_CSV, FIG3_CSV, FIG4_CSV, FIT_EVALUATIONS_CSV];
 
 /// Column names that more than one file or reader uses.
 pub mod col {
@@ -206,6 +220,21 @@ pub const TABLE2_COLUMNS: &[&str] = &[
     "y_rel_err_pct",
     "paper_y_rel_err_pct",
     "y_rel_err_diff_pp",
+];
+
+/// Columns `evaluations.csv` starts with: the evaluation, its stage (`global`, `local`,
+/// `slice`), batch and slice pair (`a:b`, empty outside slices), the four parameters and the
+/// objective (empty when infinite); one column per target follows (see [`crate::fit`]).
+pub const FIT_EVALUATIONS_COLUMNS: &[&str] = &[
+    "eval_id",
+    "stage",
+    "batch",
+    "slice",
+    "damping_n_s_per_m",
+    col::MASS_KG,
+    col::ECCENTRICITY_UM,
+    col::CLEARANCE_UM,
+    "objective",
 ];
 
 /// Columns of `trace.csv`.

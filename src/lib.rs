@@ -5,6 +5,7 @@ pub mod bench;
 pub mod engine;
 pub mod ensemble;
 pub mod error;
+pub mod fit;
 pub mod format;
 pub mod gpu;
 pub mod integrate;

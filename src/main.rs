@@ -37,6 +37,9 @@ enum Command {
     /// SIGINT or SIGTERM stops it at the next chunk boundary (exit 130 or 143) with the
     /// finished chunks kept; `--resume` continues it. A second signal stops at once.
     Run(RunArgs),
+    /// Identify rotor parameters from target observables: batched search (Sobol, then CMA-ES)
+    /// through the sweep engine; writes fit.json, evaluations.csv, objective slices, manifest.
+    Fit(FitArgs),
     /// Redraw every figure of an output directory from its CSV files alone.
     Plot {
         /// A directory written by `run`, `trace` or `static`.
@@ -105,6 +108,21 @@ struct RunArgs {
     /// estimated over it is refused before it starts. Default: the memory available.
     #[arg(long, value_parser = memory_size)]
     memory_limit: Option<u64>,
+}
+
+#[derive(Args)]
+struct FitArgs {
+    /// The fit file (TOML), e.g. sweeps/fit_table2.toml.
+    fit: PathBuf,
+    /// Backend; overrides the base spec's `backend`.
+    #[arg(long, value_enum)]
+    backend: Option<BackendArg>,
+    /// Output directory; overrides the fit file's `output.dir`.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// No progress lines.
+    #[arg(long, short)]
+    quiet: bool,
 }
 
 /// `--backend`: the command line's names for [`BackendChoice`] (the library's enum carries no
@@ -319,6 +337,17 @@ fn run(cli: Cli) -> Result<()> {
         Command::Static(a) => static_cmd(&a),
         Command::Trace(a) => trace_cmd(&a),
         Command::Run(a) => run_cmd(a),
+        Command::Fit(a) => {
+            let mut fit = sweep_gpu::fit::load(&a.fit)?;
+            if let Some(b) = a.backend {
+                fit.base.backend = BackendChoice::from(b);
+            }
+            if let Some(o) = a.out {
+                fit.out = o;
+            }
+            println!("{}", sweep_gpu::fit::run(&fit, std::env::args().collect(), a.quiet)?);
+            Ok(())
+        }
         Command::Plot { dir, log_color, no_verify } => {
             let opts = PlotOptions { log_color, ..PlotOptions::default() };
             // Held while drawing: a run replacing `dir` waits for it.

@@ -356,7 +356,7 @@ pub fn verify(dir: &Path) -> Result<Verified> {
         if !path.ends_with(".csv") {
             continue; // figures: `plot` redraws them
         }
-        if !PLOT_INPUTS.contains(&path) {
+        if !PLOT_INPUTS.contains(&path) && !RUN_FILES.contains(&path) {
             return Err(mismatch("manifest.json", format!("unexpected file `{path}` in `files`")).into());
         }
         listed.push(path);

@@ -114,4 +114,112 @@ fn the_cli_runs_table2_and_reports_its_files() {
     let spec = dir.path().join("t2.toml");
     std::fs::write(&spec, table2_spec(&out)).unwrap();
     bin().args(["run", "--quiet"]).arg(&spec).assert().success().stdout(contains("table2.md"));
+    // `plot` checks table2.csv against the manifest like the other tables.
+    bin().arg("plot").arg(&out).assert().success();
+    std::fs::write(out.join("table2.csv"), "edited\n").unwrap();
+    bin().arg("plot").arg(&out).assert().code(2).stderr(contains("table2.csv"));
+}
+
+/// A small base spec: one law, two speeds' worth of short fixed records.
+const FIT_BASE: &str = "name = \"fitbase\"\nbackend = \"cpu\"\n[laws]\nenabled = [\"hertz\"]\n[rotor]\ndamping_n_s_per_m = 3000\n\
+    [axes]\nspeed_rad_s = 300\nclearance_um = 20\neccentricity_um = 10\nmass_kg = 500\n\
+    [integration]\nsteps_per_rev = 128\ntransient_revs = 64\nrecord_revs = 16\nsettle = \"fixed\"\nlyapunov = \"off\"\n";
+
+/// The fit file over damping (log) and offset, with `targets` as `[[target]]` tables.
+fn fit_text(out: &Path, targets: &str) -> String {
+    format!(
+        "name = \"recover\"\nspec = \"base.toml\"\ntolerance = 0.001\n\
+         [[free]]\nparameter = \"damping_n_s_per_m\"\nmin = 1000\nmax = 16000\nscale = \"log\"\n\
+         [[free]]\nparameter = \"eccentricity_um\"\nmin = 5\nmax = 40\n\
+         {targets}\n[search]\nglobal_points = 16\npopulation = 8\ngenerations = 40\nslice_points = 5\nseed = 7\n\
+         [output]\ndir = {:?}\n",
+        out.display().to_string()
+    )
+}
+
+/// The fit recovers damping and offset to 1 % from targets the engine made at known values
+/// (x and y spectral peaks at 300 and 700 rad/s), writes every evaluation, the best set, the
+/// slices and a manifest, and calls the minimum a point.
+#[test]
+fn fit_recovers_damping_and_offset_from_its_own_targets() {
+    use sweep_gpu::fit::{self, Evaluator, Params};
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("base.toml"), FIT_BASE).unwrap();
+    let out = dir.path().join("fit");
+    let obs = [(300.0, "x_peak_amp_um"), (300.0, "y_peak_amp_um"), (700.0, "x_peak_amp_um"), (700.0, "y_peak_amp_um")];
+    let placeholder: String = obs
+        .iter()
+        .map(|(s, o)| format!("[[target]]\nlaw = \"hertz\"\nspeed_rad_s = {s}\nobservable = \"{o}\"\nvalue = 1\n"))
+        .collect();
+    let path = dir.path().join("fit.toml");
+    let draft = fit::parse(&fit_text(&out, &placeholder), &path).unwrap();
+    let truth = Params { damping_n_s_per_m: 4000.0, eccentricity_um: 15.0, ..draft.fixed };
+    let cpu = sweep_gpu::engine::simd::CpuSimdBackend::new();
+    let made = Evaluator::new(&draft, &cpu).evaluate(&[truth]).unwrap().remove(0);
+    let targets: String = obs
+        .iter()
+        .zip(&made.observed)
+        .map(|((s, o), v)| {
+            let v = v.expect("the truth integrates");
+            format!("[[target]]\nlaw = \"hertz\"\nspeed_rad_s = {s}\nobservable = \"{o}\"\nvalue = {v}\n")
+        })
+        .collect();
+    std::fs::write(&path, fit_text(&out, &targets)).unwrap();
+    let spec = fit::load(&path).unwrap();
+    let summary = fit::run(&spec, vec!["test".into()], true).unwrap();
+    let found: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("fit.json")).unwrap()).unwrap();
+    let c = found["best"]["damping_n_s_per_m"].as_f64().unwrap();
+    let e = found["best"]["eccentricity_um"].as_f64().unwrap();
+    assert!(common::rel(c, 4000.0) < 0.01, "damping {c} N·s/m, not 4000 ± 1 %: {summary}");
+    assert!(common::rel(e, 15.0) < 0.01, "offset {e} µm, not 15 ± 1 %: {summary}");
+    assert!(found["objective"].as_f64().unwrap() < 1e-3, "{summary}");
+    assert_eq!(found["verdict"], "point", "{summary}");
+    // Every evaluation is a row: 16 global, 8 per generation run, 5 × 5 slice points.
+    let (h, rows) = csv(&out.join("evaluations.csv"));
+    assert_eq!(h[..9], sweep_gpu::format::FIT_EVALUATIONS_COLUMNS[..]);
+    assert_eq!(h.len(), 9 + 4, "one column per target");
+    let count = |stage: &str| rows.iter().filter(|r| field(&h, r, "stage") == stage).count();
+    assert_eq!(count("global"), 16);
+    assert_eq!(count("slice"), 25);
+    assert_eq!(count("local") % 8, 0);
+    assert_eq!(found["evaluations"].as_u64().unwrap() as usize, rows.len());
+    // The best row's objective is the smallest in the file and equals fit.json's.
+    let min = rows.iter().filter_map(|r| field(&h, r, "objective").parse::<f64>().ok()).fold(f64::INFINITY, f64::min);
+    assert_eq!(min, found["objective"].as_f64().unwrap());
+    assert!(out.join("figures/fit-slice_damping_n_s_per_m-eccentricity_um.png").is_file());
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["spec"]["integration"]["record_revs"], 16);
+    assert!(manifest["fit_text"].as_str().unwrap().contains("eccentricity_um"));
+    // `plot` redraws from evaluations.csv, checked against the manifest.
+    bin().arg("plot").arg(&out).assert().success();
+}
+
+/// Bad fit files are errors naming the key, the value and what is allowed.
+#[test]
+fn bad_fit_files_name_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = FIT_BASE;
+    std::fs::write(dir.path().join("base.toml"), base).unwrap();
+    std::fs::write(dir.path().join("two.toml"), base.replace("mass_kg = 500", "mass_kg = [400, 500]")).unwrap();
+    let path = dir.path().join("fit.toml");
+    let one = "[[target]]\nlaw = \"hertz\"\nspeed_rad_s = 300\nobservable = \"x_peak_amp_um\"\nvalue = 3\n";
+    let ok = fit_text(&dir.path().join("o"), one);
+    assert!(sweep_gpu::fit::parse(&ok, &path).is_ok());
+    for (text, key, words) in [
+        (ok.replace("\"eccentricity_um\"", "\"offset\""), "free[1].parameter", "clearance_um"),
+        (ok.replace("min = 5", "min = 50"), "free[1].max", "above min"),
+        (format!("paper_targets = \"table2\"\n{ok}"), "paper_targets", "cubic"),
+        (ok.replace("base.toml", "two.toml"), "spec", "axes.mass_kg"),
+        (ok.replace("global_points", "global_pts"), "search.global_pts", "did you mean `search.global_points`"),
+        (ok.replace("\"x_peak_amp_um\"", "\"x_mean_um\""), "target[0].observable", "x_peak_amp_um"),
+        (ok.replace("value = 3", "value = -3"), "target[0].value", "> 0"),
+    ] {
+        let e = sweep_gpu::fit::parse(&text, &path).unwrap_err();
+        let msg = format!("{e:#}");
+        assert!(msg.contains(key) && msg.contains(words), "expected {key} / {words}: {msg}");
+        assert!(e.chain().any(|c| c.is::<sweep_gpu::error::InputError>() || c.is::<sweep_gpu::spec::SpecError>()));
+    }
+    std::fs::write(&path, ok.replace("min = 5", "min = 50")).unwrap();
+    bin().arg("fit").arg(&path).assert().code(2).stderr(contains("free[1].max"));
 }

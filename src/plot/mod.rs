@@ -94,6 +94,7 @@ mod curves;
 mod data;
 mod error;
 mod heatmap;
+mod objective;
 mod statics;
 mod style;
 mod trace;
@@ -168,6 +169,11 @@ pub fn plot_dir(dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotErro
     let p = dir.join(TRACE_CSV);
     if p.is_file() {
         written.extend(plot_trace(&p, &out, opts)?);
+    }
+    let p = dir.join(crate::format::FIT_EVALUATIONS_CSV);
+    if p.is_file() {
+        style::ensure_dir(&out)?;
+        objective::objective_slices(&p, &out, opts, &mut written)?;
     }
     let f3 = dir.join(FIG3_CSV);
     let f4 = dir.join(FIG4_CSV);
