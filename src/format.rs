@@ -32,7 +32,19 @@ pub const FIG4_CSV: &str = "fig4_stiffness_force.csv";
 /// Sub-directory of an output directory that receives the figures.
 pub const FIGURES_DIR: &str = "figures";
 
-/// Files a run directory (of `run` or `fit`) holds (besides [`FIGURES_DIR`]).
+/// The directory of one speed's trace inside `trace --out`: `trace_300rad_s`, `trace_12p5rad_s`
+/// (a value as in figure names: `.` → `p`).
+pub fn trace_speed_dir(speed_rad_s: f64) -> String {
+    let s = if speed_rad_s.fract() == 0.0 && speed_rad_s.abs() < 1e15 {
+        format!("{}", speed_rad_s as i64)
+    } else {
+        let s = format!("{speed_rad_s:.6}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    };
+    format!("trace_{}rad_s", s.replace('-', "m").replace('.', "p"))
+}
+
+/// Files a run directory (of `run`, `fit` or one speed of `trace`) holds (besides [`FIGURES_DIR`]).
 pub const RUN_FILES: &[&str] = &[
     POINTS_CSV,
     POINCARE_CSV,
@@ -43,6 +55,7 @@ pub const RUN_FILES: &[&str] = &[
     TABLE2_MD,
     FIT_EVALUATIONS_CSV,
     FIT_JSON,
+    TRACE_CSV,
     MANIFEST_JSON,
 ];
 /// The input files `plot` reads.

@@ -29,7 +29,8 @@ enum Command {
     /// Fig. 3/4 data; and the static equilibrium (sag, stiffness, natural frequencies) of any
     /// cases, from flags or a spec.
     Static(StaticArgs),
-    /// Integrate one rotor per law at one speed and write its steady-state time history.
+    /// Integrate one rotor per law at each speed and write its steady-state time history,
+    /// figures and parameters (one directory per speed).
     Trace(TraceArgs),
     /// Run a sweep spec: integrate every point and write CSV tables, manifest and figures.
     ///
@@ -218,9 +219,10 @@ struct TraceArgs {
     /// Contact law(s), with the paper's per-ball coefficients.
     #[arg(long, value_enum, default_value = "both")]
     law: LawChoice,
-    /// Shaft speed ω in rad/s.
-    #[arg(long)]
-    speed_rad_s: f64,
+    /// Shaft speed(s) ω in rad/s (comma-separated): one directory per speed,
+    /// OUT/trace_<speed>rad_s/ with trace.csv, figures/ and manifest.json.
+    #[arg(long, value_delimiter = ',', required = true)]
+    speed_rad_s: Vec<f64>,
     /// Rotor mass in kg.
     #[arg(long, default_value_t = 500.0)]
     mass_kg: f64,
@@ -472,15 +474,20 @@ fn trace_cmd(a: &TraceArgs) -> Result<()> {
         eccentricity_um: a.eccentricity_um,
         clearance_um: a.clearance_um,
         settings: sweep_gpu::trace::TraceSettings {
-            speed_rad_s: a.speed_rad_s,
+            speed_rad_s: a.speed_rad_s.first().copied().unwrap_or(f64::NAN),
             steps_per_rev: a.steps_per_rev,
             transient_revs: a.transient_revs,
             record_revs: a.record_revs,
         },
     };
-    let path = sweep_gpu::trace::write_traces(&request, &a.out, &mut |line| println!("{line}"))?;
-    println!("Wrote {}", path.display());
-    figures(&a.out)
+    let dirs =
+        sweep_gpu::trace::write_speeds(&request, &a.speed_rad_s, &a.out, std::env::args().collect(), &mut |line| {
+            println!("{line}")
+        })?;
+    for d in dirs {
+        println!("Wrote {} (trace.csv, manifest.json, figures/)", d.display());
+    }
+    Ok(())
 }
 
 /// `static`: the bearing and cases from the flags or the spec, the report, the cases' CSV.

@@ -1,5 +1,6 @@
 //! The `trace` job: one trajectory per law from static equilibrium through a transient, with
-//! the steady-state time history kept (the data behind paper Figs. 6–8), and its `trace.csv`.
+//! the steady-state time history kept (the data behind paper Figs. 6–8), its `trace.csv`, and
+//! for several speeds one directory per speed with its figures and `manifest.json`.
 
 use crate::engine::{resolve_steps_per_rev, too_slow};
 use crate::error::{positive, InputError};
@@ -169,6 +170,16 @@ impl TraceRequest {
 /// Validates `request`, traces every law (handing one summary line per law to `emit`) and
 /// writes `out/trace.csv` (µm, mm/s); returns its path.
 pub fn write_traces(request: &TraceRequest, out: &Path, emit: &mut dyn FnMut(&str)) -> anyhow::Result<PathBuf> {
+    write_traces_with(request, out, emit, &mut |_, _| {})
+}
+
+/// [`write_traces`], handing each law's trace to `on_trace` as well.
+pub fn write_traces_with(
+    request: &TraceRequest,
+    out: &Path,
+    emit: &mut dyn FnMut(&str),
+    on_trace: &mut dyn FnMut(ContactLaw, &Trace),
+) -> anyhow::Result<PathBuf> {
     request.validate()?;
     let s = &request.settings;
     ensure_dir(out)?;
@@ -195,6 +206,7 @@ pub fn write_traces(request: &TraceRequest, out: &Path, emit: &mut dyn FnMut(&st
             tr.half_peak_to_peak(0) * 1e6,
             tr.half_peak_to_peak(1) * 1e6
         ));
+        on_trace(law, &tr);
         for (t, x) in &tr.samples {
             rows.push([
                 law.name().to_string(),
@@ -210,4 +222,168 @@ pub fn write_traces(request: &TraceRequest, out: &Path, emit: &mut dyn FnMut(&st
     let path = out.join(TRACE_CSV);
     write_csv(&path, TRACE_COLUMNS, rows)?;
     Ok(path)
+}
+
+/// `manifest.json` of one speed's trace directory: every parameter the trace used, where it
+/// came from, what it measured per law, and each file's size and SHA-256.
+#[derive(Debug, serde::Serialize)]
+pub struct TraceManifest {
+    pub tool: &'static str,
+    pub version: &'static str,
+    pub command_line: Vec<String>,
+    pub started_utc: String,
+    pub finished_utc: String,
+    pub build: crate::provenance::Build,
+    pub host: crate::provenance::Host,
+    /// Shaft speed ω, rad/s.
+    pub speed_rad_s: f64,
+    /// Laws and their coefficients (SI, in the order of [`ContactLaw::coefficients`]).
+    pub laws: Vec<serde_json::Value>,
+    pub bearing: Bearing,
+    pub mass_kg: f64,
+    pub damping_n_s_per_m: f64,
+    /// Mass offset, µm.
+    pub eccentricity_um: f64,
+    /// Radial internal clearance 2δ0, µm.
+    pub clearance_um: f64,
+    pub gravity_m_s2: f64,
+    /// Steps per revolution asked for, and used per law (the stability floor may raise it).
+    pub steps_per_rev_requested: u32,
+    pub steps_per_rev_used: Vec<u32>,
+    pub transient_revs: u64,
+    pub record_revs: u64,
+    /// Integrator and start: RK4 in f64 from the static equilibrium at rest, cage angle 0.
+    pub method: &'static str,
+    /// Per law: half peak-to-peak of x and y over the record, µm.
+    pub summary: Vec<serde_json::Value>,
+    pub files: Vec<crate::provenance::FileDigest>,
+}
+
+/// Traces every speed of `speeds` with `base`'s other parameters, one directory each:
+/// `out/trace_<speed>rad_s/` with `trace.csv`, `figures/` and `manifest.json`, staged beside
+/// it and swapped in whole (so no file of an earlier trace at that speed is left beside the new
+/// ones; other speeds' directories are not touched). Every speed is validated before any is
+/// integrated. A single-speed trace's `trace.csv` and `figures/trace-*` left directly in `out`
+/// by an older version are removed (they would read as part of the new output). Returns the
+/// directories written.
+pub fn write_speeds(
+    base: &TraceRequest,
+    speeds: &[f64],
+    out: &Path,
+    command_line: Vec<String>,
+    emit: &mut dyn FnMut(&str),
+) -> anyhow::Result<Vec<PathBuf>> {
+    if speeds.is_empty() {
+        return Err(InputError::new("--speed-rad-s", "(none)", "must list at least one speed").into());
+    }
+    let mut requests = Vec::with_capacity(speeds.len());
+    for (i, &speed_rad_s) in speeds.iter().enumerate() {
+        if speeds[..i].iter().any(|&s| crate::format::trace_speed_dir(s) == crate::format::trace_speed_dir(speed_rad_s))
+        {
+            return Err(InputError::new("--speed-rad-s", speed_rad_s, "must list each speed once").into());
+        }
+        let r = TraceRequest { settings: TraceSettings { speed_rad_s, ..base.settings }, ..base.clone() };
+        r.validate()?;
+        requests.push(r);
+    }
+    ensure_dir(out)?;
+    remove_single_speed_leftovers(out, emit)?;
+    let mut dirs = Vec::with_capacity(requests.len());
+    for r in &requests {
+        dirs.push(write_speed_dir(r, out, &command_line, emit)?);
+    }
+    Ok(dirs)
+}
+
+/// Removes what a single-speed `trace` of an older version wrote directly into `out`.
+fn remove_single_speed_leftovers(out: &Path, emit: &mut dyn FnMut(&str)) -> anyhow::Result<()> {
+    let old = out.join(TRACE_CSV);
+    if !old.is_file() {
+        return Ok(());
+    }
+    std::fs::remove_file(&old).with_context(|| format!("removing {}", old.display()))?;
+    let figs = out.join(crate::format::FIGURES_DIR);
+    let mut n = 0;
+    if let Ok(entries) = std::fs::read_dir(&figs) {
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with("trace-") && (name.ends_with(".png") || name.ends_with(".svg")) {
+                std::fs::remove_file(e.path()).with_context(|| format!("removing {}", e.path().display()))?;
+                n += 1;
+            }
+        }
+        let _ = std::fs::remove_dir(&figs); // only if now empty
+    }
+    emit(&format!(
+        "note: removed a single-speed trace's {} and {n} trace figures from {} (each speed now has its own directory)",
+        TRACE_CSV,
+        out.display()
+    ));
+    Ok(())
+}
+
+/// One speed's directory, staged and published whole.
+fn write_speed_dir(
+    r: &TraceRequest,
+    out: &Path,
+    command_line: &[String],
+    emit: &mut dyn FnMut(&str),
+) -> anyhow::Result<PathBuf> {
+    use crate::provenance::{digest_file, now_utc, Build, FileDigest, Host};
+    let started_utc = now_utc();
+    let dir = out.join(crate::format::trace_speed_dir(r.settings.speed_rad_s));
+    let rundir = crate::rundir::RunDir::lock(&dir, &format!("pid {}: sweep-gpu trace", std::process::id()))?;
+    rundir.check_replaceable()?;
+    let staging = rundir.staging();
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging).with_context(|| format!("removing {}", staging.display()))?;
+    }
+    std::fs::create_dir(&staging).with_context(|| format!("creating {}", staging.display()))?;
+    let mut summary = Vec::new();
+    let mut steps_used = Vec::new();
+    let csv = write_traces_with(r, &staging, emit, &mut |law, tr| {
+        steps_used.push(tr.steps_per_rev);
+        summary.push(serde_json::json!({
+            "law": law.name(),
+            "steps_per_rev": tr.steps_per_rev,
+            "x_half_p2p_um": tr.half_peak_to_peak(0) * 1e6,
+            "y_half_p2p_um": tr.half_peak_to_peak(1) * 1e6,
+        }));
+    })?;
+    crate::plot::plot_dir(&staging, &crate::plot::PlotOptions::default())?;
+    let (bytes, sha256) = digest_file(&csv)?;
+    let mut files = vec![FileDigest { path: TRACE_CSV.into(), bytes, sha256 }];
+    files.extend(crate::results::digest_tree(&staging, crate::format::FIGURES_DIR)?);
+    let s = &r.settings;
+    let manifest = TraceManifest {
+        tool: "sweep-gpu trace",
+        version: env!("CARGO_PKG_VERSION"),
+        command_line: command_line.to_vec(),
+        started_utc,
+        finished_utc: now_utc(),
+        build: Build::current(),
+        host: Host::detect(),
+        speed_rad_s: s.speed_rad_s,
+        laws: r.laws.iter().map(|l| serde_json::json!({"name": l.name(), "coefficients": l.coefficients()})).collect(),
+        bearing: Bearing::SKF_6312,
+        mass_kg: r.mass_kg,
+        damping_n_s_per_m: r.damping_n_s_per_m,
+        eccentricity_um: r.eccentricity_um,
+        clearance_um: r.clearance_um,
+        gravity_m_s2: Rotor::default().gravity_m_s2,
+        steps_per_rev_requested: s.steps_per_rev,
+        steps_per_rev_used: steps_used,
+        transient_revs: s.transient_revs,
+        record_revs: s.record_revs,
+        method: "RK4 in f64 from the static equilibrium at rest, cage angle 0 (crate::trace)",
+        summary,
+        files,
+    };
+    crate::output::write_atomic(&staging.join(crate::format::MANIFEST_JSON), |w| {
+        serde_json::to_writer_pretty(&mut *w, &manifest)?;
+        writeln!(w)?;
+        Ok(())
+    })?;
+    rundir.publish(&staging)?;
+    Ok(dir)
 }

@@ -101,6 +101,7 @@ fn static_and_trace_write_their_tables_and_figures() {
         .assert()
         .success()
         .stdout(contains("hertz").and(contains("cubic")).and(contains("half peak-to-peak")));
+    let tr = tr.join("trace_500rad_s");
     let (h, rows) = csv(&tr.join("trace.csv"));
     assert_eq!(h, ["law", "speed_rad_s", "t_s", "x_um", "y_um", "vx_mm_s", "vy_mm_s"]);
     assert_eq!(rows.len(), 2 * 4 * 256);

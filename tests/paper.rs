@@ -223,3 +223,64 @@ fn bad_fit_files_name_the_key() {
     std::fs::write(&path, ok.replace("min = 5", "min = 50")).unwrap();
     bin().arg("fit").arg(&path).assert().code(2).stderr(contains("free[1].max"));
 }
+
+fn manifest(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap()
+}
+
+/// `trace` for several speeds writes one directory per speed (trace.csv of that speed only,
+/// its figures, a manifest with every parameter and the files' checksums); a later trace at
+/// one speed replaces that directory whole and leaves the others alone; a single-speed
+/// trace's files left in the output directory by an older version are removed.
+#[test]
+fn trace_writes_one_directory_and_manifest_per_speed() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("trace");
+    // What an older single-speed trace left: trace.csv and its figures at the top.
+    std::fs::create_dir_all(out.join("figures")).unwrap();
+    std::fs::write(out.join("trace.csv"), "law,speed_rad_s\n").unwrap();
+    std::fs::write(out.join("figures/trace-time_500rad_s.png"), "old").unwrap();
+    let args = ["trace", "--transient-revs", "20", "--record-revs", "4", "--out"];
+    bin()
+        .args(args)
+        .arg(&out)
+        .args(["--speed-rad-s", "300,700", "--mass-kg", "400"])
+        .assert()
+        .success()
+        .stdout(contains("removed a single-speed trace"));
+    assert!(!out.join("trace.csv").exists() && !out.join("figures").exists());
+    for speed in [300.0, 700.0] {
+        let d = out.join(sweep_gpu::format::trace_speed_dir(speed));
+        let (h, rows) = csv(&d.join("trace.csv"));
+        assert!(rows.iter().all(|r| f(&h, r, "speed_rad_s") == speed), "only this speed's rows");
+        assert_eq!(rows.iter().filter(|r| field(&h, r, "law") == "cubic").count(), 4 * 256);
+        let m = manifest(&d);
+        assert_eq!(m["speed_rad_s"], speed);
+        assert_eq!(m["mass_kg"], 400.0);
+        assert_eq!(m["damping_n_s_per_m"], 5000.0);
+        assert_eq!(m["record_revs"], 4);
+        assert_eq!(m["bearing"]["n_balls"], 8);
+        assert_eq!(m["laws"].as_array().unwrap().len(), 2);
+        assert!(m["command_line"].as_array().unwrap().iter().any(|a| a == "300,700"));
+        let figures: Vec<String> = std::fs::read_dir(d.join("figures"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        let key = format!("{}rad_s", speed as i64);
+        assert!(figures.iter().all(|n| n.contains(&key)), "only this speed's figures: {figures:?}");
+        assert!(figures.len() >= 2);
+        let listed = m["files"].as_array().unwrap().len();
+        assert_eq!(listed, 1 + figures.len(), "trace.csv and every figure have a checksum");
+    }
+    // Again at 300 rad/s with another mass: that directory is replaced, 700 rad/s untouched.
+    let before = std::fs::read(out.join("trace_700rad_s/trace.csv")).unwrap();
+    bin().args(args).arg(&out).args(["--speed-rad-s", "300", "--mass-kg", "600"]).assert().success();
+    assert_eq!(manifest(&out.join("trace_300rad_s"))["mass_kg"], 600.0);
+    assert_eq!(std::fs::read(out.join("trace_700rad_s/trace.csv")).unwrap(), before);
+    // `plot` redraws a speed's directory after checking trace.csv against its manifest.
+    bin().arg("plot").arg(out.join("trace_300rad_s")).assert().success();
+    // A repeated or bad speed fails before anything is written.
+    bin().args(args).arg(&out).args(["--speed-rad-s", "300,300"]).assert().code(2).stderr(contains("each speed once"));
+    bin().args(args).arg(&out).args(["--speed-rad-s", "900,-1"]).assert().code(2).stderr(contains("--speed-rad-s"));
+    assert!(!out.join("trace_900rad_s").exists());
+}
