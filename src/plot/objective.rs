@@ -72,8 +72,8 @@ pub(crate) fn objective_slices(
         let fig = HeatmapFig {
             title: format!("Fit objective over {a} × {b}"),
             subtitle: format!(
-                "the other free parameters at the best point; objective = weighted RMS of ln(observed / target){}",
-                best.map_or(String::new(), |(b, _)| format!("; best {}", fmt_num(b)))
+                "other free parameters at the best point of the search stages; J = weighted RMS of ln(observed / target){}",
+                best.map_or(String::new(), |(b, _)| format!("; least J of the fit {}", fmt_num(b)))
             ),
             xlabel: a.to_string(),
             ylabel: b.to_string(),
