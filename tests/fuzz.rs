@@ -219,6 +219,8 @@ fn shipped() -> &'static [(String, String)] {
             .unwrap()
             .map(|e| e.unwrap().path())
             .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+            // `fit_*.toml` are fit files (`sweep-gpu fit`), not sweep specs.
+            .filter(|p| !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("fit_")))
             .map(|p| (p.display().to_string(), std::fs::read_to_string(&p).unwrap()))
             .collect();
         v.sort();

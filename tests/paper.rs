@@ -284,3 +284,18 @@ fn trace_writes_one_directory_and_manifest_per_speed() {
     bin().args(args).arg(&out).args(["--speed-rad-s", "900,-1"]).assert().code(2).stderr(contains("--speed-rad-s"));
     assert!(!out.join("trace_900rad_s").exists());
 }
+
+/// The shipped fit file loads: four free parameters, the twelve Table 2 targets, the base
+/// spec's record convention with the fit's [integration] overrides.
+#[test]
+fn the_shipped_fit_file_loads_with_the_twelve_paper_targets() {
+    let fit = sweep_gpu::fit::load(Path::new("sweeps/fit_table2.toml")).unwrap();
+    assert_eq!(fit.free.len(), 4);
+    assert_eq!(fit.targets.len(), 12);
+    let sum: f64 = fit.targets.iter().map(|t| t.value).sum();
+    let paper: f64 = PAPER_TABLE2.iter().map(|r| r.x_hertz_um + r.y_hertz_um + r.x_cubic_um + r.y_cubic_um).sum();
+    assert_eq!(sum, paper);
+    assert_eq!(fit.base.integration.record_revs, 128, "table2.toml's record");
+    assert_eq!(fit.base.integration.steps_per_rev, 256, "the fit's override");
+    assert_eq!(fit.base.integration.lyapunov, sweep_gpu::lyapunov::LyapunovMode::Off);
+}
