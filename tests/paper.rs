@@ -170,6 +170,7 @@ fn fit_recovers_damping_and_offset_from_its_own_targets() {
     let found: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("fit.json")).unwrap()).unwrap();
     let c = found["best"]["damping_n_s_per_m"].as_f64().unwrap();
     let e = found["best"]["eccentricity_um"].as_f64().unwrap();
+    eprintln!("recovered c = {c} N·s/m (4000), e = {e} µm (15)");
     assert!(common::rel(c, 4000.0) < 0.01, "damping {c} N·s/m, not 4000 ± 1 %: {summary}");
     assert!(common::rel(e, 15.0) < 0.01, "offset {e} µm, not 15 ± 1 %: {summary}");
     assert!(found["objective"].as_f64().unwrap() < 1e-3, "{summary}");
@@ -298,4 +299,33 @@ fn the_shipped_fit_file_loads_with_the_twelve_paper_targets() {
     assert_eq!(fit.base.integration.record_revs, 128, "table2.toml's record");
     assert_eq!(fit.base.integration.steps_per_rev, 256, "the fit's override");
     assert_eq!(fit.base.integration.lyapunov, sweep_gpu::lyapunov::LyapunovMode::Off);
+}
+
+/// A fit batch is one run of whichever backend the fit chose: the same parameter sets give
+/// the same objectives and observables on the WGSL f64 backend as on the CPU (to 1e-6
+/// relative: the kernels round differently; short fixed records far from resonance).
+#[test]
+fn a_fit_batch_on_the_gpu_matches_the_cpu() {
+    use sweep_gpu::fit::{self, Evaluator, Params};
+    let Some(ctx) = sweep_gpu::gpu::context::test_context(true) else { return };
+    let gpu = sweep_gpu::engine::gpu::GpuBackend::new(ctx, sweep_gpu::gpu::Precision::F64);
+    let cpu = sweep_gpu::engine::simd::CpuSimdBackend::new();
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("base.toml"), FIT_BASE).unwrap();
+    let targets = "[[target]]\nlaw = \"hertz\"\nspeed_rad_s = 300\nobservable = \"x_peak_amp_um\"\nvalue = 10\n\
+                   [[target]]\nlaw = \"hertz\"\nspeed_rad_s = 700\nobservable = \"y_half_p2p_um\"\nvalue = 5\n";
+    let spec = fit::parse(&fit_text(&dir.path().join("o"), targets), &dir.path().join("fit.toml")).unwrap();
+    let batch: Vec<Params> = [(2000.0, 8.0), (4000.0, 15.0), (9000.0, 30.0)]
+        .iter()
+        .map(|&(c, e)| Params { damping_n_s_per_m: c, eccentricity_um: e, ..spec.fixed })
+        .collect();
+    let on_cpu = Evaluator::new(&spec, &cpu).evaluate(&batch).unwrap();
+    let on_gpu = Evaluator::new(&spec, &gpu).evaluate(&batch).unwrap();
+    for (a, b) in on_cpu.iter().zip(&on_gpu) {
+        assert!(a.objective.is_finite());
+        assert!(common::rel(b.objective, a.objective) < 1e-6, "{} vs {}", b.objective, a.objective);
+        for (x, y) in a.observed.iter().zip(&b.observed) {
+            assert!(common::rel(y.unwrap(), x.unwrap()) < 1e-6, "{y:?} vs {x:?}");
+        }
+    }
 }

@@ -359,7 +359,7 @@ pub fn parse(text: &str, path: &Path) -> Result<FitSpec> {
         return Err(bad("target", "(every weight 0)", "at least one target needs a weight > 0"));
     }
     let tolerance = number(&t, "tolerance", "tolerance")?.unwrap_or(0.01);
-    if !(tolerance >= 0.0) {
+    if tolerance < 0.0 {
         return Err(bad("tolerance", tolerance, "must be >= 0 (an objective margin; 0.01 ≈ 1 % RMS)"));
     }
     let empty = Table::new();
@@ -381,7 +381,7 @@ pub fn parse(text: &str, path: &Path) -> Result<FitSpec> {
     if !(search.initial_step > 0.0 && search.initial_step <= 1.0) {
         return Err(bad("search.initial_step", search.initial_step, "must be in (0, 1] (a fraction of each range)"));
     }
-    if !(search.x_tol >= 0.0) {
+    if search.x_tol < 0.0 {
         return Err(bad("search.x_tol", search.x_tol, "must be >= 0"));
     }
     let slice_points = uint(s, "slice_points", "search.slice_points", 21, 0, 1000)?;

@@ -55,13 +55,12 @@ pub struct Evaluated {
     pub batch: usize,
 }
 
+/// An objective over batches: unit-box points (and the stage asking) → one value each.
+pub type BatchObjective<'a, E> = dyn FnMut(&[Vec<f64>], Stage) -> Result<Vec<f64>, E> + 'a;
+
 /// Runs the global and the local stage on `objective` (a batch of unit-box points → one value
 /// each, in order); returns every evaluation in order. `objective` is also told the stage.
-pub fn minimize<E>(
-    dim: usize,
-    s: &SearchSettings,
-    objective: &mut dyn FnMut(&[Vec<f64>], Stage) -> Result<Vec<f64>, E>,
-) -> Result<Vec<Evaluated>, E> {
+pub fn minimize<E>(dim: usize, s: &SearchSettings, objective: &mut BatchObjective<'_, E>) -> Result<Vec<Evaluated>, E> {
     let mut all = Vec::new();
     let mut batch = 0;
     let push = |us: Vec<Vec<f64>>, vals: Vec<f64>, stage: Stage, batch: usize, all: &mut Vec<Evaluated>| {
