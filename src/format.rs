@@ -13,6 +13,14 @@ pub const SPECTRA_CSV: &str = "spectra.csv";
 pub const JUMPS_CSV: &str = "jumps.csv";
 /// `basins.csv`: the attractor of every cell of the basin grids (with `[initial]`).
 pub const BASINS_CSV: &str = "basins.csv";
+/// `table2.csv`: paper Table 2 beside this run's values (`output.table2`).
+pub const TABLE2_CSV: &str = "table2.csv";
+/// `table2.md`: the same as a markdown table, with the spectral convention.
+pub const TABLE2_MD: &str = "table2.md";
+/// `evaluations.csv`: every parameter set a `fit` evaluated, its objective and observables.
+pub const FIT_EVALUATIONS_CSV: &str = "evaluations.csv";
+/// `fit.json`: the best parameter set of a `fit`, its objective and the near-best set.
+pub const FIT_JSON: &str = "fit.json";
 /// `manifest.json`: provenance, accounting and every file's SHA-256.
 pub const MANIFEST_JSON: &str = "manifest.json";
 /// Time history written by the `trace` command.
@@ -24,11 +32,35 @@ pub const FIG4_CSV: &str = "fig4_stiffness_force.csv";
 /// Sub-directory of an output directory that receives the figures.
 pub const FIGURES_DIR: &str = "figures";
 
-/// Files a sweep run directory holds (besides [`FIGURES_DIR`]).
-pub const RUN_FILES: &[&str] = &[POINTS_CSV, POINCARE_CSV, SPECTRA_CSV, JUMPS_CSV, BASINS_CSV, MANIFEST_JSON];
+/// The directory of one speed's trace inside `trace --out`: `trace_300rad_s`, `trace_12p5rad_s`
+/// (a value as in figure names: `.` → `p`).
+pub fn trace_speed_dir(speed_rad_s: f64) -> String {
+    let s = if speed_rad_s.fract() == 0.0 && speed_rad_s.abs() < 1e15 {
+        format!("{}", speed_rad_s as i64)
+    } else {
+        let s = format!("{speed_rad_s:.6}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    };
+    format!("trace_{}rad_s", s.replace('-', "m").replace('.', "p"))
+}
+
+/// Files a run directory (of `run`, `fit` or one speed of `trace`) holds (besides [`FIGURES_DIR`]).
+pub const RUN_FILES: &[&str] = &[
+    POINTS_CSV,
+    POINCARE_CSV,
+    SPECTRA_CSV,
+    JUMPS_CSV,
+    BASINS_CSV,
+    TABLE2_CSV,
+    TABLE2_MD,
+    FIT_EVALUATIONS_CSV,
+    FIT_JSON,
+    TRACE_CSV,
+    MANIFEST_JSON,
+];
 /// The input files `plot` reads.
 pub const PLOT_INPUTS: &[&str] =
-    &[POINTS_CSV, POINCARE_CSV, SPECTRA_CSV, JUMPS_CSV, BASINS_CSV, TRACE_CSV, FIG3_CSV, FIG4_CSV];
+    &[POINTS_CSV, POINCARE_CSV, SPECTRA_CSV, JUMPS_CSV, BASINS_CSV, TRACE_CSV, FIG3_CSV, FIG4_CSV, FIT_EVALUATIONS_CSV];
 
 /// Column names that more than one file or reader uses.
 pub mod col {
@@ -176,6 +208,51 @@ pub const JUMPS_COLUMNS: &[&str] = &[
     "refine_points",
 ];
 
+/// Columns of `table2.csv`: the parameter point, then for each of the four amplitudes (x and y
+/// of Hertz and cubic, µm) this run's value, the paper's and `(run/paper − 1)·100`, then for
+/// the two Hertz-vs-cubic relative errors (%) this run's, the paper's and the difference in
+/// percentage points. Paper fields are empty at speeds it did not print.
+pub const TABLE2_COLUMNS: &[&str] = &[
+    col::SPEED_RAD_S,
+    col::CLEARANCE_UM,
+    col::ECCENTRICITY_UM,
+    col::MASS_KG,
+    "damping_n_s_per_m",
+    "x_hertz_um",
+    "paper_x_hertz_um",
+    "x_hertz_diff_pct",
+    "y_hertz_um",
+    "paper_y_hertz_um",
+    "y_hertz_diff_pct",
+    "x_cubic_um",
+    "paper_x_cubic_um",
+    "x_cubic_diff_pct",
+    "y_cubic_um",
+    "paper_y_cubic_um",
+    "y_cubic_diff_pct",
+    "x_rel_err_pct",
+    "paper_x_rel_err_pct",
+    "x_rel_err_diff_pp",
+    "y_rel_err_pct",
+    "paper_y_rel_err_pct",
+    "y_rel_err_diff_pp",
+];
+
+/// Columns `evaluations.csv` starts with: the evaluation, its stage (`global`, `local`,
+/// `slice`), batch and slice pair (`a:b`, empty outside slices), the four parameters and the
+/// objective (empty when infinite); one column per target follows (see [`crate::fit`]).
+pub const FIT_EVALUATIONS_COLUMNS: &[&str] = &[
+    "eval_id",
+    "stage",
+    "batch",
+    "slice",
+    "damping_n_s_per_m",
+    col::MASS_KG,
+    col::ECCENTRICITY_UM,
+    col::CLEARANCE_UM,
+    "objective",
+];
+
 /// Columns of `trace.csv`.
 pub const TRACE_COLUMNS: &[&str] = &[col::LAW, col::SPEED_RAD_S, col::T_S, col::X_UM, col::Y_UM, "vx_mm_s", "vy_mm_s"];
 
@@ -229,6 +306,7 @@ mod tests {
             (SPECTRA_CSV, SPECTRA_COLUMNS),
             (JUMPS_CSV, JUMPS_COLUMNS),
             (BASINS_CSV, BASINS_COLUMNS),
+            (TABLE2_CSV, TABLE2_COLUMNS),
         ] {
             let start = readme.find(&format!("\n- `{file}`")).unwrap_or_else(|| panic!("no bullet for {file}"));
             let rest = &readme[start + 3..];

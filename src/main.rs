@@ -29,7 +29,8 @@ enum Command {
     /// Fig. 3/4 data; and the static equilibrium (sag, stiffness, natural frequencies) of any
     /// cases, from flags or a spec.
     Static(StaticArgs),
-    /// Integrate one rotor per law at one speed and write its steady-state time history.
+    /// Integrate one rotor per law at each speed and write its steady-state time history,
+    /// figures and parameters (one directory per speed).
     Trace(TraceArgs),
     /// Run a sweep spec: integrate every point and write CSV tables, manifest and figures.
     ///
@@ -37,6 +38,9 @@ enum Command {
     /// SIGINT or SIGTERM stops it at the next chunk boundary (exit 130 or 143) with the
     /// finished chunks kept; `--resume` continues it. A second signal stops at once.
     Run(RunArgs),
+    /// Identify rotor parameters from target observables: batched search (Sobol, then CMA-ES)
+    /// through the sweep engine; writes fit.json, evaluations.csv, objective slices, manifest.
+    Fit(FitArgs),
     /// Redraw every figure of an output directory from its CSV files alone.
     Plot {
         /// A directory written by `run`, `trace` or `static`.
@@ -172,6 +176,21 @@ fn shard_arg(s: &str) -> Result<sweep_gpu::shard::Shard, String> {
     sweep_gpu::shard::Shard::parse("--shard", s).map_err(|e| e.allowed)
 }
 
+#[derive(Args)]
+struct FitArgs {
+    /// The fit file (TOML), e.g. sweeps/fit_table2.toml.
+    fit: PathBuf,
+    /// Backend; overrides the base spec's `backend`.
+    #[arg(long, value_enum)]
+    backend: Option<BackendArg>,
+    /// Output directory; overrides the fit file's `output.dir`.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// No progress lines.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
 /// `--backend`: the command line's names for [`BackendChoice`] (the library's enum carries no
 /// clap derive).
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -265,9 +284,10 @@ struct TraceArgs {
     /// Contact law(s), with the paper's per-ball coefficients.
     #[arg(long, value_enum, default_value = "both")]
     law: LawChoice,
-    /// Shaft speed ω in rad/s.
-    #[arg(long)]
-    speed_rad_s: f64,
+    /// Shaft speed(s) ω in rad/s (comma-separated): one directory per speed,
+    /// OUT/trace_<speed>rad_s/ with trace.csv, figures/ and manifest.json.
+    #[arg(long, value_delimiter = ',', required = true)]
+    speed_rad_s: Vec<f64>,
     /// Rotor mass in kg.
     #[arg(long, default_value_t = 500.0)]
     mass_kg: f64,
@@ -387,6 +407,17 @@ fn run(cli: Cli) -> Result<()> {
         Command::Static(a) => static_cmd(&a),
         Command::Trace(a) => trace_cmd(&a),
         Command::Run(a) => run_cmd(a),
+        Command::Fit(a) => {
+            let mut fit = sweep_gpu::fit::load(&a.fit)?;
+            if let Some(b) = a.backend {
+                fit.base.backend = BackendChoice::from(b);
+            }
+            if let Some(o) = a.out {
+                fit.out = o;
+            }
+            println!("{}", sweep_gpu::fit::run(&fit, std::env::args().collect(), a.quiet)?);
+            Ok(())
+        }
         Command::Plot { dir, log_color, no_verify } => {
             let opts = PlotOptions { log_color, ..PlotOptions::default() };
             // Held while drawing: a run replacing `dir` waits for it.
@@ -574,15 +605,20 @@ fn trace_cmd(a: &TraceArgs) -> Result<()> {
         eccentricity_um: a.eccentricity_um,
         clearance_um: a.clearance_um,
         settings: sweep_gpu::trace::TraceSettings {
-            speed_rad_s: a.speed_rad_s,
+            speed_rad_s: a.speed_rad_s.first().copied().unwrap_or(f64::NAN),
             steps_per_rev: a.steps_per_rev,
             transient_revs: a.transient_revs,
             record_revs: a.record_revs,
         },
     };
-    let path = sweep_gpu::trace::write_traces(&request, &a.out, &mut |line| println!("{line}"))?;
-    println!("Wrote {}", path.display());
-    figures(&a.out)
+    let dirs =
+        sweep_gpu::trace::write_speeds(&request, &a.speed_rad_s, &a.out, std::env::args().collect(), &mut |line| {
+            println!("{line}")
+        })?;
+    for d in dirs {
+        println!("Wrote {} (trace.csv, manifest.json, figures/)", d.display());
+    }
+    Ok(())
 }
 
 /// `static`: the bearing and cases from the flags or the spec, the report, the cases' CSV.
