@@ -558,6 +558,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>) -> Result<
             true => Some(crate::jumps::write(&staging, &found, edges.as_deref(), &law_names)?),
             false => None,
         };
+        let table2 = if spec.output.table2 { crate::table2::write(&staging, &spec)? } else { Vec::new() };
         let chunks = ChunkPlan {
             lanes_per_chunk: given.iter().map(|g| g.m.chunks.lanes_per_chunk).max().unwrap_or(1),
             chunks: given.iter().map(|g| g.m.chunks.chunks).sum(),
@@ -626,9 +627,10 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>) -> Result<
             })
             .collect();
         manifest.files = files;
-        if let Some(p) = &jumps {
+        for p in jumps.iter().chain(&table2) {
             let (bytes, sha256) = crate::provenance::digest_file(p)?;
-            manifest.files.push(FileDigest { path: crate::format::JUMPS_CSV.into(), bytes, sha256 });
+            let path = p.file_name().expect("a file").to_string_lossy().into_owned();
+            manifest.files.push(FileDigest { path, bytes, sha256 });
         }
         manifest.files.extend(digest_tree(&staging, crate::format::FIGURES_DIR)?);
         manifest.files.sort_by(|a, b| a.path.cmp(&b.path));

@@ -885,8 +885,12 @@ impl Session<'_> {
             true => Some(crate::jumps::write(&self.staging, &found, edges.as_deref(), &law_names)?),
             false => None,
         };
-        // Paper Table 2 beside this run's spectral peaks, from the staged points table.
-        let table2 = if spec.output.table2 { crate::table2::write(&self.staging, spec)? } else { Vec::new() };
+        // Paper Table 2 beside this run's spectral peaks, from the staged points table (of the
+        // whole sweep: a shard's is made by `merge`).
+        let table2 = match spec.output.table2 && self.shard.is_none() {
+            true => crate::table2::write(&self.staging, spec)?,
+            false => Vec::new(),
+        };
         if manifest.backend.is_empty() {
             manifest.backend = backend.describe();
             manifest.precision = precision_of(&manifest.backend, spec);
