@@ -23,9 +23,14 @@ pub const FIG3_CSV: &str = "fig3_force_deformation.csv";
 pub const FIG4_CSV: &str = "fig4_stiffness_force.csv";
 /// Sub-directory of an output directory that receives the figures.
 pub const FIGURES_DIR: &str = "figures";
+/// `report.html`: the page that shows a run (summary, flagged points, every figure).
+pub const REPORT_HTML: &str = "report.html";
+/// `table2.csv`: paper Table 2 beside this run's values (`output.table2`).
+pub const TABLE2_CSV: &str = "table2.csv";
 
 /// Files a sweep run directory holds (besides [`FIGURES_DIR`]).
-pub const RUN_FILES: &[&str] = &[POINTS_CSV, POINCARE_CSV, SPECTRA_CSV, JUMPS_CSV, BASINS_CSV, MANIFEST_JSON];
+pub const RUN_FILES: &[&str] =
+    &[POINTS_CSV, POINCARE_CSV, SPECTRA_CSV, JUMPS_CSV, BASINS_CSV, MANIFEST_JSON, REPORT_HTML];
 /// The input files `plot` reads.
 pub const PLOT_INPUTS: &[&str] =
     &[POINTS_CSV, POINCARE_CSV, SPECTRA_CSV, JUMPS_CSV, BASINS_CSV, TRACE_CSV, FIG3_CSV, FIG4_CSV];

@@ -10,7 +10,7 @@ use sweep_gpu::error::InputError;
 use sweep_gpu::limits::MemoryLimit;
 use sweep_gpu::model::{Bearing, ContactLaw};
 use sweep_gpu::output::ensure_dir;
-use sweep_gpu::plot::{PlotError, PlotOptions};
+use sweep_gpu::plot::{AmplitudeScale, FigureSelection, PlotError, PlotOptions};
 use sweep_gpu::provenance::{Overrides, SpecSource};
 use sweep_gpu::rundir::{RunDirError, Verified};
 use sweep_gpu::spec::{BackendChoice, Spec, SpecError};
@@ -41,9 +41,24 @@ enum Command {
     Plot {
         /// A directory written by `run`, `trace` or `static`.
         dir: PathBuf,
-        /// Logarithmic colour scale for amplitude heatmaps.
+        /// Hold an axis at one of its values, e.g. `--fix clearance_um=40` (repeatable; the
+        /// axes are speed_rad_s, clearance_um, eccentricity_um, mass_kg).
+        #[arg(long, value_name = "AXIS=VALUE")]
+        fix: Vec<String>,
+        /// Draw one panel per value of this axis (small multiples), e.g. `--facet clearance_um`.
+        #[arg(long, value_name = "AXIS")]
+        facet: Option<String>,
+        /// Amplitude axes and colour scales: log when the data span more than 30× (auto), or
+        /// always linear or log.
+        #[arg(long, value_enum, default_value = "auto")]
+        amplitude_scale: AmplitudeScaleArg,
+        /// Same as `--amplitude-scale log`.
         #[arg(long)]
         log_color: bool,
+        /// A point_id whose x–y Poincaré section is drawn (repeatable; default: the point
+        /// with the richest section).
+        #[arg(long = "point", value_name = "ID")]
+        points: Vec<String>,
         /// Draw even if the CSV files do not match the sizes and SHA-256 in manifest.json.
         #[arg(long)]
         no_verify: bool,
@@ -127,6 +142,35 @@ impl From<BackendArg> for BackendChoice {
             BackendArg::Cpu => BackendChoice::Cpu,
         }
     }
+}
+
+/// `--amplitude-scale`: the command line's names for [`AmplitudeScale`].
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum AmplitudeScaleArg {
+    Auto,
+    Linear,
+    Log,
+}
+
+impl From<AmplitudeScaleArg> for AmplitudeScale {
+    fn from(a: AmplitudeScaleArg) -> Self {
+        match a {
+            AmplitudeScaleArg::Auto => AmplitudeScale::Auto,
+            AmplitudeScaleArg::Linear => AmplitudeScale::Linear,
+            AmplitudeScaleArg::Log => AmplitudeScale::Log,
+        }
+    }
+}
+
+/// `--fix AXIS=VALUE` as an axis column and a number.
+fn parse_fix(text: &str) -> Result<(String, f64), InputError> {
+    let (axis, value) = text
+        .split_once('=')
+        .ok_or_else(|| InputError::new("--fix", text, "must be AXIS=VALUE, e.g. clearance_um=40"))?;
+    let v: f64 = value.trim().parse().map_err(|_| {
+        InputError::new(format!("--fix {}", axis.trim()), value, "must be a number (a value of the axis)")
+    })?;
+    Ok((axis.trim().to_string(), v))
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -319,8 +363,13 @@ fn run(cli: Cli) -> Result<()> {
         Command::Static(a) => static_cmd(&a),
         Command::Trace(a) => trace_cmd(&a),
         Command::Run(a) => run_cmd(a),
-        Command::Plot { dir, log_color, no_verify } => {
-            let opts = PlotOptions { log_color, ..PlotOptions::default() };
+        Command::Plot { dir, fix, facet, amplitude_scale, log_color, points, no_verify } => {
+            let selection = FigureSelection {
+                fix: fix.iter().map(|f| parse_fix(f)).collect::<Result<_, _>>()?,
+                facet,
+                amplitude_scale: if log_color { AmplitudeScale::Log } else { amplitude_scale.into() },
+            };
+            let opts = PlotOptions { selection, points, ..PlotOptions::default() };
             // Held while drawing: a run replacing `dir` waits for it.
             let _reading = sweep_gpu::rundir::read_lock(&dir)?;
             sweep_gpu::output::remove_stale_temporaries(&dir.join(sweep_gpu::format::FIGURES_DIR));
@@ -333,7 +382,8 @@ fn run(cli: Cli) -> Result<()> {
                     Verified::NoManifest | Verified::Files(_) => {}
                 }
             }
-            let files = sweep_gpu::plot::plot_dir(&dir, &opts)?;
+            let drawn = sweep_gpu::plot::draw_dir(&dir, &opts)?;
+            let files = &drawn.files;
             if files.is_empty() {
                 return Err(InputError::new(
                     "DIR",
@@ -343,6 +393,8 @@ fn run(cli: Cli) -> Result<()> {
                 .into());
             }
             println!("wrote {} figures into {}", files.len(), dir.join(sweep_gpu::format::FIGURES_DIR).display());
+            let page = sweep_gpu::plot::page::write_report(&dir, &drawn)?;
+            println!("wrote {}", page.display());
             Ok(())
         }
         Command::Info => {

@@ -140,8 +140,96 @@ pub struct Output {
     pub poincare: bool,
     /// Write `spectra.csv`.
     pub spectra: bool,
-    /// Draw figures at the end of the run.
+    /// Draw figures at the end of the run (`figures = false`, or `[output.figures] enabled`).
     pub figures: bool,
+    /// Which slices and scales the figures show (`[output.figures]`).
+    pub figure_selection: FigureSelection,
+}
+
+/// `[output.figures]` (and `plot --fix/--facet/--amplitude-scale`): which slices of the run
+/// the figures show and how amplitudes are scaled.
+#[derive(Debug, Clone, PartialEq, Default, Serialize)]
+pub struct FigureSelection {
+    /// Axes held at one value: `(axis column, value)`, e.g. `("clearance_um", 40.0)`; the value
+    /// is one of the axis's values.
+    pub fix: Vec<(String, f64)>,
+    /// The axis drawn as small multiples (one panel per value); `None`: chosen per figure.
+    pub facet: Option<String>,
+    /// Amplitude axes and colour scales: log when the data span more than
+    /// [`AUTO_LOG_SPAN`]× (`auto`), or always `linear` / `log`.
+    pub amplitude_scale: AmplitudeScale,
+}
+
+/// `[output.figures] amplitude_scale`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AmplitudeScale {
+    /// Log when the data span more than [`AUTO_LOG_SPAN`]×, else linear.
+    #[default]
+    Auto,
+    Linear,
+    Log,
+}
+
+impl AmplitudeScale {
+    /// The spec's and the command line's names, in the order of the enum.
+    pub const NAMES: [&'static str; 3] = ["auto", "linear", "log"];
+
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+
+    pub fn from_name(s: &str) -> Option<Self> {
+        [Self::Auto, Self::Linear, Self::Log].into_iter().find(|a| a.name() == s)
+    }
+}
+
+/// Ratio of the largest to the smallest positive amplitude above which `amplitude_scale =
+/// "auto"` draws a log axis.
+pub const AUTO_LOG_SPAN: f64 = 30.0;
+/// Most values a facet axis may have (one panel each).
+pub const MAX_FACETS: usize = 12;
+/// Keys of `[output.figures]`.
+pub const FIGURE_KEYS: &[&str] = &["enabled", "fix", "facet", "amplitude_scale"];
+
+/// Checks `sel` against the axes' values (`values[k]` for [`crate::format::AXIS_COLUMNS`]`[k]`):
+/// known axis names, a fixed value among its axis's values, a facet axis with 2 to
+/// [`MAX_FACETS`] values that is not also fixed. `key` prefixes the keys in errors
+/// (`output.figures` or `--`).
+pub fn check_figure_selection(sel: &FigureSelection, values: &[Vec<f64>; 4], key: &str) -> Result<(), InputError> {
+    let axes = crate::format::AXIS_COLUMNS;
+    let index = |name: &str, k: &str| {
+        axes.iter()
+            .position(|a| *a == name)
+            .ok_or_else(|| InputError::new(k, name, format!("must name an axis: {}", axes.join(", "))))
+    };
+    let list = |v: &[f64]| v.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(", ");
+    for (i, (name, v)) in sel.fix.iter().enumerate() {
+        let k = format!("{key}fix.{name}");
+        let a = index(name, &k)?;
+        if !values[a].iter().any(|x| (x - v).abs() <= 1e-9 * x.abs().max(v.abs()).max(1e-300)) {
+            return Err(InputError::new(k, v, format!("must be one of the values of {name}: {}", list(&values[a]))));
+        }
+        if sel.fix[..i].iter().any(|(n, _)| n == name) {
+            return Err(InputError::new(k, v, "fixes an axis already fixed; give each axis once"));
+        }
+    }
+    if let Some(name) = &sel.facet {
+        let k = format!("{key}facet");
+        let a = index(name, &k)?;
+        let n = values[a].len();
+        if sel.fix.iter().any(|(f, _)| f == name) {
+            return Err(InputError::new(k, name, "is also fixed; facet an axis that is not fixed"));
+        }
+        if !(2..=MAX_FACETS).contains(&n) {
+            return Err(InputError::new(
+                k,
+                name,
+                format!("must be an axis with 2 to {MAX_FACETS} values (it has {n}); fix it or pick another"),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// A validated sweep.
@@ -435,7 +523,21 @@ impl Spec {
         line(format!("dir = {}", toml_string(&o.dir.display().to_string())));
         line(format!("poincare = {}", o.poincare));
         line(format!("spectra = {}", o.spectra));
-        line(format!("figures = {}", o.figures));
+        let f = &o.figure_selection;
+        if *f == FigureSelection::default() {
+            line(format!("figures = {}", o.figures));
+        } else {
+            line("\n[output.figures]".into());
+            line(format!("enabled = {}", o.figures));
+            if !f.fix.is_empty() {
+                let items: Vec<String> = f.fix.iter().map(|(k, v)| format!("{k} = {v:?}")).collect();
+                line(format!("fix = {{ {} }}", items.join(", ")));
+            }
+            if let Some(a) = &f.facet {
+                line(format!("facet = {}", toml_string(a)));
+            }
+            line(format!("amplitude_scale = \"{}\"", f.amplitude_scale.name()));
+        }
         t
     }
 
@@ -921,8 +1023,62 @@ impl Parser<'_> {
             dir,
             poincare: self.bool_or(out, "output", "poincare", true)?,
             spectra: self.bool_or(out, "output", "spectra", false)?,
-            figures: self.bool_or(out, "output", "figures", true)?,
+            figures: true,
+            figure_selection: FigureSelection::default(),
         };
+        let mut output = output;
+        match out.and_then(|o| o.get("figures")) {
+            None => {}
+            Some(Value::Boolean(b)) => output.figures = *b,
+            Some(Value::Table(f)) => {
+                self.check_keys(f, "output.figures", FIGURE_KEYS)?;
+                output.figures = self.bool_or(Some(f), "output.figures", "enabled", true)?;
+                let sel = &mut output.figure_selection;
+                match f.get("fix") {
+                    None => {}
+                    Some(Value::Table(fix)) => {
+                        for (k, v) in fix {
+                            let v = number(v).ok_or_else(|| {
+                                self.bad(
+                                    &format!("output.figures.fix.{k}"),
+                                    v,
+                                    "must be a number (a value of the axis)",
+                                )
+                            })?;
+                            sel.fix.push((k.clone(), v));
+                        }
+                    }
+                    Some(v) => {
+                        return Err(self.bad(
+                            "output.figures.fix",
+                            v,
+                            "must be a table of axis = value, e.g. { clearance_um = 40 }",
+                        ))
+                    }
+                }
+                match f.get("facet") {
+                    None => {}
+                    Some(Value::String(a)) => sel.facet = Some(a.clone()),
+                    Some(v) => return Err(self.bad("output.figures.facet", v, "must be an axis name string")),
+                }
+                match f.get("amplitude_scale") {
+                    None => {}
+                    Some(Value::String(a)) => {
+                        sel.amplitude_scale = AmplitudeScale::from_name(a).ok_or_else(|| {
+                            self.bad(
+                                "output.figures.amplitude_scale",
+                                format!("\"{a}\""),
+                                format!("must be one of {}", AmplitudeScale::NAMES.join(", ")),
+                            )
+                        })?;
+                    }
+                    Some(v) => return Err(self.bad("output.figures.amplitude_scale", v, "must be a string")),
+                }
+                let values = [speed_rad_s.clone(), clearance_um.clone(), eccentricity_um.clone(), mass_kg.clone()];
+                check_figure_selection(sel, &values, "output.figures.").map_err(|e| self.err(e))?;
+            }
+            Some(v) => return Err(self.bad("output.figures", v, "must be true, false or a table ([output.figures])")),
+        }
         let spec = Spec {
             name,
             description,

@@ -735,16 +735,23 @@ impl Session<'_> {
             std::fs::remove_dir_all(&fig_dir).with_context(|| format!("removing {}", fig_dir.display()))?;
         }
         let mut figures = 0;
+        let mut drawn_figures = crate::plot::Drawn::default();
         if spec.output.figures {
             let dir = self.staging.clone();
-            let drawn = match unless_stopped(stop, move || {
-                crate::plot::plot_dir(&dir, &crate::plot::PlotOptions::default()).map_err(anyhow::Error::from)
-            })? {
-                Ok(d) => d,
-                Err(sig) => return Err(self.interrupted(sig)),
+            let opts = crate::plot::PlotOptions {
+                selection: spec.output.figure_selection.clone(),
+                ..crate::plot::PlotOptions::default()
             };
+            let drawn =
+                match unless_stopped(stop, move || crate::plot::draw_dir(&dir, &opts).map_err(anyhow::Error::from))? {
+                    Ok(d) => d,
+                    Err(sig) => return Err(self.interrupted(sig)),
+                };
             match drawn {
-                Ok(f) => figures = f.len(),
+                Ok(d) => {
+                    figures = d.files.len();
+                    drawn_figures = d;
+                }
                 Err(e) => {
                     let note = format!("figures could not be drawn: {e}");
                     eprintln!("warning: {note}");
@@ -774,6 +781,8 @@ impl Session<'_> {
         manifest.files.sort_by(|a, b| a.path.cmp(&b.path));
         manifest.wall_time_s = started.elapsed().as_secs_f64();
         manifest.write(&self.staging)?;
+        // The page that shows the run, last: it reads the manifest and lists the figures.
+        crate::plot::page::write_report(&self.staging, &drawn_figures)?;
         self.check_stop()?;
         // From here on the run completes. The bookkeeping goes first (a kill now leaves a
         // staging directory that a resume starts anew), then publishing is one rename.
@@ -798,6 +807,7 @@ impl Session<'_> {
             write!(s, "\n  {}", shown.join(p.file_name().expect("a file")).display())?;
         }
         write!(s, "\n  {}", shown.join(crate::format::MANIFEST_JSON).display())?;
+        write!(s, "\n  {}", shown.join(crate::format::REPORT_HTML).display())?;
         if figures > 0 {
             write!(s, "\n  {} figures in {}", figures, shown.join(crate::format::FIGURES_DIR).display())?;
         }

@@ -47,6 +47,27 @@ fn run_quick_writes_every_file_with_the_documented_columns_and_rows() {
     assert!(manifest["failures"].as_array().unwrap().is_empty());
     let figures = std::fs::read_dir(out.join("figures")).unwrap().count();
     assert!(figures >= 20, "{figures} figure files");
+    // The report page lists every figure.
+    let page = std::fs::read_to_string(out.join("report.html")).unwrap();
+    for f in std::fs::read_dir(out.join("figures")).unwrap() {
+        let name = f.unwrap().file_name().into_string().unwrap();
+        assert!(page.contains(&format!("figures/{name}")), "report.html lacks {name}");
+    }
+    // `plot` with a chosen slice; a value the run does not have is an error naming it.
+    bin().args(["plot", "--fix", "clearance_um=20"]).arg(&out).assert().success();
+    assert!(out.join("figures/freq-amp_x_clearance-20.png").is_file(), "the slice's figure");
+    bin()
+        .args(["plot", "--fix", "clearance_um=30"])
+        .arg(&out)
+        .assert()
+        .code(2)
+        .stderr(contains("fix.clearance_um").and(contains("10, 20, 40")));
+    bin()
+        .args(["plot", "--facet", "speedy"])
+        .arg(&out)
+        .assert()
+        .code(2)
+        .stderr(contains("facet").and(contains("speedy")));
     // No temporary file is left behind.
     assert!(std::fs::read_dir(&out).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().contains("partial")));
 }
@@ -65,6 +86,25 @@ fn a_broken_spec_exits_2_naming_the_key() {
     std::fs::write(&spec, "[axes]\nsped_rad_s = 300\n").unwrap();
     bin().args(["check"]).arg(&spec).assert().code(2).stderr(contains("did you mean `axes.speed_rad_s`?"));
     bin().args(["run", "no/such/spec.toml"]).assert().code(2).stderr(contains("no/such/spec.toml"));
+    // [output.figures]: keys, axis names and values checked against the spec's axes.
+    let figs =
+        |body: &str| format!("[axes]\nspeed_rad_s = [300, 600]\nclearance_um = [10, 20]\n[output.figures]\n{body}\n");
+    for (body, words) in [
+        ("facett = \"clearance_um\"", &["output.figures.facett", "did you mean `output.figures.facet`?"][..]),
+        ("fix = { clearance_um = 30 }", &["output.figures.fix.clearance_um", "30", "10, 20"][..]),
+        ("fix = { clearance = 10 }", &["output.figures.fix.clearance", "speed_rad_s, clearance_um"][..]),
+        ("facet = \"mass_kg\"", &["output.figures.facet", "mass_kg", "it has 1"][..]),
+        ("amplitude_scale = \"loud\"", &["output.figures.amplitude_scale", "auto, linear, log"][..]),
+    ] {
+        std::fs::write(&spec, figs(body)).unwrap();
+        let mut a = bin().args(["check"]).arg(&spec).assert().code(2);
+        for w in words {
+            a = a.stderr(contains(*w));
+        }
+    }
+    std::fs::write(&spec, figs("fix = { clearance_um = 20 }\nfacet = \"speed_rad_s\"\namplitude_scale = \"log\""))
+        .unwrap();
+    bin().args(["check"]).arg(&spec).assert().success();
     // Valid on its face, but far too slow for a stable step at 256 steps per revolution.
     std::fs::write(&spec, "[axes]\nspeed_rad_s = [0.01, 300]\n").unwrap();
     bin().args(["check"]).arg(&spec).assert().code(2).stderr(contains("axes.speed_rad_s").and(contains("0.01")));

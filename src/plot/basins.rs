@@ -1,14 +1,14 @@
 //! Basin-of-attraction figures from `basins.csv`: its typed rows, and one x0–y0 map per
 //! parameter set (law, speed, clearance, eccentricity, mass), coloured by attractor id.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use plotters::prelude::RGBColor;
 
 use super::csvio::Table;
 use super::data::{axis_cols, distinct, index_of, law_name, read_axes, same};
-use super::heatmap::{few, Cell, HeatmapFig, Scale};
-use super::style::{self, fmt_file, fmt_num, group_colors, Legend};
+use super::heatmap::{Cell, HeatmapFig, Scale};
+use super::style::{self, fmt_file, fmt_num, group_colors, Drawn, Legend};
 use super::{PlotError, PlotOptions};
 use crate::format::col;
 
@@ -71,7 +71,7 @@ pub(crate) fn basin_maps(
     rows: &[BasinRow],
     out: &Path,
     opts: &PlotOptions,
-    written: &mut Vec<PathBuf>,
+    written: &mut Drawn,
 ) -> Result<(), PlotError> {
     // Parameter sets in order of first appearance.
     let mut sets: Vec<(String, [f64; 4])> = Vec::new();
@@ -106,28 +106,25 @@ pub(crate) fn basin_maps(
                 (format!("{a}: {} µm, {:.0} %", fmt_num(mean), share), colors[a])
             })
             .collect();
-        let fig = HeatmapFig {
-            title: format!("Basins of attraction — {} law, ω = {} rad/s", law_name(&law), fmt_num(p[0])),
-            subtitle: format!(
+        let mut fig = HeatmapFig::single(
+            format!("Basins of attraction — {} law, ω = {} rad/s", law_name(&law), fmt_num(p[0])),
+            format!(
                 "2δ₀ = {} µm, e = {} µm, m = {} kg; starts at rest; {} attractor(s)",
                 fmt_num(p[1]),
                 fmt_num(p[2]),
                 fmt_num(p[3]),
                 n_att
             ),
-            xlabel: "initial x0 [µm]".into(),
-            ylabel: "initial y0 [µm] (+y downward)".into(),
-            centre_ticks: (few(&xs) && xs.len() <= 6, few(&ys) && ys.len() <= 6),
             xs,
             ys,
             cells,
-            scale: Scale::Categorical(cats),
-            bar_label: String::new(),
-            inconclusive_label: String::new(),
-            off_label: "unsettled (no attractor)".into(),
-            legend_heading: "attractor: amplitude, share".into(),
-            extra_notes: vec![Legend::Note("amplitude: larger half p-p of x, y".into())],
-        };
+            Scale::Categorical(cats),
+        );
+        fig.xlabel = "initial x0 [µm]".into();
+        fig.ylabel = "initial y0 [µm] (+y downward)".into();
+        fig.off_label = "unsettled (no attractor)".into();
+        fig.legend_heading = "attractor: amplitude, share".into();
+        fig.extra_notes = vec![Legend::Note("amplitude: larger half p-p of x, y".into())];
         let stem = format!(
             "basins_{law}_{}rad_s_clearance-{}_eccentricity-{}_mass-{}",
             fmt_file(p[0]),

@@ -47,6 +47,11 @@ impl Table {
         Ok(Table { file: path.to_path_buf(), header, rows })
     }
 
+    /// The column names, in order.
+    pub fn header(&self) -> &[String] {
+        &self.header
+    }
+
     /// The column called `name`, or a `MissingColumn` error.
     pub fn col(&self, name: &str) -> Result<Col, PlotError> {
         self.header.iter().position(|h| h == name).map(|idx| Col { idx }).ok_or_else(|| PlotError::MissingColumn {

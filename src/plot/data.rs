@@ -38,6 +38,10 @@ pub(crate) const AXES: [AxisInfo; 4] = [
 ];
 
 impl Axis {
+    /// The axis named by its column (`clearance_um`).
+    pub fn from_name(name: &str) -> Option<Axis> {
+        AXES.iter().position(|a| a.column == name).map(Axis)
+    }
     pub fn info(self) -> &'static AxisInfo {
         &AXES[self.0]
     }
@@ -409,33 +413,6 @@ pub(crate) fn axis_values(params: &[[f64; 4]]) -> [Vec<f64>; 4] {
         *o = distinct(params.iter().map(|p| p[k]));
     }
     out
-}
-
-/// What a figure family needs swept before it draws anything.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Needs {
-    /// At least two swept axes (a map over A × B).
-    TwoAxes,
-    /// At least two speeds (curves, diagrams and cascades over speed).
-    Speeds,
-}
-
-/// The axes of a figure family's rows: each axis's distinct values and the swept ones.
-pub(crate) struct Grid {
-    pub values: [Vec<f64>; 4],
-    pub swept: Vec<Axis>,
-}
-
-/// The preamble every figure family shares: the axis values over `params` and the swept
-/// axes, or `None` (nothing to draw) when they do not give what `needs` asks.
-pub(crate) fn swept_grid(params: impl Iterator<Item = [f64; 4]>, needs: Needs) -> Option<Grid> {
-    let params: Vec<[f64; 4]> = params.collect();
-    let values = axis_values(&params);
-    let enough = match needs {
-        Needs::Speeds => values[SPEED.0].len() >= 2,
-        Needs::TwoAxes => swept(&values).len() >= 2,
-    };
-    enough.then(|| Grid { swept: swept(&values), values })
 }
 
 /// Swept axes: those with more than one distinct value.

@@ -56,6 +56,10 @@ pub enum PlotError {
         #[source]
         source: csv::Error,
     },
+    /// A figure option (`--fix`, `--facet`, `[output.figures]`) that the run's values do not
+    /// allow.
+    #[error(transparent)]
+    Selection(#[from] crate::error::InputError),
     /// plotters failed while drawing a figure.
     #[error("{}: drawing failed: {message}", file.display())]
     Draw {
@@ -76,6 +80,7 @@ impl PlotError {
                 | PlotError::MissingColumn { .. }
                 | PlotError::BadValue { .. }
                 | PlotError::Csv { .. }
+                | PlotError::Selection(_)
         )
     }
 }

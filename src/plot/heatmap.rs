@@ -1,22 +1,16 @@
-//! Heatmaps over two swept axes: amplitude maps, the Hertz − cubic difference map, the
-//! motion-type map, the largest-Lyapunov-exponent map and the spectral cascade (speed × order).
-
-use std::collections::{BTreeMap, HashMap};
-use std::path::{Path, PathBuf};
+//! The heatmap widget: a grid of cells over two axes, in one panel or several small
+//! multiples sharing one colour scale, with its colour bar or category legend, cell edges at
+//! the midpoints between values, categorical axes for few unevenly spaced values, and log
+//! ticks. The figure families that fill it live in [`super::maps`] and [`super::basins`].
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor;
 
-use super::data::{
-    self, direction_words, fixed_text, index_of, law_name, sorted_laws, swept_grid, Axis, Coord, Grid, Needs, PointRow,
-    SpectrumRow, DIRECTIONS, SPEED,
-};
 use super::style::{
-    self, diverging, draw_blank, draw_hatch, draw_legend, draw_stipple, fmt_num, font, motion_color, motion_rank,
-    robust_absmax, titled, viridis, DResult, Figure, Legend, DESC_PX, GREY, LABEL_PX, LEGEND_W,
+    self, diverging, draw_blank, draw_hatch, draw_legend, draw_stipple, fmt_num, font, grid_size, titled, viridis,
+    DResult, Figure, Legend, DESC_PX, GREY, LABEL_PX, LEGEND_W, PANEL_TITLE_PX,
 };
-use super::{PlotError, PlotOptions};
 
 #[derive(Clone, Copy, Debug)]
 pub(crate) enum Cell {
@@ -56,7 +50,7 @@ impl Scale {
     }
 
     /// A continuous scale spanning `vals` (linear or log).
-    fn continuous(vals: impl Iterator<Item = f64> + Clone, log: bool) -> Scale {
+    pub(crate) fn continuous(vals: impl Iterator<Item = f64> + Clone, log: bool) -> Scale {
         let (mut min, mut max) = (f64::INFINITY, f64::NEG_INFINITY);
         for v in vals.clone() {
             min = min.min(v);
@@ -101,21 +95,73 @@ pub(crate) fn edges(v: &[f64]) -> Vec<f64> {
     e
 }
 
+/// How a heatmap axis places its values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum AxisKind {
+    /// Many values: true coordinates, automatic ticks.
+    Continuous,
+    /// Few evenly spaced values: true coordinates, a tick at each value.
+    Values,
+    /// Few unevenly spaced values (e.g. 10, 20, 40 µm): equal bands labelled with the values,
+    /// and the axis label says they are not to scale.
+    Categorical,
+}
+
+/// Most values for which an axis gets a tick at every value.
+pub(crate) const FEW_VALUES: usize = 12;
+
+/// Whether `v` has few enough values for a tick at each.
+pub(crate) fn few(v: &[f64]) -> bool {
+    v.len() <= FEW_VALUES
+}
+
+/// The kind of axis sorted distinct values `v` get: [`AxisKind::Values`] when few and evenly
+/// spaced (steps within 1 % of each other), [`AxisKind::Categorical`] when few and uneven,
+/// [`AxisKind::Continuous`] otherwise (cells then still end at the midpoints).
+pub(crate) fn axis_kind(v: &[f64]) -> AxisKind {
+    if !few(v) {
+        return AxisKind::Continuous;
+    }
+    let steps: Vec<f64> = v.windows(2).map(|w| w[1] - w[0]).collect();
+    let (lo, hi) = steps.iter().fold((f64::INFINITY, 0.0f64), |(a, b), s| (a.min(*s), b.max(*s)));
+    if steps.is_empty() || hi <= lo * 1.01 {
+        AxisKind::Values
+    } else {
+        AxisKind::Categorical
+    }
+}
+
+/// Axis label with the note a categorical axis needs.
+pub(crate) fn axis_label(label: &str, kind: AxisKind) -> String {
+    match kind {
+        AxisKind::Categorical => format!("{label} — categorical, not to scale"),
+        _ => label.to_string(),
+    }
+}
+
+/// One panel of a heatmap figure: its heading (empty for a single panel) and its cells.
+pub(crate) struct MapPanel {
+    pub title: String,
+    /// Row-major, `cells[iy * xs.len() + ix]`.
+    pub cells: Vec<Cell>,
+}
+
 pub(crate) struct HeatmapFig {
     pub title: String,
     pub subtitle: String,
     pub xlabel: String,
     pub ylabel: String,
-    /// Cell centres.
+    /// Cell centres, shared by every panel.
     pub xs: Vec<f64>,
     pub ys: Vec<f64>,
-    /// Row-major, `cells[iy * xs.len() + ix]`.
-    pub cells: Vec<Cell>,
+    /// The small multiples, laid out `cols` to a row.
+    pub panels: Vec<MapPanel>,
+    pub cols: usize,
     pub scale: Scale,
     /// Colour-bar label (with unit).
     pub bar_label: String,
-    /// Label tick marks at the cell centres (few values) instead of automatic ticks.
-    pub centre_ticks: (bool, bool),
+    /// How each axis places its values (see [`axis_kind`]).
+    pub axes: (AxisKind, AxisKind),
     /// Legend text of [`Cell::Inconclusive`] and [`Cell::Off`] cells (shown when present).
     pub inconclusive_label: String,
     pub off_label: String,
@@ -125,44 +171,184 @@ pub(crate) struct HeatmapFig {
     pub extra_notes: Vec<Legend>,
 }
 
+impl HeatmapFig {
+    /// A figure of one panel of `cells`, with axis kinds chosen from the values.
+    pub(crate) fn single(
+        title: String,
+        subtitle: String,
+        xs: Vec<f64>,
+        ys: Vec<f64>,
+        cells: Vec<Cell>,
+        scale: Scale,
+    ) -> Self {
+        HeatmapFig {
+            title,
+            subtitle,
+            xlabel: String::new(),
+            ylabel: String::new(),
+            axes: (axis_kind(&xs), axis_kind(&ys)),
+            xs,
+            ys,
+            panels: vec![MapPanel { title: String::new(), cells }],
+            cols: 1,
+            scale,
+            bar_label: String::new(),
+            inconclusive_label: String::new(),
+            off_label: String::new(),
+            legend_heading: String::new(),
+            extra_notes: Vec::new(),
+        }
+    }
+
+    fn rows(&self) -> usize {
+        self.panels.len().div_ceil(self.cols.max(1)).max(1)
+    }
+}
+
+/// What the cells of the panels hold, for the notes of the legend column.
+#[derive(Default)]
+struct Present {
+    failed: bool,
+    stippled: bool,
+    off: bool,
+    missing: bool,
+    flagged: bool,
+}
+
 impl Figure for HeatmapFig {
+    fn size(&self) -> (u32, u32) {
+        grid_size(self.panels.len(), self.cols)
+    }
+
+    fn caption(&self) -> String {
+        style::caption(&self.title, &self.subtitle)
+    }
+
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DResult {
         let body = titled(root, &self.title, &self.subtitle)?;
         let (w, _) = body.dim_in_pixel();
         let (main, side) = body.split_horizontally(w - LEGEND_W);
-        // Few values: equal-width cells labelled with the values (the paper's sweeps are
-        // often geometric, e.g. 10, 20, 40, 80 µm); many values: true coordinates.
+        let cols = self.cols.max(1);
+        let areas = main.split_evenly((self.rows(), cols));
+        let mut present = Present::default();
+        for (panel, area) in self.panels.iter().zip(&areas) {
+            let area = if self.panels.len() > 1 || !panel.title.is_empty() {
+                let (_, ah) = area.dim_in_pixel();
+                let f = style::fit_font(area, &panel.title, PANEL_TITLE_PX, area.dim_in_pixel().0.saturating_sub(20));
+                area.draw_text(
+                    &panel.title,
+                    &f.pos(text_anchor::Pos::new(text_anchor::HPos::Center, text_anchor::VPos::Top)),
+                    (area.dim_in_pixel().0 as i32 / 2, 4),
+                )?;
+                let (_, rest) = area.split_vertically((PANEL_TITLE_PX as u32 + 8).min(ah / 3));
+                rest
+            } else {
+                area.clone()
+            };
+            self.draw_panel(root, &area, &panel.cells, &mut present)?;
+        }
+
+        // Right column: colour bar or category legend, then the notes.
+        let mut notes = Vec::new();
+        if present.failed {
+            notes.push(Legend::Hatch("run failed (nan/diverged)".into()));
+        }
+        if present.stippled {
+            notes.push(Legend::Stipple(self.inconclusive_label.clone()));
+        }
+        if present.off {
+            notes.push(Legend::Blank(self.off_label.clone()));
+        }
+        if present.missing {
+            notes.push(Legend::Empty("no data".into()));
+        }
+        if present.flagged {
+            notes.push(Legend::Marker(style::Marker::Cross, BLACK, "validity range exceeded".into()));
+        }
+        notes.extend(self.extra_notes.iter().cloned());
+        match &self.scale {
+            Scale::Categorical(cats) => {
+                let heading = if self.legend_heading.is_empty() { "motion type" } else { &self.legend_heading };
+                let mut entries = vec![Legend::Heading(heading.into())];
+                let used: std::collections::BTreeSet<usize> = self
+                    .panels
+                    .iter()
+                    .flat_map(|p| p.cells.iter())
+                    .filter_map(|c| match c {
+                        Cell::Cat(i, _) => Some(*i),
+                        _ => None,
+                    })
+                    .collect();
+                for i in used {
+                    if let Some(c) = cats.get(i) {
+                        entries.push(Legend::Swatch(c.1, c.0.clone()));
+                    }
+                }
+                entries.extend(notes);
+                draw_legend(&side, &entries, 20)?;
+            }
+            scale => {
+                let (_, sh) = side.dim_in_pixel();
+                let notes_h = if notes.is_empty() { 0 } else { 27 * notes.len() as u32 + 30 };
+                let (bar_area, notes_area) = side.split_vertically(sh.saturating_sub(notes_h).max(sh / 3));
+                draw_colorbar(&bar_area, scale, &self.bar_label)?;
+                if !notes.is_empty() {
+                    draw_legend(&notes_area, &notes, 10)?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl HeatmapFig {
+    /// Draws one panel's cells into `area`; hatching, stipples and crosses in pixel space
+    /// on `root`.
+    fn draw_panel<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        area: &DrawingArea<DB, Shift>,
+        cells: &[Cell],
+        present: &mut Present,
+    ) -> DResult {
         let index = |v: &[f64]| (0..v.len()).map(|i| i as f64).collect::<Vec<f64>>();
-        let xc = if self.centre_ticks.0 { index(&self.xs) } else { self.xs.clone() };
-        let yc = if self.centre_ticks.1 { index(&self.ys) } else { self.ys.clone() };
+        let xc = if self.axes.0 == AxisKind::Categorical { index(&self.xs) } else { self.xs.clone() };
+        let yc = if self.axes.1 == AxisKind::Categorical { index(&self.ys) } else { self.ys.clone() };
+        let ticks = (self.axes.0 != AxisKind::Continuous, self.axes.1 != AxisKind::Continuous);
         let xe = edges(&xc);
         let ye = edges(&yc);
         let nx = self.xs.len();
-        let mut chart = ChartBuilder::on(&main)
-            .margin(12)
-            .margin_right(20)
-            .x_label_area_size(70)
-            .y_label_area_size(105)
+        let small = self.panels.len() > 1;
+        let mut chart = ChartBuilder::on(area)
+            .margin(if small { 6 } else { 12 })
+            .margin_right(if small { 12 } else { 20 })
+            .x_label_area_size(if small { 58 } else { 70 })
+            .y_label_area_size(if small { 90 } else { 105 })
             .build_cartesian_2d(xe[0]..xe[nx], ye[0]..ye[self.ys.len()])?;
         let fmt = |v: &f64| fmt_num(*v);
         let mut mesh = chart.configure_mesh();
+        let (xlabel, ylabel) = (axis_label(&self.xlabel, self.axes.0), axis_label(&self.ylabel, self.axes.1));
         mesh.disable_mesh()
-            .x_desc(self.xlabel.as_str())
-            .y_desc(self.ylabel.as_str())
+            .x_desc(xlabel.as_str())
+            .y_desc(ylabel.as_str())
             .label_style(font(LABEL_PX))
-            .axis_desc_style(font(DESC_PX))
+            .axis_desc_style(font(if small { LABEL_PX } else { DESC_PX }))
             .x_label_formatter(&fmt)
-            .y_label_formatter(&fmt);
-        if self.centre_ticks.0 {
-            mesh.x_labels(0);
-        } else {
-            mesh.x_labels(10);
-        }
-        if self.centre_ticks.1 {
-            mesh.y_labels(0);
-        } else {
-            mesh.y_labels(10);
-        }
+            .y_label_formatter(&fmt)
+            .x_labels(if ticks.0 {
+                0
+            } else if small {
+                6
+            } else {
+                10
+            })
+            .y_labels(if ticks.1 {
+                0
+            } else if small {
+                6
+            } else {
+                10
+            });
         mesh.draw()?;
 
         let mut flagged = Vec::new();
@@ -171,7 +357,7 @@ impl Figure for HeatmapFig {
         let mut off = Vec::new();
         let mut stippled = Vec::new();
         let mut rects = Vec::new();
-        for (k, cell) in self.cells.iter().enumerate() {
+        for (k, cell) in cells.iter().enumerate() {
             let (ix, iy) = (k % nx, k / nx);
             let r = [(xe[ix], ye[iy]), (xe[ix + 1], ye[iy + 1])];
             match *cell {
@@ -201,7 +387,6 @@ impl Figure for HeatmapFig {
             }
         }
         chart.draw_series(rects)?;
-        // Hatching and flags in pixel space, on the root (absolute coordinates).
         let base = root.get_base_pixel();
         let px = |p: (f64, f64)| {
             let (x, y) = chart.backend_coord(&p);
@@ -236,20 +421,23 @@ impl Figure for HeatmapFig {
             root.draw(&Cross::new(c, s, WHITE.stroke_width(5)))?;
             root.draw(&Cross::new(c, s, BLACK.stroke_width(2)))?;
         }
-        // Custom centre ticks.
+        // A tick at each value (few values), labelled with the value.
         let tick = font(LABEL_PX);
-        if self.centre_ticks.0 {
-            for (&x, &label) in xc.iter().zip(&self.xs) {
+        if ticks.0 {
+            let every = if small { nx.div_ceil(6) } else { 1 };
+            for (i, (&x, &label)) in xc.iter().zip(&self.xs).enumerate() {
                 let (cx, cy) = px((x, ye[0]));
                 root.draw(&PathElement::new(vec![(cx, cy), (cx, cy + 6)], BLACK))?;
-                root.draw_text(
-                    &fmt_num(label),
-                    &tick.clone().pos(text_anchor::Pos::new(text_anchor::HPos::Center, text_anchor::VPos::Top)),
-                    (cx, cy + 9),
-                )?;
+                if i % every == 0 {
+                    root.draw_text(
+                        &fmt_num(label),
+                        &tick.clone().pos(text_anchor::Pos::new(text_anchor::HPos::Center, text_anchor::VPos::Top)),
+                        (cx, cy + 9),
+                    )?;
+                }
             }
         }
-        if self.centre_ticks.1 {
+        if ticks.1 {
             for (&y, &label) in yc.iter().zip(&self.ys) {
                 let (cx, cy) = px((xe[0], y));
                 root.draw(&PathElement::new(vec![(cx - 6, cy), (cx, cy)], BLACK))?;
@@ -260,53 +448,11 @@ impl Figure for HeatmapFig {
                 )?;
             }
         }
-
-        // Right column: colour bar or category legend, then the notes.
-        let mut notes = Vec::new();
-        if !failed.is_empty() {
-            notes.push(Legend::Hatch("run failed (nan/diverged)".into()));
-        }
-        if !stippled.is_empty() {
-            notes.push(Legend::Stipple(self.inconclusive_label.clone()));
-        }
-        if !off.is_empty() {
-            notes.push(Legend::Blank(self.off_label.clone()));
-        }
-        if !missing.is_empty() {
-            notes.push(Legend::Empty("no data".into()));
-        }
-        if !flagged.is_empty() {
-            notes.push(Legend::Marker(style::Marker::Cross, BLACK, "validity range exceeded".into()));
-        }
-        notes.extend(self.extra_notes.iter().cloned());
-        match &self.scale {
-            Scale::Categorical(cats) => {
-                let heading = if self.legend_heading.is_empty() { "motion type" } else { &self.legend_heading };
-                let mut entries = vec![Legend::Heading(heading.into())];
-                let used: std::collections::BTreeSet<usize> = self
-                    .cells
-                    .iter()
-                    .filter_map(|c| match c {
-                        Cell::Cat(i, _) => Some(*i),
-                        _ => None,
-                    })
-                    .collect();
-                for i in used {
-                    entries.push(Legend::Swatch(cats[i].1, cats[i].0.clone()));
-                }
-                entries.extend(notes);
-                draw_legend(&side, &entries, 20)?;
-            }
-            scale => {
-                let (_, sh) = side.dim_in_pixel();
-                let notes_h = if notes.is_empty() { 0 } else { 27 * notes.len() as u32 + 30 };
-                let (bar_area, notes_area) = side.split_vertically(sh - notes_h);
-                draw_colorbar(&bar_area, scale, &self.bar_label)?;
-                if !notes.is_empty() {
-                    draw_legend(&notes_area, &notes, 10)?;
-                }
-            }
-        }
+        present.failed |= !failed.is_empty();
+        present.stippled |= !stippled.is_empty();
+        present.off |= !off.is_empty();
+        present.missing |= !missing.is_empty();
+        present.flagged |= !flagged.is_empty();
         Ok(())
     }
 }
@@ -388,263 +534,6 @@ pub(crate) fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
     best
 }
 
-/// The text of the parameters held fixed when showing axes `shown`.
-fn fixed_subtitle(values: &[Vec<f64>; 4], shown: &[Axis]) -> String {
-    let mut parts = Vec::new();
-    for a in Axis::all() {
-        if shown.contains(&a) || values[a.0].is_empty() {
-            continue;
-        }
-        let n = values[a.0].len();
-        if n > 1 {
-            parts.push(format!("{} (first of {n} values)", fixed_text(a, values[a.0][0])));
-        } else {
-            parts.push(fixed_text(a, values[a.0][0]));
-        }
-    }
-    if parts.is_empty() {
-        String::new()
-    } else {
-        format!("fixed: {}", parts.join(", "))
-    }
-}
-
-/// Rows with `law`, `dir` and every axis outside `shown` at its first value.
-fn slice<'a>(rows: &'a [PointRow], values: &[Vec<f64>; 4], shown: &[Axis], law: &str, dir: &str) -> Vec<&'a PointRow> {
-    rows.iter()
-        .filter(|r| r.law == law && r.direction == dir)
-        .filter(|r| {
-            Axis::all().into_iter().filter(|a| !shown.contains(a)).all(|a| data::same(r.p[a.0], values[a.0][0]))
-        })
-        .collect()
-}
-
-/// Places rows on the (a, b) grid; the first row of a cell wins.
-fn grid<'a>(rows: &[&'a PointRow], values: &[Vec<f64>; 4], a: Axis, b: Axis) -> Vec<Option<&'a PointRow>> {
-    let (nx, ny) = (values[a.0].len(), values[b.0].len());
-    let mut g = vec![None; nx * ny];
-    for r in rows {
-        if let (Some(ix), Some(iy)) = (index_of(&values[a.0], r.p[a.0]), index_of(&values[b.0], r.p[b.0])) {
-            let k = iy * nx + ix;
-            if g[k].is_none() {
-                g[k] = Some(*r);
-            }
-        }
-    }
-    g
-}
-
-fn amp_cell(r: Option<&PointRow>, c: Coord) -> Cell {
-    match r {
-        None => Cell::Missing,
-        Some(r) if !r.ok => Cell::Failed,
-        Some(r) => match r.amp(c) {
-            Some(v) => Cell::Value(v, r.validity_exceeded),
-            None => Cell::Failed,
-        },
-    }
-}
-
-fn pairs(sw: &[Axis]) -> Vec<(Axis, Axis)> {
-    let mut v = Vec::new();
-    for i in 0..sw.len() {
-        for j in i + 1..sw.len() {
-            v.push((sw[i], sw[j]));
-        }
-    }
-    v
-}
-
-pub(crate) fn few(v: &[f64]) -> bool {
-    v.len() <= 12
-}
-
-fn dirs_of(rows: &[PointRow], law: &str) -> Vec<&'static str> {
-    DIRECTIONS.iter().copied().filter(|d| rows.iter().any(|r| r.law == law && r.direction == *d)).collect()
-}
-
-pub(crate) fn amplitude_maps(
-    rows: &[PointRow],
-    out: &Path,
-    opts: &PlotOptions,
-    written: &mut Vec<PathBuf>,
-) -> Result<(), PlotError> {
-    let Some(Grid { values, swept: sw }) = swept_grid(rows.iter().map(|r| r.p), Needs::TwoAxes) else { return Ok(()) };
-    let laws = sorted_laws(rows.iter().map(|r| r.law.as_str()));
-    for (a, b) in pairs(&sw) {
-        let subtitle = fixed_subtitle(&values, &[a, b]);
-        let pair_key = format!("{}-{}", a.info().key, b.info().key);
-        for law in &laws {
-            for dir in dirs_of(rows, law) {
-                let sel = slice(rows, &values, &[a, b], law, dir);
-                if sel.is_empty() {
-                    continue;
-                }
-                let g = grid(&sel, &values, a, b);
-                for c in Coord::both() {
-                    let cells: Vec<Cell> = g.iter().map(|r| amp_cell(*r, c)).collect();
-                    let vals = cells.iter().filter_map(|c| match c {
-                        Cell::Value(v, _) => Some(*v),
-                        _ => None,
-                    });
-                    let fig = HeatmapFig {
-                        title: format!(
-                            "{} half peak-to-peak amplitude — {} law, {}",
-                            capitalise(c.words()),
-                            law_name(law),
-                            direction_words(dir)
-                        ),
-                        subtitle: subtitle.clone(),
-                        xlabel: a.info().label.into(),
-                        ylabel: b.info().label.into(),
-                        xs: values[a.0].clone(),
-                        ys: values[b.0].clone(),
-                        scale: Scale::continuous(vals, opts.log_color),
-                        cells,
-                        bar_label: format!(
-                            "{} half peak-to-peak [µm]{}",
-                            c.key(),
-                            if opts.log_color { " (log)" } else { "" }
-                        ),
-                        centre_ticks: (few(&values[a.0]), few(&values[b.0])),
-                        inconclusive_label: String::new(),
-                        off_label: String::new(),
-                        legend_heading: String::new(),
-                        extra_notes: Vec::new(),
-                    };
-                    let stem = format!("amplitude_{law}_{dir}_{}_{pair_key}", c.key());
-                    style::render(&fig, out, &stem, opts, written)?;
-                }
-            }
-        }
-        // Hertz − cubic difference.
-        if laws.iter().any(|l| l == "hertz") && laws.iter().any(|l| l == "cubic") {
-            for dir in DIRECTIONS {
-                let h = slice(rows, &values, &[a, b], "hertz", dir);
-                let cu = slice(rows, &values, &[a, b], "cubic", dir);
-                if h.is_empty() || cu.is_empty() {
-                    continue;
-                }
-                let (gh, gc) = (grid(&h, &values, a, b), grid(&cu, &values, a, b));
-                for c in Coord::both() {
-                    let cells: Vec<Cell> = gh
-                        .iter()
-                        .zip(&gc)
-                        .map(|(rh, rc)| match (amp_cell(*rh, c), amp_cell(*rc, c)) {
-                            (Cell::Value(x, f1), Cell::Value(y, f2)) => Cell::Value(x - y, f1 || f2),
-                            (Cell::Missing, _) | (_, Cell::Missing) => Cell::Missing,
-                            _ => Cell::Failed,
-                        })
-                        .collect();
-                    let absmax = cells
-                        .iter()
-                        .filter_map(|c| match c {
-                            Cell::Value(v, _) => Some(v.abs()),
-                            _ => None,
-                        })
-                        .fold(0.0, f64::max);
-                    let absmax = if absmax > 0.0 { absmax } else { 1e-3 };
-                    let fig = HeatmapFig {
-                        title: format!(
-                            "Hertz − cubic: {} half peak-to-peak amplitude, {}",
-                            c.words(),
-                            direction_words(dir)
-                        ),
-                        subtitle: subtitle.clone(),
-                        xlabel: a.info().label.into(),
-                        ylabel: b.info().label.into(),
-                        xs: values[a.0].clone(),
-                        ys: values[b.0].clone(),
-                        cells,
-                        scale: Scale::Diverging { absmax },
-                        bar_label: format!("Hertz − cubic, {} half p-p [µm]", c.key()),
-                        centre_ticks: (few(&values[a.0]), few(&values[b.0])),
-                        inconclusive_label: String::new(),
-                        off_label: String::new(),
-                        legend_heading: String::new(),
-                        extra_notes: Vec::new(),
-                    };
-                    let stem = format!("amplitude-diff_hertz-cubic_{dir}_{}_{pair_key}", c.key());
-                    style::render(&fig, out, &stem, opts, written)?;
-                }
-            }
-        }
-    }
-    Ok(())
-}
-
-pub(crate) fn motion_maps(
-    rows: &[PointRow],
-    out: &Path,
-    opts: &PlotOptions,
-    written: &mut Vec<PathBuf>,
-) -> Result<(), PlotError> {
-    let Some(Grid { values, swept: sw }) = swept_grid(rows.iter().map(|r| r.p), Needs::TwoAxes) else { return Ok(()) };
-    // Categories in a fixed order, same colours in every figure.
-    let mut names: Vec<String> = rows.iter().filter(|r| r.ok).map(|r| r.motion.clone()).collect();
-    names.sort_by_key(|m| motion_rank(m));
-    names.dedup();
-    let cats: Vec<(String, RGBColor)> = names.iter().map(|m| (m.clone(), motion_color(m))).collect();
-    let idx: HashMap<&str, usize> = names.iter().enumerate().map(|(i, m)| (m.as_str(), i)).collect();
-    let laws = sorted_laws(rows.iter().map(|r| r.law.as_str()));
-    for (a, b) in pairs(&sw) {
-        let subtitle = fixed_subtitle(&values, &[a, b]);
-        for law in &laws {
-            for dir in dirs_of(rows, law) {
-                let sel = slice(rows, &values, &[a, b], law, dir);
-                if sel.is_empty() {
-                    continue;
-                }
-                let cells = grid(&sel, &values, a, b)
-                    .iter()
-                    .map(|r| match r {
-                        None => Cell::Missing,
-                        Some(r) if !r.ok => Cell::Failed,
-                        Some(r) => Cell::Cat(idx[r.motion.as_str()], r.validity_exceeded),
-                    })
-                    .collect();
-                let fig = HeatmapFig {
-                    title: format!("Motion type — {} law, {}", law_name(law), direction_words(dir)),
-                    subtitle: subtitle.clone(),
-                    xlabel: a.info().label.into(),
-                    ylabel: b.info().label.into(),
-                    xs: values[a.0].clone(),
-                    ys: values[b.0].clone(),
-                    cells,
-                    scale: Scale::Categorical(cats.clone()),
-                    bar_label: String::new(),
-                    centre_ticks: (few(&values[a.0]), few(&values[b.0])),
-                    inconclusive_label: String::new(),
-                    off_label: String::new(),
-                    legend_heading: String::new(),
-                    extra_notes: Vec::new(),
-                };
-                let stem = format!("motion_{law}_{dir}_{}-{}", a.info().key, b.info().key);
-                style::render(&fig, out, &stem, opts, written)?;
-            }
-        }
-    }
-    Ok(())
-}
-
-/// Legend text of stippled λ1 cells.
-pub(crate) const LYAP_INCONCLUSIVE: &str = "|λ1| ≤ its std. error";
-/// Legend text of λ1 cells of successful runs without an exponent.
-pub(crate) const LYAP_OFF: &str = "λ1 not computed";
-
-/// The λ1 cell of a grid position.
-pub(crate) fn lyap_cell(r: Option<&PointRow>) -> Cell {
-    match r {
-        None => Cell::Missing,
-        Some(r) if !r.ok => Cell::Failed,
-        Some(r) => match (r.lyap1, r.lyap1_stderr) {
-            (None, _) => Cell::Off,
-            (Some(v), Some(e)) if v.abs() <= e => Cell::Inconclusive(v, r.validity_exceeded),
-            (Some(v), _) => Cell::Value(v, r.validity_exceeded),
-        },
-    }
-}
-
 /// Colour-scale note for a robust diverging limit that some values exceed.
 pub(crate) fn saturation_note(absmax: f64, vals: impl Iterator<Item = f64>, noun: &str, unit: &str) -> Option<Legend> {
     let over = vals.filter(|v| v.abs() > absmax * (1.0 + 1e-9)).count();
@@ -652,156 +541,4 @@ pub(crate) fn saturation_note(absmax: f64, vals: impl Iterator<Item = f64>, noun
         let noun = if over == 1 { noun.to_string() } else { format!("{noun}s") };
         Legend::Note(format!("{over} {noun} beyond ±{} {unit} (end colours)", fmt_num(absmax)))
     })
-}
-
-/// Maps of the largest Lyapunov exponent λ1 (`lyap1_LAW_DIR_A-B`): nothing when no row
-/// has one (older files, or exponents off).
-pub(crate) fn lyap_maps(
-    rows: &[PointRow],
-    out: &Path,
-    opts: &PlotOptions,
-    written: &mut Vec<PathBuf>,
-) -> Result<(), PlotError> {
-    if rows.iter().all(|r| r.lyap1.is_none()) {
-        return Ok(());
-    }
-    let Some(Grid { values, swept: sw }) = swept_grid(rows.iter().map(|r| r.p), Needs::TwoAxes) else { return Ok(()) };
-    let laws = sorted_laws(rows.iter().map(|r| r.law.as_str()));
-    for (a, b) in pairs(&sw) {
-        let subtitle = fixed_subtitle(&values, &[a, b]);
-        for law in &laws {
-            for dir in dirs_of(rows, law) {
-                let sel = slice(rows, &values, &[a, b], law, dir);
-                let cells: Vec<Cell> = grid(&sel, &values, a, b).iter().map(|r| lyap_cell(*r)).collect();
-                let vals: Vec<f64> = cells
-                    .iter()
-                    .filter_map(|c| match c {
-                        Cell::Value(v, _) | Cell::Inconclusive(v, _) => Some(*v),
-                        _ => None,
-                    })
-                    .collect();
-                if vals.is_empty() {
-                    continue; // this law and direction ran without exponents
-                }
-                let absmax = robust_absmax(vals.iter().copied());
-                let fig = HeatmapFig {
-                    title: format!("Largest Lyapunov exponent λ1 — {} law, {}", law_name(law), direction_words(dir)),
-                    subtitle: subtitle.clone(),
-                    xlabel: a.info().label.into(),
-                    ylabel: b.info().label.into(),
-                    xs: values[a.0].clone(),
-                    ys: values[b.0].clone(),
-                    cells,
-                    scale: Scale::Diverging { absmax },
-                    bar_label: "largest Lyapunov exponent λ1 [1/s]".into(),
-                    centre_ticks: (few(&values[a.0]), few(&values[b.0])),
-                    inconclusive_label: LYAP_INCONCLUSIVE.into(),
-                    off_label: LYAP_OFF.into(),
-                    legend_heading: String::new(),
-                    extra_notes: saturation_note(absmax, vals.iter().copied(), "cell", "1/s").into_iter().collect(),
-                };
-                let stem = format!("lyap1_{law}_{dir}_{}-{}", a.info().key, b.info().key);
-                style::render(&fig, out, &stem, opts, written)?;
-            }
-        }
-    }
-    Ok(())
-}
-
-/// Number of order bins of the spectral cascade.
-const ORDER_BINS: usize = 160;
-
-pub(crate) fn spectrum_maps(
-    points: &[PointRow],
-    spectra: &[SpectrumRow],
-    out: &Path,
-    opts: &PlotOptions,
-    written: &mut Vec<PathBuf>,
-) -> Result<(), PlotError> {
-    let Some(Grid { values, .. }) = swept_grid(points.iter().map(|r| r.p), Needs::Speeds) else { return Ok(()) };
-    let subtitle = fixed_subtitle(&values, &[SPEED]);
-    let max_order = opts.max_order.max(1.0);
-    let bw = max_order / ORDER_BINS as f64;
-    let ys: Vec<f64> = (0..ORDER_BINS).map(|i| (i as f64 + 0.5) * bw).collect();
-    let laws = sorted_laws(points.iter().map(|r| r.law.as_str()));
-    for law in &laws {
-        for dir in dirs_of(points, law) {
-            let sel = slice(points, &values, &[SPEED], law, dir);
-            if sel.is_empty() {
-                continue;
-            }
-            let speeds = &values[SPEED.0];
-            let nx = speeds.len();
-            // point_id -> (column, failed)
-            let col: HashMap<&str, (usize, bool)> = sel
-                .iter()
-                .filter_map(|r| index_of(speeds, r.p[SPEED.0]).map(|i| (r.point_id.as_str(), (i, !r.ok))))
-                .collect();
-            for c in Coord::both() {
-                let mut best: BTreeMap<usize, f64> = BTreeMap::new();
-                let mut have_col = vec![false; nx];
-                for s in spectra.iter().filter(|s| s.law == *law && s.direction == dir && s.coord == c) {
-                    let Some(&(ix, _)) = col.get(s.point_id.as_str()) else {
-                        continue;
-                    };
-                    if s.order <= 0.0 || s.order >= max_order {
-                        continue;
-                    }
-                    let iy = ((s.order / bw) as usize).min(ORDER_BINS - 1);
-                    let e = best.entry(iy * nx + ix).or_insert(0.0);
-                    *e = e.max(s.amplitude);
-                    have_col[ix] = true;
-                }
-                if best.is_empty() {
-                    continue;
-                }
-                let maxv = best.values().fold(0.0f64, |a, b| a.max(*b));
-                let floor = (maxv * 1e-3).max(1e-12);
-                let failed_cols: Vec<bool> = (0..nx).map(|ix| col.values().any(|&(i, f)| i == ix && f)).collect();
-                let cells: Vec<Cell> = (0..nx * ORDER_BINS)
-                    .map(|k| {
-                        let ix = k % nx;
-                        match best.get(&k) {
-                            Some(v) => Cell::Value(v.max(floor), false),
-                            None if failed_cols[ix] && !have_col[ix] => Cell::Failed,
-                            None if have_col[ix] => Cell::Value(floor, false),
-                            None => Cell::Missing,
-                        }
-                    })
-                    .collect();
-                let fig = HeatmapFig {
-                    title: format!(
-                        "Spectral cascade of {} — {} law, {}",
-                        c.words(),
-                        law_name(law),
-                        direction_words(dir)
-                    ),
-                    subtitle: subtitle.clone(),
-                    xlabel: SPEED.info().label.into(),
-                    ylabel: "frequency / shaft speed [order]".into(),
-                    xs: speeds.clone(),
-                    ys: ys.clone(),
-                    cells,
-                    scale: Scale::Log { min: floor, max: maxv.max(floor * 10.0) },
-                    bar_label: format!("{} spectral amplitude [µm] (log)", c.key()),
-                    centre_ticks: (few(speeds), false),
-                    inconclusive_label: String::new(),
-                    off_label: String::new(),
-                    legend_heading: String::new(),
-                    extra_notes: Vec::new(),
-                };
-                let stem = format!("spectrum-map_{law}_{dir}_{}", c.key());
-                style::render(&fig, out, &stem, opts, written)?;
-            }
-        }
-    }
-    Ok(())
-}
-
-fn capitalise(s: &str) -> String {
-    let mut c = s.chars();
-    match c.next() {
-        Some(f) => f.to_uppercase().collect::<String>() + c.as_str(),
-        None => String::new(),
-    }
 }

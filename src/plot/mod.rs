@@ -10,72 +10,86 @@
 //! * [`plot_points`], [`plot_poincare`], [`plot_spectra`], [`plot_trace`], [`plot_static`]
 //!   do one input file each (the binary calls them at the end of each command).
 //!
-//! # Figures (file names are stable: they depend only on the data, never on time or order)
-//! Sizes: single-panel figures are [`FIGURE_SIZE`] (1200 × 800 px); the two-panel ones
-//! (the trace figures, x above y, and the stiffness figure) are [`TALL_FIGURE_SIZE`]
-//! (1200 × 1000 px). The SVG has
-//! the same size in px. `LAW` ∈ {hertz, cubic, power}, `DIR` ∈ {none, up, down} (none =
-//! independent mode, up/down = continuation run-up/run-down), `C` ∈ {x, y}, `A`, `B` are
-//! axis keys (`speed`, `clearance`, `eccentricity`, `mass`; A is the earlier one in that
-//! order and goes on the horizontal axis). Axes not shown are fixed at their *smallest*
-//! value ("first value"), which every title states.
+//! # Slices and small multiples
+//! Every family draws one figure per slice (file names are stable: they depend only on the
+//! data and the selection, never on time or order). [`PlotOptions::selection`]
+//! (`plot --fix AXIS=VALUE --facet AXIS --amplitude-scale`, or `[output.figures]` of the spec)
+//! chooses the slice: axes named in `fix` are held at that value (which must be one of the
+//! axis's values); the `facet` axis is drawn as small multiples, one panel per value; maps
+//! show the first two remaining swept axes (in the order speed, clearance, eccentricity,
+//! mass; the earlier one horizontal), speed figures show speed; without a `facet`, the next
+//! remaining swept axis (2 to [`crate::spec::MAX_FACETS`] values) becomes the facet; any axis
+//! still left is pinned at its *first* value. Every subtitle states what is fixed, and the
+//! file name ends in `_by-FACET` and `_AXIS-VALUE` for each axis the user fixed
+//! (`SUFFIX` below; decimal point written `p`). Panels of one figure share one colour scale
+//! or one y range. Axes `A`, `B` are axis keys (`speed`, `clearance`, `eccentricity`,
+//! `mass`), `C` ∈ {x, y}. Single-panel figures are [`FIGURE_SIZE`] (1200 × 800 px); small
+//! multiples 560 × 400 px per panel plus the title and the 270 px legend column; the two-panel
+//! trace and stiffness figures [`TALL_FIGURE_SIZE`] (1200 × 1000 px). The SVG has the same
+//! size in px.
 //!
-//! From `points.csv` (swept axes = those with more than one distinct value):
-//! * `amplitude_LAW_DIR_C_A-B.png`: heatmap of the C half peak-to-peak amplitude over
-//!   axes A × B (when ≥ 2 axes are swept), viridis colour bar in µm (log colour with
-//!   [`PlotOptions::log_color`]). Hatched grey cells: status nan/diverged; white: no row;
-//!   small black cross: the deformation left the law's validity range.
-//! * `amplitude-diff_hertz-cubic_DIR_C_A-B.png`: Hertz − cubic of the same quantity,
-//!   diverging blue–white–red colour bar symmetric about 0 µm (on diverging maps empty
-//!   cells are outlined grey, so that "no row" does not read as 0).
-//! * `motion_LAW_DIR_A-B.png`: motion-type map (P1…P8, torus, torus/P2…P8, chaotic,
+//! Amplitude axes and colour scales are log when the values span more than
+//! [`crate::spec::AUTO_LOG_SPAN`]× (`amplitude_scale = "auto"`), or always `linear` / `log`.
+//! Map axes with few evenly spaced values are drawn at their coordinates with a tick per
+//! value; few unevenly spaced ones (10, 20, 40 µm) as equal bands, the label saying
+//! "categorical, not to scale"; many values at their coordinates. Cells end at the midpoints.
+//!
+//! From `points.csv` (panels: law × direction, one row per facet value):
+//! * `amplitude_C_A-B[SUFFIX].png`: heatmap of the C half peak-to-peak amplitude, viridis
+//!   colour bar in µm. Hatched grey cells: status nan/diverged; white: no row; small black
+//!   cross: the deformation left the law's validity range.
+//! * `amplitude-reldiff_C_A-B[SUFFIX].png`: (Hertz − cubic) / Hertz of the same amplitude in %,
+//!   one panel per direction; diverging blue–white–red colour bar symmetric about 0, limits the
+//!   98th percentile of |difference| (cells beyond take the end colours and are counted in a
+//!   note); empty cells outlined grey; a zero Hertz amplitude blank with a dash.
+//! * `motion_A-B[SUFFIX].png`: motion-type map (P1…P8, torus, torus/P2…P8, chaotic,
 //!   unsettled, undetermined) with fixed categorical colours (the same in every figure;
 //!   unsettled mid grey, undetermined light grey) and a legend of the classes present;
 //!   failed runs (`status` nan/diverged, `motion` = `failed`) hatched. The class is read
 //!   from `motion` alone (`subharmonic_order` is not needed).
-//! * `lyap1_LAW_DIR_A-B.png`: largest Lyapunov exponent λ1 (`lyap1_per_s`) over A × B
-//!   (when ≥ 2 axes are swept), diverging colour bar in 1/s (blue < 0 < red) with
-//!   symmetric limits: the 98th percentile of the figure's |λ1| (cells beyond it take the
-//!   end colours and are counted in a note). Dot-stippled cells: |λ1| ≤ its standard
-//!   error (`lyap1_stderr_per_s`), sign inconclusive. White outlined cells with a dash:
-//!   run ok but λ1 not computed (empty). Failed runs hatched, validity crosses as above.
-//!   Only where some row has λ1: files without the column (older runs) or with it all
-//!   empty (`lyapunov = "off"`) get no λ1 maps, nor does a law/direction without any λ1.
-//! * `freq-amp_C_by-G.png`: frequency–amplitude curves (paper Figs. 9–11): C amplitude
-//!   against speed, one colour per value of the swept axis G, run-up solid, run-down
-//!   dashed, independent mode solid (dotted when drawn beside continuation runs); laws
-//!   told apart by marker (Hertz ●, cubic ▲, power ■); curves break at failed runs and
-//!   missing speeds; black × = validity range exceeded. When speed is the only swept
-//!   axis the file is `freq-amp_C.png` (then colour = law).
+//! * `lyap1_A-B[SUFFIX].png`: largest Lyapunov exponent λ1 (`lyap1_per_s`), diverging colour
+//!   bar in 1/s (blue < 0 < red), symmetric limits at the 98th percentile of |λ1| (beyond:
+//!   end colours, counted in a note). Dot-stippled cells: |λ1| ≤ its standard error
+//!   (`lyap1_stderr_per_s`), sign inconclusive. White outlined cells with a dash: run ok but
+//!   λ1 not computed. Only where some row has λ1 (files without the column or with it all
+//!   empty get no λ1 map; a law/direction without any λ1 gets no panel).
+//! * `freq-amp_C[SUFFIX].png`: frequency–amplitude curves (paper Figs. 9–11): C amplitude
+//!   against speed, one panel per facet value on one y range; Hertz solid, cubic dashed,
+//!   power dotted; colour = sweep direction (run-up blue, run-down vermilion, independent
+//!   black) when there are several, else the law's colour; curves break at failed runs and
+//!   missing speeds; black × = validity range exceeded; with `jumps.csv` beside it, each
+//!   jump an arrow from the point before to the point after and the hysteresis band shaded
+//!   (several bands: strips along the top in the law's colour).
 //!
 //! From `poincare.csv` (when more than one speed is present):
-//! * `bifurcation_LAW_C[_K1-V1_K2-V2…].png`: stroboscopic C against speed; run-up blue
-//!   rings, run-down vermilion dots drawn on top (coinciding branches show both),
-//!   independent mode black dots. When `points.csv` beside it has λ1 for the points
-//!   (joined on `point_id`, `law`, `direction`), every sample is instead a disc with a
-//!   dark outline, coloured by its point's λ1 (the λ1 maps' diverging map, limits the
-//!   98th percentile of |λ1| over the figure's points, colour bar in 1/s); run-up large
-//!   discs, run-down small discs on top, independent small discs; points without λ1
-//!   grey. With no λ1 for any point of a figure it looks as described first. One figure
-//!   per combination of the other
-//!   swept axes (suffix `_clearance-20_mass-500`, decimal point written `p`) when there are
-//!   at most [`PlotOptions::max_groups`] combinations, otherwise only the combination at
-//!   the first (smallest) values, still with its suffix.
+//! * `bifurcation_C[SUFFIX].png`: stroboscopic C against speed, one panel per law and facet
+//!   value; run-up blue rings, run-down vermilion dots of the same size (inside the rings
+//!   where the branches coincide), independent black dots. With a single direction and λ1
+//!   in `points.csv` beside it (joined on `point_id`, `law`, `direction`), every sample is
+//!   instead a disc coloured by its point's λ1 (diverging map, limits the 98th percentile of
+//!   |λ1|, colour bar in 1/s; points without λ1 grey).
+//! * `poincare-xy.png`: x–y Poincaré sections (one dot per revolution) of the points in
+//!   [`PlotOptions::points`] (`plot --point ID`), or else of the point whose first law has
+//!   the most distinct samples; one panel per point and law.
 //!
 //! From `spectra.csv` (optional):
-//! * `spectrum-map_LAW_DIR_C.png`: spectral cascade, amplitude (log viridis colour, µm,
+//! * `spectrum-map_C[SUFFIX].png`: spectral cascade, amplitude (log viridis colour, µm,
 //!   floor 10⁻³ of the maximum) over speed × frequency order (160 bins up to
-//!   [`PlotOptions::max_order`], largest amplitude per bin), other axes at their first
-//!   value (only when ≥ 2 speeds; needs `points.csv` beside it for the speeds).
+//!   [`PlotOptions::max_order`], largest amplitude per bin), one panel per law and direction
+//!   (only when ≥ 2 speeds; needs `points.csv` beside it for the speeds).
 //!
-//! From `trace.csv` (one figure pair per speed in the file):
+//! From `trace.csv` (three figures per speed in the file):
 //! * `trace-time_SPEED.png`: x and y time histories over the last
 //!   [`PlotOptions::trace_revolutions`] revolutions, all laws overlaid (paper Figs. 6–8,
 //!   left); `SPEED` is e.g. `300rad_s`.
 //! * `trace-spectrum_SPEED.png`: one-sided amplitude spectra of x and y computed here with
 //!   an FFT over the last whole number of shaft revolutions (rectangular window, mean
 //!   removed, so `A cos(kωt)` shows as `A`; DC excluded), x axis in orders of shaft speed
-//!   up to [`PlotOptions::max_order`].
+//!   up to [`PlotOptions::max_order`], log amplitude axis over four decades below the
+//!   largest peak, dashed marks at 1×, the ball-pass order Nbκ (of the SKF 6312, the trace
+//!   command's bearing) and 2Nbκ, and the subharmonics 1/2, 1/3, 1/4.
+//! * `trace-orbit_SPEED.png`: the x–y orbit over the revolutions shown (Hertz solid, cubic
+//!   dashed) with the position once per revolution (the Poincaré section) as dots.
 //!
 //! From the `static` command:
 //! * `static_force-deformation.png` (from `fig3_force_deformation.csv`): radial force
@@ -87,6 +101,16 @@
 //! Text is drawn with DejaVu Sans embedded in the binary (`assets/fonts/`, licence beside
 //! it), so figures are identical on a machine without system fonts. Every file is written
 //! to a temporary name in the same directory and then renamed.
+//!
+//! # The report page
+//! [`page::write_report`] writes `report.html` beside the tables (`run` and `plot` call it):
+//! run summary, the manifest's key facts and notes, the flagged points, the jumps and
+//! Table 2 tables when present, and every figure of `figures/` with its one-line caption.
+//!
+//! # Modules
+//! Widgets: `heatmap` (cells, colour bars, axes), `panel` (line/scatter charts); figure
+//! families: `maps`, `curves`, `trace`, `statics`, `basins`; `select` the slice
+//! a family draws; `data` and `csvio` the readers; `style` fonts, colours and output.
 
 mod basins;
 mod csvio;
@@ -94,6 +118,10 @@ mod curves;
 mod data;
 mod error;
 mod heatmap;
+mod maps;
+pub mod page;
+mod panel;
+mod select;
 mod statics;
 mod style;
 mod trace;
@@ -103,9 +131,11 @@ mod tests;
 
 use std::path::{Path, PathBuf};
 
+pub use crate::spec::{AmplitudeScale, FigureSelection};
 /// The reader of `points.csv`, shared with [`crate::jumps`].
 pub(crate) use data::load_points;
 pub use error::PlotError;
+pub use style::Drawn;
 
 /// Pixel size of single-panel figures (width, height).
 pub const FIGURE_SIZE: (u32, u32) = (1200, 800);
@@ -120,15 +150,15 @@ pub use crate::format::{
 /// Options shared by all figures.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlotOptions {
-    /// Logarithmic colour scale for amplitude heatmaps and spectral cascades (default false).
-    pub log_color: bool,
+    /// The slices drawn (fixed axes, facet axis) and the amplitude scale (default: every
+    /// swept axis free, facets chosen per figure, log amplitudes when they span > 30×).
+    pub selection: FigureSelection,
+    /// `point_id`s whose x–y Poincaré sections are drawn (empty: the richest section).
+    pub points: Vec<String>,
     /// Also write an SVG beside each PNG (default true).
     pub svg: bool,
     /// Upper end of the order axis of spectra (frequency / shaft speed; default 8).
     pub max_order: f64,
-    /// Most parameter combinations that get their own bifurcation diagram before only
-    /// the first combination is drawn (default 8).
-    pub max_groups: usize,
     /// Revolutions shown in the trace time-history figure, counted back from the end of
     /// the record (default 5; 0 shows the whole record). The spectrum always uses the
     /// whole record.
@@ -137,42 +167,66 @@ pub struct PlotOptions {
 
 impl Default for PlotOptions {
     fn default() -> Self {
-        PlotOptions { log_color: false, svg: true, max_order: 8.0, max_groups: 8, trace_revolutions: 5 }
+        PlotOptions {
+            selection: FigureSelection::default(),
+            points: Vec::new(),
+            svg: true,
+            max_order: 8.0,
+            trace_revolutions: 5,
+        }
     }
 }
 
 /// Writes every figure that the CSV files present in `dir` support into `dir/figures/`.
 ///
 /// Files that are absent are skipped silently; a file that is present but lacks a needed
-/// column, or holds a malformed value, is an error naming the file and the column.
+/// column, or holds a malformed value, is an error naming the file and the column; a
+/// selection the values do not allow is an input error naming the option.
 /// Returns the paths written, in a deterministic order.
 pub fn plot_dir(dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotError> {
+    Ok(draw_dir(dir, opts)?.files)
+}
+
+/// [`plot_dir`], returning the figures with their captions too (for [`page::write_report`]).
+pub fn draw_dir(dir: &Path, opts: &PlotOptions) -> Result<Drawn, PlotError> {
     let out = dir.join(FIGURES_DIR);
-    let mut written = Vec::new();
+    let mut written = Drawn::default();
+    let mut add = |d: Drawn| {
+        written.files.extend(d.files);
+        written.figures.extend(d.figures);
+    };
     let p = dir.join(POINTS_CSV);
     if p.is_file() {
-        written.extend(plot_points(&p, &out, opts)?);
+        add(draw_points(&p, &out, opts)?);
     }
     let p = dir.join(POINCARE_CSV);
     if p.is_file() {
-        written.extend(plot_poincare(&p, &out, opts)?);
+        add(draw_poincare(&p, &out, opts)?);
     }
     let p = dir.join(SPECTRA_CSV);
     if p.is_file() {
-        written.extend(plot_spectra(&p, &out, opts)?);
+        add(draw_spectra(&p, &out, opts)?);
     }
     let p = dir.join(BASINS_CSV);
     if p.is_file() {
-        written.extend(plot_basins(&p, &out, opts)?);
+        let rows = basins::load_basins(&p)?;
+        let mut d = Drawn::default();
+        style::ensure_dir(&out)?;
+        basins::basin_maps(&rows, &out, opts, &mut d)?;
+        add(d);
     }
     let p = dir.join(TRACE_CSV);
     if p.is_file() {
-        written.extend(plot_trace(&p, &out, opts)?);
+        let rows = data::load_trace(&p)?;
+        let mut d = Drawn::default();
+        style::ensure_dir(&out)?;
+        trace::trace_figures(&rows, &out, opts, &mut d)?;
+        add(d);
     }
     let f3 = dir.join(FIG3_CSV);
     let f4 = dir.join(FIG4_CSV);
     if f3.is_file() || f4.is_file() {
-        written.extend(plot_static(
+        add(draw_static(
             Some(f3.as_path()).filter(|p| p.is_file()),
             Some(f4.as_path()).filter(|p| p.is_file()),
             &out,
@@ -185,16 +239,20 @@ pub fn plot_dir(dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotErro
 /// Heatmaps, difference maps, motion-type maps, λ1 maps and frequency–amplitude curves
 /// from a `points.csv` file, written into `out_dir` (created if needed).
 pub fn plot_points(points_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotError> {
+    Ok(draw_points(points_csv, out_dir, opts)?.files)
+}
+
+fn draw_points(points_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Drawn, PlotError> {
     let mut rows = data::load_points(points_csv)?;
     // An ensemble run: the maps and curves show its first initial state.
     if let Some(first) = rows.first().and_then(|r| r.initial_state.clone()) {
         rows.retain(|r| r.initial_state.as_deref() == Some(first.as_str()));
     }
-    let mut written = Vec::new();
+    let mut written = Drawn::default();
     style::ensure_dir(out_dir)?;
-    heatmap::amplitude_maps(&rows, out_dir, opts, &mut written)?;
-    heatmap::motion_maps(&rows, out_dir, opts, &mut written)?;
-    heatmap::lyap_maps(&rows, out_dir, opts, &mut written)?;
+    maps::amplitude_maps(&rows, out_dir, opts, &mut written)?;
+    maps::motion_maps(&rows, out_dir, opts, &mut written)?;
+    maps::lyap_maps(&rows, out_dir, opts, &mut written)?;
     // The jumps of continuation curves, marked on the frequency–amplitude curves when the
     // run wrote them.
     let jumps_csv = points_csv.parent().unwrap_or_else(|| Path::new(".")).join(crate::format::JUMPS_CSV);
@@ -207,13 +265,18 @@ pub fn plot_points(points_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Res
 /// the same directory has it (that file is then read too; without it the diagrams are
 /// drawn by direction only).
 pub fn plot_poincare(poincare_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotError> {
+    Ok(draw_poincare(poincare_csv, out_dir, opts)?.files)
+}
+
+fn draw_poincare(poincare_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Drawn, PlotError> {
     let rows = data::load_poincare(poincare_csv)?;
     let points_csv = poincare_csv.parent().unwrap_or_else(|| Path::new(".")).join(POINTS_CSV);
     let lyap =
         if points_csv.is_file() { curves::lyap_by_point(&data::load_points(&points_csv)?) } else { Default::default() };
-    let mut written = Vec::new();
+    let mut written = Drawn::default();
     style::ensure_dir(out_dir)?;
     curves::bifurcation(&rows, &lyap, out_dir, opts, &mut written)?;
+    curves::poincare_sections(&rows, out_dir, opts, &mut written)?;
     Ok(written)
 }
 
@@ -221,15 +284,19 @@ pub fn plot_poincare(poincare_csv: &Path, out_dir: &Path, opts: &PlotOptions) ->
 /// and the other parameters of each `point_id` are read from `points.csv` in the same
 /// directory when it exists; without it no figure is drawn.
 pub fn plot_spectra(spectra_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotError> {
+    Ok(draw_spectra(spectra_csv, out_dir, opts)?.files)
+}
+
+fn draw_spectra(spectra_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Drawn, PlotError> {
     let spectra = data::load_spectra(spectra_csv)?;
     let points_csv = spectra_csv.parent().unwrap_or_else(|| Path::new(".")).join(POINTS_CSV);
-    let mut written = Vec::new();
+    let mut written = Drawn::default();
     if !points_csv.is_file() {
         return Ok(written);
     }
     let points = data::load_points(&points_csv)?;
     style::ensure_dir(out_dir)?;
-    heatmap::spectrum_maps(&points, &spectra, out_dir, opts, &mut written)?;
+    maps::spectrum_maps(&points, &spectra, out_dir, opts, &mut written)?;
     Ok(written)
 }
 
@@ -237,19 +304,19 @@ pub fn plot_spectra(spectra_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> R
 /// a `basins.csv` file.
 pub fn plot_basins(basins_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotError> {
     let rows = basins::load_basins(basins_csv)?;
-    let mut written = Vec::new();
+    let mut written = Drawn::default();
     style::ensure_dir(out_dir)?;
     basins::basin_maps(&rows, out_dir, opts, &mut written)?;
-    Ok(written)
+    Ok(written.files)
 }
 
 /// Time-history and spectrum figures from a `trace.csv` file.
 pub fn plot_trace(trace_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotError> {
     let rows = data::load_trace(trace_csv)?;
-    let mut written = Vec::new();
+    let mut written = Drawn::default();
     style::ensure_dir(out_dir)?;
     trace::trace_figures(&rows, out_dir, opts, &mut written)?;
-    Ok(written)
+    Ok(written.files)
 }
 
 /// Static figures (paper Figs. 3 and 4) from the tables of the `static` command; either
@@ -260,7 +327,16 @@ pub fn plot_static(
     out_dir: &Path,
     opts: &PlotOptions,
 ) -> Result<Vec<PathBuf>, PlotError> {
-    let mut written = Vec::new();
+    Ok(draw_static(force_deformation_csv, stiffness_force_csv, out_dir, opts)?.files)
+}
+
+fn draw_static(
+    force_deformation_csv: Option<&Path>,
+    stiffness_force_csv: Option<&Path>,
+    out_dir: &Path,
+    opts: &PlotOptions,
+) -> Result<Drawn, PlotError> {
+    let mut written = Drawn::default();
     style::ensure_dir(out_dir)?;
     if let Some(p) = force_deformation_csv {
         let rows = data::load_fig3(p)?;

@@ -1,13 +1,13 @@
 //! Static figures: bearing force against deformation (paper Fig. 3) and radial stiffness
 //! against force with the design-manual Eq. 3 (paper Fig. 4).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use plotters::style::RGBColor;
 
-use super::curves::{Line, Panel, PanelFig};
 use super::data::NumTable;
-use super::style::{self, law_color, Legend};
+use super::panel::{Line, Panel, PanelFig};
+use super::style::{self, law_color, Drawn, Legend};
 use super::{PlotError, PlotOptions, FIGURE_SIZE, TALL_FIGURE_SIZE};
 
 const EQ3_COLOR: RGBColor = RGBColor(0, 0, 0);
@@ -24,7 +24,7 @@ pub(crate) fn force_deformation(
     t: &NumTable,
     out: &Path,
     opts: &PlotOptions,
-    written: &mut Vec<PathBuf>,
+    written: &mut Drawn,
 ) -> Result<(), PlotError> {
     let mut p = Panel::new("radial deformation δr [µm]", "radial force Fr [kN]");
     p.y_zero = true;
@@ -38,6 +38,7 @@ pub(crate) fn force_deformation(
         title: "Radial force against radial deformation — Hertz and cubic bearing fits".into(),
         subtitle: "bearing level, paper Eqs. 1–2 (Fig. 3)".into(),
         panels: vec![p],
+        cols: 1,
         legend: vec![
             Legend::Heading("model".into()),
             Legend::Line(law_color("hertz"), 4, None, "Hertz  Fr = Cb δr^1.5".into()),
@@ -53,7 +54,7 @@ pub(crate) fn stiffness_force(
     t: &NumTable,
     out: &Path,
     opts: &PlotOptions,
-    written: &mut Vec<PathBuf>,
+    written: &mut Drawn,
 ) -> Result<(), PlotError> {
     let mut top = Panel::new("radial force Fr [kN]", "radial stiffness [kN/mm]");
     top.y_zero = true;
@@ -92,6 +93,7 @@ pub(crate) fn stiffness_force(
         title: "Radial stiffness against radial force — Hertz, cubic and Eq. 3".into(),
         subtitle: "bearing level (paper Fig. 4); Eq. 3: Krr = 0.117e4 (Fr n² d cos⁵β)^(1/3) N/mm".into(),
         panels: vec![top, bottom],
+        cols: 1,
         legend: vec![
             Legend::Heading("model".into()),
             Legend::Line(law_color("hertz"), 4, None, "Hertz".into()),

@@ -1,5 +1,6 @@
 //! Shared drawing machinery: embedded font, colours and colour maps, number formatting,
-//! titles, the legend column, and atomic PNG/SVG output of a [`Figure`].
+//! titles, the legend column, figure sizes of small multiples, and atomic PNG/SVG output of
+//! a [`Figure`] with its one-line caption.
 
 use std::path::{Path, PathBuf};
 use std::sync::Once;
@@ -39,8 +40,43 @@ pub(crate) const SUBTITLE_PX: f64 = 19.0;
 pub(crate) const LABEL_PX: f64 = 18.0;
 pub(crate) const DESC_PX: f64 = 21.0;
 pub(crate) const LEGEND_PX: f64 = 17.0;
+/// Heading of one panel of small multiples.
+pub(crate) const PANEL_TITLE_PX: f64 = 18.0;
 /// Width of the legend column to the right of a chart.
 pub(crate) const LEGEND_W: u32 = 270;
+/// Pixel size of one panel of small multiples (width, height).
+pub(crate) const SMALL_PANEL: (u32, u32) = (560, 400);
+/// Most panels a row of small multiples holds.
+pub(crate) const MAX_COLS: usize = 4;
+
+/// Size of a figure of `n` panels laid out `cols` to a row: [`super::FIGURE_SIZE`] for one
+/// panel, else [`SMALL_PANEL`] per panel plus the title and legend column.
+pub(crate) fn grid_size(n: usize, cols: usize) -> (u32, u32) {
+    if n <= 1 {
+        return super::FIGURE_SIZE;
+    }
+    let cols = cols.clamp(1, n);
+    let rows = n.div_ceil(cols);
+    (LEGEND_W + 20 + cols as u32 * SMALL_PANEL.0, 80 + rows as u32 * SMALL_PANEL.1)
+}
+
+/// Columns for `n` small multiples: all in one row up to [`MAX_COLS`], else a near-square grid.
+pub(crate) fn cols_for(n: usize) -> usize {
+    if n <= MAX_COLS {
+        n.max(1)
+    } else {
+        ((n as f64).sqrt().ceil() as usize).clamp(2, MAX_COLS)
+    }
+}
+
+/// The one-line caption of a figure: its title, then its subtitle.
+pub(crate) fn caption(title: &str, subtitle: &str) -> String {
+    let mut rest = subtitle.chars();
+    match rest.next() {
+        None => title.to_string(),
+        Some(first) => format!("{title}. {}{}", first.to_uppercase(), rest.as_str()),
+    }
+}
 
 // Okabe–Ito colour-blind-safe palette.
 pub(crate) const OI_BLUE: RGBColor = RGBColor(0, 114, 178);
@@ -259,7 +295,19 @@ pub(crate) trait Figure {
     fn size(&self) -> (u32, u32) {
         super::FIGURE_SIZE
     }
+    /// One line saying what the figure shows (the report page's caption).
+    fn caption(&self) -> String;
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DResult;
+}
+
+/// The figures drawn so far: their files (PNG, then SVG when asked) and, per figure, the
+/// PNG and its caption.
+#[derive(Debug, Default, Clone)]
+pub struct Drawn {
+    /// Every file written, in drawing order.
+    pub files: Vec<PathBuf>,
+    /// Each figure's PNG and its one-line caption, in drawing order.
+    pub figures: Vec<(PathBuf, String)>,
 }
 
 pub(crate) fn ensure_dir(dir: &Path) -> Result<(), PlotError> {
@@ -286,7 +334,7 @@ pub(crate) fn render<F: Figure>(
     dir: &Path,
     stem: &str,
     opts: &PlotOptions,
-    written: &mut Vec<PathBuf>,
+    written: &mut Drawn,
 ) -> Result<(), PlotError> {
     init_font();
     let stem = &file_stem(stem);
@@ -311,7 +359,8 @@ pub(crate) fn render<F: Figure>(
         },
         io(&png),
     )?;
-    written.push(png);
+    written.figures.push((png.clone(), fig.caption()));
+    written.files.push(png);
 
     if opts.svg {
         let svg = dir.join(format!("{stem}.svg"));
@@ -332,7 +381,7 @@ pub(crate) fn render<F: Figure>(
             |tmp| std::fs::write(tmp, text.as_bytes()).map_err(io(tmp)),
             io(&svg),
         )?;
-        written.push(svg);
+        written.files.push(svg);
     }
     Ok(())
 }
@@ -417,10 +466,7 @@ pub(crate) enum Marker {
     Circle,
     /// Hollow circle.
     Ring,
-    Triangle,
-    Square,
     Cross,
-    Dot,
 }
 
 /// Draws `m` centred at `c` (pixel coordinates of `area`).
@@ -437,15 +483,6 @@ pub(crate) fn draw_marker<DB: DrawingBackend>(
         }
         Marker::Ring => {
             area.draw(&Circle::new(c, size, color.stroke_width(2)))?;
-        }
-        Marker::Dot => {
-            area.draw(&Circle::new(c, (size / 2).max(2), color.filled()))?;
-        }
-        Marker::Triangle => {
-            area.draw(&TriangleMarker::new(c, size + 1, color.filled()))?;
-        }
-        Marker::Square => {
-            area.draw(&Rectangle::new([(c.0 - size, c.1 - size), (c.0 + size, c.1 + size)], color.filled()))?;
         }
         Marker::Cross => {
             area.draw(&Cross::new(c, size, color.stroke_width(2)))?;

@@ -292,6 +292,15 @@ fn opts_png_only() -> PlotOptions {
 fn assert_not_blank(path: &Path, size: (u32, u32)) {
     let img = image::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).to_rgb8();
     assert_eq!(img.dimensions(), size, "{}", path.display());
+    assert_has_content(path, &img);
+}
+
+/// Asserts that a small-multiple PNG has `panels` panels' worth of size, `cols` to a row.
+fn assert_panels(path: &Path, panels: usize, cols: usize) {
+    assert_not_blank(path, super::style::grid_size(panels, cols));
+}
+
+fn assert_has_content(path: &Path, img: &image::RgbImage) {
     let (w, h) = img.dimensions();
     let mut sum = 0.0;
     let mut sum2 = 0.0;
@@ -317,6 +326,31 @@ fn names(paths: &[PathBuf]) -> BTreeSet<String> {
     paths.iter().map(|p| p.file_name().unwrap().to_string_lossy().into_owned()).collect()
 }
 
+/// The figures of the full fixture (speed × clearance × eccentricity, two laws, run-up and
+/// run-down) by default: maps over speed × clearance faceted by eccentricity, curves over
+/// speed faceted by clearance (eccentricity at its first value), one section, the trace and
+/// static figures.
+const DEFAULT_FIGURES: [&str; 18] = [
+    "amplitude_x_speed-clearance_by-eccentricity.png",
+    "amplitude_y_speed-clearance_by-eccentricity.png",
+    "amplitude-reldiff_x_speed-clearance_by-eccentricity.png",
+    "amplitude-reldiff_y_speed-clearance_by-eccentricity.png",
+    "motion_speed-clearance_by-eccentricity.png",
+    "lyap1_speed-clearance_by-eccentricity.png",
+    "freq-amp_x_by-clearance.png",
+    "freq-amp_y_by-clearance.png",
+    "bifurcation_x_by-clearance.png",
+    "bifurcation_y_by-clearance.png",
+    "spectrum-map_x_by-clearance.png",
+    "spectrum-map_y_by-clearance.png",
+    "poincare-xy.png",
+    "trace-time_300rad_s.png",
+    "trace-spectrum_300rad_s.png",
+    "trace-orbit_300rad_s.png",
+    "static_force-deformation.png",
+    "static_stiffness-force.png",
+];
+
 #[test]
 fn every_figure_kind_is_written_and_not_blank() {
     let d = TempDir::new("all");
@@ -324,49 +358,26 @@ fn every_figure_kind_is_written_and_not_blank() {
     let opts = PlotOptions::default();
     let written = plot_dir(&d.0, &opts).unwrap();
     let got = names(&written);
-    let expected_png = [
-        // heatmaps over each pair of swept axes (speed, clearance, eccentricity)
-        "amplitude_hertz_up_x_speed-clearance.png",
-        "amplitude_cubic_down_y_speed-clearance.png",
-        "amplitude_hertz_up_x_speed-eccentricity.png",
-        "amplitude_cubic_up_y_clearance-eccentricity.png",
-        "amplitude-diff_hertz-cubic_up_x_speed-clearance.png",
-        "amplitude-diff_hertz-cubic_down_y_clearance-eccentricity.png",
-        "motion_hertz_up_speed-clearance.png",
-        "motion_cubic_down_clearance-eccentricity.png",
-        "lyap1_hertz_up_speed-clearance.png",
-        "lyap1_cubic_down_clearance-eccentricity.png",
-        "freq-amp_x_by-clearance.png",
-        "freq-amp_y_by-eccentricity.png",
-        "bifurcation_hertz_x_clearance-10.png",
-        "bifurcation_cubic_y_clearance-20.png",
-        "spectrum-map_hertz_up_x.png",
-        "spectrum-map_cubic_down_y.png",
-        "trace-time_300rad_s.png",
-        "trace-spectrum_300rad_s.png",
-        "static_force-deformation.png",
-        "static_stiffness-force.png",
-    ];
-    for e in expected_png {
-        assert!(got.contains(e), "missing {e}; got {got:?}");
-        let svg = e.replace(".png", ".svg");
-        assert!(got.contains(&svg), "missing {svg}");
-    }
-    // 3 pairs × 2 laws × 2 dirs × 2 coords amplitude + 3 × 2 × 2 diff + 3 × 2 × 2 motion
-    // + 3 × 2 × 2 λ1 + 2 × 2 freq-amp + 2 laws × 2 clearances × 2 coords bifurcation
-    // + 2 × 2 × 2 spectrum maps + 2 trace + 2 static
-    let n_png = got.iter().filter(|n| n.ends_with(".png")).count();
-    assert_eq!(n_png, 24 + 12 + 12 + 12 + 4 + 8 + 8 + 2 + 2, "{got:?}");
+    let want: BTreeSet<String> =
+        DEFAULT_FIGURES.iter().flat_map(|e| [e.to_string(), e.replace(".png", ".svg")]).collect();
+    assert_eq!(got, want, "one small-multiple figure per family and slice");
     for p in &written {
         assert!(p.is_file(), "{}", p.display());
+        let n = p.file_name().unwrap().to_string_lossy().into_owned();
         if p.extension().unwrap() == "png" {
-            let n = p.file_name().unwrap().to_string_lossy();
-            let size = if n.starts_with("trace-") || n.starts_with("static_stiffness") {
-                TALL_FIGURE_SIZE
-            } else {
-                FIGURE_SIZE
-            };
-            assert_not_blank(p, size);
+            // maps: 2 eccentricities × (2 laws × 2 directions); the relative difference 2 × 2
+            // directions; curves: 4 clearances; bifurcation: clearances × 2 laws.
+            match n.split(['_', '.']).next().unwrap() {
+                "amplitude" | "motion" | "lyap1" => assert_panels(p, 8, 4),
+                "amplitude-reldiff" => assert_panels(p, 4, 2),
+                "freq-amp" => assert_panels(p, 4, 4),
+                "bifurcation" => assert_panels(p, 4, 2), // poincare.csv: 2 clearances
+                "spectrum-map" => assert_panels(p, 16, 4),
+                "poincare-xy" => assert_panels(p, 2, 2),
+                "trace-time" | "trace-spectrum" => assert_not_blank(p, TALL_FIGURE_SIZE),
+                "static" if n.contains("stiffness") => assert_not_blank(p, TALL_FIGURE_SIZE),
+                _ => assert_not_blank(p, FIGURE_SIZE),
+            }
         } else {
             let text = std::fs::read_to_string(p).unwrap();
             assert!(text.contains("<svg"), "{}", p.display());
@@ -378,6 +389,146 @@ fn every_figure_kind_is_written_and_not_blank() {
         assert!(!n.starts_with('.'), "left-over temp file {n}");
         assert!(got.contains(&n), "unreported file {n}");
     }
+}
+
+fn selection(fix: &[(&str, f64)], facet: Option<&str>) -> PlotOptions {
+    PlotOptions {
+        selection: FigureSelection {
+            fix: fix.iter().map(|(a, v)| (a.to_string(), *v)).collect(),
+            facet: facet.map(str::to_string),
+            ..FigureSelection::default()
+        },
+        svg: false,
+        ..PlotOptions::default()
+    }
+}
+
+#[test]
+fn fix_and_facet_choose_the_figure_set() {
+    let d = TempDir::new("slices");
+    write_points(&d.0);
+    let set = |opts: &PlotOptions| {
+        let _ = std::fs::remove_dir_all(d.0.join(FIGURES_DIR));
+        names(&plot_dir(&d.0, opts).unwrap())
+    };
+    let list = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<BTreeSet<String>>();
+    // Eccentricity fixed at 20 µm: maps over speed × clearance unfaceted, curves faceted by
+    // clearance; the names carry the fixed value.
+    assert_eq!(
+        set(&selection(&[("eccentricity_um", 20.0)], None)),
+        list(&[
+            "amplitude_x_speed-clearance_eccentricity-20.png",
+            "amplitude_y_speed-clearance_eccentricity-20.png",
+            "amplitude-reldiff_x_speed-clearance_eccentricity-20.png",
+            "amplitude-reldiff_y_speed-clearance_eccentricity-20.png",
+            "motion_speed-clearance_eccentricity-20.png",
+            "lyap1_speed-clearance_eccentricity-20.png",
+            "freq-amp_x_by-clearance_eccentricity-20.png",
+            "freq-amp_y_by-clearance_eccentricity-20.png",
+        ])
+    );
+    // Faceted by eccentricity: the curves get one panel per eccentricity instead.
+    let by_e = set(&selection(&[], Some("eccentricity_um")));
+    assert!(
+        by_e.contains("freq-amp_x_by-eccentricity.png") && by_e.contains("freq-amp_y_by-eccentricity.png"),
+        "{by_e:?}"
+    );
+    assert!(by_e.contains("amplitude_x_speed-clearance_by-eccentricity.png"), "{by_e:?}");
+    assert_panels(&d.0.join(FIGURES_DIR).join("freq-amp_x_by-eccentricity.png"), 2, 2);
+    // Faceted by clearance, eccentricity fixed: speed is the only free axis, so no maps.
+    let by_c = set(&selection(&[("eccentricity_um", 10.0)], Some("clearance_um")));
+    assert!(!by_c.iter().any(|n| n.starts_with("amplitude") || n.starts_with("motion")), "{by_c:?}");
+    assert!(by_c.contains("freq-amp_y_by-clearance_eccentricity-10.png"), "{by_c:?}");
+    // Speed fixed: maps over clearance × eccentricity, no curves.
+    let at_w = set(&selection(&[("speed_rad_s", 300.0)], None));
+    assert!(at_w.contains("amplitude_x_clearance-eccentricity_speed-300.png"), "{at_w:?}");
+    assert!(!at_w.iter().any(|n| n.starts_with("freq-amp")), "{at_w:?}");
+
+    // Bad selections name the option, the value and what is allowed.
+    for (opts, words) in [
+        (selection(&[("clearance_um", 30.0)], None), &["fix.clearance_um", "30", "10, 20, 40, 80"][..]),
+        (selection(&[("clearence_um", 20.0)], None), &["clearence_um", "speed_rad_s, clearance_um"][..]),
+        (selection(&[], Some("mass_kg")), &["facet", "mass_kg", "it has 1"][..]),
+        (selection(&[("clearance_um", 20.0)], Some("clearance_um")), &["facet", "also fixed"][..]),
+    ] {
+        let e = plot_dir(&d.0, &opts).unwrap_err();
+        assert!(e.is_input_error(), "{e}");
+        let msg = e.to_string();
+        for w in words {
+            assert!(msg.contains(w), "{msg:?} lacks {w:?}");
+        }
+    }
+}
+
+#[test]
+fn relative_difference_is_hertz_minus_cubic_over_hertz() {
+    use super::heatmap::Cell;
+    // 2 speeds × 2 clearances, both laws: known amplitudes, one failed cubic run, one Hertz 0.
+    let d = TempDir::new("reldiff");
+    let mut s = points_header(Layout::Lyap);
+    s.push('\n');
+    let amps = [
+        // (w, cl, hertz x, cubic x)
+        (100.0, 10.0, 10.0, 8.0),
+        (200.0, 10.0, 4.0, 5.0),
+        (100.0, 20.0, 50.0, f64::NAN),
+        (200.0, 20.0, 0.0, 1.0),
+    ];
+    for (i, (w, cl, h, c)) in amps.iter().enumerate() {
+        for (law, x) in [("hertz", *h), ("cubic", *c)] {
+            let ok = x.is_finite();
+            let line = points_line(&[
+                ("point_id", i.to_string()),
+                ("law", law.into()),
+                ("direction", "none".into()),
+                ("speed_rad_s", w.to_string()),
+                ("clearance_um", cl.to_string()),
+                ("eccentricity_um", "20".into()),
+                ("mass_kg", "500".into()),
+                ("status", if ok { "ok" } else { "diverged" }.into()),
+                ("motion", if ok { "P1" } else { "" }.into()),
+                ("x_half_p2p_um", if ok { x.to_string() } else { String::new() }),
+                ("y_half_p2p_um", if ok { (2.0 * x).to_string() } else { String::new() }),
+                ("validity_exceeded", "false".into()),
+            ]);
+            writeln!(s, "{line}").unwrap();
+        }
+    }
+    std::fs::write(d.0.join(POINTS_CSV), s).unwrap();
+    let rows = super::data::load_points(&d.0.join(POINTS_CSV)).unwrap();
+    let values = super::data::axis_values(&rows.iter().map(|r| r.p).collect::<Vec<_>>());
+    let v = super::select::view(&FigureSelection::default(), &values, super::select::Family::Map).unwrap().unwrap();
+    let cells = super::maps::reldiff_cells(&rows, &v, None, "none", super::data::Coord::X);
+    // Row-major over (speed, clearance): (100, 10), (200, 10), (100, 20), (200, 20).
+    match cells[..] {
+        [Cell::Value(a, false), Cell::Value(b, false), Cell::Failed, Cell::Off] => {
+            assert!((a - 20.0).abs() < 1e-12, "(10 − 8) / 10 = 20 %, got {a}");
+            assert!((b + 25.0).abs() < 1e-12, "(4 − 5) / 4 = −25 %, got {b}");
+        }
+        ref other => panic!("{other:?}"),
+    }
+    // The y amplitudes are twice the x ones: the same relative difference.
+    let cy = super::maps::reldiff_cells(&rows, &v, None, "none", super::data::Coord::Y);
+    assert!(matches!(cy[0], Cell::Value(a, _) if (a - 20.0).abs() < 1e-12));
+    // And the figure is drawn, one panel.
+    let got = names(&plot_dir(&d.0, &opts_png_only()).unwrap());
+    assert!(got.contains("amplitude-reldiff_x_speed-clearance.png"), "{got:?}");
+    assert_not_blank(&d.0.join(FIGURES_DIR).join("amplitude-reldiff_x_speed-clearance.png"), FIGURE_SIZE);
+}
+
+#[test]
+fn amplitude_axes_go_log_past_a_span_of_thirty() {
+    use super::select::log_amplitudes;
+    use crate::spec::AmplitudeScale::{Auto, Linear, Log};
+    assert!(!log_amplitudes(Auto, [1.0, 29.0].into_iter()));
+    assert!(log_amplitudes(Auto, [1.0, 31.0, 0.0].into_iter()), "zeros are left out of the span");
+    assert!(!log_amplitudes(Linear, [1.0, 1e6].into_iter()));
+    assert!(log_amplitudes(Log, [1.0, 2.0].into_iter()));
+    // Axes: evenly spaced values keep their coordinates, uneven few ones are categorical.
+    use super::heatmap::{axis_kind, AxisKind};
+    assert_eq!(axis_kind(&[10.0, 20.0, 30.0]), AxisKind::Values);
+    assert_eq!(axis_kind(&[10.0, 20.0, 40.0]), AxisKind::Categorical);
+    assert_eq!(axis_kind(&(0..40).map(|i| i as f64).collect::<Vec<_>>()), AxisKind::Continuous);
 }
 
 #[test]
@@ -454,7 +605,8 @@ fn log_colour_and_single_axis_sweep() {
         }
     }
     std::fs::write(d.0.join(POINTS_CSV), s).unwrap();
-    let opts = PlotOptions { log_color: true, svg: false, ..PlotOptions::default() };
+    let mut opts = opts_png_only();
+    opts.selection.amplitude_scale = crate::spec::AmplitudeScale::Log;
     let got = names(&plot_dir(&d.0, &opts).unwrap());
     let want: BTreeSet<String> = ["freq-amp_x.png", "freq-amp_y.png"].iter().map(|s| s.to_string()).collect();
     assert_eq!(got, want);
@@ -465,9 +617,18 @@ fn log_colour_and_single_axis_sweep() {
     write_points(&d2.0);
     let out = d2.0.join("figs");
     let w = plot_points(&d2.0.join(POINTS_CSV), &out, &opts).unwrap();
-    let p = out.join("amplitude_hertz_up_x_speed-clearance.png");
+    let p = out.join("amplitude_x_speed-clearance_by-eccentricity.png");
     assert!(w.contains(&p));
-    assert_not_blank(&p, FIGURE_SIZE);
+    assert_panels(&p, 8, 4);
+    // The log scale changes the look of the map.
+    let lin = d2.0.join("lin");
+    let mut o = opts.clone();
+    o.selection.amplitude_scale = crate::spec::AmplitudeScale::Linear;
+    plot_points(&d2.0.join(POINTS_CSV), &lin, &o).unwrap();
+    assert_ne!(
+        std::fs::read(&p).unwrap(),
+        std::fs::read(lin.join("amplitude_x_speed-clearance_by-eccentricity.png")).unwrap()
+    );
 }
 
 #[test]
@@ -600,11 +761,6 @@ fn count_pixels(
     n
 }
 
-/// The chart area of a single-panel figure (left of the legend column, below the title).
-const PLOT_AREA: (u32, u32, u32, u32) = (125, 95, 900, 710);
-/// The legend / colour-bar column of a single-panel figure.
-const SIDE_COLUMN: (u32, u32, u32, u32) = (930, 80, 1200, 800);
-
 fn reddish(r: i32, g: i32, b: i32) -> bool {
     r > b + 25 && r > g + 25 && b > 15 // RdBu reds; excludes the vermilion (213, 94, 0)
 }
@@ -613,38 +769,44 @@ fn bluish(r: i32, _g: i32, b: i32) -> bool {
     b > r + 25
 }
 
+/// The chart area of a figure: left of the legend column, below the title.
+fn plot_area(img: &image::RgbImage) -> (u32, u32, u32, u32) {
+    (60, 95, img.width() - super::style::LEGEND_W - 30, img.height() - 60)
+}
+
+/// The legend / colour-bar column of a figure.
+fn side_column(img: &image::RgbImage) -> (u32, u32, u32, u32) {
+    (img.width() - super::style::LEGEND_W, 80, img.width(), img.height())
+}
+
 #[test]
 fn lyap1_maps_are_diverging_with_stipple_and_only_when_computed() {
     let d = TempDir::new("lyap");
     write_points(&d.0);
     let out = d.0.join("f");
     let got = names(&plot_points(&d.0.join(POINTS_CSV), &out, &opts_png_only()).unwrap());
-    // 3 axis pairs × 2 laws × 2 directions
+    // One figure: 2 eccentricities × 2 laws × 2 directions in panels.
     let lyap: Vec<&String> = got.iter().filter(|n| n.starts_with("lyap1_")).collect();
-    assert_eq!(lyap.len(), 12, "{lyap:?}");
-    for stem in [
-        "lyap1_hertz_up_speed-clearance",
-        "lyap1_cubic_down_speed-eccentricity",
-        "lyap1_hertz_down_clearance-eccentricity",
-    ] {
-        assert!(got.contains(&format!("{stem}.png")), "missing {stem}");
-        assert_not_blank(&out.join(format!("{stem}.png")), FIGURE_SIZE);
-    }
-    let img = rgb(&out.join("lyap1_hertz_up_speed-clearance.png"));
+    assert_eq!(lyap, ["lyap1_speed-clearance_by-eccentricity.png"], "{got:?}");
+    let p = out.join(lyap[0]);
+    assert_panels(&p, 8, 4);
+    let img = rgb(&p);
     // Chaotic cells red, periodic ones blue, the colour bar both.
-    assert!(count_pixels(&img, PLOT_AREA, reddish) > 5000, "no red (λ1 > 0) cells");
-    assert!(count_pixels(&img, PLOT_AREA, bluish) > 5000, "no blue (λ1 < 0) cells");
-    assert!(count_pixels(&img, SIDE_COLUMN, reddish) > 500 && count_pixels(&img, SIDE_COLUMN, bluish) > 500);
-    // Tori have |λ1| ≤ stderr: stippled with black dots (nothing else in the chart is black).
-    let black = count_pixels(&img, PLOT_AREA, |r, g, b| r + g + b == 0);
-    assert!(black > 1000, "no stipple: {black} black pixels");
-    let amp = rgb(&out.join("amplitude_hertz_up_x_speed-clearance.png"));
-    assert_eq!(count_pixels(&amp, PLOT_AREA, |r, g, b| r + g + b == 0), 0);
+    assert!(count_pixels(&img, plot_area(&img), reddish) > 5000, "no red (λ1 > 0) cells");
+    assert!(count_pixels(&img, plot_area(&img), bluish) > 5000, "no blue (λ1 < 0) cells");
+    let side = side_column(&img);
+    assert!(count_pixels(&img, side, reddish) > 500 && count_pixels(&img, side, bluish) > 500);
+    // Tori have |λ1| ≤ stderr: stippled with black dots; the amplitude map of the same
+    // layout has only its text in black.
+    let black = |img: &image::RgbImage| count_pixels(img, plot_area(img), |r, g, b| r + g + b == 0);
+    let amp = rgb(&out.join("amplitude_x_speed-clearance_by-eccentricity.png"));
+    assert!(black(&img) > black(&amp) + 1000, "no stipple: {} vs {} black pixels", black(&img), black(&amp));
 }
 
 #[test]
 fn lyap1_cells_classify_sign_inconclusive_off_and_failed() {
-    use super::heatmap::{lyap_cell, Cell};
+    use super::heatmap::Cell;
+    use super::maps::lyap_cell;
     let d = TempDir::new("cells");
     write_points(&d.0);
     let rows = super::data::load_points(&d.0.join(POINTS_CSV)).unwrap();
@@ -673,13 +835,18 @@ fn lyap1_cells_classify_sign_inconclusive_off_and_failed() {
 /// `poincare.csv` whose samples join it by point id: periodic below 800 rad/s (λ1 < 0),
 /// tori up to 1100 (λ1 ≈ 0, inconclusive), chaotic above (λ1 > 0).
 fn write_speed_sweep(dir: &Path, layout: Layout) {
+    write_speed_sweep_in(dir, layout, &["up", "down"]);
+}
+
+/// [`write_speed_sweep`] for the directions `dirs` only.
+fn write_speed_sweep_in(dir: &Path, layout: Layout, dirs: &[&str]) {
     let mut pts = points_header(layout);
     pts.push('\n');
     let mut poi = String::from(
         "point_id,law,direction,speed_rad_s,clearance_um,eccentricity_um,mass_kg,rev,x_um,y_um,vx_mm_s,vy_mm_s\n",
     );
     let mut id = 0;
-    for d in ["up", "down"] {
+    for &d in dirs {
         for k in 1..=20 {
             let w = 100.0 * k as f64;
             let (motion, l1, l1e) = if w < 800.0 {
@@ -741,26 +908,43 @@ fn bifurcation_without_points(dir: &Path, tag: &str) -> Vec<u8> {
     std::fs::copy(dir.join(POINCARE_CSV), bare.0.join(POINCARE_CSV)).unwrap();
     let out = bare.0.join("f");
     plot_poincare(&bare.0.join(POINCARE_CSV), &out, &opts_png_only()).unwrap();
-    std::fs::read(out.join("bifurcation_hertz_x.png")).unwrap()
+    std::fs::read(out.join("bifurcation_x.png")).unwrap()
 }
 
 #[test]
 fn bifurcation_points_are_coloured_by_lyap1() {
+    // One direction: the samples are coloured by λ1.
     let d = TempDir::new("bif-lyap");
-    write_speed_sweep(&d.0, Layout::Lyap);
+    write_speed_sweep_in(&d.0, Layout::Lyap, &["up"]);
     let got = names(&plot_dir(&d.0, &opts_png_only()).unwrap());
-    for n in ["bifurcation_hertz_x.png", "bifurcation_hertz_y.png"] {
+    for n in ["bifurcation_x.png", "bifurcation_y.png"] {
         assert!(got.contains(n), "missing {n}: {got:?}");
         assert_not_blank(&d.0.join(FIGURES_DIR).join(n), FIGURE_SIZE);
     }
     // A 1-D sweep: no heatmaps, hence no λ1 map.
     assert!(!got.iter().any(|n| n.starts_with("lyap1_")), "{got:?}");
-    let p = d.0.join(FIGURES_DIR).join("bifurcation_hertz_x.png");
+    let p = d.0.join(FIGURES_DIR).join("bifurcation_x.png");
     let img = rgb(&p);
-    assert!(count_pixels(&img, PLOT_AREA, reddish) > 300, "no red (chaotic) samples");
-    assert!(count_pixels(&img, PLOT_AREA, bluish) > 300, "no blue (periodic) samples");
-    assert!(count_pixels(&img, SIDE_COLUMN, reddish) > 500, "no colour bar");
+    assert!(count_pixels(&img, plot_area(&img), reddish) > 300, "no red (chaotic) samples");
+    assert!(count_pixels(&img, plot_area(&img), bluish) > 300, "no blue (periodic) samples");
+    assert!(count_pixels(&img, side_column(&img), reddish) > 500, "no colour bar");
     assert_ne!(std::fs::read(&p).unwrap(), bifurcation_without_points(&d.0, "bif-lyap-bare"));
+}
+
+#[test]
+fn bifurcation_tells_run_up_from_run_down_by_colour() {
+    // Both directions: blue rings (up) and vermilion dots (down) of one size, whether or not
+    // points.csv has λ1.
+    let d = TempDir::new("bif-dirs");
+    write_speed_sweep(&d.0, Layout::Lyap);
+    plot_dir(&d.0, &opts_png_only()).unwrap();
+    let img = rgb(&d.0.join(FIGURES_DIR).join("bifurcation_x.png"));
+    let area = plot_area(&img);
+    let blue = |r: i32, g: i32, b: i32| (r - 0).abs() < 40 && (g - 114).abs() < 40 && b > 140;
+    let vermilion = |r: i32, g: i32, b: i32| r > 170 && (g - 94).abs() < 40 && b < 60;
+    assert!(count_pixels(&img, area, blue) > 300, "no run-up samples");
+    assert!(count_pixels(&img, area, vermilion) > 300, "no run-down samples");
+    assert!(count_pixels(&img, side_column(&img), reddish) < 50, "no λ1 colour bar with two directions");
 }
 
 #[test]
@@ -773,16 +957,16 @@ fn older_csvs_and_lyapunov_off_plot_as_before() {
         write_poincare(&d.0);
         let got = names(&plot_dir(&d.0, &opts_png_only()).unwrap());
         assert!(!got.iter().any(|n| n.starts_with("lyap1_")), "{layout:?}: {got:?}");
-        for n in ["motion_hertz_up_speed-clearance.png", "amplitude_cubic_down_y_speed-clearance.png"] {
+        for n in ["motion_speed-clearance_by-eccentricity.png", "amplitude_y_speed-clearance_by-eccentricity.png"] {
             assert!(got.contains(n), "{layout:?}: missing {n}");
-            assert_not_blank(&d.0.join(FIGURES_DIR).join(n), FIGURE_SIZE);
+            assert_panels(&d.0.join(FIGURES_DIR).join(n), 8, 4);
         }
         sets.push(got);
         // Bifurcation diagrams joined to points without λ1 look exactly as without points.csv.
         let d = TempDir::new("old-bif");
         write_speed_sweep(&d.0, layout);
         plot_dir(&d.0, &opts_png_only()).unwrap();
-        let drawn = std::fs::read(d.0.join(FIGURES_DIR).join("bifurcation_hertz_x.png")).unwrap();
+        let drawn = std::fs::read(d.0.join(FIGURES_DIR).join("bifurcation_x.png")).unwrap();
         assert!(drawn == bifurcation_without_points(&d.0, "old-bif-bare"), "{layout:?}: bifurcation look changed");
     }
     assert_eq!(sets[0], sets[1]);
@@ -847,17 +1031,17 @@ fn motion_map_shows_every_class_in_its_fixed_colour() {
     std::fs::write(d.0.join(POINTS_CSV), s).unwrap();
     let out = d.0.join("f");
     plot_points(&d.0.join(POINTS_CSV), &out, &opts_png_only()).unwrap();
-    let img = rgb(&out.join("motion_hertz_none_speed-clearance.png"));
-    let legend = SIDE_COLUMN;
+    let img = rgb(&out.join("motion_speed-clearance.png"));
+    let legend = side_column(&img);
     for m in classes {
         let c = motion_color(m);
         let exact = |r: i32, g: i32, b: i32| (r, g, b) == (c.0 as i32, c.1 as i32, c.2 as i32);
-        assert!(count_pixels(&img, PLOT_AREA, exact) > 1000, "{m}: no cell in its colour");
+        assert!(count_pixels(&img, plot_area(&img), exact) > 1000, "{m}: no cell in its colour");
         assert!(count_pixels(&img, legend, exact) > 150, "{m}: no legend swatch in its colour");
     }
     // The failed run is hatched (its light grey fill), in the map and the legend.
     let hatch = |r: i32, g: i32, b: i32| (r, g, b) == (225, 225, 225);
-    assert!(count_pixels(&img, PLOT_AREA, hatch) > 500 && count_pixels(&img, legend, hatch) > 50);
+    assert!(count_pixels(&img, plot_area(&img), hatch) > 500 && count_pixels(&img, legend, hatch) > 50);
     // Every class tells from every other and from the hatch fill; unsettled clearly.
     let dist = |a: (u8, u8, u8), b: (u8, u8, u8)| {
         let d = |x: u8, y: u8| (x as f64 - y as f64).powi(2);
@@ -874,4 +1058,82 @@ fn motion_map_shows_every_class_in_its_fixed_colour() {
             assert!(dist(rgb3(a), rgb3(b)) > min, "{a} vs {b}: too alike");
         }
     }
+}
+
+#[test]
+fn report_page_shows_every_figure_and_its_links_resolve() {
+    use scraper::{Html, Selector};
+    let d = TempDir::new("page");
+    write_all(&d.0);
+    std::fs::write(
+        d.0.join(crate::format::JUMPS_CSV),
+        format!("{}\nhertz,10,10,500,up,2,3,200,300,1,1,200,500\n", crate::format::JUMPS_COLUMNS.join(",")),
+    )
+    .unwrap();
+    std::fs::write(
+        d.0.join(crate::format::MANIFEST_JSON),
+        r#"{"spec":{"name":"page-test","description":"a <test> run","mode":"continuation"},"backend":"cpu","rows":384,"failures":[{"point_id":1}],"notes":["a note"]}"#,
+    )
+    .unwrap();
+    let drawn = draw_dir(&d.0, &PlotOptions::default()).unwrap();
+    // A figure left by an earlier `plot` is listed too.
+    std::fs::copy(d.0.join("figures/poincare-xy.png"), d.0.join("figures/old-figure.png")).unwrap();
+    let page = page::write_report(&d.0, &drawn).unwrap();
+    assert_eq!(page, d.0.join(crate::format::REPORT_HTML));
+    let text = std::fs::read_to_string(&page).unwrap();
+    let html = Html::parse_document(&text);
+    assert!(html.errors.is_empty(), "parse errors: {:?}", html.errors);
+    let sel = |s: &str| Selector::parse(s).unwrap();
+    // Every link and image resolves: files beside the page, anchors to an element's id.
+    let ids: BTreeSet<String> = html.select(&sel("[id]")).map(|e| e.value().attr("id").unwrap().to_string()).collect();
+    let mut targets = BTreeSet::new();
+    for (s, attr) in [("a[href]", "href"), ("img[src]", "src")] {
+        for e in html.select(&sel(s)) {
+            let t = e.value().attr(attr).unwrap();
+            assert!(!t.contains("://") && !t.starts_with('/'), "{t}: not a relative link");
+            match t.strip_prefix('#') {
+                Some(id) => assert!(ids.contains(id), "#{id}: no such element"),
+                None => {
+                    assert!(d.0.join(t).is_file(), "{t}: no such file");
+                    targets.insert(t.to_string());
+                }
+            }
+        }
+    }
+    // Every figure file of the run is referenced, each figure has a caption.
+    let files: Vec<String> = std::fs::read_dir(d.0.join(FIGURES_DIR))
+        .unwrap()
+        .map(|e| format!("{FIGURES_DIR}/{}", e.unwrap().file_name().to_string_lossy()))
+        .collect();
+    assert_eq!(files.len(), 2 * DEFAULT_FIGURES.len() + 1);
+    for f in &files {
+        assert!(targets.contains(f), "{f} is not on the page");
+    }
+    let figures: Vec<_> = html.select(&sel("figure")).collect();
+    assert_eq!(figures.len(), DEFAULT_FIGURES.len() + 1);
+    for f in &figures {
+        let cap: String = f.select(&sel("figcaption")).flat_map(|c| c.text()).collect();
+        assert!(cap.trim().len() > 10, "short caption {cap:?}");
+    }
+    let caption_of = |png: &str| {
+        figures
+            .iter()
+            .find(|f| f.select(&sel("img")).any(|i| i.value().attr("src") == Some(png)))
+            .map(|f| f.select(&sel("figcaption")).flat_map(|c| c.text()).collect::<String>())
+            .unwrap()
+    };
+    assert!(caption_of("figures/freq-amp_x_by-clearance.png").starts_with("Frequency–amplitude curves"));
+    assert!(caption_of("figures/old-figure.png").contains("earlier"));
+    // The manifest's facts (escaped), the flagged points and the jumps table.
+    let body: String = html.root_element().text().collect();
+    assert!(body.contains("a <test> run") && body.contains("a note"), "manifest facts");
+    assert!(text.contains("a &lt;test&gt; run"));
+    let flagged: Vec<_> = html.select(&sel("#flagged ~ table")).next().unwrap().select(&sel("tr")).collect();
+    // The fixture: 2 failed rows (cubic 1200/80 × 2 eccentricities × 2 directions = 4, Hertz
+    // 100/10 run-down × 2 eccentricities = 2), and its validity flags.
+    let failed = flagged.iter().filter(|r| r.text().any(|t| t.contains("failed"))).count();
+    assert_eq!(failed, 6, "failed rows");
+    assert!(html.select(&sel("#jumps")).next().is_some(), "jumps section");
+    let jump_rows = html.select(&sel("#jumps ~ table")).next().unwrap().select(&sel("tr")).count();
+    assert_eq!(jump_rows, 2, "header and one jump");
 }

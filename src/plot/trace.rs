@@ -1,13 +1,16 @@
-//! Trace figures (paper Figs. 6–8): x and y time histories and their FFT amplitude
-//! spectra in orders of shaft speed, all laws of `trace.csv` overlaid.
+//! Trace figures (paper Figs. 6–8): x and y time histories, their FFT amplitude spectra in
+//! orders of shaft speed on a log axis with 1×, Nbκ and the subharmonic orders marked, and
+//! the x–y orbit with its once-per-revolution section; all laws of `trace.csv` overlaid.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
+use crate::model::Bearing;
 use crate::observe::SpectrumAnalyzer;
 
-use super::curves::{Line, Panel, PanelFig};
+use super::curves::law_dash;
 use super::data::{distinct, law_name, same, sorted_laws, Coord, TraceRow};
-use super::style::{self, fmt_file, fmt_num, law_color, Legend};
+use super::panel::{Line, Panel, PanelFig, Scatter};
+use super::style::{self, fmt_file, fmt_num, law_color, Drawn, Legend, Marker};
 use super::{PlotError, PlotOptions, TALL_FIGURE_SIZE};
 
 /// See [`super::amplitude_spectrum`]: the crate's spectrum analyser over the last whole
@@ -67,6 +70,9 @@ fn decimate(pts: &[(f64, f64)], buckets: usize) -> Vec<(f64, f64)> {
     out
 }
 
+/// Lower end of a log spectrum axis relative to its largest amplitude (four decades).
+const SPECTRUM_DECADES_FLOOR: f64 = 1e-4;
+
 /// Line width for a law when laws are overlaid: the first drawn widest, so that
 /// coinciding curves stay visible.
 fn width_for(i: usize) -> u32 {
@@ -81,7 +87,7 @@ pub(crate) fn trace_figures(
     rows: &[TraceRow],
     out: &Path,
     opts: &PlotOptions,
-    written: &mut Vec<PathBuf>,
+    written: &mut Drawn,
 ) -> Result<(), PlotError> {
     let speeds = distinct(rows.iter().map(|r| r.speed));
     for &speed in &speeds {
@@ -99,10 +105,14 @@ pub(crate) fn trace_figures(
             Panel::new("frequency / shaft speed [order]", "x spectral amplitude [µm]"),
             Panel::new("frequency / shaft speed [order]", "y spectral amplitude [µm]"),
         ];
+        // The trace command's bearing (trace.csv does not name one): its ball-pass order.
+        let vc = Bearing::SKF_6312.vc_order();
         for p in &mut spec_panels {
             p.x_range = Some((0.0, opts.max_order.max(0.5)));
-            p.y_zero = true;
+            p.log_y = true;
+            p.vlines = spectrum_marks(vc, opts.max_order.max(0.5));
         }
+        let mut orbit = Panel::new("horizontal displacement x [µm]", "vertical displacement y [µm] (+y downward)");
         let mut legend_time = vec![Legend::Heading("contact law".into())];
         let mut legend_spec = vec![Legend::Heading("contact law".into())];
         let mut peaks = Vec::new();
@@ -157,30 +167,100 @@ pub(crate) fn trace_figures(
                 line.segments.retain(|s| s.len() >= 2);
                 spec_panels[k].lines.push(line);
             }
+            // The orbit over the revolutions shown, and one dot per revolution counted back
+            // from the end of the record.
+            let shown: Vec<&TraceRow> = pts.iter().copied().filter(|r| r.t >= t_from - 1e-12 * t_end.abs()).collect();
+            let mut line = Line::solid(shown.iter().map(|r| (r.x, r.y)).collect(), color, w.min(2));
+            line.dash = law_dash(law);
+            orbit.lines.push(line);
+            let mut section = Vec::new();
+            if speed > 0.0 && dt > 0.0 {
+                let per_rev = (period / dt).round().max(1.0) as usize;
+                let mut i = n - 1;
+                loop {
+                    section.push((pts[i].x, pts[i].y));
+                    if i < per_rev || section.len() >= 400 {
+                        break;
+                    }
+                    i -= per_rev;
+                }
+            }
+            orbit.scatter.push(Scatter { points: section, color, radius: 4, filled: true, colors: Vec::new() });
+        }
+        // Log spectra: four decades below the largest peak, smaller amplitudes drawn at the floor.
+        for p in &mut spec_panels {
+            let top = p.points().map(|q| q.1).fold(0.0f64, f64::max);
+            if top > 0.0 {
+                let floor = top * SPECTRUM_DECADES_FLOOR;
+                for l in &mut p.lines {
+                    for seg in &mut l.segments {
+                        for q in seg.iter_mut() {
+                            q.1 = q.1.max(floor);
+                        }
+                    }
+                }
+                p.y_range = Some((floor, top * 2.0));
+            }
         }
         let fixed = format!("ω = {} rad/s", fmt_num(speed));
         let fig = PanelFig {
             title: format!("Displacement response in x and y at {fixed} — {laws_txt}"),
             subtitle: format!("{time_note}; x horizontal, y vertical (positive downward), mean included"),
             panels: time_panels,
+            cols: 1,
             legend: legend_time,
             colorbar: None,
             size: TALL_FIGURE_SIZE,
         };
         style::render(&fig, out, &format!("trace-time_{speed_key}"), opts, written)?;
+        legend_spec.push(Legend::Heading("marked orders".into()));
+        legend_spec.push(Legend::Note(format!("1×: shaft; Nbκ = {}: ball pass", fmt_num(vc))));
+        legend_spec.push(Legend::Note("1/2, 1/3, 1/4: subharmonics".into()));
         legend_spec.push(Legend::Heading("largest peak".into()));
         legend_spec.extend(peaks.into_iter().map(Legend::Note));
         let fig = PanelFig {
             title: format!("Amplitude spectra of x and y at {fixed} — {laws_txt}"),
             subtitle: format!("{window_note}; mean removed; A cos(kωt) shows as A"),
             panels: spec_panels,
+            cols: 1,
             legend: legend_spec,
             colorbar: None,
             size: TALL_FIGURE_SIZE,
         };
         style::render(&fig, out, &format!("trace-spectrum_{speed_key}"), opts, written)?;
+        let mut legend = vec![Legend::Heading("contact law".into())];
+        for law in &laws {
+            legend.push(Legend::Line(law_color(law), 2, law_dash(law), law_name(law)));
+        }
+        legend.push(Legend::Marker(Marker::Circle, style::GREY, "once per revolution".into()));
+        let fig = PanelFig {
+            title: format!("Orbit in the x–y plane at {fixed} — {laws_txt}"),
+            subtitle: format!("{time_note}; dots: the position once per revolution (Poincaré section)"),
+            panels: vec![orbit],
+            cols: 1,
+            legend,
+            colorbar: None,
+            size: super::FIGURE_SIZE,
+        };
+        style::render(&fig, out, &format!("trace-orbit_{speed_key}"), opts, written)?;
     }
     Ok(())
+}
+
+/// The orders marked on a spectrum up to `max_order`: 1×, the ball-pass order `vc` (Nbκ) and
+/// its double, and the subharmonics 1/2, 1/3, 1/4.
+pub(crate) fn spectrum_marks(vc: f64, max_order: f64) -> Vec<(f64, String)> {
+    [
+        (0.25, "1/4".to_string()),
+        (1.0 / 3.0, "1/3".into()),
+        (0.5, "1/2".into()),
+        (1.0, "1×".into()),
+        (vc, "Nbκ".into()),
+        (2.0 * vc, "2Nbκ".into()),
+    ]
+    .into_iter()
+    .filter(|(x, _)| *x <= max_order)
+    .collect()
 }
 
 /// True for a finite number > 0 (false for NaN).
