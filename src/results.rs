@@ -453,7 +453,8 @@ pub struct Manifest<'a> {
     pub deformation_range_exceeded_rows: usize,
     pub chunks: ChunkPlan,
     pub notes: Vec<String>,
-    /// Every file of the run directory but this one, sorted by path.
+    /// Every file of the run directory but this one and `report.html` (written after it, from
+    /// it), sorted by path.
     pub files: Vec<FileDigest>,
 }
 

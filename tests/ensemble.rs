@@ -334,8 +334,8 @@ fn the_maps_of_an_ensemble_run_are_those_of_its_first_initial_state() {
     };
     let plain = figures("plain", "");
     let ensemble = figures("ensemble", "[initial]\nstates = [\"equilibrium\", \"orbit\"]\norbit_radius_um = 650");
-    assert!(plain.iter().any(|(f, _)| f.starts_with("amplitude_hertz_none_x_speed-clearance")), "{plain:?}");
     let names = |v: &[(String, Vec<u8>)]| v.iter().map(|(f, _)| f.clone()).collect::<Vec<_>>();
+    assert!(plain.iter().any(|(f, _)| f.starts_with("amplitude_x_speed-clearance")), "{:?}", names(&plain));
     assert_eq!(names(&plain), names(&ensemble));
     for ((f, a), (_, b)) in plain.iter().zip(&ensemble) {
         assert!(a == b, "{f} differs");

@@ -90,10 +90,12 @@ fn values_read_from_csv_never_form_paths() {
         assert!(new.iter().all(|p| p.starts_with(out.join("figures"))), "{evil:?}: wrote {new:?}");
         assert!(!Path::new("/tmp/evil.png").exists() && !dir.path().join("evil").exists());
     }
-    // A well-formed other law still draws, under its own name inside figures/.
+    // A well-formed other law still draws inside figures/, named in the titles (laws are
+    // panels, not file names) and so in the captions of report.html.
     std::fs::write(&points, text.replace(",hertz,", ",Mine-2,")).unwrap();
     bin().arg("plot").arg("--no-verify").arg(&out).assert().success();
-    assert!(tree(&out.join("figures")).iter().any(|p| p.to_string_lossy().contains("mine-2")));
+    assert!(!tree(&out.join("figures")).is_empty());
+    assert!(std::fs::read_to_string(out.join("report.html")).unwrap().contains("mine-2 law"));
 }
 
 #[test]

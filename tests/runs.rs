@@ -83,7 +83,9 @@ fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
                 stack.push(p);
             } else {
                 let rel = p.strip_prefix(dir).unwrap().to_str().unwrap().to_string();
-                if rel != "manifest.json" {
+                // report.html shows the manifest's facts (times, run id, host): it differs as
+                // the manifest does, and is written after it, from it.
+                if rel != "manifest.json" && rel != "report.html" {
                     out.insert(rel, std::fs::read(&p).unwrap());
                 }
             }

@@ -278,10 +278,13 @@ pub(crate) fn bifurcation(
                 panels.push(panel);
             }
         }
-        let range = shared_range(&panels, false).map(|(lo, hi)| {
-            let lo = panels.iter().flat_map(|p| p.points().map(|q| q.1)).fold(f64::INFINITY, f64::min).min(lo);
-            (lo - 0.04 * (hi - lo), hi)
-        });
+        // One y range over the data (not from 0: a section sits far from it).
+        let (lo, hi) = panels
+            .iter()
+            .flat_map(|p| p.points().map(|q| q.1))
+            .filter(|y| y.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| (a.min(y), b.max(y)));
+        let range = (lo.is_finite() && hi > lo).then(|| (lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo)));
         for p in &mut panels {
             p.y_range = range;
         }

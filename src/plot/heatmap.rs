@@ -131,10 +131,10 @@ pub(crate) fn axis_kind(v: &[f64]) -> AxisKind {
     }
 }
 
-/// Axis label with the note a categorical axis needs.
+/// Axis label with the note a categorical axis needs (its bands are equal, not to scale).
 pub(crate) fn axis_label(label: &str, kind: AxisKind) -> String {
     match kind {
-        AxisKind::Categorical => format!("{label} — categorical, not to scale"),
+        AxisKind::Categorical => format!("{label}, categorical"),
         _ => label.to_string(),
     }
 }
@@ -332,7 +332,7 @@ impl HeatmapFig {
             .x_desc(xlabel.as_str())
             .y_desc(ylabel.as_str())
             .label_style(font(LABEL_PX))
-            .axis_desc_style(font(if small { LABEL_PX } else { DESC_PX }))
+            .axis_desc_style(font(if small { LABEL_PX - 2.0 } else { DESC_PX }))
             .x_label_formatter(&fmt)
             .y_label_formatter(&fmt)
             .x_labels(if ticks.0 {

@@ -194,7 +194,7 @@ pub(crate) fn amplitude_maps(
             dirs.len(),
             Scale::Diverging { absmax },
         );
-        fig.bar_label = format!("(Hertz − cubic) / Hertz, {} half p-p [%]", c.key());
+        fig.bar_label = format!("(H − C) / H of {} half p-p [%]", c.key());
         fig.off_label = "Hertz amplitude 0".into();
         fig.extra_notes = saturation_note(absmax, all.iter().copied(), "cell", "%").into_iter().collect();
         fig.extra_notes.push(style::Legend::Note("scale: ±98th percentile of |difference|".into()));

@@ -32,7 +32,7 @@
 //! [`crate::spec::AUTO_LOG_SPAN`]× (`amplitude_scale = "auto"`), or always `linear` / `log`.
 //! Map axes with few evenly spaced values are drawn at their coordinates with a tick per
 //! value; few unevenly spaced ones (10, 20, 40 µm) as equal bands, the label saying
-//! "categorical, not to scale"; many values at their coordinates. Cells end at the midpoints.
+//! ", categorical" (equal bands, not to scale); many values at their coordinates. Cells end at the midpoints.
 //!
 //! From `points.csv` (panels: law × direction, one row per facet value):
 //! * `amplitude_C_A-B[SUFFIX].png`: heatmap of the C half peak-to-peak amplitude, viridis

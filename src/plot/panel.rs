@@ -300,6 +300,9 @@ fn draw_panel<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, area: &DrawingA
             root.draw_text(&fmt_num(v), &tick, (x - 9, y))?;
         }
     }
+    // Labels of marks closer than this many pixels go one row lower.
+    const LABEL_GAP_PX: i32 = 40;
+    let (mut last_x, mut row) = (i32::MIN / 2, 0);
     for (x, label) in &p.vlines {
         if *x < x0 || *x > x1 {
             continue;
@@ -313,8 +316,10 @@ fn draw_panel<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, area: &DrawingA
             4,
             RGBColor(150, 150, 150).stroke_width(1),
         ))?;
+        row = if cx - last_x < LABEL_GAP_PX { row + 1 } else { 0 };
+        last_x = cx;
         let f = font(LABEL_PX - 3.0).pos(text_anchor::Pos::new(text_anchor::HPos::Center, text_anchor::VPos::Top));
-        root.draw_text(label, &f, (cx, top + 2))?;
+        root.draw_text(label, &f, (cx, top + 2 + 15 * row))?;
     }
     if let [(a, b, _)] = p.bands[..] {
         let rect = Rectangle::new([(a.max(x0), y0), (b.min(x1), y1)], BAND_COLOR.filled());

@@ -92,7 +92,7 @@ impl View {
     pub fn subtitle(&self, extra: &[String]) -> String {
         let mut parts: Vec<String> = extra.to_vec();
         if let Some(a) = self.facet {
-            parts.push(format!("one panel per {}", a.info().label));
+            parts.push(format!("one panel per value of {}", a.info().sym));
         }
         let f = self.fixed_text();
         if !f.is_empty() {
