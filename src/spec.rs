@@ -194,8 +194,9 @@ pub const FIGURE_KEYS: &[&str] = &["enabled", "fix", "facet", "amplitude_scale"]
 
 /// Checks `sel` against the axes' values (`values[k]` for [`crate::format::AXIS_COLUMNS`]`[k]`):
 /// known axis names, a fixed value among its axis's values, a facet axis with 2 to
-/// [`MAX_FACETS`] values that is not also fixed. `key` prefixes the keys in errors
-/// (`output.figures` or `--`).
+/// [`MAX_FACETS`] values that is not also fixed. `key` prefixes the keys in errors:
+/// `output.figures.` (keys `output.figures.fix.AXIS`, `output.figures.facet`) or `--` (the
+/// command line's `--fix AXIS`, `--facet`).
 pub fn check_figure_selection(sel: &FigureSelection, values: &[Vec<f64>; 4], key: &str) -> Result<(), InputError> {
     let axes = crate::format::AXIS_COLUMNS;
     let index = |name: &str, k: &str| {
@@ -205,7 +206,7 @@ pub fn check_figure_selection(sel: &FigureSelection, values: &[Vec<f64>; 4], key
     };
     let list = |v: &[f64]| v.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(", ");
     for (i, (name, v)) in sel.fix.iter().enumerate() {
-        let k = format!("{key}fix.{name}");
+        let k = if key == "--" { format!("--fix {name}") } else { format!("{key}fix.{name}") };
         let a = index(name, &k)?;
         if !values[a].iter().any(|x| (x - v).abs() <= 1e-9 * x.abs().max(v.abs()).max(1e-300)) {
             return Err(InputError::new(k, v, format!("must be one of the values of {name}: {}", list(&values[a]))));

@@ -61,13 +61,13 @@ fn run_quick_writes_every_file_with_the_documented_columns_and_rows() {
         .arg(&out)
         .assert()
         .code(2)
-        .stderr(contains("fix.clearance_um").and(contains("10, 20, 40")));
+        .stderr(contains("--fix clearance_um").and(contains("10, 20, 40")));
     bin()
         .args(["plot", "--facet", "speedy"])
         .arg(&out)
         .assert()
         .code(2)
-        .stderr(contains("facet").and(contains("speedy")));
+        .stderr(contains("--facet").and(contains("speedy")));
     // No temporary file is left behind.
     assert!(std::fs::read_dir(&out).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().contains("partial")));
 }

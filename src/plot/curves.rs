@@ -33,6 +33,16 @@ pub(crate) fn law_dash(law: &str) -> Option<(u32, u32)> {
     }
 }
 
+/// Colour of a law's hysteresis-band strip (colour means direction in these figures, so
+/// the strips are greys: Hertz dark, cubic light).
+fn band_strip_color(law: &str) -> RGBColor {
+    match law {
+        "hertz" => RGBColor(70, 70, 70),
+        "cubic" => RGBColor(165, 165, 165),
+        _ => RGBColor(210, 210, 210),
+    }
+}
+
 /// "Hertz and cubic laws", "Hertz law", "Hertz, cubic and power laws".
 fn laws_text(laws: &[String]) -> String {
     let names: Vec<String> = laws.iter().map(|l| law_name(l)).collect();
@@ -121,7 +131,7 @@ pub(crate) fn freq_amp(
                             panel.arrows.push(((b.p[SPEED.0], vb), (a.p[SPEED.0], va)));
                         }
                         if let Some((from, to)) = j.band_rad_s {
-                            let band_color = law_color(law);
+                            let band_color = band_strip_color(law);
                             if !panel.bands.iter().any(|b| b.0 == from && b.1 == to && b.2 == band_color) {
                                 panel.bands.push((from, to, band_color));
                             }
@@ -165,7 +175,10 @@ pub(crate) fn freq_amp(
         if panels.iter().any(|p| p.bands.len() == 1) {
             legend.push(Legend::Swatch(BAND_COLOR, "hysteresis band".into()));
         } else if panels.iter().any(|p| p.bands.len() > 1) {
-            legend.push(Legend::Line(GREY_DARK, 6, None, "hysteresis bands (top strips)".into()));
+            legend.push(Legend::Heading("hysteresis bands (top)".into()));
+            for law in &laws {
+                legend.push(Legend::Line(band_strip_color(law), 6, None, format!("{} band", law_name(law))));
+            }
         }
         let cols = cols_for(panels.len());
         let fig = PanelFig {

@@ -59,7 +59,7 @@
 //!   black) when there are several, else the law's colour; curves break at failed runs and
 //!   missing speeds; black × = validity range exceeded; with `jumps.csv` beside it, each
 //!   jump an arrow from the point before to the point after and the hysteresis band shaded
-//!   (several bands: strips along the top in the law's colour).
+//!   (several bands: strips along the top, Hertz dark grey, cubic light grey).
 //!
 //! From `poincare.csv` (when more than one speed is present):
 //! * `bifurcation_C[SUFFIX].png`: stroboscopic C against speed, one panel per law and facet

@@ -128,7 +128,7 @@ impl View {
 /// swept axes left free do not give the family its axes (a map needs two, a speed figure
 /// needs speed). An error when the selection does not fit the values.
 pub(crate) fn view(sel: &FigureSelection, values: &[Vec<f64>; 4], family: Family) -> Result<Option<View>, PlotError> {
-    check_figure_selection(sel, values, "")?;
+    check_figure_selection(sel, values, "--")?;
     let user: Vec<(Axis, f64)> = sel
         .fix
         .iter()

@@ -446,10 +446,10 @@ fn fix_and_facet_choose_the_figure_set() {
 
     // Bad selections name the option, the value and what is allowed.
     for (opts, words) in [
-        (selection(&[("clearance_um", 30.0)], None), &["fix.clearance_um", "30", "10, 20, 40, 80"][..]),
+        (selection(&[("clearance_um", 30.0)], None), &["--fix clearance_um", "30", "10, 20, 40, 80"][..]),
         (selection(&[("clearence_um", 20.0)], None), &["clearence_um", "speed_rad_s, clearance_um"][..]),
-        (selection(&[], Some("mass_kg")), &["facet", "mass_kg", "it has 1"][..]),
-        (selection(&[("clearance_um", 20.0)], Some("clearance_um")), &["facet", "also fixed"][..]),
+        (selection(&[], Some("mass_kg")), &["--facet", "mass_kg", "it has 1"][..]),
+        (selection(&[("clearance_um", 20.0)], Some("clearance_um")), &["--facet", "also fixed"][..]),
     ] {
         let e = plot_dir(&d.0, &opts).unwrap_err();
         assert!(e.is_input_error(), "{e}");
