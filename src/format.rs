@@ -50,6 +50,7 @@ pub mod col {
     pub const MASS_KG: &str = "mass_kg";
     pub const STATUS: &str = "status";
     pub const MOTION: &str = "motion";
+    pub const SETTLED: &str = "settled";
     pub const LYAP1_PER_S: &str = "lyap1_per_s";
     pub const LYAP1_STDERR_PER_S: &str = "lyap1_stderr_per_s";
     pub const X_HALF_P2P_UM: &str = "x_half_p2p_um";
@@ -91,7 +92,7 @@ pub const POINTS_COLUMNS: &[&str] = &[
     col::STATUS,
     col::MOTION,
     "subharmonic_order",
-    "settled",
+    col::SETTLED,
     "settle_revs",
     col::LYAP1_PER_S,
     col::LYAP1_STDERR_PER_S,

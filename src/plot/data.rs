@@ -70,6 +70,8 @@ pub(crate) struct PointRow {
     pub lyap1_stderr: Option<f64>,
     /// The `initial_state` label of an ensemble run (`None` without the column).
     pub initial_state: Option<String>,
+    /// The `settled` column (steady state detected); `None` without it or when empty.
+    pub settled: Option<bool>,
 }
 
 impl PointRow {
@@ -168,6 +170,7 @@ pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
     let c_l1 = t.opt_col(col::LYAP1_PER_S);
     let c_l1_err = t.opt_col(col::LYAP1_STDERR_PER_S);
     let c_initial = t.opt_col(col::INITIAL_STATE);
+    let c_settled = t.opt_col(col::SETTLED);
     let mut out = Vec::with_capacity(t.rows.len());
     for (line, rec) in &t.rows {
         let line = *line;
@@ -203,6 +206,11 @@ pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
             lyap1,
             lyap1_stderr,
             initial_state: c_initial.map(|c| t.str(rec, c).to_string()),
+            settled: match c_settled.map(|c| t.str(rec, c)) {
+                Some("true") => Some(true),
+                Some("false") => Some(false),
+                _ => None,
+            },
         });
     }
     Ok(out)

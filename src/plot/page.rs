@@ -186,8 +186,8 @@ pub fn report_html(dir: &Path, drawn: &Drawn) -> Result<String, PlotError> {
             if !r.ok {
                 why.push("failed (nan/diverged)");
             }
-            if r.ok && r.motion == "unsettled" {
-                why.push("unsettled");
+            if r.ok && (r.motion == "unsettled" || r.settled == Some(false)) {
+                why.push("unsettled (steady state not detected)");
             }
             if r.validity_exceeded {
                 why.push("invalid contact (validity range exceeded)");

@@ -1133,6 +1133,10 @@ fn report_page_shows_every_figure_and_its_links_resolve() {
     // 100/10 run-down × 2 eccentricities = 2), and its validity flags.
     let failed = flagged.iter().filter(|r| r.text().any(|t| t.contains("failed"))).count();
     assert_eq!(failed, 6, "failed rows");
+    // Unsettled: `settled` false (chaotic and unsettled at 1100–1200 rad/s, 80 µm: 2 speeds ×
+    // 2 eccentricities × 2 laws × 2 directions, less the 4 failed cubic rows).
+    let unsettled = flagged.iter().filter(|r| r.text().any(|t| t.contains("unsettled"))).count();
+    assert_eq!(unsettled, 12, "unsettled rows");
     assert!(html.select(&sel("#jumps")).next().is_some(), "jumps section");
     let jump_rows = html.select(&sel("#jumps ~ table")).next().unwrap().select(&sel("tr")).count();
     assert_eq!(jump_rows, 2, "header and one jump");
