@@ -600,11 +600,12 @@ fn static_cmd(a: &StaticArgs) -> Result<()> {
     figures(&a.out)
 }
 
-/// Draws the figures of an output directory and says where they are.
+/// Draws the figures of an output directory and its report.html, and says where they are.
 fn figures(dir: &std::path::Path) -> Result<()> {
     sweep_gpu::output::remove_stale_temporaries(dir);
     sweep_gpu::output::remove_stale_temporaries(&dir.join(sweep_gpu::format::FIGURES_DIR));
-    let files = sweep_gpu::plot::plot_dir(dir, &PlotOptions::default())?;
-    println!("Wrote {} figures into {}", files.len(), dir.join(sweep_gpu::format::FIGURES_DIR).display());
+    let drawn = sweep_gpu::plot::draw_dir(dir, &PlotOptions::default())?;
+    println!("Wrote {} figures into {}", drawn.files.len(), dir.join(sweep_gpu::format::FIGURES_DIR).display());
+    println!("Wrote {}", sweep_gpu::plot::page::write_report(dir, &drawn)?.display());
     Ok(())
 }

@@ -146,7 +146,9 @@ fn static_and_trace_write_their_tables_and_figures() {
     assert_eq!(rows.len(), 2 * 4 * 256);
     for d in [&st, &tr] {
         assert!(std::fs::read_dir(d.join("figures")).unwrap().count() >= 4);
+        assert!(std::fs::read_to_string(d.join("report.html")).unwrap().contains("figures/"), "{}", d.display());
     }
+    assert!(tr.join("figures/trace-orbit_500rad_s.png").is_file(), "the x–y orbit of the trace");
 }
 
 /// `static` for any case: flags give the cases, the CSV one row each at full precision, and its

@@ -297,7 +297,7 @@ pub(crate) fn bifurcation(
             .flat_map(|p| p.points().map(|q| q.1))
             .filter(|y| y.is_finite())
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| (a.min(y), b.max(y)));
-        let range = (lo.is_finite() && hi > lo).then(|| (lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo)));
+        let range = (lo.is_finite() && hi > lo).then_some((lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo)));
         for p in &mut panels {
             p.y_range = range;
         }
@@ -363,7 +363,9 @@ fn section_points(rows: &[PoincareRow], chosen: &[String]) -> Result<Vec<(String
     }
     let laws = sorted_laws(rows.iter().map(|r| r.law.as_str()));
     let Some(law) = laws.first() else { return Ok(Vec::new()) };
-    let mut distinct: Vec<((String, String), BTreeSet<(i64, i64)>)> = Vec::new();
+    // (point id, direction) → its distinct positions at 0.01 µm, in order of appearance.
+    type Positions = ((String, String), BTreeSet<(i64, i64)>);
+    let mut distinct: Vec<Positions> = Vec::new();
     for r in rows.iter().filter(|r| &r.law == law) {
         let Some(id) = &r.point_id else { continue };
         let key = (id.clone(), r.direction.clone());

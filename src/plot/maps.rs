@@ -343,7 +343,9 @@ pub(crate) fn spectrum_maps(
     let nx = speeds.len();
     let combos = combos(points);
     for c in Coord::both() {
-        let mut raw: Vec<(String, BTreeMap<usize, f64>, Vec<bool>, Vec<bool>)> = Vec::new();
+        // Per panel: title, largest amplitude per cell, columns with data, failed columns.
+        type Binned = (String, BTreeMap<usize, f64>, Vec<bool>, Vec<bool>);
+        let mut raw: Vec<Binned> = Vec::new();
         for fv in v.facet_values() {
             for (law, dir) in &combos {
                 // point_id -> (column, failed)
