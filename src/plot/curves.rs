@@ -10,7 +10,7 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use super::data::{
-    direction_words, index_of, law_name, sorted_laws, Coord, JumpRow, PoincareRow, PointRow, DIRECTIONS, SPEED,
+    direction_words, index_of, law_name, same, sorted_laws, Coord, JumpRow, PoincareRow, PointRow, DIRECTIONS, SPEED,
 };
 use super::heatmap::{saturation_note, Scale};
 use super::panel::{Line, Panel, PanelFig, Scatter, BAND_COLOR, GREY_DARK};
@@ -338,10 +338,12 @@ pub(crate) fn bifurcation(
 /// Most points [`poincare_sections`] draws.
 pub(crate) const MAX_SECTION_POINTS: usize = 8;
 
-/// The point ids the x–y sections show: `chosen` when given (each must be in `rows`), else
-/// the point (and direction) whose Hertz samples — or the first law's — have the most
-/// distinct positions (0.01 µm), the richest section of the run; ties to the first.
-fn section_points(rows: &[PoincareRow], chosen: &[String]) -> Result<Vec<(String, String)>, PlotError> {
+/// The parameter points (axis values and direction) the x–y sections show: those of the
+/// point ids `chosen` when given (each must be in `rows`), else that of the point whose
+/// Hertz samples — or the first law's — have the most distinct positions (0.01 µm), the
+/// richest section of the run; ties to the first. Every law is shown at the same parameters
+/// (point ids differ between laws).
+fn section_points(rows: &[PoincareRow], chosen: &[String]) -> Result<Vec<([f64; 4], String)>, PlotError> {
     if !chosen.is_empty() {
         let mut out = Vec::new();
         for id in chosen {
@@ -350,13 +352,13 @@ fn section_points(rows: &[PoincareRow], chosen: &[String]) -> Result<Vec<(String
                 known.dedup();
                 let shown: Vec<&str> = known.iter().take(10).copied().collect();
                 return Err(crate::error::InputError::new(
-                    "point",
+                    "--point",
                     id,
                     format!("must be a point_id of poincare.csv (e.g. {})", shown.join(", ")),
                 )
                 .into());
             };
-            out.push((id.clone(), r.direction.clone()));
+            out.push((r.p, r.direction.clone()));
         }
         out.truncate(MAX_SECTION_POINTS);
         return Ok(out);
@@ -378,7 +380,9 @@ fn section_points(rows: &[PoincareRow], chosen: &[String]) -> Result<Vec<(String
         }
     }
     let best = distinct.iter().enumerate().max_by(|(i, a), (j, b)| a.1.len().cmp(&b.1.len()).then(j.cmp(i)));
-    Ok(best.map(|(_, (k, _))| vec![k.clone()]).unwrap_or_default())
+    let Some((_, ((id, dir), _))) = best else { return Ok(Vec::new()) };
+    let p = rows.iter().find(|r| r.point_id.as_deref() == Some(id.as_str()) && &r.law == law).map(|r| r.p);
+    Ok(p.map(|p| vec![(p, dir.clone())]).unwrap_or_default())
 }
 
 /// `poincare-xy`: the x–y Poincaré section (once per revolution) of chosen points, one
@@ -395,13 +399,14 @@ pub(crate) fn poincare_sections(
     }
     let laws = sorted_laws(rows.iter().map(|r| r.law.as_str()));
     let mut panels = Vec::new();
-    for (id, dir) in &chosen {
+    for (p, dir) in &chosen {
         for law in &laws {
             let pts: Vec<&PoincareRow> = rows
                 .iter()
-                .filter(|r| r.point_id.as_deref() == Some(id.as_str()) && &r.law == law && &r.direction == dir)
+                .filter(|r| &r.law == law && &r.direction == dir && r.p.iter().zip(p).all(|(a, b)| same(*a, *b)))
                 .collect();
             let Some(first) = pts.first() else { continue };
+            let id = first.point_id.as_deref().unwrap_or("?");
             let mut panel = Panel::new("x [µm]", "y [µm] (+y downward)");
             panel.title = format!(
                 "{} · point {id}, {}: ω = {} rad/s, 2δ₀ = {} µm",

@@ -1141,3 +1141,35 @@ fn report_page_shows_every_figure_and_its_links_resolve() {
     let jump_rows = html.select(&sel("#jumps ~ table")).next().unwrap().select(&sel("tr")).count();
     assert_eq!(jump_rows, 2, "header and one jump");
 }
+
+#[test]
+fn xy_sections_show_every_law_at_the_chosen_parameters() {
+    // Point ids differ between the laws (as in a run); the section joins them on parameters.
+    let d = TempDir::new("xy");
+    let mut s = String::from(
+        "point_id,law,direction,speed_rad_s,clearance_um,eccentricity_um,mass_kg,rev,x_um,y_um,vx_mm_s,vy_mm_s\n",
+    );
+    for (k, w) in [300.0, 600.0].iter().enumerate() {
+        for (law, base) in [("hertz", 0), ("cubic", 100)] {
+            for rev in 0..40 {
+                // 600 rad/s: a closed curve (many distinct samples); 300: one fixed point.
+                let a = if k == 1 { 0.3 * rev as f64 } else { 0.0 };
+                writeln!(s, "{},{law},none,{w},20,20,500,{rev},{},{},0,0", base + k, 5.0 * a.cos(), 3.0 * a.sin())
+                    .unwrap();
+            }
+        }
+    }
+    std::fs::write(d.0.join(POINCARE_CSV), s).unwrap();
+    let out = d.0.join("f");
+    let got = names(&plot_poincare(&d.0.join(POINCARE_CSV), &out, &opts_png_only()).unwrap());
+    assert!(got.contains("poincare-xy.png"), "{got:?}");
+    assert_panels(&out.join("poincare-xy.png"), 2, 2);
+    // Chosen by id: both points, both laws.
+    let mut opts = opts_png_only();
+    opts.points = vec!["0".into(), "1".into()];
+    plot_poincare(&d.0.join(POINCARE_CSV), &out, &opts).unwrap();
+    assert_panels(&out.join("poincare-xy.png"), 4, 2);
+    opts.points = vec!["77".into()];
+    let e = plot_poincare(&d.0.join(POINCARE_CSV), &out, &opts).unwrap_err();
+    assert!(e.is_input_error() && e.to_string().contains("point") && e.to_string().contains("77"), "{e}");
+}
