@@ -13,8 +13,6 @@ pub const SPECTRA_CSV: &str = "spectra.csv";
 pub const JUMPS_CSV: &str = "jumps.csv";
 /// `basins.csv`: the attractor of every cell of the basin grids (with `[initial]`).
 pub const BASINS_CSV: &str = "basins.csv";
-/// `table2.csv`: paper Table 2 beside this run's values (`output.table2`).
-pub const TABLE2_CSV: &str = "table2.csv";
 /// `table2.md`: the same as a markdown table, with the spectral convention.
 pub const TABLE2_MD: &str = "table2.md";
 /// `evaluations.csv`: every parameter set a `fit` evaluated, its objective and observables.
@@ -31,6 +29,10 @@ pub const FIG3_CSV: &str = "fig3_force_deformation.csv";
 pub const FIG4_CSV: &str = "fig4_stiffness_force.csv";
 /// Sub-directory of an output directory that receives the figures.
 pub const FIGURES_DIR: &str = "figures";
+/// `report.html`: the page that shows a run (summary, flagged points, every figure).
+pub const REPORT_HTML: &str = "report.html";
+/// `table2.csv`: paper Table 2 beside this run's values (`output.table2`).
+pub const TABLE2_CSV: &str = "table2.csv";
 
 /// The directory of one speed's trace inside `trace --out`: `trace_300rad_s`, `trace_12p5rad_s`
 /// (a value as in figure names: `.` → `p`).
@@ -57,6 +59,7 @@ pub const RUN_FILES: &[&str] = &[
     FIT_JSON,
     TRACE_CSV,
     MANIFEST_JSON,
+    REPORT_HTML,
 ];
 /// The input files `plot` reads.
 pub const PLOT_INPUTS: &[&str] =
@@ -77,6 +80,7 @@ pub mod col {
     pub const MASS_KG: &str = "mass_kg";
     pub const STATUS: &str = "status";
     pub const MOTION: &str = "motion";
+    pub const SETTLED: &str = "settled";
     pub const LYAP1_PER_S: &str = "lyap1_per_s";
     pub const LYAP1_STDERR_PER_S: &str = "lyap1_stderr_per_s";
     pub const X_HALF_P2P_UM: &str = "x_half_p2p_um";
@@ -118,7 +122,7 @@ pub const POINTS_COLUMNS: &[&str] = &[
     col::STATUS,
     col::MOTION,
     "subharmonic_order",
-    "settled",
+    col::SETTLED,
     "settle_revs",
     col::LYAP1_PER_S,
     col::LYAP1_STDERR_PER_S,

@@ -455,7 +455,8 @@ pub struct Manifest<'a> {
     pub deformation_range_exceeded_rows: usize,
     pub chunks: ChunkPlan,
     pub notes: Vec<String>,
-    /// Every file of the run directory but this one, sorted by path.
+    /// Every file of the run directory but this one and `report.html` (written after it, from
+    /// it), sorted by path.
     pub files: Vec<FileDigest>,
     /// A shard's place in its sweep (`run --shard K/N` only).
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -573,11 +573,20 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>) -> Result<
             manifest.notes.push(crate::jumps::refinement_note(e, tol));
         }
         crate::sweep::finish_manifest_notes(&mut manifest, &spec);
+        // The figures as the run draws them (its `[output.figures]` selection).
+        let mut drawn = crate::plot::Drawn::default();
         if spec.output.figures {
-            if let Err(e) = crate::plot::plot_dir(&staging, &crate::plot::PlotOptions::default()) {
-                let note = format!("figures could not be drawn: {e}");
-                eprintln!("warning: {note}");
-                manifest.notes.push(note);
+            let opts = crate::plot::PlotOptions {
+                selection: spec.output.figure_selection.clone(),
+                ..crate::plot::PlotOptions::default()
+            };
+            match crate::plot::draw_dir(&staging, &opts) {
+                Ok(d) => drawn = d,
+                Err(e) => {
+                    let note = format!("figures could not be drawn: {e}");
+                    eprintln!("warning: {note}");
+                    manifest.notes.push(note);
+                }
             }
         }
         let mut notes: Vec<String> = Vec::new();
@@ -636,6 +645,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>) -> Result<
         manifest.files.sort_by(|a, b| a.path.cmp(&b.path));
         manifest.wall_time_s = started.elapsed().as_secs_f64();
         manifest.write(&staging)?;
+        crate::plot::page::write_report(&staging, &drawn)?;
         Ok(manifest)
     })();
     let manifest = match made {

@@ -3,7 +3,9 @@
 //! `run --from`. Runs use the CPU backend, whose output is deterministic.
 #![cfg(unix)]
 
+mod common;
 use assert_cmd::Command;
+use common::{files, manifest};
 use predicates::prelude::PredicateBooleanExt;
 use predicates::str::contains;
 use serde_json::Value;
@@ -72,26 +74,6 @@ fn signal(child: &Child, sig: i32) {
     assert_eq!(unsafe { libc::kill(child.id() as i32, sig) }, 0);
 }
 
-/// Every file under `dir` but manifest.json, relative path → bytes.
-fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    let mut out = BTreeMap::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                let rel = p.strip_prefix(dir).unwrap().to_str().unwrap().to_string();
-                if rel != "manifest.json" {
-                    out.insert(rel, std::fs::read(&p).unwrap());
-                }
-            }
-        }
-    }
-    out
-}
-
 fn assert_same_files(a: &Path, b: &Path) {
     let (fa, fb) = (files(a), files(b));
     assert_eq!(fa.keys().collect::<Vec<_>>(), fb.keys().collect::<Vec<_>>(), "same file names");
@@ -99,10 +81,6 @@ fn assert_same_files(a: &Path, b: &Path) {
         assert!(v == &fb[k], "{k} differs between {} and {}", a.display(), b.display());
     }
     assert!(fa.contains_key("points.csv"));
-}
-
-fn manifest(dir: &Path) -> Value {
-    serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap()
 }
 
 /// The manifest less what differs between two runs of the same spec by nature: when, where
@@ -315,7 +293,7 @@ fn a_second_run_replaces_the_first_whole_and_plot_checks_the_files() {
     let mut names: Vec<String> =
         std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
     names.sort();
-    assert_eq!(names, ["figures", "manifest.json", "points.csv"], "nothing of the first run is left");
+    assert_eq!(names, ["figures", "manifest.json", "points.csv", "report.html"], "nothing of the first run is left");
     let after = figs(&out);
     assert!(!after.iter().any(|f| f.starts_with("bifurcation_") || f.starts_with("spectrum-map_")), "{after:?}");
     assert!(after.iter().any(|f| f.starts_with("freq-amp_")), "{after:?}");

@@ -38,6 +38,10 @@ pub(crate) const AXES: [AxisInfo; 4] = [
 ];
 
 impl Axis {
+    /// The axis named by its column (`clearance_um`).
+    pub fn from_name(name: &str) -> Option<Axis> {
+        AXES.iter().position(|a| a.column == name).map(Axis)
+    }
     pub fn info(self) -> &'static AxisInfo {
         &AXES[self.0]
     }
@@ -66,6 +70,8 @@ pub(crate) struct PointRow {
     pub lyap1_stderr: Option<f64>,
     /// The `initial_state` label of an ensemble run (`None` without the column).
     pub initial_state: Option<String>,
+    /// The `settled` column (steady state detected); `None` without it or when empty.
+    pub settled: Option<bool>,
 }
 
 impl PointRow {
@@ -164,6 +170,7 @@ pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
     let c_l1 = t.opt_col(col::LYAP1_PER_S);
     let c_l1_err = t.opt_col(col::LYAP1_STDERR_PER_S);
     let c_initial = t.opt_col(col::INITIAL_STATE);
+    let c_settled = t.opt_col(col::SETTLED);
     let mut out = Vec::with_capacity(t.rows.len());
     for (line, rec) in &t.rows {
         let line = *line;
@@ -199,6 +206,11 @@ pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
             lyap1,
             lyap1_stderr,
             initial_state: c_initial.map(|c| t.str(rec, c).to_string()),
+            settled: match c_settled.map(|c| t.str(rec, c)) {
+                Some("true") => Some(true),
+                Some("false") => Some(false),
+                _ => None,
+            },
         });
     }
     Ok(out)
@@ -409,33 +421,6 @@ pub(crate) fn axis_values(params: &[[f64; 4]]) -> [Vec<f64>; 4] {
         *o = distinct(params.iter().map(|p| p[k]));
     }
     out
-}
-
-/// What a figure family needs swept before it draws anything.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Needs {
-    /// At least two swept axes (a map over A × B).
-    TwoAxes,
-    /// At least two speeds (curves, diagrams and cascades over speed).
-    Speeds,
-}
-
-/// The axes of a figure family's rows: each axis's distinct values and the swept ones.
-pub(crate) struct Grid {
-    pub values: [Vec<f64>; 4],
-    pub swept: Vec<Axis>,
-}
-
-/// The preamble every figure family shares: the axis values over `params` and the swept
-/// axes, or `None` (nothing to draw) when they do not give what `needs` asks.
-pub(crate) fn swept_grid(params: impl Iterator<Item = [f64; 4]>, needs: Needs) -> Option<Grid> {
-    let params: Vec<[f64; 4]> = params.collect();
-    let values = axis_values(&params);
-    let enough = match needs {
-        Needs::Speeds => values[SPEED.0].len() >= 2,
-        Needs::TwoAxes => swept(&values).len() >= 2,
-    };
-    enough.then(|| Grid { swept: swept(&values), values })
 }
 
 /// Swept axes: those with more than one distinct value.

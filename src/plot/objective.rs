@@ -2,11 +2,11 @@
 //! of free parameters, from the `slice` rows of `evaluations.csv` (log colour scale).
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use super::csvio::Table;
-use super::heatmap::{few, Cell, HeatmapFig, Scale};
-use super::style::{self, fmt_num, Legend};
+use super::heatmap::{Cell, HeatmapFig, Scale};
+use super::style::{self, fmt_num, Drawn, Legend};
 use super::{PlotError, PlotOptions};
 use crate::format::FIT_EVALUATIONS_COLUMNS;
 
@@ -15,7 +15,7 @@ pub(crate) fn objective_slices(
     csv: &Path,
     out: &Path,
     opts: &PlotOptions,
-    written: &mut Vec<PathBuf>,
+    written: &mut Drawn,
 ) -> Result<(), PlotError> {
     let t = Table::read(csv)?;
     let c_stage = t.col(FIT_EVALUATIONS_COLUMNS[1])?;
@@ -69,25 +69,22 @@ pub(crate) fn objective_slices(
         if hi / lo < 1.0001 {
             hi = lo * 1.5;
         }
-        let fig = HeatmapFig {
-            title: format!("Fit objective over {a} × {b}"),
-            subtitle: format!(
-                "other free parameters at the best point of the search stages; J = weighted RMS of ln(observed / target){}",
-                best.map_or(String::new(), |(b, _)| format!("; least J of the fit {}", fmt_num(b)))
-            ),
-            xlabel: a.to_string(),
-            ylabel: b.to_string(),
-            centre_ticks: (few(&xs), few(&ys)),
+        let subtitle = format!(
+            "other free parameters at the best point of the search stages; J = weighted RMS of ln(observed / target){}",
+            best.map_or(String::new(), |(b, _)| format!("; least J of the fit {}", fmt_num(b)))
+        );
+        let mut fig = HeatmapFig::single(
+            format!("Fit objective over {a} × {b}"),
+            subtitle,
             xs,
             ys,
             cells,
-            scale: Scale::Log { min: lo, max: hi },
-            bar_label: "objective (RMS log ratio)".into(),
-            inconclusive_label: String::new(),
-            off_label: String::new(),
-            legend_heading: String::new(),
-            extra_notes: vec![Legend::Note("hatched: failed or infeasible".into())],
-        };
+            Scale::Log { min: lo, max: hi },
+        );
+        fig.xlabel = a.to_string();
+        fig.ylabel = b.to_string();
+        fig.bar_label = "objective (RMS log ratio)".into();
+        fig.extra_notes = vec![Legend::Note("hatched: failed or infeasible".into())];
         style::render(&fig, out, &format!("fit-slice_{a}-{b}"), opts, written)?;
     }
     Ok(())

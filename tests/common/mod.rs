@@ -27,7 +27,8 @@ pub fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
 }
 
-/// Every file under `dir` but manifest.json, relative path → bytes.
+/// Every file under `dir` but manifest.json and report.html (both carry the run's id and
+/// times), relative path → bytes.
 pub fn files(dir: &std::path::Path) -> std::collections::BTreeMap<String, Vec<u8>> {
     let mut out = std::collections::BTreeMap::new();
     let mut stack = vec![dir.to_path_buf()];
@@ -38,7 +39,7 @@ pub fn files(dir: &std::path::Path) -> std::collections::BTreeMap<String, Vec<u8
                 stack.push(p);
             } else {
                 let rel = p.strip_prefix(dir).unwrap().to_str().unwrap().to_string();
-                if rel != "manifest.json" {
+                if rel != "manifest.json" && rel != "report.html" {
                     out.insert(rel, std::fs::read(&p).unwrap());
                 }
             }
