@@ -668,7 +668,7 @@ fn trace_cmd(a: &TraceArgs) -> Result<()> {
             println!("{line}")
         })?;
     for d in dirs {
-        println!("Wrote {} (trace.csv, manifest.json, figures/)", d.display());
+        println!("Wrote {} (trace.csv, manifest.json, figures/, report.html)", d.display());
     }
     Ok(())
 }

@@ -534,7 +534,6 @@ impl Spec {
         line(format!("dir = {}", toml_string(&o.dir.display().to_string())));
         line(format!("poincare = {}", o.poincare));
         line(format!("spectra = {}", o.spectra));
-        line(format!("figures = {}", o.figures));
         line(format!("table2 = {}", o.table2));
         let f = &o.figure_selection;
         if *f == FigureSelection::default() {

@@ -350,7 +350,7 @@ fn write_speed_dir(
             "y_half_p2p_um": tr.half_peak_to_peak(1) * 1e6,
         }));
     })?;
-    crate::plot::plot_dir(&staging, &crate::plot::PlotOptions::default())?;
+    let drawn = crate::plot::draw_dir(&staging, &crate::plot::PlotOptions::default())?;
     let (bytes, sha256) = digest_file(&csv)?;
     let mut files = vec![FileDigest { path: TRACE_CSV.into(), bytes, sha256 }];
     files.extend(crate::results::digest_tree(&staging, crate::format::FIGURES_DIR)?);
@@ -384,6 +384,8 @@ fn write_speed_dir(
         writeln!(w)?;
         Ok(())
     })?;
+    // The page that shows this speed's trace, last (it reads the manifest).
+    crate::plot::page::write_report(&staging, &drawn)?;
     rundir.publish(&staging)?;
     Ok(dir)
 }

@@ -1067,7 +1067,7 @@ fn report_page_shows_every_figure_and_its_links_resolve() {
     write_all(&d.0);
     std::fs::write(
         d.0.join(crate::format::JUMPS_CSV),
-        format!("{}\nhertz,10,10,500,up,2,3,200,300,1,1,200,500\n", crate::format::JUMPS_COLUMNS.join(",")),
+        format!("{}\nhertz,10,10,500,up,2,3,200,300,1,1,200,500,200,300,0\n", crate::format::JUMPS_COLUMNS.join(",")),
     )
     .unwrap();
     std::fs::write(
