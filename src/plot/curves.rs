@@ -130,6 +130,10 @@ pub(crate) fn freq_amp(
                         if let (Some(vb), Some(va)) = (b.amp(c), a.amp(c)) {
                             panel.arrows.push(((b.p[SPEED.0], vb), (a.p[SPEED.0], va)));
                         }
+                        // Where refinement (jump_tol_rad_s) put the jump: a labelled mark.
+                        if let Some(w) = j.refined_rad_s {
+                            panel.vlines.push((w, format!("{dir} {}", style::fmt_num(w))));
+                        }
                         if let Some((from, to)) = j.band_rad_s {
                             let band_color = band_strip_color(law);
                             if !panel.bands.iter().any(|b| b.0 == from && b.1 == to && b.2 == band_color) {
@@ -171,6 +175,9 @@ pub(crate) fn freq_amp(
         if panels.iter().any(|p| !p.arrows.is_empty()) {
             legend.push(Legend::Heading("jumps (jumps.csv)".into()));
             legend.push(Legend::Line(GREY_DARK, 2, None, "arrow: before → after".into()));
+            if jumps.iter().any(|j| j.refined_rad_s.is_some()) {
+                legend.push(Legend::Note("dashed: refined jump speed (jump_tol_rad_s)".into()));
+            }
         }
         if panels.iter().any(|p| p.bands.len() == 1) {
             legend.push(Legend::Swatch(BAND_COLOR, "hysteresis band".into()));

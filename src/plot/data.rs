@@ -227,6 +227,9 @@ pub(crate) struct JumpRow {
     pub point_id_after: String,
     /// `(from, to)` in rad/s, when both directions were run.
     pub band_rad_s: Option<(f64, f64)>,
+    /// The refined jump speed (between `edge_before_rad_s` and `edge_after_rad_s`), rad/s,
+    /// when the run refined its jumps (`refine_points > 0`).
+    pub refined_rad_s: Option<f64>,
 }
 
 /// Reads `jumps.csv` (columns of [`crate::format::JUMPS_COLUMNS`]).
@@ -236,6 +239,8 @@ pub(crate) fn load_jumps(path: &Path) -> Result<Vec<JumpRow>, PlotError> {
         [col::LAW, col::DIRECTION, col::POINT_ID_BEFORE, col::POINT_ID_AFTER, col::BAND_FROM_RAD_S, col::BAND_TO_RAD_S]
             .map(|n| t.col(n));
     let (c_law, c_dir, c_before, c_after, c_from, c_to) = (c_law?, c_dir?, c_before?, c_after?, c_from?, c_to?);
+    // Absent from runs that predate refinement.
+    let [c_e0, c_e1, c_np] = ["edge_before_rad_s", "edge_after_rad_s", "refine_points"].map(|n| t.opt_col(n));
     let mut out = Vec::with_capacity(t.rows.len());
     for (line, rec) in &t.rows {
         let line = *line;
@@ -249,6 +254,15 @@ pub(crate) fn load_jumps(path: &Path) -> Result<Vec<JumpRow>, PlotError> {
             point_id_before: t.nonempty(line, rec, c_before)?,
             point_id_after: t.nonempty(line, rec, c_after)?,
             band_rad_s: band,
+            refined_rad_s: match (c_np, c_e0, c_e1) {
+                (Some(np), Some(e0), Some(e1)) => {
+                    match (t.opt_f64(line, rec, np)?, t.opt_f64(line, rec, e0)?, t.opt_f64(line, rec, e1)?) {
+                        (Some(n), Some(a), Some(b)) if n > 0.0 => Some(0.5 * (a + b)),
+                        _ => None,
+                    }
+                }
+                _ => None,
+            },
         });
     }
     Ok(out)

@@ -300,6 +300,18 @@ fn draw_panel<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, area: &DrawingA
             root.draw_text(&fmt_num(v), &tick, (x - 9, y))?;
         }
     }
+    // Bands first: the marks and their labels stay visible over them.
+    if let [(a, b, _)] = p.bands[..] {
+        let rect = Rectangle::new([(a.max(x0), y0), (b.min(x1), y1)], BAND_COLOR.filled());
+        chart.draw_series(std::iter::once(rect))?;
+    } else {
+        let h = (y1 - y0) * 0.012;
+        for (i, &(a, b, color)) in p.bands.iter().enumerate() {
+            let lo = y1 - h * (1.5 * i as f64 + 1.0);
+            let rect = Rectangle::new([(a.max(x0), lo), (b.min(x1), lo + h)], color.mix(0.8).filled());
+            chart.draw_series(std::iter::once(rect))?;
+        }
+    }
     // Labels of marks closer than this many pixels go one row lower.
     const LABEL_GAP_PX: i32 = 40;
     let (mut last_x, mut row) = (i32::MIN / 2, 0);
@@ -320,17 +332,6 @@ fn draw_panel<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, area: &DrawingA
         last_x = cx;
         let f = font(LABEL_PX - 3.0).pos(text_anchor::Pos::new(text_anchor::HPos::Center, text_anchor::VPos::Top));
         root.draw_text(label, &f, (cx, top + 2 + 15 * row))?;
-    }
-    if let [(a, b, _)] = p.bands[..] {
-        let rect = Rectangle::new([(a.max(x0), y0), (b.min(x1), y1)], BAND_COLOR.filled());
-        chart.draw_series(std::iter::once(rect))?;
-    } else {
-        let h = (y1 - y0) * 0.012;
-        for (i, &(a, b, color)) in p.bands.iter().enumerate() {
-            let lo = y1 - h * (1.5 * i as f64 + 1.0);
-            let rect = Rectangle::new([(a.max(x0), lo), (b.min(x1), lo + h)], color.mix(0.8).filled());
-            chart.draw_series(std::iter::once(rect))?;
-        }
     }
     for s in &p.scatter {
         let r = s.radius;

@@ -559,6 +559,45 @@ fn jumps_csv_marks_the_frequency_amplitude_curves() {
         changed += usize::from(png(&plain.0, f) != png(&marked.0, f));
     }
     assert!(changed >= 1, "no frequency–amplitude figure shows the jump");
+    // A refined jump (refine_points > 0) is marked at its refined speed as well; without an
+    // edge column at all (a run before refinement) the figure is the unrefined one.
+    let refined = TempDir::new("jumps-refined");
+    write_points(&refined.0);
+    let w_mid = 0.5 * (SPEEDS[1] + SPEEDS[2]);
+    std::fs::write(
+        refined.0.join(crate::format::JUMPS_CSV),
+        format!(
+            "{}\nhertz,{cl},{e},500,up,2,3,{w1},{w2},1,1,{w1},{w3},{w_mid},{w_mid},24\n",
+            crate::format::JUMPS_COLUMNS.join(","),
+            cl = CLEARANCES[0],
+            e = ECCS[0],
+            w1 = SPEEDS[1],
+            w2 = SPEEDS[2],
+            w3 = SPEEDS[4],
+        ),
+    )
+    .unwrap();
+    let older = TempDir::new("jumps-older");
+    write_points(&older.0);
+    let cols = crate::format::JUMPS_COLUMNS.len() - 3;
+    std::fs::write(
+        older.0.join(crate::format::JUMPS_CSV),
+        format!(
+            "{}\nhertz,{cl},{e},500,up,2,3,{w1},{w2},1,1,{w1},{w3}\n",
+            crate::format::JUMPS_COLUMNS[..cols].join(","),
+            cl = CLEARANCES[0],
+            e = ECCS[0],
+            w1 = SPEEDS[1],
+            w2 = SPEEDS[2],
+            w3 = SPEEDS[4],
+        ),
+    )
+    .unwrap();
+    assert_eq!(names(&plot_dir(&refined.0, &opts).unwrap()), a);
+    assert_eq!(names(&plot_dir(&older.0, &opts).unwrap()), a);
+    let freq: Vec<_> = a.iter().filter(|f| f.starts_with("freq-amp_")).collect();
+    assert!(freq.iter().any(|f| png(&refined.0, f) != png(&marked.0, f)), "the refined speed is marked");
+    assert!(freq.iter().all(|f| png(&older.0, f) == png(&marked.0, f)), "no edge columns: as unrefined");
     // Figures of other kinds are untouched.
     let others: Vec<_> = a.iter().filter(|f| f.starts_with("amplitude_") || f.starts_with("motion_")).collect();
     assert!(!others.is_empty());
