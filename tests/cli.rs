@@ -1,5 +1,6 @@
 //! End to end through the binary: the main job on sweeps/quick.toml, bad input, figures.
 
+mod common;
 use assert_cmd::Command;
 use predicates::prelude::*;
 use predicates::str::contains;
@@ -8,12 +9,6 @@ use sweep_gpu::results::{POINCARE_COLUMNS, POINTS_COLUMNS, SPECTRA_COLUMNS};
 
 fn bin() -> Command {
     Command::cargo_bin("sweep-gpu").unwrap()
-}
-
-fn csv(path: &Path) -> (Vec<String>, Vec<csv::StringRecord>) {
-    let mut r = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let header = r.headers().unwrap().iter().map(str::to_string).collect();
-    (header, r.records().map(Result::unwrap).collect())
 }
 
 #[test]
@@ -26,17 +21,17 @@ fn run_quick_writes_every_file_with_the_documented_columns_and_rows() {
         .assert()
         .success()
         .stdout(contains("72 rows (0 failed)"));
-    let (h, rows) = csv(&out.join("points.csv"));
+    let (h, rows) = common::csv(&out.join("points.csv"));
     assert_eq!(h, POINTS_COLUMNS);
     assert_eq!(rows.len(), 12 * 3 * 2, "12 speeds × 3 clearances × 2 laws");
     let status = h.iter().position(|c| c == "status").unwrap();
     assert!(rows.iter().all(|r| &r[status] == "ok"));
     let amp = h.iter().position(|c| c == "x_half_p2p_um").unwrap();
     assert!(rows.iter().all(|r| r[amp].parse::<f64>().unwrap() > 0.0));
-    let (h, rows) = csv(&out.join("poincare.csv"));
+    let (h, rows) = common::csv(&out.join("poincare.csv"));
     assert_eq!(h, POINCARE_COLUMNS);
     assert_eq!(rows.len(), 72 * 64, "one sample per recorded revolution");
-    let (h, rows) = csv(&out.join("spectra.csv"));
+    let (h, rows) = common::csv(&out.join("spectra.csv"));
     assert_eq!(h, SPECTRA_COLUMNS);
     assert_eq!(rows.len(), 72 * 2 * (64 * 32 / 2), "one-sided bins of x and y");
     let manifest: serde_json::Value =
@@ -131,7 +126,7 @@ fn static_and_trace_write_their_tables_and_figures() {
         .assert()
         .success()
         .stdout(contains("ce [N/m]").and(contains("n = 8 balls, d = 22.02 mm")));
-    let (h, rows) = csv(&st.join("fig3_force_deformation.csv"));
+    let (h, rows) = common::csv(&st.join("fig3_force_deformation.csv"));
     assert_eq!(h, ["deformation_um", "hertz_force_n", "cubic_force_n"]);
     assert_eq!(rows.len(), 101);
     let tr = dir.path().join("trace");
@@ -142,7 +137,7 @@ fn static_and_trace_write_their_tables_and_figures() {
         .success()
         .stdout(contains("hertz").and(contains("cubic")).and(contains("half peak-to-peak")));
     let tr = tr.join("trace_500rad_s");
-    let (h, rows) = csv(&tr.join("trace.csv"));
+    let (h, rows) = common::csv(&tr.join("trace.csv"));
     assert_eq!(h, ["law", "speed_rad_s", "t_s", "x_um", "y_um", "vx_mm_s", "vy_mm_s"]);
     assert_eq!(rows.len(), 2 * 4 * 256);
     for d in [&st, &tr] {
@@ -166,7 +161,7 @@ fn static_solves_the_cases_of_its_flags_or_of_a_spec() {
         .assert()
         .success()
         .stdout(contains("Kxx = ").and(contains("ω2 = ")).and(contains("printed/derived = 0.5000")));
-    let (h, rows) = csv(&cases);
+    let (h, rows) = common::csv(&cases);
     assert_eq!(h, sweep_gpu::format::STATIC_CASES_COLUMNS);
     assert_eq!(rows.len(), 4, "1 law × 2 masses × 2 clearances");
     let col = |name: &str| h.iter().position(|c| c == name).unwrap();
@@ -190,7 +185,7 @@ fn static_solves_the_cases_of_its_flags_or_of_a_spec() {
         .assert()
         .success()
         .stdout(contains("8 case(s)"));
-    assert_eq!(csv(&cases).1.len(), 8);
+    assert_eq!(common::csv(&cases).1.len(), 8);
 }
 
 #[test]

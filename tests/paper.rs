@@ -13,12 +13,6 @@ fn bin() -> Command {
     Command::cargo_bin("sweep-gpu").unwrap()
 }
 
-fn csv(path: &Path) -> (Vec<String>, Vec<csv::StringRecord>) {
-    let mut r = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let header = r.headers().unwrap().iter().map(str::to_string).collect();
-    (header, r.records().map(Result::unwrap).collect())
-}
-
 fn field(h: &[String], row: &csv::StringRecord, name: &str) -> String {
     row[h.iter().position(|c| c == name).unwrap_or_else(|| panic!("no column {name}"))].to_string()
 }
@@ -46,7 +40,7 @@ fn a_run_with_table2_writes_the_comparison_beside_the_paper() {
     let out = dir.path().join("t2");
     let spec = common::spec(&table2_spec(&out));
     sweep_gpu::sweep::run(&spec, true).unwrap();
-    let (ph, points) = csv(&out.join("points.csv"));
+    let (ph, points) = common::csv(&out.join("points.csv"));
     let peak = |law: &str, speed: f64, c: &str| {
         let r = points
             .iter()
@@ -54,7 +48,7 @@ fn a_run_with_table2_writes_the_comparison_beside_the_paper() {
             .expect("a row per law and speed");
         f(&ph, r, &format!("{c}_peak_amp_um"))
     };
-    let (h, rows) = csv(&out.join("table2.csv"));
+    let (h, rows) = common::csv(&out.join("table2.csv"));
     assert_eq!(h, TABLE2_COLUMNS);
     assert_eq!(rows.len(), 2, "one row per speed");
     for r in &rows {
@@ -176,7 +170,7 @@ fn fit_recovers_damping_and_offset_from_its_own_targets() {
     assert!(found["objective"].as_f64().unwrap() < 1e-3, "{summary}");
     assert_eq!(found["verdict"], "point", "{summary}");
     // Every evaluation is a row: 16 global, 8 per generation run, 5 × 5 slice points.
-    let (h, rows) = csv(&out.join("evaluations.csv"));
+    let (h, rows) = common::csv(&out.join("evaluations.csv"));
     assert_eq!(h[..9], sweep_gpu::format::FIT_EVALUATIONS_COLUMNS[..]);
     assert_eq!(h.len(), 9 + 4, "one column per target");
     let count = |stage: &str| rows.iter().filter(|r| field(&h, r, "stage") == stage).count();
@@ -252,7 +246,7 @@ fn trace_writes_one_directory_and_manifest_per_speed() {
     assert!(!out.join("trace.csv").exists() && !out.join("figures").exists());
     for speed in [300.0, 700.0] {
         let d = out.join(sweep_gpu::format::trace_speed_dir(speed));
-        let (h, rows) = csv(&d.join("trace.csv"));
+        let (h, rows) = common::csv(&d.join("trace.csv"));
         assert!(rows.iter().all(|r| f(&h, r, "speed_rad_s") == speed), "only this speed's rows");
         assert_eq!(rows.iter().filter(|r| field(&h, r, "law") == "cubic").count(), 4 * 256);
         let m = manifest(&d);

@@ -74,34 +74,15 @@ fn signal(child: &Child, sig: i32) {
     assert_eq!(unsafe { libc::kill(child.id() as i32, sig) }, 0);
 }
 
-fn assert_same_files(a: &Path, b: &Path) {
-    let (fa, fb) = (files(a), files(b));
-    assert_eq!(fa.keys().collect::<Vec<_>>(), fb.keys().collect::<Vec<_>>(), "same file names");
-    for (k, v) in &fa {
-        assert!(v == &fb[k], "{k} differs between {} and {}", a.display(), b.display());
-    }
-    assert!(fa.contains_key("points.csv"));
-}
-
-/// The manifest less what differs between two runs of the same spec by nature: when, where
-/// from, on what, and the output directory.
-fn stable(mut m: Value) -> Value {
-    let o = m.as_object_mut().unwrap();
-    for k in [
-        "run_id",
-        "command_line",
-        "started_utc",
-        "finished_utc",
-        "host",
-        "history",
-        "wall_time_s",
-        "overrides",
-        "spec_toml",
-    ] {
-        assert!(o.remove(k).is_some(), "manifest has `{k}`");
-    }
-    o["spec"]["output"].as_object_mut().unwrap().remove("dir");
-    m
+/// The manifest less what differs between two runs of the same spec by nature
+/// ([`common::stable_manifest`]), keeping the chunk plan and the spec's path: a resumed run
+/// and `run --from` have both of the original.
+fn stable(m: Value) -> Value {
+    let (chunks, spec_path) = (m["chunks"].clone(), m["spec_path"].clone());
+    let mut s = common::stable_manifest(m);
+    s["chunks"] = chunks;
+    s["spec_path"] = spec_path;
+    s
 }
 
 fn names_beside(out: &Path) -> Vec<String> {
@@ -170,7 +151,7 @@ fn runs_interrupted_by_sigint_sigterm_and_sigkill_resume_to_the_same_bytes() {
     let (status, err) = stderr_of(spawn(&spec, &out, &["--resume"]));
     assert!(status.success(), "{err}");
     assert!(err.contains("12 of 12 chunks are done"), "{err}");
-    assert_same_files(&whole, &out);
+    common::assert_same_run(&whole, &out);
     let m = manifest(&out);
     assert_eq!(stable(m.clone()), stable(manifest(&whole)));
     let events: Vec<&str> = m["history"].as_array().unwrap().iter().map(|e| e["event"].as_str().unwrap()).collect();
@@ -417,7 +398,7 @@ fn the_manifest_says_where_a_run_came_from_and_from_reproduces_it() {
     let b_dir = tmp.path().join("b");
     let from = a.join("manifest.json");
     bin().args(["run", "-q", "--from"]).arg(&from).arg("--out").arg(&b_dir).assert().success();
-    assert_same_files(&a, &b_dir);
+    common::assert_same_run(&a, &b_dir);
     let mb = manifest(&b_dir);
     assert_eq!(mb["spec_text"], text);
     assert_eq!(mb["overrides"]["backend"], "cpu");

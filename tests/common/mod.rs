@@ -100,3 +100,10 @@ pub fn assert_same_run(a: &std::path::Path, b: &std::path::Path) {
         b.display()
     );
 }
+
+/// The header and records of the CSV file `path`.
+pub fn csv(path: &std::path::Path) -> (Vec<String>, Vec<csv::StringRecord>) {
+    let mut r = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let header = r.headers().unwrap().iter().map(str::to_string).collect();
+    (header, r.records().map(Result::unwrap).collect())
+}
