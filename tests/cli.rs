@@ -1,4 +1,4 @@
-//! End to end through the binary: the main job on sweeps/quick.toml, bad input, figures.
+//! End to end through the binary: the main job (on its 72-point fixture, tests/fixtures/quick72.toml), bad input, figures.
 
 mod common;
 use assert_cmd::Command;
@@ -16,7 +16,7 @@ fn run_quick_writes_every_file_with_the_documented_columns_and_rows() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("quick");
     bin()
-        .args(["run", "sweeps/quick.toml", "--backend", "cpu", "--quiet", "--out"])
+        .args(["run", "tests/fixtures/quick72.toml", "--backend", "cpu", "--quiet", "--out"])
         .arg(&out)
         .assert()
         .success()
@@ -205,14 +205,14 @@ fn bad_static_flags_exit_2_naming_flag_value_and_range() {
             .code(2)
             .stderr(contains(flag).and(contains(value)).and(contains(range)));
     }
-    bin().args(["static", "--spec", "sweeps/quick.toml", "--mass-kg", "5"]).assert().code(2);
+    bin().args(["static", "--spec", "tests/fixtures/quick72.toml", "--mass-kg", "5"]).assert().code(2);
 }
 
 #[test]
 fn plot_redraws_from_csv_alone_and_names_a_broken_file() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    bin().args(["run", "sweeps/quick.toml", "--backend", "cpu", "-q", "--out"]).arg(&out).assert().success();
+    bin().args(["run", "tests/fixtures/quick72.toml", "--backend", "cpu", "-q", "--out"]).arg(&out).assert().success();
     let names = |d: &Path| {
         let mut v: Vec<String> = std::fs::read_dir(d.join("figures"))
             .unwrap()

@@ -117,7 +117,7 @@ fn variational_lambda1_matches_two_nearby_trajectories_on_a_regular_point() {
     assert!((var - fd).abs() < 1e-3, "variational {var} vs two trajectories {fd}");
 }
 
-/// Fixture found with a sweep (`sweeps/quick.toml`, Hertz, 1000 rad/s, 2δ0 = 40 µm): λ1 ≈ +24/s
+/// Fixture found with a sweep (the 72-point quick sweep, `tests/fixtures/quick72.toml`, Hertz, 1000 rad/s, 2δ0 = 40 µm): λ1 ≈ +24/s
 /// over 512 revolutions, a chaotic response.
 #[test]
 fn variational_lambda1_matches_two_nearby_trajectories_on_a_chaotic_point() {

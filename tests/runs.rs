@@ -22,9 +22,9 @@ fn bin() -> Command {
     Command::cargo_bin("sweep-gpu").unwrap()
 }
 
-/// sweeps/quick.toml (72 points, about 2 s on two cores) with its figures as asked.
+/// tests/fixtures/quick72.toml (72 points, about 2 s on two cores) with its figures as asked.
 fn quick_spec(dir: &Path, figures: bool) -> PathBuf {
-    let text = std::fs::read_to_string("sweeps/quick.toml").unwrap() + &format!("figures = {figures}\n");
+    let text = std::fs::read_to_string("tests/fixtures/quick72.toml").unwrap() + &format!("figures = {figures}\n");
     let p = dir.join(format!("quick-{figures}.toml"));
     std::fs::write(&p, text).unwrap();
     p
@@ -306,7 +306,7 @@ fn a_directory_of_other_files_is_not_replaced() {
     std::fs::create_dir(&out).unwrap();
     std::fs::write(out.join("notes.txt"), "keep me").unwrap();
     bin()
-        .args(["run", "sweeps/quick.toml", "--backend", "cpu", "-q", "--out"])
+        .args(["run", "tests/fixtures/quick72.toml", "--backend", "cpu", "-q", "--out"])
         .arg(&out)
         .assert()
         .code(2)

@@ -300,7 +300,7 @@ fn a_continuation_sweep_is_bit_identical_on_both_backends_with_detected_settling
 
 #[test]
 fn quick_sweep_plan_is_identical_on_both_backends() {
-    let spec = sweep_gpu::spec::load(std::path::Path::new("sweeps/quick.toml")).unwrap();
+    let spec = sweep_gpu::spec::load(std::path::Path::new("tests/fixtures/quick72.toml")).unwrap();
     let lanes = sweep_gpu::engine::plan(&spec);
     let mut s = sweep_gpu::engine::schedule(&spec);
     s.transient_revs = 32;

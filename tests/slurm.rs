@@ -1,5 +1,5 @@
 //! A sharded sweep on a real Slurm: `scripts/slurm-local.sh up` brings up a one-node cluster,
-//! `sweep-gpu slurm` writes the job array and merge job for sweeps/quick.toml (4 shards, CPU
+//! `sweep-gpu slurm` writes the job array and merge job for tests/fixtures/quick72.toml (4 shards, CPU
 //! backend), and the merged run is compared byte for byte with a single-process run. On the
 //! way, one shard is killed mid-run and its array task fails; resubmitted alone, it resumes,
 //! and the new merge job gives the same files.
@@ -136,13 +136,13 @@ fn a_sharded_sweep_on_slurm_with_a_killed_shard_resubmitted_merges_to_the_single
 
     let single = tmp.path().join("single");
     let o =
-        cluster.cmd(BIN).args(["run", "sweeps/quick.toml", "--backend", "cpu", "-q", "--out"]).arg(&single).output();
+        cluster.cmd(BIN).args(["run", "tests/fixtures/quick72.toml", "--backend", "cpu", "-q", "--out"]).arg(&single).output();
     assert!(o.as_ref().unwrap().status.success(), "{}", String::from_utf8_lossy(&o.unwrap().stderr));
 
     let out = tmp.path().join("cluster");
     let o = cluster
         .cmd(BIN)
-        .args(["slurm", "sweeps/quick.toml", "--shards", "4", "--backend", "cpu", "--time", "10", "--out"])
+        .args(["slurm", "tests/fixtures/quick72.toml", "--shards", "4", "--backend", "cpu", "--time", "10", "--out"])
         .arg(&out)
         .output()
         .unwrap();
@@ -180,7 +180,7 @@ fn a_sharded_sweep_on_slurm_with_a_killed_shard_resubmitted_merges_to_the_single
     // `slurm --submit` writes the same scripts again and submits them.
     let o = cluster
         .cmd(BIN)
-        .args(["slurm", "sweeps/quick.toml", "--shards", "4", "--backend", "cpu", "--time", "10", "--submit", "--out"])
+        .args(["slurm", "tests/fixtures/quick72.toml", "--shards", "4", "--backend", "cpu", "--time", "10", "--submit", "--out"])
         .arg(&out)
         .output()
         .unwrap();

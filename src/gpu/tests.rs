@@ -653,7 +653,7 @@ fn regular_points() -> Vec<GpuInstance> {
     vec![instance(HERTZ, 500.0), instance(CUBIC, 300.0)]
 }
 
-/// Chaotic points of both laws: 1000 rad/s with 2δ0 = 40 µm (`sweeps/quick.toml` on the CPU:
+/// Chaotic points of both laws: 1000 rad/s with 2δ0 = 40 µm (the 72-point quick sweep `tests/fixtures/quick72.toml` on the CPU:
 /// λ1 = 27 ± 8/s and 22 ± 7/s over 64 revolutions).
 fn chaotic_points() -> Vec<GpuInstance> {
     [HERTZ, CUBIC].map(|law| GpuInstance { half_clearance_m: 20e-6, ..instance(law, 1000.0) }).to_vec()
