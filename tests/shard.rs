@@ -196,23 +196,40 @@ fn bad_shard_values_are_refused_naming_the_flag_and_what_is_allowed() {
         ("two/4", "must be K/N"),
         ("3", "must be K/N"),
     ] {
-        let err = refused(&["run", "tests/fixtures/quick72.toml", "--backend", "cpu", "-q", "--out", s(&out), "--shard", value]);
+        let err = refused(&[
+            "run",
+            "tests/fixtures/quick72.toml",
+            "--backend",
+            "cpu",
+            "-q",
+            "--out",
+            s(&out),
+            "--shard",
+            value,
+        ]);
         assert!(err.contains("--shard") && err.contains(value) && err.contains(says), "{value}: {err}");
     }
-    let err = refused(&["run", "tests/fixtures/quick72.toml", "--backend", "cpu", "-q", "--out", s(&out), "--shard", "1/73"]);
+    let err =
+        refused(&["run", "tests/fixtures/quick72.toml", "--backend", "cpu", "-q", "--out", s(&out), "--shard", "1/73"]);
     assert!(err.contains("1/73") && err.contains("72 lanes") && err.contains("at most 72 shards"), "{err}");
     let err = refused(&["slurm", "tests/fixtures/quick72.toml", "--shards", "73", "--out", s(&out)]);
     assert!(err.contains("--shards") && err.contains("at most 72 shards"), "{err}");
     let err = refused(&["slurm", "tests/fixtures/quick72.toml", "--shards", "4", "--time", "1h", "--out", s(&out)]);
     assert!(err.contains("--time") && err.contains("HH:MM:SS"), "{err}");
-    let err = refused(&["slurm", "tests/fixtures/quick72.toml", "--shards", "4", "--partition", "a;b", "--out", s(&out)]);
+    let err =
+        refused(&["slurm", "tests/fixtures/quick72.toml", "--shards", "4", "--partition", "a;b", "--out", s(&out)]);
     assert!(err.contains("--partition"), "{err}");
-    let o = Command::new(BIN).args(["check", "tests/fixtures/quick72.toml"]).env("SWEEP_GPU_ADAPTER", "first").output().unwrap();
+    let o = Command::new(BIN)
+        .args(["check", "tests/fixtures/quick72.toml"])
+        .env("SWEEP_GPU_ADAPTER", "first")
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("SWEEP_GPU_ADAPTER") && err.contains("first") && err.contains("sweep-gpu info"), "{err}");
     // An adapter number past wgpu's list (or no adapter at all) under `--backend gpu`.
-    let err = refused(&["run", "tests/fixtures/quick72.toml", "--backend", "gpu", "-q", "--out", s(&out), "--adapter", "99"]);
+    let err =
+        refused(&["run", "tests/fixtures/quick72.toml", "--backend", "gpu", "-q", "--out", s(&out), "--adapter", "99"]);
     assert!(err.contains("needs a usable GPU adapter"), "{err}");
     assert!(
         err.contains("adapter number 99 (SWEEP_GPU_ADAPTER or --adapter) does not exist")

@@ -135,8 +135,11 @@ fn a_sharded_sweep_on_slurm_with_a_killed_shard_resubmitted_merges_to_the_single
     let cluster = Cluster::up(tmp.path().join("slurm"));
 
     let single = tmp.path().join("single");
-    let o =
-        cluster.cmd(BIN).args(["run", "tests/fixtures/quick72.toml", "--backend", "cpu", "-q", "--out"]).arg(&single).output();
+    let o = cluster
+        .cmd(BIN)
+        .args(["run", "tests/fixtures/quick72.toml", "--backend", "cpu", "-q", "--out"])
+        .arg(&single)
+        .output();
     assert!(o.as_ref().unwrap().status.success(), "{}", String::from_utf8_lossy(&o.unwrap().stderr));
 
     let out = tmp.path().join("cluster");
@@ -180,7 +183,18 @@ fn a_sharded_sweep_on_slurm_with_a_killed_shard_resubmitted_merges_to_the_single
     // `slurm --submit` writes the same scripts again and submits them.
     let o = cluster
         .cmd(BIN)
-        .args(["slurm", "tests/fixtures/quick72.toml", "--shards", "4", "--backend", "cpu", "--time", "10", "--submit", "--out"])
+        .args([
+            "slurm",
+            "tests/fixtures/quick72.toml",
+            "--shards",
+            "4",
+            "--backend",
+            "cpu",
+            "--time",
+            "10",
+            "--submit",
+            "--out",
+        ])
         .arg(&out)
         .output()
         .unwrap();
