@@ -176,13 +176,7 @@ pub fn rows(jumps: &[Jump], edges: Option<&[Edge]>, law_names: &[&str]) -> Vec<V
         .map(|(i, j)| {
             let p = &j.before.point;
             let (from, to) = j.band_rad_s.map_or((String::new(), String::new()), |(a, b)| (num(a), num(b)));
-            let grid = Edge {
-                before_rad_s: j.speed_before_rad_s,
-                after_rad_s: Some(j.speed_after_rad_s),
-                points: 0,
-                complete: false,
-            };
-            let e = edges.map_or(grid, |e| e[i]);
+            let e = edges.map_or_else(|| Edge::grid(j), |e| e[i]);
             vec![
                 law_names.get(p.law_index).copied().unwrap_or("?").to_string(),
                 num(p.clearance_um),
@@ -271,6 +265,13 @@ pub struct Edge {
     pub complete: bool,
 }
 
+impl Edge {
+    /// The edges the speed grid gives `j` (nothing refined).
+    pub fn grid(j: &Jump) -> Self {
+        Edge { before_rad_s: j.speed_before_rad_s, after_rad_s: Some(j.speed_after_rad_s), points: 0, complete: false }
+    }
+}
+
 /// One short continuation lane of a refinement level: from `seed` (a state on the branch
 /// before the jump, m and m/s, at a revolution whose forcing phases are those of a lane's
 /// start) through `speeds_rad_s` in order, at the parameters of `template`.
@@ -309,12 +310,7 @@ pub fn refine(
     let within = |step: f64| step.abs() <= tol_rad_s * (1.0 + 1e-12);
     let mut edges: Vec<Edge> = jumps
         .iter()
-        .map(|j| Edge {
-            before_rad_s: j.speed_before_rad_s,
-            after_rad_s: Some(j.speed_after_rad_s),
-            points: 0,
-            complete: within(j.speed_after_rad_s - j.speed_before_rad_s),
-        })
+        .map(|j| Edge { complete: within(j.speed_after_rad_s - j.speed_before_rad_s), ..Edge::grid(j) })
         .collect();
     let mut open: Vec<Open> = seeds
         .iter()

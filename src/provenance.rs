@@ -175,6 +175,15 @@ pub struct FileDigest {
     pub sha256: String,
 }
 
+impl FileDigest {
+    /// The digest of `file`, a file directly in its run directory, recorded by its name.
+    pub fn of_top_level(file: &Path) -> Result<Self> {
+        let (bytes, sha256) = digest_file(file)?;
+        let path = file.file_name().with_context(|| format!("{} names no file", file.display()))?;
+        Ok(FileDigest { path: path.to_string_lossy().into_owned(), bytes, sha256 })
+    }
+}
+
 /// Lower-case hex of a digest.
 pub fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()

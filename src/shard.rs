@@ -527,8 +527,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>) -> Result<
         for (name, _) in table_files(&spec) {
             let p = staging.join(name);
             concatenate(name, &given, &p)?;
-            let (bytes, sha256) = crate::provenance::digest_file(&p)?;
-            files.push(FileDigest { path: name.into(), bytes, sha256 });
+            files.push(FileDigest::of_top_level(&p)?);
         }
         let law_names: Vec<&str> = spec.laws.iter().map(|l| l.name).collect();
         let continuation = spec.mode == crate::spec::Mode::Continuation;
@@ -637,9 +636,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>) -> Result<
             .collect();
         manifest.files = files;
         for p in jumps.iter().chain(&table2) {
-            let (bytes, sha256) = crate::provenance::digest_file(p)?;
-            let path = p.file_name().expect("a file").to_string_lossy().into_owned();
-            manifest.files.push(FileDigest { path, bytes, sha256 });
+            manifest.files.push(FileDigest::of_top_level(p)?);
         }
         manifest.files.extend(digest_tree(&staging, crate::format::FIGURES_DIR)?);
         manifest.files.sort_by(|a, b| a.path.cmp(&b.path));

@@ -955,9 +955,7 @@ impl Session<'_> {
         manifest.finished_utc = manifest.history.last().map(|e| e.utc.clone()).unwrap_or_default();
         manifest.files = csv_files.iter().map(|(_, d)| d.clone()).collect();
         for p in jumps.iter().chain(&table2) {
-            let (bytes, sha256) = crate::provenance::digest_file(p)?;
-            let path = p.file_name().expect("a file").to_string_lossy().into_owned();
-            manifest.files.push(crate::provenance::FileDigest { path, bytes, sha256 });
+            manifest.files.push(crate::provenance::FileDigest::of_top_level(p)?);
         }
         manifest.files.extend(digest_tree(&self.staging, crate::format::FIGURES_DIR)?);
         manifest.files.sort_by(|a, b| a.path.cmp(&b.path));

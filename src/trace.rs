@@ -329,7 +329,7 @@ fn write_speed_dir(
     command_line: &[String],
     emit: &mut dyn FnMut(&str),
 ) -> anyhow::Result<PathBuf> {
-    use crate::provenance::{digest_file, now_utc, Build, FileDigest, Host};
+    use crate::provenance::{now_utc, Build, FileDigest, Host};
     let started_utc = now_utc();
     let dir = out.join(crate::format::trace_speed_dir(r.settings.speed_rad_s));
     let rundir = crate::rundir::RunDir::lock(&dir, &format!("pid {}: sweep-gpu trace", std::process::id()))?;
@@ -351,8 +351,7 @@ fn write_speed_dir(
         }));
     })?;
     let drawn = crate::plot::draw_dir(&staging, &crate::plot::PlotOptions::default())?;
-    let (bytes, sha256) = digest_file(&csv)?;
-    let mut files = vec![FileDigest { path: TRACE_CSV.into(), bytes, sha256 }];
+    let mut files = vec![FileDigest::of_top_level(&csv)?];
     files.extend(crate::results::digest_tree(&staging, crate::format::FIGURES_DIR)?);
     let s = &r.settings;
     let manifest = TraceManifest {

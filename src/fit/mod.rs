@@ -345,8 +345,7 @@ pub fn run(fit: &FitSpec, command_line: Vec<String>, quiet: bool) -> Result<Stri
     })?;
     let mut files = Vec::new();
     for name in [FIT_EVALUATIONS_CSV, FIT_JSON] {
-        let (bytes, sha256) = crate::provenance::digest_file(&staging.join(name))?;
-        files.push(FileDigest { path: name.into(), bytes, sha256 });
+        files.push(FileDigest::of_top_level(&staging.join(name))?);
     }
     let figures = crate::plot::plot_dir(&staging, &crate::plot::PlotOptions::default())?;
     files.extend(crate::results::digest_tree(&staging, FIGURES_DIR)?);
