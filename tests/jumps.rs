@@ -13,6 +13,30 @@ fn curve(res: &[PointResult]) -> Vec<CurvePoint> {
     res.iter().enumerate().map(|(i, r)| CurvePoint::of(r, i)).collect()
 }
 
+/// `dir/c.toml`: the Hertz run-up and run-down over 300–1200 rad/s in 50 rad/s steps, no
+/// figures or sections, with the top-level keys `top` (one `key = value` a line) added.
+fn coarse_spec(dir: &std::path::Path, top: &str) -> std::path::PathBuf {
+    let p = dir.join("c.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "name = \"c\"\nmode = \"continuation\"\n{top}[laws]\nenabled = [\"hertz\"]\n[axes]\n\
+             speed_rad_s = {{ from = 300, to = 1200, steps = 19 }}\n[output]\nfigures = false\npoincare = false\n"
+        ),
+    )
+    .unwrap();
+    p
+}
+
+/// `sweep-gpu run SPEC --backend cpu --out OUT`, which must succeed.
+fn run_cli(spec: &std::path::Path, out: &std::path::Path) {
+    assert_cmd::Command::cargo_bin("sweep-gpu")
+        .unwrap()
+        .args(["run", spec.to_str().unwrap(), "--backend", "cpu", "--out", out.to_str().unwrap()])
+        .assert()
+        .success();
+}
+
 #[test]
 fn run_up_drops_and_run_down_rises_at_the_edges_of_the_hysteresis_band() {
     let spec = spec(
@@ -87,19 +111,8 @@ dir = "unused"
 #[test]
 fn a_continuation_run_writes_jumps_csv_and_lists_it_in_the_manifest() {
     let dir = tempfile::tempdir().unwrap();
-    let spec = dir.path().join("c.toml");
-    std::fs::write(
-        &spec,
-        "name = \"c\"\nmode = \"continuation\"\n[laws]\nenabled = [\"hertz\"]\n[axes]\n\
-         speed_rad_s = { from = 300, to = 1200, steps = 19 }\n[output]\nfigures = false\npoincare = false\n",
-    )
-    .unwrap();
     let out = dir.path().join("out");
-    assert_cmd::Command::cargo_bin("sweep-gpu")
-        .unwrap()
-        .args(["run", spec.to_str().unwrap(), "--backend", "cpu", "--out", out.to_str().unwrap()])
-        .assert()
-        .success();
+    run_cli(&coarse_spec(dir.path(), ""), &out);
     let text = std::fs::read_to_string(out.join("jumps.csv")).unwrap();
     let mut lines = text.lines();
     assert_eq!(lines.next().unwrap(), sweep_gpu::jumps::JUMPS_COLUMNS.join(","));
@@ -149,21 +162,8 @@ fn refined_jumps_are_the_branch_ends_a_fine_continuation_meets() {
     // The coarse grid (50 rad/s) of the test above, refined to 2 rad/s.
     let tol = 2.0;
     let dir = tempfile::tempdir().unwrap();
-    let spec_path = dir.path().join("r.toml");
-    std::fs::write(
-        &spec_path,
-        format!(
-            "name = \"r\"\nmode = \"continuation\"\njump_tol_rad_s = {tol}\n[laws]\nenabled = [\"hertz\"]\n[axes]\n\
-             speed_rad_s = {{ from = 300, to = 1200, steps = 19 }}\n[output]\nfigures = false\npoincare = false\n"
-        ),
-    )
-    .unwrap();
     let out = dir.path().join("out");
-    assert_cmd::Command::cargo_bin("sweep-gpu")
-        .unwrap()
-        .args(["run", spec_path.to_str().unwrap(), "--backend", "cpu", "--out", out.to_str().unwrap()])
-        .assert()
-        .success();
+    run_cli(&coarse_spec(dir.path(), &format!("jump_tol_rad_s = {tol}\n")), &out);
     let text = std::fs::read_to_string(out.join("jumps.csv")).unwrap();
     let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
@@ -228,13 +228,7 @@ fn a_resumed_run_refines_its_jumps_to_the_same_bytes() {
     // Run-up and run-down in one chunk each; the run is stopped once the first is journaled,
     // so the resumed process has no seeds for that chunk's jumps and integrates its lane again.
     let dir = tempfile::tempdir().unwrap();
-    let spec_path = dir.path().join("r.toml");
-    std::fs::write(
-        &spec_path,
-        "name = \"r\"\nmode = \"continuation\"\njump_tol_rad_s = 5\n[laws]\nenabled = [\"hertz\"]\n[axes]\n\
-         speed_rad_s = { from = 300, to = 1200, steps = 19 }\n[output]\nfigures = false\npoincare = false\n",
-    )
-    .unwrap();
+    let spec_path = coarse_spec(dir.path(), "jump_tol_rad_s = 5\n");
     let run = |out: &std::path::Path, extra: &[&str]| {
         std::process::Command::new(env!("CARGO_BIN_EXE_sweep-gpu"))
             .args(["run", "--backend", "cpu", "-q", "--chunk-lanes", "1", "--out"])

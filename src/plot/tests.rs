@@ -539,16 +539,16 @@ fn jumps_csv_marks_the_frequency_amplitude_curves() {
     let marked = TempDir::new("jumps-marked");
     write_points(&plain.0);
     write_points(&marked.0);
-    let jumps = format!(
-        "{}\nhertz,{cl},{e},500,up,2,3,{w1},{w2},1,1,{w1},{w3},{w1},{w2},0\n",
-        crate::format::JUMPS_COLUMNS.join(","),
-        cl = CLEARANCES[0],
-        e = ECCS[0],
-        w1 = SPEEDS[1],
-        w2 = SPEEDS[2],
-        w3 = SPEEDS[4],
-    );
-    std::fs::write(marked.0.join(crate::format::JUMPS_CSV), jumps).unwrap();
+    // `dir/jumps.csv` with the first `n` columns: the jump from the 2nd to the 3rd speed, its
+    // band to the 5th speed, and `edges` (the edge columns, when `n` includes them).
+    let jumps_csv = |dir: &Path, n: usize, edges: &str| {
+        let (w1, w2, w3) = (SPEEDS[1], SPEEDS[2], SPEEDS[4]);
+        let row = format!("hertz,{},{},500,up,2,3,{w1},{w2},1,1,{w1},{w3}{edges}", CLEARANCES[0], ECCS[0]);
+        let text = format!("{}\n{row}\n", crate::format::JUMPS_COLUMNS[..n].join(","));
+        std::fs::write(dir.join(crate::format::JUMPS_CSV), text).unwrap();
+    };
+    let all = crate::format::JUMPS_COLUMNS.len();
+    jumps_csv(&marked.0, all, &format!(",{},{},0", SPEEDS[1], SPEEDS[2]));
     let opts = opts_png_only();
     let a = names(&plot_dir(&plain.0, &opts).unwrap());
     let b = names(&plot_dir(&marked.0, &opts).unwrap());
@@ -564,35 +564,10 @@ fn jumps_csv_marks_the_frequency_amplitude_curves() {
     let refined = TempDir::new("jumps-refined");
     write_points(&refined.0);
     let w_mid = 0.5 * (SPEEDS[1] + SPEEDS[2]);
-    std::fs::write(
-        refined.0.join(crate::format::JUMPS_CSV),
-        format!(
-            "{}\nhertz,{cl},{e},500,up,2,3,{w1},{w2},1,1,{w1},{w3},{w_mid},{w_mid},24\n",
-            crate::format::JUMPS_COLUMNS.join(","),
-            cl = CLEARANCES[0],
-            e = ECCS[0],
-            w1 = SPEEDS[1],
-            w2 = SPEEDS[2],
-            w3 = SPEEDS[4],
-        ),
-    )
-    .unwrap();
+    jumps_csv(&refined.0, all, &format!(",{w_mid},{w_mid},24"));
     let older = TempDir::new("jumps-older");
     write_points(&older.0);
-    let cols = crate::format::JUMPS_COLUMNS.len() - 3;
-    std::fs::write(
-        older.0.join(crate::format::JUMPS_CSV),
-        format!(
-            "{}\nhertz,{cl},{e},500,up,2,3,{w1},{w2},1,1,{w1},{w3}\n",
-            crate::format::JUMPS_COLUMNS[..cols].join(","),
-            cl = CLEARANCES[0],
-            e = ECCS[0],
-            w1 = SPEEDS[1],
-            w2 = SPEEDS[2],
-            w3 = SPEEDS[4],
-        ),
-    )
-    .unwrap();
+    jumps_csv(&older.0, all - 3, "");
     assert_eq!(names(&plot_dir(&refined.0, &opts).unwrap()), a);
     assert_eq!(names(&plot_dir(&older.0, &opts).unwrap()), a);
     let freq: Vec<_> = a.iter().filter(|f| f.starts_with("freq-amp_")).collect();
