@@ -391,13 +391,16 @@ pub fn refinement_note(edges: &[Edge], tol_rad_s: f64) -> String {
     note
 }
 
-/// The state of `strobe` (once-per-revolution states from revolution `first_rev` of a lane,
-/// ball-pass order `vc_order`) whose ball-pass phase is nearest a lane's start (phase 0), the
-/// seed a refinement lane starts from (module docs).
-pub fn seed_of(strobe: &[[f64; 4]], first_rev: u64, vc_order: f64) -> Option<[f64; 4]> {
+/// The seed a refinement lane starts from (module docs): the recorded once-per-revolution state
+/// of `r` whose ball-pass phase is nearest a lane's start (phase 0); `None` for a failed point.
+pub fn seed_of(r: &PointResult) -> Option<[f64; 4]> {
+    if r.failure.is_some() {
+        return None;
+    }
+    let vc_order = r.job.system.bearing.vc_order();
     let off = |i: usize| {
-        let f = ((first_rev + i as u64) as f64 * vc_order).rem_euclid(1.0);
+        let f = ((r.strobe_first_rev + i as u64) as f64 * vc_order).rem_euclid(1.0);
         f.min(1.0 - f)
     };
-    (0..strobe.len()).min_by(|&a, &b| off(a).total_cmp(&off(b))).map(|i| strobe[i])
+    (0..r.strobe.len()).min_by(|&a, &b| off(a).total_cmp(&off(b))).map(|i| r.strobe[i])
 }

@@ -652,13 +652,13 @@ impl Session<'_> {
             let mut res = engine::summarize(&lanes, raws, schedule, false)?.into_iter();
             Ok(lanes.iter().map(|l| res.by_ref().take(l.jobs.len()).collect()).collect())
         };
-        let seed_here =
-            |r: &engine::PointResult| seed_of(&r.strobe, r.strobe_first_rev, r.job.system.bearing.vc_order());
         let mut seed: Vec<Option<[f64; 4]>> = found.iter().map(|j| seeds.get(&j.before.point_id).copied()).collect();
         let missing: Vec<usize> = (0..found.len()).filter(|&i| seed[i].is_none()).collect();
         if !missing.is_empty() {
             let plan = engine::plan(spec);
-            let lanes: Vec<engine::Lane> = missing
+            // Each missing jump's lane up to its point before (a jump whose lane is not in the
+            // plan keeps its grid edges).
+            let (which, lanes): (Vec<usize>, Vec<engine::Lane>) = missing
                 .iter()
                 .filter_map(|&i| {
                     let j = &found[i];
@@ -667,12 +667,12 @@ impl Session<'_> {
                             && l.jobs.first().is_some_and(|x| crate::jumps::same_curve(&x.point, &j.before.point))
                     })?;
                     let n = lane.jobs.iter().position(|x| x.point.speed_rad_s == j.speed_before_rad_s)? + 1;
-                    Some(engine::Lane { direction: lane.direction, jobs: lane.jobs[..n].to_vec() })
+                    Some((i, engine::Lane { direction: lane.direction, jobs: lane.jobs[..n].to_vec() }))
                 })
-                .collect();
-            if lanes.len() == missing.len() {
-                for (&i, res) in missing.iter().zip(integrate(lanes)?) {
-                    seed[i] = res.last().filter(|r| r.failure.is_none()).and_then(seed_here);
+                .unzip();
+            if !lanes.is_empty() {
+                for (i, res) in which.into_iter().zip(integrate(lanes)?) {
+                    seed[i] = res.last().and_then(seed_of);
                 }
             }
         }
@@ -701,7 +701,7 @@ impl Session<'_> {
                     res.iter()
                         .map(|r| Probed {
                             amplitude_m: crate::jumps::CurvePoint::of(r, 0).amplitude_m,
-                            seed: if r.failure.is_none() { seed_here(r) } else { None },
+                            seed: seed_of(r),
                         })
                         .collect()
                 })
@@ -851,8 +851,7 @@ impl Session<'_> {
             steps_here += stats.total_rk4_steps;
             if spec.jump_tol_rad_s.is_some() {
                 for (k, r) in results.iter().enumerate() {
-                    let seed = crate::jumps::seed_of(&r.strobe, r.strobe_first_rev, r.job.system.bearing.vc_order());
-                    if let (Some(seed), None) = (seed, r.failure) {
+                    if let Some(seed) = crate::jumps::seed_of(r) {
                         seeds.insert(manifest.rows + k, seed);
                     }
                 }
