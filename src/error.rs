@@ -1,4 +1,6 @@
-//! Input errors: every rejected value names its key, the value and what is allowed.
+//! Input errors: every rejected value names its key, the value and what is allowed; and how
+//! any error is told to a user (its text, and whether it is the input's fault), the same for the
+//! binary and the Python package.
 
 use std::fmt;
 
@@ -65,4 +67,33 @@ pub fn finite(key: &str, value: f64) -> Result<(), InputError> {
     } else {
         Err(InputError::new(key, value, "must be a finite number"))
     }
+}
+
+/// The error and its causes joined by `: `, each once: a cause whose text its parent's message
+/// already ends with (a `SpecError` quoting its `InputError`, an I/O error quoted by its
+/// context) is not repeated.
+pub fn error_text(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let c = cause.to_string();
+        if text.is_empty() {
+            text = c;
+        } else if !text.ends_with(&c) {
+            text.push_str(": ");
+            text.push_str(&c);
+        }
+    }
+    text
+}
+
+/// Whether `e` is the input's fault (a bad spec value, spec file, run directory, shard set or
+/// plot input): the binary exits with code 2 on it, and Python raises `ValueError` for it.
+pub fn is_input_error(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.is::<InputError>()
+            || c.is::<crate::spec::SpecError>()
+            || c.is::<crate::shard::MergeError>()
+            || c.is::<crate::rundir::RunDirError>()
+            || c.downcast_ref::<crate::plot::PlotError>().is_some_and(crate::plot::PlotError::is_input_error)
+    })
 }

@@ -6,13 +6,13 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, AtomicUsize};
 use std::sync::Arc;
-use sweep_gpu::error::InputError;
+use sweep_gpu::error::{error_text, is_input_error, InputError};
 use sweep_gpu::limits::MemoryLimit;
 use sweep_gpu::model::{Bearing, ContactLaw};
 use sweep_gpu::output::ensure_dir;
-use sweep_gpu::plot::{AmplitudeScale, FigureSelection, PlotError, PlotOptions};
+use sweep_gpu::plot::{AmplitudeScale, FigureSelection, PlotOptions};
 use sweep_gpu::provenance::{Overrides, SpecSource};
-use sweep_gpu::rundir::{RunDirError, Verified};
+use sweep_gpu::rundir::Verified;
 use sweep_gpu::spec::{BackendChoice, Spec, SpecError};
 use sweep_gpu::sweep::{Interrupted, RunOptions};
 
@@ -406,37 +406,13 @@ fn main() -> ExitCode {
                 return ExitCode::from((128 + i.signal).clamp(0, 255) as u8);
             }
             eprintln!("error: {}", error_text(&e));
-            let bad_input = |c: &(dyn std::error::Error + 'static)| {
-                c.is::<InputError>()
-                    || c.is::<SpecError>()
-                    || c.is::<sweep_gpu::shard::MergeError>()
-                    || c.is::<RunDirError>()
-                    || c.downcast_ref::<PlotError>().is_some_and(PlotError::is_input_error)
-            };
-            if e.chain().any(bad_input) {
+            if is_input_error(&e) {
                 ExitCode::from(2)
             } else {
                 ExitCode::FAILURE
             }
         }
     }
-}
-
-/// The error and its causes joined by `: `, each once: a cause whose text its parent's message
-/// already ends with (a `SpecError` quoting its `InputError`, an I/O error quoted by its
-/// context) is not repeated.
-fn error_text(e: &anyhow::Error) -> String {
-    let mut text = String::new();
-    for cause in e.chain() {
-        let c = cause.to_string();
-        if text.is_empty() {
-            text = c;
-        } else if !text.ends_with(&c) {
-            text.push_str(": ");
-            text.push_str(&c);
-        }
-    }
-    text
 }
 
 /// `--memory-limit`: a size such as `8G` (clap reports a bad one with exit code 2).
@@ -675,8 +651,7 @@ fn trace_cmd(a: &TraceArgs) -> Result<()> {
 
 /// `static`: the bearing and cases from the flags or the spec, the report, the cases' CSV.
 fn static_cmd(a: &StaticArgs) -> Result<()> {
-    use sweep_gpu::model::{Rotor, System};
-    use sweep_gpu::statics::{static_case, MAX_STATIC_CASES};
+    use sweep_gpu::statics::static_cases;
     let (bearing, laws, gravity, masses, clearances) = match &a.spec {
         Some(path) => {
             let spec = load_spec(path)?;
@@ -703,26 +678,6 @@ fn static_cmd(a: &StaticArgs) -> Result<()> {
             set(&mut b.contact_pressure_limit_mpa, a.contact_pressure_limit_mpa);
             // The library names the field; the command line names its flag.
             b.validate("").map_err(|e| InputError { key: format!("--{}", e.key.replace('_', "-")), ..e })?;
-            let (lo, hi) = sweep_gpu::spec::MASS_KG_RANGE;
-            for &m in &a.mass_kg {
-                if !(m.is_finite() && m >= lo && m <= hi) {
-                    return Err(InputError::new("--mass-kg", m, format!("must be a mass from {lo} to {hi} kg")).into());
-                }
-            }
-            let (lo, hi) = sweep_gpu::spec::CLEARANCE_UM_RANGE;
-            for &c in &a.clearance_um {
-                if !(c.is_finite() && c >= lo && c <= hi) {
-                    return Err(InputError::new(
-                        "--clearance-um",
-                        c,
-                        format!("must be a clearance from {lo} to {hi} µm"),
-                    )
-                    .into());
-                }
-            }
-            if !(a.gravity_m_s2.is_finite() && a.gravity_m_s2 >= 0.0 && a.gravity_m_s2 <= 1e4) {
-                return Err(InputError::new("--gravity-m-s2", a.gravity_m_s2, "must be from 0 to 10000 m/s²").into());
-            }
             let laws = match a.law {
                 LawChoice::Hertz => vec![ContactLaw::PAPER_HERTZ],
                 LawChoice::Cubic => vec![ContactLaw::PAPER_CUBIC],
@@ -731,30 +686,15 @@ fn static_cmd(a: &StaticArgs) -> Result<()> {
             (b, laws, a.gravity_m_s2, a.mass_kg.clone(), a.clearance_um.clone())
         }
     };
-    let n = laws.len().saturating_mul(masses.len()).saturating_mul(clearances.len());
-    if n > MAX_STATIC_CASES {
-        let key = if a.spec.is_some() { "--spec" } else { "--mass-kg" };
-        return Err(InputError::new(
-            key,
-            format!("{} laws × {} masses × {} clearances = {n} cases", laws.len(), masses.len(), clearances.len()),
-            format!("at most {MAX_STATIC_CASES} static cases"),
-        )
-        .into());
-    }
-    let mut cases = Vec::with_capacity(n);
-    for law in &laws {
-        for &mass_kg in &masses {
-            for &clearance_um in &clearances {
-                let system = System {
-                    bearing,
-                    law: *law,
-                    rotor: Rotor { mass_kg, gravity_m_s2: gravity, ..Rotor::default() },
-                    radial_clearance_m: clearance_um * 1e-6,
-                };
-                cases.push(static_case(&system));
-            }
-        }
-    }
+    let cases = static_cases(&bearing, &laws, gravity, &masses, &clearances).map_err(|e| {
+        // The library names its argument; the command line names its flag (or the spec).
+        let key = match (&a.spec, e.key.as_str()) {
+            (Some(_), "cases") => "--spec".to_string(),
+            (None, "cases") => "--mass-kg".to_string(),
+            (_, k) => format!("--{}", k.replace('_', "-")),
+        };
+        InputError { key, ..e }
+    })?;
     ensure_dir(&a.out)?;
     print!("{}", sweep_gpu::report::static_report(&bearing, &cases, &a.out)?);
     if let Some(csv) = &a.csv {

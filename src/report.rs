@@ -187,6 +187,41 @@ pub fn cases_section(cases: &[StaticCase]) -> Result<String> {
     Ok(t)
 }
 
+/// One value of a static case's row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CaseValue {
+    Text(&'static str),
+    Flag(bool),
+    /// `None`: the case has no equilibrium.
+    Number(Option<f64>),
+}
+
+/// The values of `c` in the order of [`STATIC_CASES_COLUMNS`] (the CSV rows and the Python
+/// package's `static` both take them from here).
+pub fn case_values(c: &StaticCase) -> [CaseValue; STATIC_CASES_COLUMNS.len()] {
+    use CaseValue::{Flag, Number, Text};
+    let s = &c.system;
+    let eq = c.equilibrium.as_ref().ok();
+    let v = |f: &dyn Fn(&crate::statics::Equilibrium) -> f64| Number(eq.map(f));
+    [
+        Text(s.law.name()),
+        Number(Some(s.rotor.mass_kg)),
+        Number(Some(s.radial_clearance_m * 1e6)),
+        Number(Some(s.rotor.gravity_m_s2)),
+        Flag(eq.is_some()),
+        v(&|e| e.x_m * 1e6),
+        v(&|e| e.y_m * 1e6),
+        v(&|e| e.stiffness_n_per_m[0][0]),
+        v(&|e| e.stiffness_n_per_m[1][1]),
+        v(&|e| e.stiffness_n_per_m[0][1]),
+        v(&|e| e.natural_freq_rad_s[0]),
+        v(&|e| e.natural_freq_rad_s[1]),
+        Number(Some(c.max_deformation_m * 1e6)),
+        Number(Some(c.max_ball_load_n)),
+        Number(Some(c.max_contact_pressure_pa * 1e-6)),
+    ]
+}
+
 /// Writes the cases as a CSV table (columns [`STATIC_CASES_COLUMNS`]; a case without an
 /// equilibrium has empty values).
 pub fn write_cases_csv(path: &Path, cases: &[StaticCase]) -> Result<()> {
@@ -194,26 +229,11 @@ pub fn write_cases_csv(path: &Path, cases: &[StaticCase]) -> Result<()> {
         path,
         STATIC_CASES_COLUMNS,
         cases.iter().map(|c| {
-            let s = &c.system;
-            let eq = c.equilibrium.as_ref().ok();
-            let v = |f: &dyn Fn(&crate::statics::Equilibrium) -> f64| eq.map_or(String::new(), |e| num(f(e)));
-            vec![
-                s.law.name().to_string(),
-                num(s.rotor.mass_kg),
-                num(s.radial_clearance_m * 1e6),
-                num(s.rotor.gravity_m_s2),
-                eq.map_or("false", |_| "true").to_string(),
-                v(&|e| e.x_m * 1e6),
-                v(&|e| e.y_m * 1e6),
-                v(&|e| e.stiffness_n_per_m[0][0]),
-                v(&|e| e.stiffness_n_per_m[1][1]),
-                v(&|e| e.stiffness_n_per_m[0][1]),
-                v(&|e| e.natural_freq_rad_s[0]),
-                v(&|e| e.natural_freq_rad_s[1]),
-                num(c.max_deformation_m * 1e6),
-                num(c.max_ball_load_n),
-                num(c.max_contact_pressure_pa * 1e-6),
-            ]
+            case_values(c).map(|v| match v {
+                CaseValue::Text(t) => t.to_string(),
+                CaseValue::Flag(b) => b.to_string(),
+                CaseValue::Number(n) => n.map_or(String::new(), num),
+            })
         }),
     )
 }

@@ -1,6 +1,7 @@
 //! Statics (paper §2, docs/model.md §3): bearing-level fits to per-ball laws, the Aeroengine Design
 //! Manual stiffness (paper Eq. 3), and the static equilibrium of the shaft.
 
+use crate::error::InputError;
 use crate::model::{Coeffs, ContactLaw, System};
 use nalgebra::{Matrix2, SymmetricEigen, Vector2};
 
@@ -219,6 +220,57 @@ pub struct StaticCase {
     pub max_ball_load_n: f64,
     /// Hertz pressure at its more stressed contact, Pa (docs/model.md §2a).
     pub max_contact_pressure_pa: f64,
+}
+
+/// Solves every case of `laws` × `masses` (kg) × `clearances` (2δ0, µm) on `bearing` under
+/// `gravity_m_s2` (in that order, clearance fastest). A value out of range is an error naming
+/// `mass_kg`, `clearance_um` or `gravity_m_s2`; more than [`MAX_STATIC_CASES`] names `cases`.
+pub fn static_cases(
+    bearing: &crate::model::Bearing,
+    laws: &[ContactLaw],
+    gravity_m_s2: f64,
+    masses_kg: &[f64],
+    clearances_um: &[f64],
+) -> Result<Vec<StaticCase>, InputError> {
+    let (lo, hi) = crate::spec::MASS_KG_RANGE;
+    if let Some(&m) = masses_kg.iter().find(|m| !(m.is_finite() && **m >= lo && **m <= hi)) {
+        return Err(InputError::new("mass_kg", m, format!("must be a mass from {lo} to {hi} kg")));
+    }
+    let (lo, hi) = crate::spec::CLEARANCE_UM_RANGE;
+    if let Some(&c) = clearances_um.iter().find(|c| !(c.is_finite() && **c >= lo && **c <= hi)) {
+        return Err(InputError::new("clearance_um", c, format!("must be a clearance from {lo} to {hi} µm")));
+    }
+    if !(gravity_m_s2.is_finite() && (0.0..=1e4).contains(&gravity_m_s2)) {
+        return Err(InputError::new("gravity_m_s2", gravity_m_s2, "must be from 0 to 10000 m/s²"));
+    }
+    let n = laws.len().saturating_mul(masses_kg.len()).saturating_mul(clearances_um.len());
+    if n > MAX_STATIC_CASES {
+        return Err(InputError::new(
+            "cases",
+            format!(
+                "{} laws × {} masses × {} clearances = {n} cases",
+                laws.len(),
+                masses_kg.len(),
+                clearances_um.len()
+            ),
+            format!("at most {MAX_STATIC_CASES} static cases"),
+        ));
+    }
+    let mut cases = Vec::with_capacity(n);
+    for law in laws {
+        for &mass_kg in masses_kg {
+            for &clearance_um in clearances_um {
+                let system = System {
+                    bearing: *bearing,
+                    law: *law,
+                    rotor: crate::model::Rotor { mass_kg, gravity_m_s2, ..crate::model::Rotor::default() },
+                    radial_clearance_m: clearance_um * 1e-6,
+                };
+                cases.push(static_case(&system));
+            }
+        }
+    }
+    Ok(cases)
 }
 
 /// Solves the static case of `system` (0 deformation, load and pressure when it has no equilibrium).

@@ -195,6 +195,9 @@ pub struct RunOptions {
     /// Run only this shard of the plan ([`crate::shard`]): its tables and manifest, no jumps
     /// and no figures.
     pub shard: Option<Shard>,
+    /// A progress bar the caller reads (and draws) itself, e.g. the Python package's tqdm; the
+    /// run sets its length to the points planned and its position to the points integrated.
+    pub progress: Option<ProgressBar>,
 }
 
 impl Default for RunOptions {
@@ -208,6 +211,7 @@ impl Default for RunOptions {
             source: SpecSource::default(),
             memory_limit: MemoryLimit::available(),
             shard: None,
+            progress: None,
         }
     }
 }
@@ -773,14 +777,21 @@ impl Session<'_> {
                 None => eprintln!("sweep `{}`: {n_jobs} points on {}", spec.name, backend.describe()),
             }
         }
-        let bar = ProgressBar::with_draw_target(
-            Some(n_jobs),
-            if opts.quiet { ProgressDrawTarget::hidden() } else { ProgressDrawTarget::stderr() },
-        );
-        bar.set_style(
-            ProgressStyle::with_template("{bar:40} {pos}/{len} points  {elapsed_precise} elapsed, ETA {eta}")
-                .expect("static template"),
-        );
+        let bar = match &opts.progress {
+            Some(bar) => {
+                bar.set_length(n_jobs);
+                bar.clone()
+            }
+            None => {
+                let target = if opts.quiet { ProgressDrawTarget::hidden() } else { ProgressDrawTarget::stderr() };
+                let bar = ProgressBar::with_draw_target(Some(n_jobs), target);
+                bar.set_style(
+                    ProgressStyle::with_template("{bar:40} {pos}/{len} points  {elapsed_precise} elapsed, ETA {eta}")
+                        .expect("static template"),
+                );
+                bar
+            }
+        };
         let mut manifest = Manifest::new(spec, plan);
         for r in journal.records() {
             manifest.add(&r.stats);

@@ -134,6 +134,23 @@ pub struct TraceRequest {
 }
 
 impl TraceRequest {
+    /// The rotor traced with `law` (checked: an impossible system is an input error).
+    pub fn system(&self, law: ContactLaw) -> Result<System, InputError> {
+        let system = System {
+            bearing: Bearing::SKF_6312,
+            law,
+            rotor: Rotor {
+                mass_kg: self.mass_kg,
+                damping_n_s_per_m: self.damping_n_s_per_m,
+                eccentricity_m: self.eccentricity_um * 1e-6,
+                ..Rotor::default()
+            },
+            radial_clearance_m: self.clearance_um * 1e-6,
+        };
+        system.validate()?;
+        Ok(system)
+    }
+
     /// Checks the values against the limits of the command line, naming its flags.
     pub fn validate(&self) -> Result<(), InputError> {
         let s = &self.settings;
@@ -185,18 +202,7 @@ pub fn write_traces_with(
     ensure_dir(out)?;
     let mut rows = Vec::new();
     for &law in &request.laws {
-        let system = System {
-            bearing: Bearing::SKF_6312,
-            law,
-            rotor: Rotor {
-                mass_kg: request.mass_kg,
-                damping_n_s_per_m: request.damping_n_s_per_m,
-                eccentricity_m: request.eccentricity_um * 1e-6,
-                ..Rotor::default()
-            },
-            radial_clearance_m: request.clearance_um * 1e-6,
-        };
-        system.validate()?;
+        let system = request.system(law)?;
         let tr = trace(&system, s).with_context(|| format!("tracing the {} law", law.name()))?;
         emit(&format!(
             "{:<6} ω = {} rad/s, {} steps/rev: half peak-to-peak x = {:.4} µm, y = {:.4} µm",
