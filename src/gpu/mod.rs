@@ -25,3 +25,25 @@ pub use context::{
     adapter_index_from_env, list_adapters, AdapterChoice, AdapterSummary, GpuContext, GpuError, ADAPTER_ENV,
 };
 pub use throughput::{measure_throughput, measure_throughput_with, Throughput};
+
+/// Mesa's Vulkan loader complains on stderr when XDG_RUNTIME_DIR is unset (headless
+/// machines, CI): point it at one private directory per user, `$TMPDIR/sweep-gpu-xdg-UID`
+/// (mode 0700), created once and reused; left unset if that path is not ours.
+pub fn set_runtime_dir() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_some() {
+        return;
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+        // SAFETY: getuid has no preconditions.
+        let uid = unsafe { libc::getuid() };
+        let dir = std::env::temp_dir().join(format!("sweep-gpu-xdg-{uid}"));
+        let _ = std::fs::DirBuilder::new().mode(0o700).create(&dir);
+        let ours = std::fs::symlink_metadata(&dir)
+            .is_ok_and(|m| m.is_dir() && m.uid() == uid && m.permissions().mode() & 0o077 == 0);
+        if ours {
+            std::env::set_var("XDG_RUNTIME_DIR", &dir);
+        }
+    }
+}

@@ -1,0 +1,198 @@
+"""``run`` and ``check``: a sweep spec (a path, TOML text or a dict) through the engine, and the
+:class:`Result` that reads its tables from the run directory's Parquet files."""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping, Optional, Union
+
+import pyarrow.parquet as pq
+
+from . import _native
+
+SpecLike = Union[str, os.PathLike, Mapping[str, Any]]
+SpecError = _native.SpecError
+
+#: The swept axes of a point, in the order of the tables' columns.
+AXES = ("speed_rad_s", "clearance_um", "eccentricity_um", "mass_kg")
+#: The columns that tell apart the rows of one parameter point (besides the axes).
+POINT_KEYS = ("law", "direction")
+
+
+def _spec_text(spec: SpecLike) -> tuple[str, str, Optional[str]]:
+    """The spec's TOML text, its name in messages and its path (when it is a file)."""
+    if isinstance(spec, Mapping):
+        return _native.spec_toml_from_json(json.dumps(spec)), "<dict>", None
+    if isinstance(spec, os.PathLike) or (isinstance(spec, str) and "\n" not in spec and spec.endswith(".toml")):
+        path = os.fspath(spec)
+        try:
+            text = Path(path).read_text()
+        except OSError as e:
+            raise SpecError(f"cannot read spec {path}: {e}") from e
+        return text, path, path
+    if isinstance(spec, str):
+        return spec, "<string>", None
+    raise TypeError(f"spec must be a path, TOML text or a dict, not {type(spec).__name__}")
+
+
+def check(spec: SpecLike) -> str:
+    """``sweep-gpu check``: the plan, its memory and its cost, without running it."""
+    text, label, _ = _spec_text(spec)
+    return _native.check(text, label)
+
+
+def _progress_bar(enabled: bool):
+    """A tqdm bar and the callback that moves it, or ``(None, None)``."""
+    if not enabled:
+        return None, None
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:
+        return None, None
+    bar = tqdm(total=None, unit="point", desc="sweep")
+
+    def update(done: int, total: Optional[int]) -> None:
+        if total is not None and bar.total != total:
+            bar.total = total
+        bar.n = done
+        bar.refresh()
+
+    return bar, update
+
+
+def run(
+    spec: SpecLike,
+    backend: str = "auto",
+    out: Optional[Union[str, os.PathLike]] = None,
+    progress: bool = True,
+    resume: bool = False,
+    figures: Optional[bool] = None,
+    chunk_lanes: Optional[int] = None,
+) -> "Result":
+    """Runs a sweep spec and returns its :class:`Result`.
+
+    ``spec`` is a path to a ``.toml`` file, TOML text or a dict of the same tables.
+    ``backend`` is ``"auto"`` (a GPU if there is one, else the CPU), ``"gpu"`` or ``"cpu"``.
+    ``out`` is the output directory; ``None`` runs into a temporary directory that lives as
+    long as the result (figures are then off unless ``figures=True``). The GIL is released while
+    the engine integrates; ``progress`` shows a tqdm bar when tqdm is installed. Ctrl-C stops
+    the run and raises ``KeyboardInterrupt``; the finished chunks stay staged, and the same call
+    with ``resume=True`` finishes it. A bad spec raises :class:`SpecError` (a ``ValueError``)
+    with the command line's message.
+    """
+    text, label, path = _spec_text(spec)
+    tmp = None
+    if out is None:
+        tmp = tempfile.TemporaryDirectory(prefix="sweep-gpu-")
+        out = Path(tmp.name) / "run"
+        if figures is None:
+            figures = False
+    bar, update = _progress_bar(progress)
+    try:
+        directory, summary = _native.run(
+            text,
+            label,
+            path=path,
+            backend=backend,
+            out=os.fspath(out),
+            resume=resume,
+            chunk_lanes=chunk_lanes,
+            figures=figures,
+            progress=update,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    return Result(Path(directory), summary, tmp)
+
+
+class Result:
+    """A finished run: its directory, summary and tables.
+
+    ``points``, ``poincare``, ``spectra`` and ``basins`` are pandas DataFrames read from the
+    run's Parquet files (through Arrow, categorical ``law``/``direction``/``motion``); a table
+    the spec did not ask for is ``None``. ``manifest`` is ``manifest.json`` as a dict.
+    ``arrow(name)`` gives a table as a ``pyarrow.Table``, with the unit of each column in its
+    field metadata (``b"unit"``).
+    """
+
+    def __init__(self, directory: Path, summary: str, tmp: Optional[tempfile.TemporaryDirectory] = None):
+        self.dir = directory
+        self.summary = summary
+        # Keeps a temporary run directory alive as long as the result.
+        self._tmp = tmp
+
+    def __repr__(self) -> str:
+        return f"<sweep_gpu.Result {self.dir}: {self.summary.splitlines()[0] if self.summary else ''}>"
+
+    def arrow(self, name: str):
+        """Table ``name`` (``points``, ``poincare``, ``spectra``, ``basins``) as a pyarrow Table,
+        or ``None`` when the run did not write it."""
+        path = self.dir / f"{name}.parquet"
+        if not path.is_file():
+            return None
+        return pq.read_table(path)
+
+    def _frame(self, name: str):
+        table = self.arrow(name)
+        return None if table is None else table.to_pandas()
+
+    @functools.cached_property
+    def points(self):
+        """``points.parquet``: one row per point × law × direction."""
+        return self._frame("points")
+
+    @functools.cached_property
+    def poincare(self):
+        """``poincare.parquet``: the once-per-revolution samples of every point."""
+        return self._frame("poincare")
+
+    @functools.cached_property
+    def spectra(self):
+        """``spectra.parquet``: the spectral peaks (or full spectra) of every point."""
+        return self._frame("spectra")
+
+    @functools.cached_property
+    def basins(self):
+        """``basins.parquet``: the attractor of every basin-grid cell (with ``[initial]``)."""
+        return self._frame("basins")
+
+    @functools.cached_property
+    def manifest(self) -> dict:
+        """``manifest.json``: provenance, accounting and every file's SHA-256."""
+        return json.loads((self.dir / "manifest.json").read_text())
+
+    def units(self, name: str = "points") -> dict:
+        """The unit of every column of table ``name`` that has one (``{"speed_rad_s": "rad/s", …}``)."""
+        table = self.arrow(name)
+        if table is None:
+            return {}
+        return {
+            f.name: f.metadata[b"unit"].decode()
+            for f in table.schema
+            if f.metadata and b"unit" in f.metadata
+        }
+
+    def to_xarray(self):
+        """``points`` as an ``xarray.Dataset`` over the swept axes (and ``law``, ``direction``,
+        ``initial_state`` for ensembles), every variable and coordinate with its unit in
+        ``attrs["units"]``."""
+        import xarray as xr  # noqa: F401  (an optional dependency: pip install xarray)
+
+        df = self.points
+        dims = [c for c in (*POINT_KEYS, *AXES, "initial_state") if c in df.columns]
+        frame = df.copy()
+        for c in POINT_KEYS:
+            if c in frame.columns:
+                frame[c] = frame[c].astype(str)
+        ds = frame.set_index(dims).drop(columns=["point_id"], errors="ignore").to_xarray()
+        for name, unit in self.units("points").items():
+            if name in ds.variables:
+                ds[name].attrs["units"] = unit
+        ds.attrs["sweep"] = self.manifest.get("spec_name", self.dir.name)
+        ds.attrs["source"] = str(self.dir)
+        return ds
