@@ -39,10 +39,15 @@ def run_cli(cli):
     return go
 
 
-def read_csv(path) -> dict:
+def read_csv_text(path) -> dict:
     """A CSV file as {column: [field text, ...]}: the command line's text, for comparisons
     that parse each field with Python's own (exact, round-trip) `float`."""
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
     header, body = rows[0], rows[1:]
     return {name: [r[i] for r in body] for i, name in enumerate(header)}
+
+
+@pytest.fixture(scope="session")
+def read_csv():
+    return read_csv_text

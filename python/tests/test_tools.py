@@ -5,10 +5,9 @@ import numpy as np
 import pytest
 
 import sweep_gpu
-from conftest import read_csv
 
 
-def test_trace_arrays_equal_the_cli_trace_csv(run_cli, tmp_path):
+def test_trace_arrays_equal_the_cli_trace_csv(run_cli, read_csv, tmp_path):
     got = sweep_gpu.trace(450, law="both", transient_revs=40, record_revs=3)
     run_cli("trace", "--speed-rad-s", 450, "--transient-revs", 40, "--record-revs", 3, "--out", tmp_path)
     want = read_csv(tmp_path / "trace_450rad_s" / "trace.csv")
@@ -23,7 +22,7 @@ def test_trace_arrays_equal_the_cli_trace_csv(run_cli, tmp_path):
     assert 1.0 < x < 1000.0 and 1.0 < y < 1000.0
 
 
-def test_static_frame_equals_the_cli_static_csv(run_cli, tmp_path):
+def test_static_frame_equals_the_cli_static_csv(run_cli, read_csv, tmp_path):
     got = sweep_gpu.static(mass_kg=[250, 500], clearance_um=[10, 40])
     run_cli("static", "--mass-kg", "250,500", "--clearance-um", "10,40", "--out", tmp_path, "--csv", tmp_path / "cases.csv")
     want = read_csv(tmp_path / "cases.csv")
