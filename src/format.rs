@@ -34,6 +34,31 @@ pub const REPORT_HTML: &str = "report.html";
 /// `table2.csv`: paper Table 2 beside this run's values (`output.table2`).
 pub const TABLE2_CSV: &str = "table2.csv";
 
+/// `points.parquet`, `poincare.parquet`, `spectra.parquet`, `basins.parquet`: the streamed
+/// tables as Parquet (`output.format`), the same columns in the same order as their CSV twins,
+/// typed by [`column_type`] ([`crate::columnar`] writes and reads them).
+pub const POINTS_PARQUET: &str = "points.parquet";
+pub const POINCARE_PARQUET: &str = "poincare.parquet";
+pub const SPECTRA_PARQUET: &str = "spectra.parquet";
+pub const BASINS_PARQUET: &str = "basins.parquet";
+
+/// The streamed tables: each CSV file and its Parquet twin.
+pub const STREAMED_TABLES: [(&str, &str); 4] = [
+    (POINTS_CSV, POINTS_PARQUET),
+    (POINCARE_CSV, POINCARE_PARQUET),
+    (SPECTRA_CSV, SPECTRA_PARQUET),
+    (BASINS_CSV, BASINS_PARQUET),
+];
+
+/// The directory of a run's staging that holds the Parquet parts, one per table and chunk
+/// (`points.000003.parquet`), until the run's end assembles them (never published).
+pub const STAGED_PARTS_DIR: &str = "parquet-parts";
+
+/// The Parquet twin of a streamed table's CSV file name (`points.csv` → `points.parquet`).
+pub fn parquet_twin(csv: &str) -> Option<&'static str> {
+    STREAMED_TABLES.iter().find(|(c, _)| *c == csv).map(|(_, p)| *p)
+}
+
 /// The directory of one speed's trace inside `trace --out`: `trace_300rad_s`, `trace_12p5rad_s`
 /// (a value as in figure names: `.` → `p`).
 pub fn trace_speed_dir(speed_rad_s: f64) -> String {
@@ -53,6 +78,10 @@ pub const RUN_FILES: &[&str] = &[
     SPECTRA_CSV,
     JUMPS_CSV,
     BASINS_CSV,
+    POINTS_PARQUET,
+    POINCARE_PARQUET,
+    SPECTRA_PARQUET,
+    BASINS_PARQUET,
     TABLE2_CSV,
     TABLE2_MD,
     FIT_EVALUATIONS_CSV,
@@ -62,8 +91,21 @@ pub const RUN_FILES: &[&str] = &[
     REPORT_HTML,
 ];
 /// The input files `plot` reads.
-pub const PLOT_INPUTS: &[&str] =
-    &[POINTS_CSV, POINCARE_CSV, SPECTRA_CSV, JUMPS_CSV, BASINS_CSV, TRACE_CSV, FIG3_CSV, FIG4_CSV, FIT_EVALUATIONS_CSV];
+pub const PLOT_INPUTS: &[&str] = &[
+    POINTS_CSV,
+    POINCARE_CSV,
+    SPECTRA_CSV,
+    JUMPS_CSV,
+    BASINS_CSV,
+    POINTS_PARQUET,
+    POINCARE_PARQUET,
+    SPECTRA_PARQUET,
+    BASINS_PARQUET,
+    TRACE_CSV,
+    FIG3_CSV,
+    FIG4_CSV,
+    FIT_EVALUATIONS_CSV,
+];
 
 /// Column names that more than one file or reader uses.
 pub mod col {
@@ -286,9 +328,115 @@ pub const STATIC_CASES_COLUMNS: &[&str] = &[
     col::MAX_CONTACT_PRESSURE_MPA,
 ];
 
+/// How a column of a streamed table is typed in Parquet (its CSV text is the same value).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ColumnKind {
+    /// A count or an id: Int64 (signed, so that pandas arithmetic on it never wraps).
+    Int,
+    /// A measured or swept value: Float64 (the CSV text is its shortest round-trip form).
+    Float,
+    /// `true` / `false`: Boolean.
+    Bool,
+    /// One of a small set of words (`law`, `direction`, `motion`, …): dictionary-encoded Utf8
+    /// (a pandas `category`).
+    Category,
+    /// Free text (`initial_state`): Utf8.
+    Text,
+}
+
+/// A column's Parquet type and its unit (the field metadata `unit`; `None`: dimensionless or a
+/// count). An empty CSV field is a null of any kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ColumnType {
+    pub kind: ColumnKind,
+    pub unit: Option<&'static str>,
+}
+
+/// Every column of the streamed tables ([`STREAMED_TABLES`]) with its type and unit, once.
+const COLUMN_TYPES: &[(&str, ColumnKind, Option<&str>)] = {
+    use ColumnKind::*;
+    &[
+        (col::POINT_ID, Int, None),
+        (col::LAW, Category, None),
+        (col::DIRECTION, Category, None),
+        (col::SPEED_RAD_S, Float, Some("rad/s")),
+        (col::CLEARANCE_UM, Float, Some("um")),
+        (col::ECCENTRICITY_UM, Float, Some("um")),
+        (col::MASS_KG, Float, Some("kg")),
+        ("damping_n_s_per_m", Float, Some("N*s/m")),
+        ("steps_per_rev", Int, None),
+        (col::STATUS, Category, None),
+        (col::MOTION, Category, None),
+        ("subharmonic_order", Int, None),
+        (col::SETTLED, Bool, None),
+        ("settle_revs", Int, Some("rev")),
+        (col::LYAP1_PER_S, Float, Some("1/s")),
+        (col::LYAP1_STDERR_PER_S, Float, Some("1/s")),
+        ("lyap2_per_s", Float, Some("1/s")),
+        ("lyap3_per_s", Float, Some("1/s")),
+        ("lyap4_per_s", Float, Some("1/s")),
+        (col::X_HALF_P2P_UM, Float, Some("um")),
+        (col::Y_HALF_P2P_UM, Float, Some("um")),
+        ("x_max_dev_um", Float, Some("um")),
+        ("y_max_dev_um", Float, Some("um")),
+        ("x_mean_um", Float, Some("um")),
+        ("y_mean_um", Float, Some("um")),
+        ("x_peak_amp_um", Float, Some("um")),
+        ("x_peak_order", Float, None),
+        ("y_peak_amp_um", Float, Some("um")),
+        ("y_peak_order", Float, None),
+        ("x_amp_1x_um", Float, Some("um")),
+        ("y_amp_1x_um", Float, Some("um")),
+        ("x_amp_vc_um", Float, Some("um")),
+        ("y_amp_vc_um", Float, Some("um")),
+        ("max_deformation_um", Float, Some("um")),
+        (col::MAX_CONTACT_PRESSURE_MPA, Float, Some("MPa")),
+        (col::VALIDITY_EXCEEDED, Bool, None),
+        ("backend", Category, None),
+        (col::INITIAL_STATE, Text, None),
+        (col::ATTRACTOR_ID, Int, None),
+        (col::COEXISTING, Int, None),
+        ("rev", Int, Some("rev")),
+        (col::X_UM, Float, Some("um")),
+        (col::Y_UM, Float, Some("um")),
+        ("vx_mm_s", Float, Some("mm/s")),
+        ("vy_mm_s", Float, Some("mm/s")),
+        (col::COORD, Category, None),
+        (col::ORDER, Float, None),
+        (col::AMPLITUDE_UM, Float, Some("um")),
+        ("ix", Int, None),
+        ("iy", Int, None),
+        (col::X0_UM, Float, Some("um")),
+        (col::Y0_UM, Float, Some("um")),
+    ]
+};
+
+/// The Parquet type and unit of column `name` of a streamed table (`None`: not one of theirs).
+pub fn column_type(name: &str) -> Option<ColumnType> {
+    COLUMN_TYPES.iter().find(|(n, _, _)| *n == name).map(|&(_, kind, unit)| ColumnType { kind, unit })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_column_of_a_streamed_table_has_one_type() {
+        for columns in [POINTS_COLUMNS, ENSEMBLE_COLUMNS, POINCARE_COLUMNS, SPECTRA_COLUMNS, BASINS_COLUMNS] {
+            for c in columns {
+                assert!(column_type(c).is_some(), "no Parquet type for column {c}");
+            }
+        }
+        for (i, (a, _, _)) in COLUMN_TYPES.iter().enumerate() {
+            assert!(COLUMN_TYPES[i + 1..].iter().all(|(b, _, _)| a != b), "{a} is typed twice");
+        }
+        // A unit in the name is a unit in the metadata.
+        for (name, _, unit) in COLUMN_TYPES {
+            if name.ends_with("_um") {
+                assert_eq!(*unit, Some("um"), "{name}");
+            }
+        }
+    }
 
     #[test]
     fn the_tables_of_a_point_start_with_the_identifying_columns() {

@@ -1,15 +1,17 @@
-//! The files a sweep writes: `points.csv`, `poincare.csv`, `spectra.csv` (appended chunk by
-//! chunk, each chunk's byte range and SHA-256 journaled) and `manifest.json`; columns carry
-//! their units.
+//! The files a sweep writes: `points`, `poincare`, `spectra`, `basins` as CSV and/or Parquet
+//! (appended chunk by chunk, each chunk's byte range or part file and SHA-256 journaled) and
+//! `manifest.json`; columns carry their units.
 
+use crate::columnar::PartWriter;
 use crate::engine::PointResult;
 use crate::format::{
-    BASINS_COLUMNS, BASINS_CSV, ENSEMBLE_COLUMNS, ID_COLUMNS, MANIFEST_JSON, POINCARE_CSV, POINTS_CSV, SPECTRA_CSV,
+    parquet_twin, BASINS_COLUMNS, BASINS_CSV, ENSEMBLE_COLUMNS, ID_COLUMNS, MANIFEST_JSON, POINCARE_CSV, POINTS_CSV,
+    SPECTRA_CSV, STAGED_PARTS_DIR,
 };
 use crate::observe::AxisObservables;
 use crate::output::{num, write_atomic};
 use crate::provenance::{hex, Adapter, Build, Event, FileDigest, Host, Overrides};
-use crate::spec::Spec;
+use crate::spec::{Formats, Spec};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -177,16 +179,40 @@ impl Write for Hashing {
 }
 
 struct Table {
+    /// The CSV file's name (the table's name) and path in the staging directory.
     name: &'static str,
     path: PathBuf,
-    csv: csv::Writer<Hashing>,
+    csv: Option<csv::Writer<Hashing>>,
+    parquet: Option<PartWriter>,
 }
 
-/// `points.csv`, `poincare.csv` and `spectra.csv` (as the spec asks) in a staging directory,
-/// appended as results come in; [`TableWriter::checkpoint`] makes a chunk durable and says
-/// where it ends, so that an interrupted run can be taken up again by
-/// [`TableWriter::resume`] with files byte-identical to an uninterrupted run.
+impl Table {
+    /// Appends one row to the table's files.
+    fn row<S: AsRef<str>>(&mut self, row: &[S]) -> Result<()> {
+        if let Some(c) = &mut self.csv {
+            c.write_record(row.iter().map(|f| f.as_ref().as_bytes()))
+                .with_context(|| format!("writing {}", self.path.display()))?;
+        }
+        if let Some(p) = &mut self.parquet {
+            p.push(row)?;
+        }
+        Ok(())
+    }
+}
+
+/// The journal's name of a staged Parquet part (relative to the staging directory).
+fn part_name(part: &Path) -> String {
+    format!("{STAGED_PARTS_DIR}/{}", part.file_name().expect("a file").to_string_lossy())
+}
+
+/// The streamed tables of a spec (`points`, `poincare`, `spectra`, `basins`) in a staging
+/// directory, as CSV and/or Parquet ([`Formats`]), appended as results come in;
+/// [`TableWriter::checkpoint`] makes a chunk durable and says where it ends (CSV: the end of
+/// the chunk's bytes; Parquet: the chunk's part file in [`STAGED_PARTS_DIR`]), so that an
+/// interrupted run can be taken up again by [`TableWriter::resume`] with files byte-identical
+/// to an uninterrupted run. [`TableWriter::finish`] assembles the Parquet files from the parts.
 pub struct TableWriter {
+    dir: PathBuf,
     tables: Vec<Table>,
     next_id: usize,
     /// Whether `points.csv` has the [`ENSEMBLE_COLUMNS`].
@@ -194,38 +220,73 @@ pub struct TableWriter {
 }
 
 impl TableWriter {
-    /// Starts the tables in `dir` with their header rows; rows are numbered from `first_id`
-    /// (0, or the first row of a shard: [`crate::shard`]).
-    pub fn create(dir: &Path, spec: &Spec, first_id: usize) -> Result<Self> {
+    /// Starts the tables in `dir` (CSV files with their header rows); rows are numbered from
+    /// `first_id` (0, or the first row of a shard: [`crate::shard`]).
+    pub fn create(dir: &Path, spec: &Spec, formats: Formats, first_id: usize) -> Result<Self> {
+        let parts = dir.join(STAGED_PARTS_DIR);
+        if parts.exists() {
+            fs::remove_dir_all(&parts).with_context(|| format!("removing {}", parts.display()))?;
+        }
         let mut tables = Vec::new();
         for (name, columns) in table_files(spec) {
             let path = dir.join(name);
-            let file = File::create(&path).with_context(|| format!("creating {}", path.display()))?;
-            let h = Hashing { file: BufWriter::new(file), segment: Default::default(), whole: Sha256::new(), len: 0 };
-            let mut csv = csv::Writer::from_writer(h);
-            csv.write_record(&columns).with_context(|| format!("writing {}", path.display()))?;
-            tables.push(Table { name, path, csv });
+            let csv = match formats.csv {
+                true => {
+                    let file = File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+                    let h = Hashing {
+                        file: BufWriter::new(file),
+                        segment: Default::default(),
+                        whole: Sha256::new(),
+                        len: 0,
+                    };
+                    let mut csv = csv::Writer::from_writer(h);
+                    csv.write_record(&columns).with_context(|| format!("writing {}", path.display()))?;
+                    Some(csv)
+                }
+                false => None,
+            };
+            let parquet = match formats.parquet {
+                true => Some(PartWriter::new(&parts, parquet_twin(name).expect("streamed"), &columns, 0)?),
+                false => None,
+            };
+            tables.push(Table { name, path, csv, parquet });
         }
-        Ok(TableWriter { tables, next_id: first_id, ensemble: spec.initial.is_some() })
+        Ok(TableWriter { dir: dir.to_path_buf(), tables, next_id: first_id, ensemble: spec.initial.is_some() })
     }
 
     /// Reopens the tables in `dir` of an interrupted run whose chunks were journaled with
     /// `journal` (one list of segments per chunk, in order) and keeps the leading chunks whose
-    /// bytes still match in every table (a table cut short or changed ends it); the files are
-    /// cut after them. Returns the writer and how many chunks were kept (0: started anew).
-    /// Row ids continue from `first_id + rows(k)`, `rows(k)` the rows of the first `k` chunks.
+    /// bytes still match in every table (a table cut short or changed, a part missing or
+    /// changed ends it); the files are cut after them. Returns the writer and how many chunks
+    /// were kept (0: started anew). Row ids continue from `first_id + rows(k)`, `rows(k)` the
+    /// rows of the first `k` chunks.
     pub fn resume(
         dir: &Path,
         spec: &Spec,
+        formats: Formats,
         journal: &[Vec<Segment>],
         first_id: usize,
         rows: impl Fn(usize) -> usize,
     ) -> Result<(Self, usize)> {
         let names = table_files(spec);
         let mut kept = journal.len();
+        let parts = dir.join(STAGED_PARTS_DIR);
+        if formats.parquet {
+            for (name, columns) in &names {
+                let w = PartWriter::new(&parts, parquet_twin(name).expect("streamed"), columns, usize::MAX)?;
+                let good = (0..kept)
+                    .take_while(|&k| {
+                        let p = w.part(k);
+                        let Some(seg) = journal[k].iter().find(|s| s.file == part_name(&p)) else { return false };
+                        crate::provenance::digest_file(&p).is_ok_and(|(n, h)| n == seg.end && h == seg.sha256)
+                    })
+                    .count();
+                kept = kept.min(good);
+            }
+        }
         // Per table: the whole-file hash after each verified chunk.
         let mut states: Vec<Vec<Sha256>> = Vec::new();
-        for (name, _) in &names {
+        for (name, _) in names.iter().filter(|_| formats.csv) {
             let path = dir.join(name);
             let mut st = Vec::new();
             if let Ok(mut f) = File::open(&path) {
@@ -255,21 +316,45 @@ impl TableWriter {
             states.push(st);
         }
         if kept == 0 {
-            return Ok((Self::create(dir, spec, first_id)?, 0));
+            return Ok((Self::create(dir, spec, formats, first_id)?, 0));
         }
         let mut tables = Vec::new();
-        for ((name, _), st) in names.into_iter().zip(states) {
+        let mut states = states.into_iter();
+        for (name, columns) in names {
             let path = dir.join(name);
-            let end = journal[kept - 1].iter().find(|s| s.file == name).expect("verified above").end;
-            let mut file =
-                OpenOptions::new().write(true).open(&path).with_context(|| format!("opening {}", path.display()))?;
-            file.set_len(end)?;
-            file.seek(SeekFrom::Start(end))?;
-            let whole = st[kept - 1].clone();
-            let h = Hashing { file: BufWriter::new(file), segment: Default::default(), whole, len: end };
-            tables.push(Table { name, path, csv: csv::Writer::from_writer(h) });
+            let csv = match formats.csv {
+                true => {
+                    let st = states.next().expect("one per table");
+                    let end = journal[kept - 1].iter().find(|s| s.file == name).expect("verified above").end;
+                    let mut file = OpenOptions::new()
+                        .write(true)
+                        .open(&path)
+                        .with_context(|| format!("opening {}", path.display()))?;
+                    file.set_len(end)?;
+                    file.seek(SeekFrom::Start(end))?;
+                    let whole = st[kept - 1].clone();
+                    Some(csv::Writer::from_writer(Hashing {
+                        file: BufWriter::new(file),
+                        segment: Default::default(),
+                        whole,
+                        len: end,
+                    }))
+                }
+                false => None,
+            };
+            let parquet = match formats.parquet {
+                true => Some(PartWriter::new(&parts, parquet_twin(name).expect("streamed"), &columns, kept)?),
+                false => None,
+            };
+            tables.push(Table { name, path, csv, parquet });
         }
-        Ok((TableWriter { tables, next_id: first_id + rows(kept), ensemble: spec.initial.is_some() }, kept))
+        let w = TableWriter {
+            dir: dir.to_path_buf(),
+            tables,
+            next_id: first_id + rows(kept),
+            ensemble: spec.initial.is_some(),
+        };
+        Ok((w, kept))
     }
 
     fn table(&mut self, name: &str) -> Option<&mut Table> {
@@ -283,24 +368,22 @@ impl TableWriter {
             self.next_id += 1;
             let ensemble = self.ensemble;
             let t = self.table(POINTS_CSV).expect("always written");
-            t.csv.write_record(points_row(id, r, ensemble)).with_context(|| format!("writing {}", t.path.display()))?;
+            t.row(&points_row(id, r, ensemble))?;
             if let (Some(row), Some(t)) = (basins_row(id, r), self.table(BASINS_CSV)) {
-                t.csv.write_record(row).with_context(|| format!("writing {}", t.path.display()))?;
+                t.row(&row)?;
             }
             if let Some(t) = self.table(POINCARE_CSV) {
                 for (rev, s) in r.strobe.iter().enumerate() {
                     let mut row = id_fields(id, r).to_vec();
                     row.extend([rev.to_string(), num(s[0] * UM), num(s[1] * UM), num(s[2] * 1e3), num(s[3] * 1e3)]);
-                    t.csv.write_record(row).with_context(|| format!("writing {}", t.path.display()))?;
+                    t.row(&row)?;
                 }
             }
             if let (Some(t), Some((sx, sy))) = (self.table(SPECTRA_CSV), &r.spectra) {
                 let ids = id_fields(id, r);
                 for (coord, sp) in [("x", sx), ("y", sy)] {
                     for (order, amp) in sp {
-                        t.csv
-                            .write_record([ids[0].as_str(), &ids[1], &ids[2], coord, &num(*order), &num(amp * UM)])
-                            .with_context(|| format!("writing {}", t.path.display()))?;
+                        t.row(&[ids[0].as_str(), &ids[1], &ids[2], coord, &num(*order), &num(amp * UM)])?;
                     }
                 }
             }
@@ -309,27 +392,52 @@ impl TableWriter {
     }
 
     /// Writes out and syncs everything appended since the previous checkpoint; returns where
-    /// each table now ends and the SHA-256 of what was appended.
+    /// each CSV table now ends and the SHA-256 of what was appended, and each Parquet table's
+    /// part of this chunk with its size and SHA-256.
     pub fn checkpoint(&mut self) -> Result<Vec<Segment>> {
         let mut segs = Vec::new();
         for t in &mut self.tables {
-            t.csv.flush().with_context(|| format!("writing {}", t.path.display()))?;
-            let h = t.csv.get_ref();
-            h.file.get_ref().sync_data().with_context(|| format!("syncing {}", t.path.display()))?;
-            let sha256 = hex(&h.segment.borrow_mut().finalize_reset());
-            segs.push(Segment { file: t.name.into(), end: h.len, sha256 });
+            if let Some(c) = &mut t.csv {
+                c.flush().with_context(|| format!("writing {}", t.path.display()))?;
+                let h = c.get_ref();
+                h.file.get_ref().sync_data().with_context(|| format!("syncing {}", t.path.display()))?;
+                let sha256 = hex(&h.segment.borrow_mut().finalize_reset());
+                segs.push(Segment { file: t.name.into(), end: h.len, sha256 });
+            }
+            if let Some(p) = &mut t.parquet {
+                let part = p.checkpoint()?;
+                let (end, sha256) = crate::provenance::digest_file(&part)?;
+                segs.push(Segment { file: part_name(&part), end, sha256 });
+            }
         }
         Ok(segs)
     }
 
-    /// Finishes the tables; returns their paths, sizes and SHA-256.
-    pub fn finish(mut self) -> Result<Vec<(PathBuf, FileDigest)>> {
-        self.checkpoint()?;
+    /// Finishes the tables (the Parquet files assembled from their parts, which are removed);
+    /// returns their paths, sizes and SHA-256.
+    pub fn finish(self) -> Result<Vec<(PathBuf, FileDigest)>> {
         let mut out = Vec::new();
-        for t in self.tables {
-            let h = t.csv.into_inner().map_err(|e| anyhow::anyhow!("writing {}: {}", t.path.display(), e.error()))?;
-            h.file.get_ref().sync_all()?;
-            out.push((t.path, FileDigest { path: t.name.into(), bytes: h.len, sha256: hex(&h.whole.finalize()) }));
+        for mut t in self.tables {
+            if let Some(p) = t.parquet.as_mut().filter(|p| p.pending()) {
+                p.checkpoint()?;
+            }
+            if let Some(mut c) = t.csv {
+                c.flush().with_context(|| format!("writing {}", t.path.display()))?;
+                let h = c.into_inner().map_err(|e| anyhow::anyhow!("writing {}: {}", t.path.display(), e.error()))?;
+                h.file.get_ref().sync_all()?;
+                let d = FileDigest { path: t.name.into(), bytes: h.len, sha256: hex(&h.whole.finalize()) };
+                out.push((t.path.clone(), d));
+            }
+            if let Some(p) = &t.parquet {
+                let name = parquet_twin(t.name).expect("streamed");
+                let path = self.dir.join(name);
+                crate::columnar::assemble(&p.parts(), &p.schema(), &path)?;
+                out.push((path.clone(), FileDigest::of_top_level(&path)?));
+            }
+        }
+        let parts = self.dir.join(STAGED_PARTS_DIR);
+        if parts.exists() {
+            fs::remove_dir_all(&parts).with_context(|| format!("removing {}", parts.display()))?;
         }
         Ok(out)
     }

@@ -353,7 +353,7 @@ pub fn verify(dir: &Path) -> Result<Verified> {
         else {
             return Err(mismatch("manifest.json", format!("malformed entry {f} in `files`")).into());
         };
-        if !path.ends_with(".csv") {
+        if !path.ends_with(".csv") && !path.ends_with(".parquet") {
             continue; // figures: `plot` redraws them
         }
         if !PLOT_INPUTS.contains(&path) && !RUN_FILES.contains(&path) {

@@ -524,10 +524,26 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>) -> Result<
     std::fs::create_dir(&staging).with_context(|| format!("creating {}", staging.display()))?;
     let made = (|| -> Result<Manifest> {
         let mut files = Vec::new();
-        for (name, _) in table_files(&spec) {
-            let p = staging.join(name);
-            concatenate(name, &given, &p)?;
-            files.push(FileDigest::of_top_level(&p)?);
+        // The formats of the whole sweep's rows, as every shard chose them.
+        let formats = spec.output.format.formats(first_total(&given).1 as usize);
+        for (name, columns) in table_files(&spec) {
+            if formats.csv {
+                let p = staging.join(name);
+                concatenate(name, &given, &p)?;
+                files.push(FileDigest::of_top_level(&p)?);
+            }
+            if formats.parquet {
+                let twin = crate::format::parquet_twin(name).expect("a streamed table");
+                let p = staging.join(twin);
+                let inputs: Vec<PathBuf> = given.iter().map(|g| g.dir.join(twin)).collect();
+                if let Some(missing) = inputs.iter().find(|i| !i.is_file()) {
+                    return Err(
+                        MergeError(format!("{}: no such file (the spec writes {twin})", missing.display())).into()
+                    );
+                }
+                crate::columnar::assemble(&inputs, &crate::columnar::schema(&columns)?, &p)?;
+                files.push(FileDigest::of_top_level(&p)?);
+            }
         }
         let law_names: Vec<&str> = spec.laws.iter().map(|l| l.name).collect();
         let continuation = spec.mode == crate::spec::Mode::Continuation;

@@ -148,6 +148,58 @@ pub struct Output {
     pub table2: bool,
     /// Which slices and scales the figures show (`[output.figures]`).
     pub figure_selection: FigureSelection,
+    /// The files the streamed tables are written as (`output.format`).
+    pub format: OutputFormat,
+}
+
+/// `output.format`: the streamed tables (`points`, `poincare`, `spectra`, `basins`) as CSV,
+/// as Parquet, or both; `auto` writes both up to [`AUTO_BOTH_MAX_ROWS`] rows of points and
+/// Parquet alone above.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OutputFormat {
+    Csv,
+    Parquet,
+    Both,
+    #[default]
+    Auto,
+}
+
+/// Rows of `points` up to which `output.format = "auto"` writes CSV beside Parquet: 20 000
+/// rows are about 7 MB of `points.csv` and 140 MB of `poincare.csv` (0.35 and 6.8 kB per row),
+/// still easy to open in a spreadsheet or grep; above, the CSV set grows past what text is good
+/// for and Parquet alone is written.
+pub const AUTO_BOTH_MAX_ROWS: usize = 20_000;
+
+/// Which of the two formats a run writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Formats {
+    pub csv: bool,
+    pub parquet: bool,
+}
+
+impl OutputFormat {
+    /// The spec's names, in the order of the enum.
+    pub const NAMES: [&'static str; 4] = ["csv", "parquet", "both", "auto"];
+
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+
+    pub fn from_name(s: &str) -> Option<Self> {
+        [Self::Csv, Self::Parquet, Self::Both, Self::Auto].into_iter().find(|f| f.name() == s)
+    }
+
+    /// The formats of a run of `rows` rows of points (the whole sweep's, also for a shard, so
+    /// that every shard and the merge write the same files).
+    pub fn formats(self, rows: usize) -> Formats {
+        match self {
+            Self::Csv => Formats { csv: true, parquet: false },
+            Self::Parquet => Formats { csv: false, parquet: true },
+            Self::Both => Formats { csv: true, parquet: true },
+            Self::Auto => Formats { csv: rows <= AUTO_BOTH_MAX_ROWS, parquet: true },
+        }
+    }
 }
 
 /// `[output.figures]` (and `plot --fix/--facet/--amplitude-scale`): which slices of the run
@@ -535,6 +587,7 @@ impl Spec {
         line(format!("poincare = {}", o.poincare));
         line(format!("spectra = {}", o.spectra));
         line(format!("table2 = {}", o.table2));
+        line(format!("format = \"{}\"", o.format.name()));
         let f = &o.figure_selection;
         if *f == FigureSelection::default() {
             line(format!("figures = {}", o.figures));
@@ -627,7 +680,7 @@ const INTEGRATION_KEYS: &[&str] = &[
     "record_revs",
     "record_samples_per_rev",
 ];
-const OUTPUT_KEYS: &[&str] = &["dir", "poincare", "spectra", "figures", "table2"];
+const OUTPUT_KEYS: &[&str] = &["dir", "poincare", "spectra", "figures", "table2", "format"];
 const INITIAL_KEYS: &[&str] = &[
     "states",
     "orbit_radius_um",
@@ -1048,6 +1101,8 @@ impl Parser<'_> {
             table2: self.bool_or(out, "output", "table2", false)?,
             figures: true,
             figure_selection: FigureSelection::default(),
+            format: OutputFormat::from_name(self.choice_in(out, "output", "format", "auto", &OutputFormat::NAMES)?)
+                .expect("one of the names"),
         };
         let mut output = output;
         match out.and_then(|o| o.get("figures")) {

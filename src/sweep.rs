@@ -738,10 +738,12 @@ impl Session<'_> {
         let rows_before = |k: usize| journal.records().iter().take(k).map(|r| r.stats.rows).sum::<usize>();
         // Row ids are the whole run's: a shard's start at its first row.
         let first_id = self.shard.map_or(0, |p| p.rows[0] as usize);
+        // The formats follow the whole sweep's rows, so that every shard writes the same files.
+        let formats = spec.output.format.formats(self.shard.map_or(n_jobs, |p| p.total_rows) as usize);
         let (mut tables, kept) = if journal.records().is_empty() {
-            (TableWriter::create(&self.staging, spec, first_id)?, 0)
+            (TableWriter::create(&self.staging, spec, formats, first_id)?, 0)
         } else {
-            TableWriter::resume(&self.staging, spec, &segments, first_id, rows_before)?
+            TableWriter::resume(&self.staging, spec, formats, &segments, first_id, rows_before)?
         };
         if kept < journal.records().len() {
             eprintln!("note: the tables of chunk {} on do not match the journal; integrating them again", kept + 1);

@@ -115,7 +115,7 @@ impl Row {
 /// the order of the file's first law, the Hertz and cubic amplitudes side by side.
 pub fn rows_from_points(points_csv: &Path) -> Result<Vec<Row>> {
     let file = points_csv.display();
-    let mut rdr = csv::Reader::from_path(points_csv).with_context(|| format!("reading {file}"))?;
+    let (_, mut rdr) = crate::plot::open_table(points_csv).with_context(|| format!("reading {file}"))?;
     let header = rdr.headers()?.clone();
     let idx = |name: &str| header.iter().position(|h| h == name).ok_or_else(|| anyhow!("{file}: no column {name}"));
     let [c_law, c_status, c_s, c_c, c_e, c_m, c_x, c_y] = [

@@ -1,4 +1,6 @@
-//! Reading CSV files by column name, with errors that name the file, the column and the line.
+//! Reading a table by column name, with errors that name the file, the column and the line:
+//! a CSV file, or for a streamed table whose CSV file is absent its Parquet twin, read as the
+//! same CSV text ([`crate::columnar::csv_text`]), so every figure family reads either format.
 
 use std::path::{Path, PathBuf};
 
@@ -17,17 +19,36 @@ pub(crate) struct Col {
     idx: usize,
 }
 
+/// The file that holds the table `path` names: `path` itself when it is a file, else the
+/// Parquet twin of a streamed table's CSV file (`points.csv` → `points.parquet`) when that is.
+pub fn table_file(path: &Path) -> Option<PathBuf> {
+    if path.is_file() {
+        return Some(path.to_path_buf());
+    }
+    let name = path.file_name()?.to_str()?;
+    let twin = path.with_file_name(crate::format::parquet_twin(name)?);
+    twin.is_file().then_some(twin)
+}
+
+/// A CSV reader of the table `path` names ([`table_file`]).
+pub fn open_table(path: &Path) -> Result<(PathBuf, csv::Reader<Box<dyn std::io::Read>>), PlotError> {
+    let file = table_file(path).ok_or_else(|| PlotError::MissingFile { file: path.to_path_buf() })?;
+    let source: Box<dyn std::io::Read> = if file.extension().is_some_and(|e| e == "parquet") {
+        let text = crate::columnar::csv_text(&file)
+            .map_err(|e| PlotError::Parquet { file: file.clone(), message: format!("{e:#}") })?;
+        Box::new(std::io::Cursor::new(text))
+    } else {
+        Box::new(std::fs::File::open(&file).map_err(|e| PlotError::Io { file: file.clone(), source: e })?)
+    };
+    let rdr = csv::ReaderBuilder::new().has_headers(true).trim(csv::Trim::All).flexible(false).from_reader(source);
+    Ok((file, rdr))
+}
+
 impl Table {
+    /// The table `path` names ([`table_file`]).
     pub fn read(path: &Path) -> Result<Table, PlotError> {
-        if !path.is_file() {
-            return Err(PlotError::MissingFile { file: path.to_path_buf() });
-        }
-        let mut rdr = csv::ReaderBuilder::new()
-            .has_headers(true)
-            .trim(csv::Trim::All)
-            .flexible(false)
-            .from_path(path)
-            .map_err(|e| csv_err(path, e))?;
+        let (file, mut rdr) = open_table(path)?;
+        let path = file.as_path();
         let header: Vec<String> = rdr
             .headers()
             .map_err(|e| csv_err(path, e))?
@@ -44,7 +65,7 @@ impl Table {
             }
             rows.push((line, rec));
         }
-        Ok(Table { file: path.to_path_buf(), header, rows })
+        Ok(Table { file, header, rows })
     }
 
     /// The column names, in order.

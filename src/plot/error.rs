@@ -21,6 +21,15 @@ pub enum PlotError {
         #[source]
         source: std::io::Error,
     },
+    /// A Parquet file could not be read (a row of one is named as the line of its CSV twin:
+    /// the header is line 1, the first row line 2).
+    #[error("{}: {message}", file.display())]
+    Parquet {
+        /// The file.
+        file: PathBuf,
+        /// The cause.
+        message: String,
+    },
     /// The header lacks a column the figure needs.
     #[error("{}: missing column `{column}` (header has: {header})", file.display())]
     MissingColumn {
@@ -80,6 +89,7 @@ impl PlotError {
                 | PlotError::MissingColumn { .. }
                 | PlotError::BadValue { .. }
                 | PlotError::Csv { .. }
+                | PlotError::Parquet { .. }
                 | PlotError::Selection(_)
         )
     }

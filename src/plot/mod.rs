@@ -114,6 +114,7 @@
 
 mod basins;
 mod csvio;
+pub use csvio::{open_table, table_file};
 mod curves;
 mod data;
 mod error;
@@ -197,19 +198,19 @@ pub fn draw_dir(dir: &Path, opts: &PlotOptions) -> Result<Drawn, PlotError> {
         written.figures.extend(d.figures);
     };
     let p = dir.join(POINTS_CSV);
-    if p.is_file() {
+    if table_file(&p).is_some() {
         add(draw_points(&p, &out, opts)?);
     }
     let p = dir.join(POINCARE_CSV);
-    if p.is_file() {
+    if table_file(&p).is_some() {
         add(draw_poincare(&p, &out, opts)?);
     }
     let p = dir.join(SPECTRA_CSV);
-    if p.is_file() {
+    if table_file(&p).is_some() {
         add(draw_spectra(&p, &out, opts)?);
     }
     let p = dir.join(BASINS_CSV);
-    if p.is_file() {
+    if table_file(&p).is_some() {
         let rows = basins::load_basins(&p)?;
         let mut d = Drawn::default();
         style::ensure_dir(&out)?;
@@ -279,8 +280,11 @@ pub fn plot_poincare(poincare_csv: &Path, out_dir: &Path, opts: &PlotOptions) ->
 fn draw_poincare(poincare_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Drawn, PlotError> {
     let rows = data::load_poincare(poincare_csv)?;
     let points_csv = poincare_csv.parent().unwrap_or_else(|| Path::new(".")).join(POINTS_CSV);
-    let lyap =
-        if points_csv.is_file() { curves::lyap_by_point(&data::load_points(&points_csv)?) } else { Default::default() };
+    let lyap = if table_file(&points_csv).is_some() {
+        curves::lyap_by_point(&data::load_points(&points_csv)?)
+    } else {
+        Default::default()
+    };
     let mut written = Drawn::default();
     style::ensure_dir(out_dir)?;
     curves::bifurcation(&rows, &lyap, out_dir, opts, &mut written)?;
@@ -299,7 +303,7 @@ fn draw_spectra(spectra_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Resul
     let spectra = data::load_spectra(spectra_csv)?;
     let points_csv = spectra_csv.parent().unwrap_or_else(|| Path::new(".")).join(POINTS_CSV);
     let mut written = Drawn::default();
-    if !points_csv.is_file() {
+    if table_file(&points_csv).is_none() {
         return Ok(written);
     }
     let points = data::load_points(&points_csv)?;

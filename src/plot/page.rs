@@ -7,11 +7,11 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use super::csvio::Table;
+use super::csvio::{table_file, Table};
 use super::data::{direction_words, law_name, load_points, AXES};
 use super::style::{fmt_num, Drawn};
 use super::PlotError;
-use crate::format::{FIGURES_DIR, JUMPS_CSV, MANIFEST_JSON, POINTS_CSV, REPORT_HTML, TABLE2_CSV};
+use crate::format::{FIGURES_DIR, JUMPS_CSV, MANIFEST_JSON, POINTS_CSV, REPORT_HTML, STREAMED_TABLES, TABLE2_CSV};
 use crate::output::{replace_atomically, Temporary};
 
 /// Most flagged points listed (the rest are counted).
@@ -115,7 +115,7 @@ pub fn report_html(dir: &Path, drawn: &Drawn) -> Result<String, PlotError> {
         let _ = writeln!(h, "<tr><th>{}</th><td>{}</td></tr>", esc(k), esc(&v));
     };
     let points_csv = dir.join(POINTS_CSV);
-    let points = if points_csv.is_file() { load_points(&points_csv)? } else { Vec::new() };
+    let points = if table_file(&points_csv).is_some() { load_points(&points_csv)? } else { Vec::new() };
     if let Some(m) = &manifest {
         let s = |v: &serde_json::Value| match v {
             serde_json::Value::String(s) => s.clone(),
@@ -169,6 +169,16 @@ pub fn report_html(dir: &Path, drawn: &Drawn) -> Result<String, PlotError> {
         row("motion types (rows)", m.join(", "));
     }
     h.push_str("</table>\n");
+    // The tables of the run, in each format it was written in.
+    let tables: Vec<String> = STREAMED_TABLES
+        .iter()
+        .flat_map(|(c, p)| [*c, *p])
+        .filter(|f| dir.join(f).is_file())
+        .map(|f| format!("<a href=\"{}\">{}</a>", href(f), esc(f)))
+        .collect();
+    if !tables.is_empty() {
+        let _ = writeln!(h, "<p>Tables: {}.</p>", tables.join(", "));
+    }
     if let Some(notes) = manifest.as_ref().and_then(|m| m["notes"].as_array()).filter(|n| !n.is_empty()) {
         h.push_str("<h3>Notes</h3>\n<ul>\n");
         for n in notes {

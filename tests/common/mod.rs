@@ -92,6 +92,9 @@ pub fn assert_same_run(a: &std::path::Path, b: &std::path::Path) {
         assert!(v == &fb[k], "{k} differs between {} and {}", a.display(), b.display());
     }
     assert!(fa.contains_key("points.csv"));
+    // The tests' runs are small, so `output.format = "auto"` writes Parquet beside the CSV: every
+    // byte-identity of a resumed, merged or rerun run holds for the Parquet files too.
+    assert!(fa.contains_key("points.parquet"), "no points.parquet in {}", a.display());
     assert_eq!(
         stable_manifest(manifest(a)),
         stable_manifest(manifest(b)),
