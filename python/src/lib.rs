@@ -17,10 +17,15 @@ use sweep_gpu::error::{error_text, is_input_error, InputError};
 use sweep_gpu::model::ContactLaw;
 use sweep_gpu::provenance::{Overrides, SpecSource};
 use sweep_gpu::report::{case_values, CaseValue};
-use sweep_gpu::spec::{BackendChoice, Spec};
+use sweep_gpu::spec::{BackendChoice, OutputFormat, Spec};
 use sweep_gpu::sweep::{Interrupted, RunOptions};
 
-create_exception!(_native, SpecError, PyValueError, "A bad sweep spec, parameter or run directory (the CLI's exit code 2).");
+create_exception!(
+    _native,
+    SpecError,
+    PyValueError,
+    "A bad sweep spec, parameter or run directory (the CLI's exit code 2)."
+);
 create_exception!(_native, SweepError, PyRuntimeError, "A run that failed for a reason other than its input.");
 
 /// How often the waiting Python thread looks at Ctrl-C and the progress, s.
@@ -68,7 +73,7 @@ fn check(text: &str, label: &str) -> PyResult<String> {
 }
 
 /// Runs the spec `text` into `out` (`None`: the spec's `output.dir`; `figures` overrides
-/// `output.figures`) and returns
+/// `output.figures`; `output.format = "csv"` becomes `"both"`) and returns
 /// `(output directory, summary)`. The GIL is released while the sweep runs on a thread of its
 /// own; every [`POLL_S`] the caller's `progress(done, total)` is called and Ctrl-C looked for:
 /// Ctrl-C stops the run at the chunk being integrated (the finished chunks stay staged for
@@ -101,6 +106,10 @@ fn run(
     }
     if let Some(f) = figures {
         spec.output.figures = f;
+    }
+    // The package reads the tables from Parquet: a CSV-only spec writes both.
+    if spec.output.format == OutputFormat::Csv {
+        spec.output.format = OutputFormat::Both;
     }
     let bar = ProgressBar::with_draw_target(None, ProgressDrawTarget::hidden());
     let stop = Arc::new(AtomicUsize::new(0));
@@ -240,7 +249,13 @@ fn static_cases<'py>(
     let (bearing, laws, gravity, masses, clearances) = match spec_text {
         Some(t) => {
             let spec = parse_spec(t, spec_label.unwrap_or("spec"))?;
-            (spec.bearing, spec.laws.iter().map(|l| l.law).collect(), spec.gravity_m_s2, spec.mass_kg, spec.clearance_um)
+            (
+                spec.bearing,
+                spec.laws.iter().map(|l| l.law).collect(),
+                spec.gravity_m_s2,
+                spec.mass_kg,
+                spec.clearance_um,
+            )
         }
         None => (sweep_gpu::model::Bearing::SKF_6312, laws(law, "law")?, gravity_m_s2, mass_kg, clearance_um),
     };
