@@ -413,8 +413,8 @@ impl TableWriter {
         Ok(segs)
     }
 
-    /// Finishes the tables (the Parquet files assembled from their parts, which are removed);
-    /// returns their paths, sizes and SHA-256.
+    /// Finishes the tables (the Parquet files assembled from their parts, which are kept with
+    /// the journal until the run is published); returns their paths, sizes and SHA-256.
     pub fn finish(self) -> Result<Vec<(PathBuf, FileDigest)>> {
         let mut out = Vec::new();
         for mut t in self.tables {
@@ -435,10 +435,8 @@ impl TableWriter {
                 out.push((path.clone(), FileDigest::of_top_level(&path)?));
             }
         }
-        let parts = self.dir.join(STAGED_PARTS_DIR);
-        if parts.exists() {
-            fs::remove_dir_all(&parts).with_context(|| format!("removing {}", parts.display()))?;
-        }
+        // The parts stay until the run is published ([`crate::sweep`] removes them with the
+        // journal): an interrupt after this (while the figures are drawn) keeps every chunk.
         Ok(out)
     }
 }

@@ -974,6 +974,10 @@ impl Session<'_> {
             let p = self.staging.join(f);
             std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
         }
+        let parts = self.staging.join(crate::format::STAGED_PARTS_DIR);
+        if parts.exists() {
+            std::fs::remove_dir_all(&parts).with_context(|| format!("removing {}", parts.display()))?;
+        }
         rundir.publish(&self.staging)?;
         let shown = &rundir.shown;
         let mut s = String::new();

@@ -274,7 +274,11 @@ fn a_second_run_replaces_the_first_whole_and_plot_checks_the_files() {
     let mut names: Vec<String> =
         std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
     names.sort();
-    assert_eq!(names, ["figures", "manifest.json", "points.csv", "report.html"], "nothing of the first run is left");
+    assert_eq!(
+        names,
+        ["figures", "manifest.json", "points.csv", "points.parquet", "report.html"],
+        "nothing of the first run is left"
+    );
     let after = figs(&out);
     assert!(!after.iter().any(|f| f.starts_with("bifurcation_") || f.starts_with("spectrum-map_")), "{after:?}");
     assert!(after.iter().any(|f| f.starts_with("freq-amp_")), "{after:?}");
