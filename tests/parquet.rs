@@ -4,7 +4,7 @@
 
 mod common;
 
-use arrow::datatypes::DataType;
+use arrow_schema::DataType;
 use assert_cmd::Command;
 use parquet::basic::{Compression, Encoding};
 use parquet::file::reader::{FileReader, SerializedFileReader};
@@ -35,7 +35,7 @@ fn reader(p: &Path) -> SerializedFileReader<std::fs::File> {
     SerializedFileReader::new(std::fs::File::open(p).unwrap()).unwrap()
 }
 
-fn arrow_schema(p: &Path) -> arrow::datatypes::SchemaRef {
+fn arrow_schema(p: &Path) -> arrow_schema::SchemaRef {
     parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(std::fs::File::open(p).unwrap())
         .unwrap()
         .schema()
@@ -213,4 +213,60 @@ fn auto_writes_both_formats_for_small_runs_and_parquet_alone_for_large_ones() {
     assert_eq!(back, s);
     let p = sweep_gpu::spec::parse("[axes]\nspeed_rad_s = 100\n[output]\nformat = \"parquet\"\n", "t").unwrap();
     assert_eq!(sweep_gpu::spec::parse(&p.to_toml(), "t").unwrap().output.format, OutputFormat::Parquet);
+}
+
+/// Lines in the staged journal of the run into `out` (0 while there is none).
+fn journaled(staging: &Path) -> usize {
+    std::fs::read_to_string(staging.join("journal.jsonl")).map_or(0, |t| t.lines().count())
+}
+
+#[test]
+fn a_parquet_only_run_killed_and_resumed_over_a_damaged_part_gives_the_same_bytes() {
+    let tmp = tempfile::tempdir().unwrap();
+    // The whole 72-point fixture, in 12 chunks, so that the kill lands between chunks.
+    let text = std::fs::read_to_string("tests/fixtures/quick72.toml").unwrap();
+    let spec = tmp.path().join("pq.toml");
+    std::fs::write(&spec, text + "format = \"parquet\"\nfigures = false\n").unwrap();
+    let chunks = ["--chunk-lanes", "6"];
+    let whole = tmp.path().join("whole");
+    run(&spec, &whole, &chunks);
+
+    let out = tmp.path().join("cut");
+    let staging = tmp.path().join(".cut.staging");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_sweep-gpu"))
+        .args(["run", "--backend", "cpu", "-q", "--chunk-lanes", "6", "--out"])
+        .arg(&out)
+        .arg(&spec)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while journaled(&staging) < 3 {
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before 3 chunks were journaled");
+        assert!(t0.elapsed().as_secs() < 60, "timed out");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!out.exists(), "nothing is published before the run completes");
+    // Only parts, no table file that could pass for a whole one.
+    let staged: Vec<String> =
+        std::fs::read_dir(&staging).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    assert!(!staged.iter().any(|n| n.ends_with(".parquet") || n.ends_with(".csv")), "{staged:?}");
+    // Damage the second chunk's part of poincare: it and every later chunk are redone.
+    let part = staging.join("parquet-parts/poincare.000001.parquet");
+    let mut bytes = std::fs::read(&part).unwrap();
+    let k = bytes.len() / 2;
+    bytes[k] ^= 1;
+    std::fs::write(&part, bytes).unwrap();
+    let o = bin().args(["run", "--backend", "cpu", "-q", "--resume", "--out"]).arg(&out).arg(&spec).assert().success();
+    let err = String::from_utf8_lossy(&o.get_output().stderr).into_owned();
+    assert!(err.contains("chunk 2 on do not match the journal"), "{err}");
+    let (a, b) = (common::files(&whole), common::files(&out));
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
+    assert!(a.contains_key("points.parquet") && !a.contains_key("points.csv"), "{:?}", a.keys());
+    for (k, v) in &a {
+        assert!(v == &b[k], "{k} differs between the whole run and the resumed one");
+    }
+    assert!(!staging.exists(), "the staging (and its parts) went with the publish");
 }
