@@ -110,6 +110,13 @@ fn below_the_band_every_start_ends_on_one_attractor_and_the_basin_is_uniform() {
     let manifest: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
     assert!(manifest["files"].as_array().unwrap().iter().any(|f| f["path"] == "basins.csv"));
+    // The Parquet twins (a small run: `output.format = "auto"` writes both) hold the same values,
+    // the ensemble's columns and the basin grid's included.
+    for (csv, parquet) in [("points.csv", "points.parquet"), ("basins.csv", "basins.parquet")] {
+        let text = sweep_gpu::columnar::csv_text(&out.join(parquet)).unwrap();
+        assert!(text == std::fs::read(out.join(csv)).unwrap(), "{parquet} does not hold the values of {csv}");
+        assert!(manifest["files"].as_array().unwrap().iter().any(|f| f["path"] == parquet), "{parquet} not listed");
+    }
     let figure = out.join("figures/basins_hertz_300rad_s_clearance-20_eccentricity-20_mass-500.png");
     assert!(figure.is_file(), "no basin figure");
 }
