@@ -147,7 +147,8 @@ impl fmt::Display for MemoryEstimate {
 
 /// Host bytes one point holds between integration and writing: the decimated record of x and
 /// y, the strobe (in the raw result and in the point's result), the tangent vectors' log
-/// growths and the one-sided spectra when kept.
+/// growths and the one-sided spectra as `output.spectra` keeps them (16 bytes a row: every
+/// bin of x and y for `"full"`, at most `spectra_peaks` of each for `"peaks"`).
 pub fn point_bytes(spec: &Spec) -> Option<u64> {
     let it = &spec.integration;
     let (revs, s) = (it.record_revs as u64, it.record_samples_per_rev as u64);
@@ -156,14 +157,16 @@ pub fn point_bytes(spec: &Spec) -> Option<u64> {
     let records = samples.checked_mul(2 * 8)?;
     let strobe = revs.checked_mul(2 * 32)?;
     let growth = revs.checked_mul(vectors * 8)?;
-    let spectra = if spec.output.spectra { samples.checked_mul(16)? } else { 0 };
+    let spectra = spec.output.spectra.rows_per_coord(samples / 2).checked_mul(2 * 16)?;
     records.checked_add(strobe)?.checked_add(growth)?.checked_add(spectra)?.checked_add(1024)
 }
 
 /// Bytes of one spectrum analyser for a record of `samples` samples: the window, the FFT's
-/// scratch, the transformed record and the twiddles (about 64 bytes a sample).
-fn analyzer_bytes(samples: u64) -> Option<u64> {
-    samples.checked_mul(64)
+/// scratch, the transformed record and the twiddles (about 64 bytes a sample), and, when
+/// spectra are written, the full one-sided spectrum a worker holds while it picks the peaks
+/// (8 bytes a sample).
+fn analyzer_bytes(samples: u64, spectra: crate::spec::Spectra) -> Option<u64> {
+    samples.checked_mul(if spectra.written() { 72 } else { 64 })
 }
 
 /// The error for a count that overflows while estimating memory.
@@ -187,7 +190,7 @@ pub fn estimate(spec: &Spec, chunk_budget: u64, threads: u64) -> Result<MemoryEs
     let it = &spec.integration;
     let samples = (it.record_revs as u64).checked_mul(it.record_samples_per_rev as u64);
     let analyzer_bytes = samples
-        .and_then(analyzer_bytes)
+        .and_then(|n| analyzer_bytes(n, spec.output.spectra))
         .and_then(|b| b.checked_mul(threads.max(1)))
         .ok_or_else(|| overflow(record_key))?;
     // Whole ensembles of initial states per chunk (as `sweep` cuts them), at least one.
@@ -224,7 +227,7 @@ pub fn fit(
                     "{} (× integration.record_samples_per_rev = {}{})",
                     it.record_revs,
                     it.record_samples_per_rev,
-                    if spec.output.spectra { ", output.spectra = true" } else { "" }
+                    if spec.output.spectra == crate::spec::Spectra::Full { ", output.spectra = \"full\"" } else { "" }
                 ),
                 format!(
                     "one point's record needs {} of host memory ({} of records, {} of spectrum buffers); lower \
@@ -285,6 +288,16 @@ mod tests {
         for bad in ["", "G", "-1G", "0", "1e30T", "4Q", "nan", "inf"] {
             assert!(parse_size(bad).is_err(), "{bad:?} accepted");
         }
+    }
+
+    #[test]
+    fn a_point_holds_its_full_spectra_or_only_its_peaks() {
+        let spec = |out: &str| crate::spec::parse(&format!("[axes]\nspeed_rad_s = 300\n[output]\n{out}"), "t").unwrap();
+        let off = point_bytes(&spec("spectra = \"off\"")).unwrap();
+        // 64 revolutions × 32 samples: 1024 bins of x and of y, 16 bytes each.
+        assert_eq!(point_bytes(&spec("spectra = \"full\"")).unwrap() - off, 2 * 1024 * 16);
+        assert_eq!(point_bytes(&spec("")).unwrap() - off, 2 * 8 * 16, "the default 8 peaks");
+        assert_eq!(point_bytes(&spec("spectra_peaks = 100")).unwrap() - off, 2 * 100 * 16);
     }
 
     #[test]

@@ -136,7 +136,7 @@ pub fn table_files(spec: &Spec) -> Vec<(&'static str, Vec<&'static str>)> {
     if spec.output.poincare {
         t.push((POINCARE_CSV, POINCARE_COLUMNS.to_vec()));
     }
-    if spec.output.spectra {
+    if spec.output.spectra.written() {
         t.push((SPECTRA_CSV, SPECTRA_COLUMNS.to_vec()));
     }
     if spec.initial.as_ref().is_some_and(|i| !i.basin_x0_um.is_empty()) {

@@ -138,8 +138,8 @@ pub struct Output {
     pub dir: PathBuf,
     /// Write `poincare.csv`.
     pub poincare: bool,
-    /// Write `spectra.csv`.
-    pub spectra: bool,
+    /// What `spectra.csv` holds: nothing (no file), every bin, or the largest peaks.
+    pub spectra: Spectra,
     /// Draw figures at the end of the run (`figures = false`, or `[output.figures] enabled`).
     pub figures: bool,
     /// Write `table2.csv` and `table2.md`: paper Table 2 (per speed, the largest spectral
@@ -148,6 +148,54 @@ pub struct Output {
     pub table2: bool,
     /// Which slices and scales the figures show (`[output.figures]`).
     pub figure_selection: FigureSelection,
+}
+
+/// `output.spectra` (with `output.spectra_peaks`): which rows of each point's one-sided
+/// spectra of x and y `spectra.csv` holds ([`crate::observe::spectrum::top_peaks`] defines a
+/// peak). Serialized as `"off"`, `"full"` or `{"peaks": k}`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Spectra {
+    /// No `spectra.csv`.
+    Off,
+    /// Every bin of the one-sided spectrum (DC excluded): `record_revs · record_samples_per_rev / 2`
+    /// rows per point and coordinate.
+    Full,
+    /// The `k` largest local maxima per point and coordinate (fewer where the spectrum has fewer).
+    Peaks(u32),
+}
+
+/// Default `output.spectra_peaks`: peaks kept per point and coordinate.
+pub const DEFAULT_SPECTRA_PEAKS: u32 = 8;
+/// Most `output.spectra_peaks` allowed (beyond it, `"full"` is the compact choice anyway: a
+/// 64-revolution record at 32 samples per revolution has at most 512 local maxima).
+pub const MAX_SPECTRA_PEAKS: u32 = 1024;
+
+impl Spectra {
+    /// The spec spelling of `output.spectra`: `off`, `full` or `peaks`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Spectra::Off => "off",
+            Spectra::Full => "full",
+            Spectra::Peaks(_) => "peaks",
+        }
+    }
+
+    /// Whether `spectra.csv` is written.
+    pub fn written(self) -> bool {
+        self != Spectra::Off
+    }
+
+    /// Rows kept per point and coordinate out of `bins` (the one-sided spectrum's length):
+    /// `bins` for full spectra, at most `k` for peaks (a local maximum has two lower
+    /// neighbours, so at most `⌈bins / 2⌉` of them), 0 when off.
+    pub fn rows_per_coord(self, bins: u64) -> u64 {
+        match self {
+            Spectra::Off => 0,
+            Spectra::Full => bins,
+            Spectra::Peaks(k) => (k as u64).min(bins.div_ceil(2)),
+        }
+    }
 }
 
 /// `[output.figures]` (and `plot --fix/--facet/--amplitude-scale`): which slices of the run
@@ -533,7 +581,10 @@ impl Spec {
         line("\n[output]".into());
         line(format!("dir = {}", toml_string(&o.dir.display().to_string())));
         line(format!("poincare = {}", o.poincare));
-        line(format!("spectra = {}", o.spectra));
+        line(format!("spectra = \"{}\"", o.spectra.name()));
+        if let Spectra::Peaks(k) = o.spectra {
+            line(format!("spectra_peaks = {k}"));
+        }
         line(format!("table2 = {}", o.table2));
         let f = &o.figure_selection;
         if *f == FigureSelection::default() {
@@ -627,7 +678,7 @@ const INTEGRATION_KEYS: &[&str] = &[
     "record_revs",
     "record_samples_per_rev",
 ];
-const OUTPUT_KEYS: &[&str] = &["dir", "poincare", "spectra", "figures", "table2"];
+const OUTPUT_KEYS: &[&str] = &["dir", "poincare", "spectra", "spectra_peaks", "figures", "table2"];
 const INITIAL_KEYS: &[&str] = &[
     "states",
     "orbit_radius_um",
@@ -833,6 +884,38 @@ impl Parser<'_> {
             None => Ok(default),
             Some(Value::Boolean(b)) => Ok(*b),
             Some(v) => Err(self.bad(&qualified(section, key), v, "must be true or false")),
+        }
+    }
+
+    /// `output.spectra` and `output.spectra_peaks`. The booleans of older specs are kept:
+    /// `false` is `"off"`, `true` is `"full"` (what they wrote).
+    fn spectra(&self, out: Option<&Table>) -> Result<Spectra, SpecError> {
+        const ALLOWED: &str =
+            "must be \"peaks\", \"full\" or \"off\" (or, as in older specs, true = \"full\", false = \"off\")";
+        let mode = match out.and_then(|o| o.get("spectra")) {
+            None => "peaks",
+            Some(Value::Boolean(true)) => "full",
+            Some(Value::Boolean(false)) => "off",
+            Some(Value::String(v)) if ["peaks", "full", "off"].contains(&v.as_str()) => v.as_str(),
+            Some(v) => return Err(self.bad("output.spectra", v, ALLOWED)),
+        };
+        let peaks = out.and_then(|o| o.get("spectra_peaks"));
+        match (mode, peaks) {
+            ("peaks", _) => Ok(Spectra::Peaks(self.u32_or(
+                out,
+                "output",
+                "spectra_peaks",
+                DEFAULT_SPECTRA_PEAKS,
+                1,
+                MAX_SPECTRA_PEAKS,
+            )?)),
+            (_, Some(v)) => Err(self.bad(
+                "output.spectra_peaks",
+                v,
+                format!("is only used with output.spectra = \"peaks\" (output.spectra is \"{mode}\"); remove it"),
+            )),
+            ("full", None) => Ok(Spectra::Full),
+            _ => Ok(Spectra::Off),
         }
     }
 
@@ -1044,7 +1127,7 @@ impl Parser<'_> {
         let output = Output {
             dir,
             poincare: self.bool_or(out, "output", "poincare", true)?,
-            spectra: self.bool_or(out, "output", "spectra", false)?,
+            spectra: self.spectra(out)?,
             table2: self.bool_or(out, "output", "table2", false)?,
             figures: true,
             figure_selection: FigureSelection::default(),

@@ -649,7 +649,7 @@ impl Session<'_> {
         let integrate = |lanes: Vec<engine::Lane>| -> Result<Vec<Vec<engine::PointResult>>> {
             self.check_stop()?;
             let raws = backend.run(&lanes, schedule, &|_| {})?;
-            let mut res = engine::summarize(&lanes, raws, schedule, false)?.into_iter();
+            let mut res = engine::summarize(&lanes, raws, schedule, crate::spec::Spectra::Off)?.into_iter();
             Ok(lanes.iter().map(|l| res.by_ref().take(l.jobs.len()).collect()).collect())
         };
         let mut seed: Vec<Option<[f64; 4]>> = found.iter().map(|j| seeds.get(&j.before.point_id).copied()).collect();

@@ -144,7 +144,7 @@ fn run_point(law: ContactLaw, speed: f64, clearance_um: f64) -> (engine::Raw, Mo
     let schedule = Schedule::new(64, 32, 64, 32);
     let raws = CpuBackend.run(&lanes, &schedule, &|_| {}).unwrap();
     let raw = raws[0][0].clone();
-    let result = engine::summarize(&lanes, raws, &schedule, false).unwrap().remove(0);
+    let result = engine::summarize(&lanes, raws, &schedule, sweep_gpu::spec::Spectra::Off).unwrap().remove(0);
     (raw, result.motion().unwrap())
 }
 

@@ -179,3 +179,38 @@ fn a_malformed_file_reports_the_line() {
     let msg = parse(&text, "broken.toml").unwrap_err().to_string();
     assert!(msg.contains("malformed TOML") && msg.contains(&format!("line {line}")), "{msg}");
 }
+
+#[test]
+fn output_spectra_takes_peaks_full_off_and_the_old_booleans() {
+    use sweep_gpu::spec::{Spectra, DEFAULT_SPECTRA_PEAKS, MAX_SPECTRA_PEAKS};
+    let with = |out: &str| parse(&format!("[axes]\nspeed_rad_s = 300\n[output]\n{out}\n"), "s.toml");
+    let cases = [
+        ("", Spectra::Peaks(DEFAULT_SPECTRA_PEAKS)),
+        ("spectra = \"peaks\"", Spectra::Peaks(8)),
+        ("spectra = \"peaks\"\nspectra_peaks = 3", Spectra::Peaks(3)),
+        ("spectra_peaks = 1", Spectra::Peaks(1)),
+        (&format!("spectra_peaks = {MAX_SPECTRA_PEAKS}"), Spectra::Peaks(MAX_SPECTRA_PEAKS)),
+        ("spectra = \"full\"", Spectra::Full),
+        ("spectra = \"off\"", Spectra::Off),
+        // Older specs: true wrote every bin, false none.
+        ("spectra = true", Spectra::Full),
+        ("spectra = false", Spectra::Off),
+    ];
+    for (out, want) in cases {
+        let s = with(out).unwrap();
+        assert_eq!(s.output.spectra, want, "{out:?}");
+        assert_eq!(parse(&s.to_toml(), "rt.toml").unwrap(), s, "{out:?} round-trips");
+    }
+    assert_eq!(parse(VALID, "v.toml").unwrap().output.spectra, Spectra::Full, "VALID's `spectra = true`");
+    rejects("spectra = true", "spectra = \"some\"", &["output.spectra", "\"some\"", "\"peaks\", \"full\" or \"off\""]);
+    rejects("spectra = true", "spectra = 8", &["output.spectra", "8", "\"peaks\""]);
+    rejects("spectra = true", "spectra_peaks = 0", &["output.spectra_peaks", "0", "integer from 1 to 1024"]);
+    rejects("spectra = true", "spectra_peaks = 1025", &["output.spectra_peaks", "1025", "1 to 1024"]);
+    rejects("spectra = true", "spectra_peaks = 2.5", &["output.spectra_peaks", "2.5", "integer"]);
+    rejects(
+        "spectra = true",
+        "spectra = \"full\"\nspectra_peaks = 4",
+        &["output.spectra_peaks", "4", "only used with output.spectra = \"peaks\"", "\"full\""],
+    );
+    rejects("spectra = true", "spectra = false\nspectra_peaks = 4", &["output.spectra_peaks", "\"off\""]);
+}

@@ -15,7 +15,7 @@ use crate::lyapunov::{Estimate, LyapunovMode};
 use crate::model::contact::BallContacts;
 use crate::model::System;
 use crate::observe::{Extremes, LabelRule, Motion, SpectrumAnalyzer, SteadyState};
-use crate::spec::{Direction, Mode, Point, Spec, Start};
+use crate::spec::{Direction, Mode, Point, Spec, Spectra, Start};
 use rayon::prelude::*;
 
 /// One point of a lane, ready to integrate.
@@ -441,7 +441,8 @@ pub fn validate_steps(lanes: &[Lane], s: &Schedule) -> Result<(), InputError> {
         .ok_or_else(too_many_steps)
 }
 
-/// A one-sided amplitude spectrum: `(order, amplitude m)` per bin, DC excluded.
+/// A one-sided amplitude spectrum: `(order, amplitude m)` per bin, DC excluded (every bin, or
+/// the peaks [`crate::observe::spectrum::top_peaks`] keeps, in ascending order).
 pub type OneSided = Vec<(f64, f64)>;
 
 /// The observables of one point, ready to write.
@@ -464,7 +465,8 @@ pub struct PointResult {
     pub strobe: Vec<[f64; 4]>,
     /// Revolution of the lane's clock at `strobe[0]` (the forcing phases of each strobe state).
     pub strobe_first_rev: u64,
-    /// One-sided spectra of x and y, when asked for.
+    /// One-sided spectra of x and y as `output.spectra` keeps them: every bin, or the largest
+    /// peaks; `None` when off or failed.
     pub spectra: Option<(OneSided, OneSided)>,
     pub backend: String,
     /// Revolutions integrated at the point before its record.
@@ -523,12 +525,14 @@ pub fn max_contact_pressure_pa(system: &System, contacts: &BallContacts, max_def
     contacts.max_pressure_pa(system.law.peak_force_up_to(max_deformation_m))
 }
 
-/// Turns the raw measurements of every lane into point results (in parallel).
+/// Turns the raw measurements of every lane into point results (in parallel). Every
+/// observable and motion class comes from the full spectrum; `keep_spectra` only chooses which
+/// of its bins are kept for `spectra.csv` (none, all, or the largest peaks).
 pub fn summarize(
     lanes: &[Lane],
     raws: Vec<Vec<Raw>>,
     s: &Schedule,
-    keep_spectra: bool,
+    keep_spectra: Spectra,
 ) -> anyhow::Result<Vec<PointResult>> {
     let pairs: Vec<(&Lane, &Job, Raw)> = lanes
         .iter()
@@ -563,13 +567,19 @@ pub fn summarize(
                         )?)
                     }
                 };
+                // Reduced only here, after the observables above were taken from the full spectra.
                 let spectra = match (keep_spectra, raw.failure) {
-                    (true, None) => {
-                        let sx = analyzer.analyze(&raw.record_x)?.one_sided().collect();
-                        let sy = analyzer.analyze(&raw.record_y)?.one_sided().collect();
-                        Some((sx, sy))
+                    (Spectra::Off, _) | (_, Some(_)) => None,
+                    (keep, None) => {
+                        let mut kept = |record: &[f64]| -> anyhow::Result<OneSided> {
+                            let full: OneSided = analyzer.analyze(record)?.one_sided().collect();
+                            Ok(match keep {
+                                Spectra::Peaks(k) => crate::observe::spectrum::top_peaks(&full, k as usize),
+                                _ => full,
+                            })
+                        };
+                        Some((kept(&raw.record_x)?, kept(&raw.record_y)?))
                     }
-                    _ => None,
                 };
                 let contacts = match &shared {
                     Some((b, c)) if *b == job.system.bearing => *c,

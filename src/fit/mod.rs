@@ -197,7 +197,7 @@ impl<'a> Evaluator<'a> {
             for l in &lanes {
                 self.rk4_steps += engine::lane_steps(l, &self.schedule).0;
             }
-            engine::summarize(&lanes, raws, &self.schedule, false)?
+            engine::summarize(&lanes, raws, &self.schedule, crate::spec::Spectra::Off)?
         };
         Ok(slots
             .iter()

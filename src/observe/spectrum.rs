@@ -14,6 +14,16 @@
 //! - [`Spectrum::amplitude_at`] is that windowed projection at an arbitrary order (O(N)),
 //!   so off-bin tones (e.g. the VC order 3.0789) have no scalloping loss.
 //!
+//! - [`top_peaks`] reduces a one-sided spectrum to its `k` largest peaks (the rows of
+//!   `spectra.csv` under `output.spectra = "peaks"`). A **peak** is a local maximum of the
+//!   one-sided amplitude spectrum without DC (bins `1..=N/2`, in order): a maximal run of
+//!   consecutive bins of equal amplitude (one bin, or a plateau) whose amplitude is finite,
+//!   positive and strictly larger than that of each neighbouring bin of the list (the first
+//!   bin has only its right neighbour, DC being excluded; the Nyquist bin only its left). A
+//!   plateau counts once, at its lowest-order bin. Peaks are ranked by amplitude, equal
+//!   amplitudes by lower order first; the first `k` are returned in ascending order, exactly
+//!   as the bins read (a subset of the full rows), fewer than `k` when there are fewer peaks.
+//!
 //! Accuracy: better than 1 % in amplitude and 1e-3 in order for a tone separated by
 //! ≥ 4 bins (4/revolutions orders) from other tones of comparable size, from DC and from
 //! Nyquist; the Hann side lobes (−31 dB, falling 18 dB/octave) bound the leakage beyond.
@@ -233,6 +243,33 @@ impl Spectrum {
     }
 }
 
+/// The `k` largest peaks of a one-sided spectrum `bins` (`(order, amplitude)` in ascending
+/// order, DC excluded, as [`Spectrum::one_sided`] gives them), in ascending order; the module
+/// docs define a peak and the ranking. Amplitudes carry the unit of the bins.
+pub fn top_peaks(bins: &[(f64, f64)], k: usize) -> Vec<(f64, f64)> {
+    let mut peaks: Vec<(f64, f64)> = Vec::new();
+    let mut i = 0;
+    while i < bins.len() {
+        // The run of equal amplitudes starting at i.
+        let a = bins[i].1;
+        let mut end = i + 1;
+        while end < bins.len() && bins[end].1 == a {
+            end += 1;
+        }
+        let left_lower = i == 0 || bins[i - 1].1 < a;
+        let right_lower = end == bins.len() || bins[end].1 < a;
+        if a.is_finite() && a > 0.0 && left_lower && right_lower {
+            peaks.push(bins[i]);
+        }
+        i = end;
+    }
+    // Largest first, equal amplitudes by lower order (a stable sort keeps the ascending order).
+    peaks.sort_by(|p, q| q.1.total_cmp(&p.1));
+    peaks.truncate(k);
+    peaks.sort_by(|p, q| p.0.total_cmp(&q.0));
+    peaks
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -320,5 +357,59 @@ mod tests {
         // Smallest layout does not panic.
         let mut tiny = SpectrumAnalyzer::new(2, 1).unwrap();
         assert!(tiny.analyze(&[1.0f64, -1.0]).unwrap().largest_peak().is_some());
+    }
+
+    /// Every local maximum of `bins` by brute force: a plateau's first bin whose run is
+    /// bounded by lower neighbours.
+    fn local_maxima(bins: &[(f64, f64)]) -> Vec<(f64, f64)> {
+        (0..bins.len())
+            .filter(|&i| {
+                let a = bins[i].1;
+                let start = i == 0 || bins[i - 1].1 != a;
+                let mut j = i;
+                while j + 1 < bins.len() && bins[j + 1].1 == a {
+                    j += 1;
+                }
+                start && a > 0.0 && (i == 0 || bins[i - 1].1 < a) && (j + 1 == bins.len() || bins[j + 1].1 < a)
+            })
+            .map(|i| bins[i])
+            .collect()
+    }
+
+    #[test]
+    fn top_peaks_are_the_k_largest_local_maxima_in_ascending_order() {
+        // Three tones on bins (20 revolutions: order 1 = bin 20) and leakage around them.
+        let mut an = SpectrumAnalyzer::new(32, 20).unwrap();
+        let x = tones(32, 20, 5.0, &[(12.0, 1.0, 0.3), (3.0, 2.0, 1.1), (0.5, 0.5, 0.2), (0.01, 7.025, 0.0)]);
+        let bins: Vec<(f64, f64)> = an.analyze(&x).unwrap().one_sided().collect();
+        let all = local_maxima(&bins);
+        assert!(all.len() >= 4, "{all:?}");
+        let top = top_peaks(&bins, 3);
+        let orders: Vec<f64> = top.iter().map(|p| p.0).collect();
+        assert_eq!(orders, vec![0.5, 1.0, 2.0]);
+        assert!(rel(top[1].1, 12.0) < 1e-6 && rel(top[2].1, 3.0) < 1e-6 && rel(top[0].1, 0.5) < 1e-6, "{top:?}");
+        // Each is a row of the full spectrum, and no local maximum left out is larger.
+        assert!(top.iter().all(|p| bins.contains(p)));
+        let smallest_kept = top.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+        assert!(all.iter().filter(|p| !top.contains(p)).all(|p| p.1 <= smallest_kept));
+        // k beyond the number of peaks returns them all.
+        assert_eq!(top_peaks(&bins, 10_000), all);
+    }
+
+    #[test]
+    fn plateaus_ties_and_edges_are_deterministic() {
+        let b = |a: &[f64]| a.iter().enumerate().map(|(i, &a)| ((i + 1) as f64 * 0.25, a)).collect::<Vec<_>>();
+        // Edges: the first and the last bin are peaks when above their one neighbour.
+        assert_eq!(top_peaks(&b(&[3.0, 1.0, 2.0]), 8), vec![(0.25, 3.0), (0.75, 2.0)]);
+        // A plateau counts once, at its first bin; a shoulder (plateau then higher) is none.
+        assert_eq!(top_peaks(&b(&[1.0, 4.0, 4.0, 4.0, 1.0, 2.0, 2.0, 5.0]), 8), vec![(0.5, 4.0), (2.0, 5.0)]);
+        // Equal peaks: the lower order wins the last place.
+        assert_eq!(top_peaks(&b(&[0.0, 2.0, 0.0, 2.0, 0.0, 2.0, 0.0]), 2), vec![(0.5, 2.0), (1.0, 2.0)]);
+        // A flat or zero spectrum has no peaks beyond its one plateau; zero has none.
+        assert_eq!(top_peaks(&b(&[0.0; 5]), 8), vec![]);
+        assert_eq!(top_peaks(&b(&[1.0; 5]), 8), vec![(0.25, 1.0)]);
+        assert_eq!(top_peaks(&[], 8), vec![]);
+        // A non-finite bin is never a peak.
+        assert_eq!(top_peaks(&b(&[1.0, f64::NAN, 1.0]), 8).len(), 0);
     }
 }

@@ -14,7 +14,7 @@ pub fn run(spec: &Spec, backend: &dyn Backend) -> Vec<PointResult> {
     let lanes = engine::plan(spec);
     let s = engine::schedule(spec);
     let raws = backend.run(&lanes, &s, &|_| {}).unwrap();
-    engine::summarize(&lanes, raws, &s, false).unwrap()
+    engine::summarize(&lanes, raws, &s, sweep_gpu::spec::Spectra::Off).unwrap()
 }
 
 /// x half peak-to-peak in µm of a result.
