@@ -15,6 +15,7 @@ pub mod lyapunov;
 pub mod model;
 pub mod observe;
 pub mod output;
+pub mod outsize;
 pub mod plot;
 pub mod provenance;
 pub mod report;

@@ -160,11 +160,6 @@ pub fn plan_totals(spec: &Spec, schedule: &engine::Schedule) -> Result<PlanTotal
     Ok(t)
 }
 
-/// Bytes written per `points.csv` row, per Poincaré sample and per spectrum line (estimates).
-const POINT_ROW_BYTES: u64 = 400;
-const POINCARE_ROW_BYTES: u64 = 110;
-const SPECTRUM_ROW_BYTES: u64 = 40;
-
 /// Host memory the raw records and results of one chunk of lanes may take, bytes: a sweep of
 /// any size runs chunk by chunk, each written out before the next starts.
 pub const CHUNK_BUDGET_BYTES: u64 = 4 << 30;
@@ -1015,14 +1010,7 @@ pub fn check_limited(spec: &Spec, limit: &MemoryLimit) -> Result<String> {
     let total = totals.steps();
     let (min_n, max_n) = (totals.min_steps_per_rev, totals.max_steps_per_rev);
     let rows = totals.rows;
-    let mut bytes = rows.saturating_mul(POINT_ROW_BYTES);
-    if spec.output.poincare {
-        bytes = bytes.saturating_add(rows.saturating_mul(schedule.record_revs as u64 * POINCARE_ROW_BYTES));
-    }
-    if spec.output.spectra {
-        let lines = schedule.record_revs as u64 * schedule.record_samples_per_rev as u64;
-        bytes = bytes.saturating_add(rows.saturating_mul(lines * SPECTRUM_ROW_BYTES));
-    }
+    let sizes = crate::outsize::estimate(spec);
     let mut s = String::new();
     let _ = writeln!(s, "spec `{}`: {}", spec.name, spec.description);
     let _ = writeln!(
@@ -1063,6 +1051,18 @@ pub fn check_limited(spec: &Spec, limit: &MemoryLimit) -> Result<String> {
     if let Some(line) = gpu_cost {
         let _ = writeln!(s, "  {line}");
     }
-    let _ = writeln!(s, "  estimated output size: {:.1} MB in {}", bytes as f64 / 1e6, spec.output.dir.display());
+    let bytes = sizes.iter().fold(0u64, |t, f| t.saturating_add(f.csv_bytes));
+    let per_file: Vec<String> =
+        sizes.iter().map(|f| format!("{} {:.1} MB ({} rows)", f.file, f.csv_bytes as f64 / 1e6, f.rows)).collect();
+    let _ = writeln!(
+        s,
+        "  estimated output size: {:.1} MB of CSV in {}: {}",
+        bytes as f64 / 1e6,
+        spec.output.dir.display(),
+        per_file.join(", ")
+    );
+    if let Some(w) = crate::outsize::warning(&sizes) {
+        let _ = writeln!(s, "warning: {w}");
+    }
     Ok(s)
 }

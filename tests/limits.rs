@@ -339,3 +339,75 @@ fn a_floor_over_the_cap_is_refused_with_its_reason() {
     let slow = write(&dir, "slow.toml", "backend = \"cpu\"\n[axes]\nspeed_rad_s = [0.01, 300]\n");
     bin().arg("check").arg(&slow).assert().code(2).stderr(contains("fastest linearised period"));
 }
+
+/// The factor within which `check`'s output-size estimate must match a real run's tables.
+const OUTPUT_ESTIMATE_FACTOR: f64 = 1.5;
+
+#[test]
+fn the_output_size_estimate_is_within_a_factor_of_a_real_runs_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = "[axes]\nspeed_rad_s = [300, 700, 1100]\nclearance_um = [20, 40]\n\
+                [integration]\ntransient_revs = 32\nrecord_revs = 32\n";
+    let basins = "[laws]\nenabled = [\"hertz\"]\n[axes]\nspeed_rad_s = 300\n[initial]\nstates = [\"equilibrium\"]\n\
+                  basin_x0_um = [-50, 50]\nbasin_y0_um = [-50, 0, 50]\n[integration]\ntransient_revs = 32\nrecord_revs = 32\n";
+    let cases = [
+        ("peaks", format!("{base}[output]\nfigures = false\n")),
+        ("full", format!("{base}[output]\nfigures = false\nspectra = \"full\"\n")),
+        ("basins", format!("{basins}[output]\nfigures = false\nspectra = \"peaks\"\nspectra_peaks = 3\n")),
+    ];
+    for (name, text) in cases {
+        let path = write(&dir, &format!("{name}.toml"), &text);
+        let out = dir.path().join(name);
+        bin().args(["run", "--backend", "cpu", "--quiet", "--out"]).arg(&out).arg(&path).assert().success();
+        let spec = parse(&text, "s.toml").unwrap();
+        let sizes = sweep_gpu::outsize::estimate(&spec);
+        let files: Vec<&str> = sizes.iter().map(|f| f.file).collect();
+        let want: &[&str] = if name == "basins" {
+            &["points.csv", "poincare.csv", "spectra.csv", "basins.csv"]
+        } else {
+            &["points.csv", "poincare.csv", "spectra.csv"]
+        };
+        assert_eq!(files, want, "{name}: the tables the run writes");
+        for f in &sizes {
+            let real = std::fs::metadata(out.join(f.file)).unwrap().len() as f64;
+            let ratio = f.csv_bytes as f64 / real;
+            assert!(
+                (1.0 / OUTPUT_ESTIMATE_FACTOR..=OUTPUT_ESTIMATE_FACTOR).contains(&ratio),
+                "{name}/{}: estimated {} bytes, written {real} (ratio {ratio:.2})",
+                f.file,
+                f.csv_bytes
+            );
+        }
+        // `check` prints the same estimate per file, without a warning at this size.
+        let text = String::from_utf8(bin().arg("check").arg(&path).output().unwrap().stdout).unwrap();
+        for f in &sizes {
+            assert!(
+                text.contains(&format!("{} {:.1} MB ({} rows)", f.file, f.csv_bytes as f64 / 1e6, f.rows)),
+                "{text}"
+            );
+        }
+        assert!(!text.contains("warning"), "{text}");
+    }
+}
+
+#[test]
+fn check_warns_above_ten_gigabytes_naming_the_keys_that_shrink_it() {
+    let dir = tempfile::tempdir().unwrap();
+    // 200 × 300 × 2 laws = 120 000 points of 2048 full-spectrum rows each: about 12 GB.
+    let text = "[axes]\nspeed_rad_s = { from = 100, to = 1200, steps = 200 }\n\
+                clearance_um = { from = 5, to = 80, steps = 300 }\n[output]\nspectra = \"full\"\n";
+    let path = write(&dir, "big.toml", text);
+    let out = bin().arg("check").arg(&path).output().unwrap();
+    assert_eq!(out.status.code(), Some(0), "a warning, not an error");
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    let warning = stdout.lines().find(|l| l.starts_with("warning:")).unwrap_or_else(|| panic!("no warning: {stdout}"));
+    for key in ["output.spectra", "output.spectra_peaks", "output.poincare", "integration.record_revs", "output.format"]
+    {
+        assert!(warning.contains(key), "{key} not named: {warning}");
+    }
+    assert!(warning.contains("largest is spectra.csv"), "{warning}");
+    // The same grid with the default peaks is far below the threshold.
+    let path = write(&dir, "peaks.toml", &text.replace("spectra = \"full\"", "spectra = \"peaks\""));
+    let stdout = String::from_utf8(bin().arg("check").arg(&path).output().unwrap().stdout).unwrap();
+    assert!(stdout.contains("estimated output size") && !stdout.contains("warning:"), "{stdout}");
+}
