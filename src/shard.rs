@@ -577,6 +577,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>) -> Result<
         if spec.output.figures {
             let opts = crate::plot::PlotOptions {
                 selection: spec.output.figure_selection.clone(),
+                run_spectra: Some(crate::plot::RunSpectra::of_spec(&spec)),
                 ..crate::plot::PlotOptions::default()
             };
             match crate::plot::draw_dir(&staging, &opts) {

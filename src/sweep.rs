@@ -901,6 +901,7 @@ impl Session<'_> {
             let dir = self.staging.clone();
             let opts = crate::plot::PlotOptions {
                 selection: spec.output.figure_selection.clone(),
+                run_spectra: Some(crate::plot::RunSpectra::of_spec(spec)),
                 ..crate::plot::PlotOptions::default()
             };
             let drawn =

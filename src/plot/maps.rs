@@ -330,6 +330,7 @@ const ORDER_BINS: usize = 160;
 pub(crate) fn spectrum_maps(
     points: &[PointRow],
     spectra: &[SpectrumRow],
+    peaks_note: Option<String>,
     out: &Path,
     opts: &PlotOptions,
     written: &mut Drawn,
@@ -408,7 +409,7 @@ pub(crate) fn spectrum_maps(
             inconclusive_label: String::new(),
             off_label: String::new(),
             legend_heading: String::new(),
-            extra_notes: Vec::new(),
+            extra_notes: peaks_note.iter().cloned().map(style::Legend::Note).collect(),
         };
         style::render(&fig, out, &format!("spectrum-map_{}{}", c.key(), v.suffix()), opts, written)?;
     }

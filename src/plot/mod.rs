@@ -76,7 +76,16 @@
 //! * `spectrum-map_C[SUFFIX].png`: spectral cascade, amplitude (log viridis colour, µm,
 //!   floor 10⁻³ of the maximum) over speed × frequency order (160 bins up to
 //!   [`PlotOptions::max_order`], largest amplitude per bin), one panel per law and direction
-//!   (only when ≥ 2 speeds; needs `points.csv` beside it for the speeds).
+//!   (only when ≥ 2 speeds; needs `points.csv` beside it for the speeds). With
+//!   `output.spectra = "peaks"` (from `manifest.json`) a note says that the orders between
+//!   the peaks are drawn at the floor.
+//! * `spectrum-point_ID.png`: the spectra of x (above) and y of one point, every law at its
+//!   parameters overlaid (Hertz solid, cubic dashed), log amplitude over four decades below
+//!   the largest, dashed marks at 1×, Nbκ (the run's bearing, from `manifest.json`), 2Nbκ
+//!   and 1/2, 1/3, 1/4. A full spectrum is a line; peaks (`output.spectra = "peaks"`) are
+//!   stems with a marker at each peak. The points of [`PlotOptions::points`] (`plot --point
+//!   ID`), or else the point of the first law with the most spectral rows at 1 % or more of
+//!   its largest (`src/plot/spectra.rs`).
 //!
 //! From `trace.csv` (three figures per speed in the file):
 //! * `trace-time_SPEED.png`: x and y time histories over the last
@@ -109,7 +118,7 @@
 //!
 //! # Modules
 //! Widgets: `heatmap` (cells, colour bars, axes), `panel` (line/scatter charts); figure
-//! families: `maps`, `curves`, `trace`, `statics`, `basins`; `select` the slice
+//! families: `maps`, `curves`, `spectra`, `trace`, `statics`, `basins`; `select` the slice
 //! a family draws; `data` and `csvio` the readers; `style` fonts, colours and output.
 
 mod basins;
@@ -123,6 +132,7 @@ mod objective;
 pub mod page;
 mod panel;
 mod select;
+pub mod spectra;
 mod statics;
 mod style;
 mod trace;
@@ -136,6 +146,7 @@ pub use crate::spec::{AmplitudeScale, FigureSelection};
 /// The reader of `points.csv`, shared with [`crate::jumps`].
 pub(crate) use data::load_points;
 pub use error::PlotError;
+pub use spectra::RunSpectra;
 pub use style::Drawn;
 
 /// Pixel size of single-panel figures (width, height).
@@ -164,6 +175,9 @@ pub struct PlotOptions {
     /// the record (default 5; 0 shows the whole record). The spectrum always uses the
     /// whole record.
     pub trace_revolutions: usize,
+    /// What the run's `spectra.csv` holds and its ball-pass order, when the caller has the
+    /// spec (`run`, `merge`); `None` (default): read from the directory's `manifest.json`.
+    pub run_spectra: Option<RunSpectra>,
 }
 
 impl Default for PlotOptions {
@@ -174,6 +188,7 @@ impl Default for PlotOptions {
             svg: true,
             max_order: 8.0,
             trace_revolutions: 5,
+            run_spectra: None,
         }
     }
 }
@@ -288,9 +303,10 @@ fn draw_poincare(poincare_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Res
     Ok(written)
 }
 
-/// Spectral cascades (amplitude over speed × order) from a `spectra.csv` file. The speed
-/// and the other parameters of each `point_id` are read from `points.csv` in the same
-/// directory when it exists; without it no figure is drawn.
+/// Spectral cascades (amplitude over speed × order) and the per-point spectrum figure from a
+/// `spectra.csv` file. The speed and the other parameters of each `point_id` are read from
+/// `points.csv` in the same directory when it exists (without it no figure is drawn), whether
+/// the file holds full spectra or peaks from `manifest.json` there ([`spectra`]).
 pub fn plot_spectra(spectra_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotError> {
     Ok(draw_spectra(spectra_csv, out_dir, opts)?.files)
 }
@@ -304,7 +320,16 @@ fn draw_spectra(spectra_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Resul
     }
     let points = data::load_points(&points_csv)?;
     style::ensure_dir(out_dir)?;
-    maps::spectrum_maps(&points, &spectra, out_dir, opts, &mut written)?;
+    let info =
+        opts.run_spectra.unwrap_or_else(|| RunSpectra::of_dir(spectra_csv.parent().unwrap_or_else(|| Path::new("."))));
+    let peaks_note = match info.kind {
+        Some(crate::spec::Spectra::Peaks(k)) => {
+            Some(format!("spectra.csv holds the {k} largest peaks per point and coordinate: other orders at the floor"))
+        }
+        _ => None,
+    };
+    maps::spectrum_maps(&points, &spectra, peaks_note, out_dir, opts, &mut written)?;
+    spectra::point_spectra(&points, &spectra, &info, out_dir, opts, &mut written)?;
     Ok(written)
 }
 

@@ -330,7 +330,7 @@ fn names(paths: &[PathBuf]) -> BTreeSet<String> {
 /// run-down) by default: maps over speed × clearance faceted by eccentricity, curves over
 /// speed faceted by clearance (eccentricity at its first value), one section, the trace and
 /// static figures.
-const DEFAULT_FIGURES: [&str; 18] = [
+const DEFAULT_FIGURES: [&str; 19] = [
     "amplitude_x_speed-clearance_by-eccentricity.png",
     "amplitude_y_speed-clearance_by-eccentricity.png",
     "amplitude-reldiff_x_speed-clearance_by-eccentricity.png",
@@ -343,6 +343,7 @@ const DEFAULT_FIGURES: [&str; 18] = [
     "bifurcation_y_by-clearance.png",
     "spectrum-map_x_by-clearance.png",
     "spectrum-map_y_by-clearance.png",
+    "spectrum-point_1.png",
     "poincare-xy.png",
     "trace-time_300rad_s.png",
     "trace-spectrum_300rad_s.png",
@@ -374,7 +375,7 @@ fn every_figure_kind_is_written_and_not_blank() {
                 "bifurcation" => assert_panels(p, 4, 2), // poincare.csv: 2 clearances
                 "spectrum-map" => assert_panels(p, 16, 4),
                 "poincare-xy" => assert_panels(p, 2, 2),
-                "trace-time" | "trace-spectrum" => assert_not_blank(p, TALL_FIGURE_SIZE),
+                "trace-time" | "trace-spectrum" | "spectrum-point" => assert_not_blank(p, TALL_FIGURE_SIZE),
                 "static" if n.contains("stiffness") => assert_not_blank(p, TALL_FIGURE_SIZE),
                 _ => assert_not_blank(p, FIGURE_SIZE),
             }
@@ -1186,4 +1187,134 @@ fn xy_sections_show_every_law_at_the_chosen_parameters() {
     opts.points = vec!["77".into()];
     let e = plot_poincare(&d.0.join(POINCARE_CSV), &out, &opts).unwrap_err();
     assert!(e.is_input_error() && e.to_string().contains("point") && e.to_string().contains("77"), "{e}");
+}
+
+/// A point's spectra of `n` bins of order `i / 16` (x and y alike): tones at 1× (bin 16), 1/2
+/// (bin 8) and 3× (bin 48) with half-height shoulders, a floor of 1e-6 elsewhere.
+fn synthetic_bins(n: usize) -> Vec<(f64, f64)> {
+    (1..=n)
+        .map(|i| {
+            let a = match i {
+                16 => 10.0,
+                8 => 1.0,
+                48 => 0.3,
+                15 | 17 => 5.0,
+                7 | 9 => 0.5,
+                _ => 1e-6 * (1.0 + (i % 3) as f64),
+            };
+            (i as f64 / 16.0, a)
+        })
+        .collect()
+}
+
+fn spectrum_rows(id: &str, law: &str, bins: &[(f64, f64)]) -> Vec<super::data::SpectrumRow> {
+    super::data::Coord::both()
+        .into_iter()
+        .flat_map(|c| {
+            bins.iter().map(move |&(order, amplitude)| super::data::SpectrumRow {
+                point_id: id.into(),
+                law: law.into(),
+                direction: "up".into(),
+                coord: c,
+                order,
+                amplitude,
+            })
+        })
+        .collect()
+}
+
+#[test]
+fn peak_spectra_are_drawn_as_stems_and_full_ones_as_lines() {
+    use super::spectra::{looks_full, point_panels, RunSpectra};
+    use crate::spec::Spectra;
+    let d = TempDir::new("spectra-kind");
+    write_points(&d.0);
+    let points = data::load_points(&d.0.join(POINTS_CSV)).unwrap();
+    // Point 1 (100 rad/s, 10 µm, 10 µm): its hertz and cubic rows, run-up.
+    let at = points.iter().find(|r| r.point_id == "1" && r.law == "hertz" && r.direction == "up").unwrap();
+    let full = synthetic_bins(128);
+    let peaks = crate::observe::spectrum::top_peaks(&full, 3);
+    assert_eq!(peaks, vec![(0.5, 1.0), (1.0, 10.0), (3.0, 0.3)]);
+    assert!(looks_full(&full.iter().map(|b| b.0).collect::<Vec<_>>()));
+    assert!(!looks_full(&peaks.iter().map(|b| b.0).collect::<Vec<_>>()));
+    let vc = 3.0789;
+    for (rows, kind, stems) in [
+        (&full, Some(Spectra::Full), false),
+        (&full, None, false),
+        (&peaks, Some(Spectra::Peaks(3)), true),
+        (&peaks, None, true),
+    ] {
+        let spectra: Vec<_> = ["hertz", "cubic"].iter().flat_map(|law| spectrum_rows("1", law, rows)).collect();
+        let (panels, any_peaks) = point_panels(&points, &spectra, at, &RunSpectra { kind, vc_order: vc }, 8.0);
+        assert_eq!(any_peaks, stems, "{kind:?}");
+        assert_eq!(panels.len(), 2, "x and y");
+        for p in &panels {
+            assert!(
+                p.log_y && p.vlines.iter().any(|v| v.1 == "Nbκ" && v.0 == vc) && p.vlines.iter().any(|v| v.1 == "1/2")
+            );
+            let (floor, top) = p.y_range.unwrap();
+            assert_eq!(top, 20.0, "twice the largest amplitude");
+            assert_eq!(p.lines.len(), 2, "one series per law");
+            for l in &p.lines {
+                if stems {
+                    // One vertical stem from the floor up to each peak, a marker on top.
+                    let tips: Vec<(f64, f64)> = l.segments.iter().map(|s| s[1]).collect();
+                    assert_eq!(tips, peaks, "{kind:?}");
+                    assert!(l.segments.iter().all(|s| s.len() == 2 && s[0] == (s[1].0, floor)));
+                } else {
+                    // One connected line through every bin shown (orders up to 8 of 8).
+                    assert_eq!(l.segments.len(), 1);
+                    assert_eq!(l.segments[0].len(), 128);
+                }
+            }
+            if stems {
+                assert_eq!(p.scatter.len(), 2);
+                assert!(p.scatter.iter().all(|s| s.points == peaks));
+            } else {
+                assert!(p.scatter.is_empty());
+            }
+        }
+    }
+}
+
+#[test]
+fn the_manifest_tells_peaks_from_full_and_gives_the_ball_pass_order() {
+    use super::spectra::RunSpectra;
+    use crate::spec::Spectra;
+    let d = TempDir::new("spectra-manifest");
+    let info = RunSpectra::of_dir(&d.0);
+    assert_eq!(info.kind, None, "no manifest");
+    let spec = crate::spec::parse(
+        "[bearing]\nn_balls = 10\nball_diameter_mm = 20\ninner_race_radius_mm = 36.81\nouter_race_radius_mm = 58.835\n\
+         [axes]\nspeed_rad_s = [300, 600]\n[output]\nspectra_peaks = 3\n",
+        "m.toml",
+    )
+    .unwrap();
+    let manifest = serde_json::json!({ "spec_toml": spec.to_toml() });
+    std::fs::write(d.0.join(crate::format::MANIFEST_JSON), manifest.to_string()).unwrap();
+    let info = RunSpectra::of_dir(&d.0);
+    assert_eq!(info.kind, Some(Spectra::Peaks(3)));
+    assert_eq!(info.vc_order, spec.bearing.vc_order());
+    assert!((info.vc_order - crate::model::Bearing::SKF_6312.vc_order()).abs() > 0.1, "the run's own bearing");
+    // plot_dir draws the point's figure (stems) and says so on the cascade.
+    write_points(&d.0);
+    let rows = synthetic_bins(128);
+    let peaks = crate::observe::spectrum::top_peaks(&rows, 3);
+    let mut s = String::from("point_id,law,direction,coord,order,amplitude_um\n");
+    for (id, law) in [("1", "hertz"), ("1", "cubic"), ("2", "hertz"), ("2", "cubic")] {
+        for c in ["x", "y"] {
+            for (o, a) in &peaks {
+                writeln!(s, "{id},{law},up,{c},{o},{a}").unwrap();
+            }
+        }
+    }
+    std::fs::write(d.0.join(SPECTRA_CSV), s).unwrap();
+    let drawn = draw_dir(&d.0, &opts_png_only()).unwrap();
+    let fig = drawn.figures.iter().find(|f| f.0.file_name().unwrap() == "spectrum-point_1.png");
+    let (png, caption) = fig.unwrap_or_else(|| panic!("{:?}", names(&drawn.files)));
+    assert!(caption.contains("the 3 largest peaks per coordinate (output.spectra = \"peaks\")"), "{caption}");
+    assert_not_blank(png, TALL_FIGURE_SIZE);
+    let cascade = drawn.figures.iter().find(|f| f.0.file_name().unwrap() == "spectrum-map_x_by-clearance.png");
+    let (_, caption) = cascade.unwrap_or_else(|| panic!("{:?}", names(&drawn.files)));
+    assert!(caption.contains("Spectral cascade"), "{caption}");
 }

@@ -71,7 +71,7 @@ fn decimate(pts: &[(f64, f64)], buckets: usize) -> Vec<(f64, f64)> {
 }
 
 /// Lower end of a log spectrum axis relative to its largest amplitude (four decades).
-const SPECTRUM_DECADES_FLOOR: f64 = 1e-4;
+pub(crate) const SPECTRUM_DECADES_FLOOR: f64 = 1e-4;
 
 /// Line width for a law when laws are overlaid: the first drawn widest, so that
 /// coinciding curves stay visible.
