@@ -239,3 +239,103 @@ fn plot_redraws_from_csv_alone_and_names_a_broken_file() {
         .stderr(contains("points.csv").and(contains("x_half_p2p_um")));
     bin().arg("plot").arg(dir.path().join("empty")).assert().code(2);
 }
+
+/// A small independent sweep (both laws; 1100 rad/s at 40 µm is off the 1× response, with
+/// sub- and super-harmonics) with `[output]` `out` appended.
+fn small_spectra_spec(dir: &Path, out: &str) -> std::path::PathBuf {
+    let p = dir.join(format!("s{}.toml", out.len()));
+    std::fs::write(
+        &p,
+        format!(
+            "name = \"spectra\"\n[axes]\nspeed_rad_s = [300, 700, 1100]\nclearance_um = 40\n\
+             [integration]\ntransient_revs = 32\nrecord_revs = 32\n[output]\npoincare = false\n{out}\n"
+        ),
+    )
+    .unwrap();
+    p
+}
+
+/// Rows of spectra.csv per (point_id, law, direction, coord): (order, amplitude) as written,
+/// the order and amplitude text kept to compare rows exactly.
+type Series = std::collections::BTreeMap<(String, String, String, String), Vec<(f64, f64, String)>>;
+
+fn spectra_series(path: &Path) -> Series {
+    let (h, rows) = common::csv(path);
+    assert_eq!(h, SPECTRA_COLUMNS);
+    let mut out = Series::new();
+    for r in &rows {
+        let key = (r[0].to_string(), r[1].to_string(), r[2].to_string(), r[3].to_string());
+        let (o, a) = (r[4].parse::<f64>().unwrap(), r[5].parse::<f64>().unwrap());
+        out.entry(key).or_default().push((o, a, format!("{},{}", &r[4], &r[5])));
+    }
+    out
+}
+
+#[test]
+fn peak_spectra_are_the_largest_local_maxima_of_the_full_ones_and_change_no_observable() {
+    let dir = tempfile::tempdir().unwrap();
+    let (full_dir, peaks_dir) = (dir.path().join("full"), dir.path().join("peaks"));
+    for (out, spec) in [
+        (&full_dir, small_spectra_spec(dir.path(), "spectra = \"full\"")),
+        (&peaks_dir, small_spectra_spec(dir.path(), "spectra = \"peaks\"\nspectra_peaks = 5")),
+    ] {
+        bin().args(["run", "--backend", "cpu", "--quiet", "--out"]).arg(out).arg(&spec).assert().success();
+    }
+    // Every observable and motion class comes from the full spectrum either way.
+    assert_eq!(
+        std::fs::read(full_dir.join("points.csv")).unwrap(),
+        std::fs::read(peaks_dir.join("points.csv")).unwrap(),
+        "points.csv must not depend on output.spectra"
+    );
+    let full = spectra_series(&full_dir.join("spectra.csv"));
+    let peaks = spectra_series(&peaks_dir.join("spectra.csv"));
+    assert_eq!(full.len(), 3 * 2 * 2, "3 speeds × 2 laws × x and y");
+    assert_eq!(peaks.keys().collect::<Vec<_>>(), full.keys().collect::<Vec<_>>());
+    let mut several = 0;
+    for (key, bins) in &full {
+        assert_eq!(bins.len(), 32 * 32 / 2, "{key:?}: every one-sided bin");
+        // The local maxima by brute force: a run of equal bins above both neighbours.
+        let amps: Vec<f64> = bins.iter().map(|b| b.1).collect();
+        let mut maxima = Vec::new();
+        let mut i = 0;
+        while i < amps.len() {
+            let mut j = i;
+            while j + 1 < amps.len() && amps[j + 1] == amps[i] {
+                j += 1;
+            }
+            if amps[i] > 0.0 && (i == 0 || amps[i - 1] < amps[i]) && (j + 1 == amps.len() || amps[j + 1] < amps[i]) {
+                maxima.push(&bins[i]);
+            }
+            i = j + 1;
+        }
+        let kept = &peaks[key];
+        assert_eq!(kept.len(), maxima.len().min(5), "{key:?}");
+        // Ascending order, each row exactly a row of the full spectrum, each a local maximum.
+        assert!(kept.windows(2).all(|w| w[0].0 < w[1].0), "{key:?}: ascending order");
+        for k in kept {
+            assert!(bins.iter().any(|b| b.2 == k.2), "{key:?}: {} is not a row of the full spectrum", k.2);
+            assert!(maxima.iter().any(|m| m.2 == k.2), "{key:?}: {} is not a local maximum", k.2);
+        }
+        // None left out is larger than the smallest kept.
+        let smallest = kept.iter().map(|k| k.1).fold(f64::INFINITY, f64::min);
+        for m in maxima.iter().filter(|m| !kept.iter().any(|k| k.2 == m.2)) {
+            assert!(m.1 <= smallest, "{key:?}: peak {} left out, larger than {smallest}", m.2);
+        }
+        // The largest kept is the spectrum's largest bin.
+        let top = amps.iter().copied().fold(0.0, f64::max);
+        assert_eq!(kept.iter().map(|k| k.1).fold(0.0, f64::max), top, "{key:?}");
+        several += (kept.len() >= 3) as usize;
+    }
+    assert!(several > 0, "some spectrum has three peaks or more: the test compares rankings");
+    // The figures: a per-point spectrum figure in either run, and the cascade.
+    for d in [&full_dir, &peaks_dir] {
+        let names: Vec<String> = std::fs::read_dir(d.join("figures"))
+            .unwrap()
+            .map(|f| f.unwrap().file_name().into_string().unwrap())
+            .collect();
+        assert!(names.iter().any(|n| n.starts_with("spectrum-point_") && n.ends_with(".png")), "{names:?}");
+        assert!(names.iter().any(|n| n.starts_with("spectrum-map_x")), "{names:?}");
+    }
+    let page = std::fs::read_to_string(peaks_dir.join("report.html")).unwrap();
+    assert!(page.contains("the 5 largest peaks per coordinate"), "the figure says it shows peaks");
+}
