@@ -1054,11 +1054,11 @@ pub fn check_limited(spec: &Spec, limit: &MemoryLimit) -> Result<String> {
     }
     let bytes = sizes.iter().fold(0u64, |t, f| t.saturating_add(f.csv_bytes));
     let per_file: Vec<String> =
-        sizes.iter().map(|f| format!("{} {:.1} MB ({} rows)", f.file, f.csv_bytes as f64 / 1e6, f.rows)).collect();
+        sizes.iter().map(|f| format!("{} {} ({} rows)", f.file, limits::bytes_text(f.csv_bytes), f.rows)).collect();
     let _ = writeln!(
         s,
-        "  estimated output size: {:.1} MB of CSV in {}: {}",
-        bytes as f64 / 1e6,
+        "  estimated output size: {} of CSV in {}: {}",
+        limits::bytes_text(bytes),
         spec.output.dir.display(),
         per_file.join(", ")
     );

@@ -381,10 +381,8 @@ fn the_output_size_estimate_is_within_a_factor_of_a_real_runs_files() {
         // `check` prints the same estimate per file, without a warning at this size.
         let text = String::from_utf8(bin().arg("check").arg(&path).output().unwrap().stdout).unwrap();
         for f in &sizes {
-            assert!(
-                text.contains(&format!("{} {:.1} MB ({} rows)", f.file, f.csv_bytes as f64 / 1e6, f.rows)),
-                "{text}"
-            );
+            let line = format!("{} {} ({} rows)", f.file, sweep_gpu::limits::bytes_text(f.csv_bytes), f.rows);
+            assert!(text.contains(&line), "{line} not in {text}");
         }
         assert!(!text.contains("warning"), "{text}");
     }
