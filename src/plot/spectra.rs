@@ -210,9 +210,11 @@ pub(crate) fn point_spectra(
         }
         let laws = sorted_laws(points.iter().filter(|r| r.p == at.p).map(|r| r.law.as_str()));
         let mut legend = vec![Legend::Heading("contact law".into())];
-        for law in &laws {
+        for (i, law) in laws.iter().enumerate() {
             if peaks {
-                legend.push(Legend::Marker(Marker::Circle, law_color(law), law_name(law)));
+                // As drawn: the first law's markers hollow and larger, so coinciding peaks show both.
+                let m = if i == 0 { Marker::Ring } else { Marker::Circle };
+                legend.push(Legend::Marker(m, law_color(law), law_name(law)));
             } else {
                 legend.push(Legend::Line(law_color(law), 2, law_dash(law), law_name(law)));
             }
