@@ -160,11 +160,6 @@ pub fn plan_totals(spec: &Spec, schedule: &engine::Schedule) -> Result<PlanTotal
     Ok(t)
 }
 
-/// Bytes written per `points.csv` row, per Poincaré sample and per spectrum line (estimates).
-const POINT_ROW_BYTES: u64 = 400;
-const POINCARE_ROW_BYTES: u64 = 110;
-const SPECTRUM_ROW_BYTES: u64 = 40;
-
 /// Host memory the raw records and results of one chunk of lanes may take, bytes: a sweep of
 /// any size runs chunk by chunk, each written out before the next starts.
 pub const CHUNK_BUDGET_BYTES: u64 = 4 << 30;
@@ -653,7 +648,7 @@ impl Session<'_> {
         let integrate = |lanes: Vec<engine::Lane>| -> Result<Vec<Vec<engine::PointResult>>> {
             self.check_stop()?;
             let raws = backend.run(&lanes, schedule, &|_| {})?;
-            let mut res = engine::summarize(&lanes, raws, schedule, false)?.into_iter();
+            let mut res = engine::summarize(&lanes, raws, schedule, crate::spec::Spectra::Off)?.into_iter();
             Ok(lanes.iter().map(|l| res.by_ref().take(l.jobs.len()).collect()).collect())
         };
         let mut seed: Vec<Option<[f64; 4]>> = found.iter().map(|j| seeds.get(&j.before.point_id).copied()).collect();
@@ -919,6 +914,7 @@ impl Session<'_> {
             let dir = self.staging.clone();
             let opts = crate::plot::PlotOptions {
                 selection: spec.output.figure_selection.clone(),
+                run_spectra: Some(crate::plot::RunSpectra::of_spec(spec)),
                 ..crate::plot::PlotOptions::default()
             };
             let drawn =
@@ -1032,14 +1028,7 @@ pub fn check_limited(spec: &Spec, limit: &MemoryLimit) -> Result<String> {
     let total = totals.steps();
     let (min_n, max_n) = (totals.min_steps_per_rev, totals.max_steps_per_rev);
     let rows = totals.rows;
-    let mut bytes = rows.saturating_mul(POINT_ROW_BYTES);
-    if spec.output.poincare {
-        bytes = bytes.saturating_add(rows.saturating_mul(schedule.record_revs as u64 * POINCARE_ROW_BYTES));
-    }
-    if spec.output.spectra {
-        let lines = schedule.record_revs as u64 * schedule.record_samples_per_rev as u64;
-        bytes = bytes.saturating_add(rows.saturating_mul(lines * SPECTRUM_ROW_BYTES));
-    }
+    let sizes = crate::outsize::estimate(spec);
     let mut s = String::new();
     let _ = writeln!(s, "spec `{}`: {}", spec.name, spec.description);
     let _ = writeln!(
@@ -1080,6 +1069,18 @@ pub fn check_limited(spec: &Spec, limit: &MemoryLimit) -> Result<String> {
     if let Some(line) = gpu_cost {
         let _ = writeln!(s, "  {line}");
     }
-    let _ = writeln!(s, "  estimated output size: {:.1} MB in {}", bytes as f64 / 1e6, spec.output.dir.display());
+    let bytes = sizes.iter().fold(0u64, |t, f| t.saturating_add(f.csv_bytes));
+    let per_file: Vec<String> =
+        sizes.iter().map(|f| format!("{} {} ({} rows)", f.file, limits::bytes_text(f.csv_bytes), f.rows)).collect();
+    let _ = writeln!(
+        s,
+        "  estimated output size: {} of CSV in {}: {}",
+        limits::bytes_text(bytes),
+        spec.output.dir.display(),
+        per_file.join(", ")
+    );
+    if let Some(w) = crate::outsize::warning(&sizes) {
+        let _ = writeln!(s, "warning: {w}");
+    }
     Ok(s)
 }
