@@ -2,12 +2,13 @@
 //! bytes per CSV row measured on real runs; `check` prints it and warns above
 //! [`OUTPUT_WARN_BYTES`], naming the keys that shrink it.
 //!
-//! The estimate is of the CSV text (every value at full precision). A writer of another format
-//! scales [`FileSize::csv_bytes`] by its own ratio. `manifest.json`, `jumps.csv`, `table2.*`,
-//! figures and `report.html` are left out: they grow with the grid's edges or not at all.
+//! Each table is estimated as CSV text (every value at full precision) and as Parquet (zstd,
+//! measured bytes per row plus a footer per column); [`written_bytes`] adds what
+//! `output.format` writes. `manifest.json`, `jumps.csv`, `table2.*`, figures and `report.html`
+//! are left out: they grow with the grid's edges or not at all.
 
 use crate::format::{BASINS_CSV, POINCARE_CSV, POINTS_CSV, SPECTRA_CSV};
-use crate::spec::{Spec, Spectra};
+use crate::spec::{Formats, Spec, Spectra};
 
 /// Bytes of one `points.csv` row (measured: `tests/fixtures/quick72.toml`, 72 rows, 30470 B
 /// with the header: 423 B a row).
@@ -26,6 +27,21 @@ pub const SPECTRUM_PEAK_ROW_BYTES: u64 = 42;
 /// Bytes of one `basins.csv` row (measured: the 4 × 4 basin grid, 16 rows, 1165 B: 73 B a row).
 pub const BASINS_ROW_BYTES: u64 = 73;
 
+/// Parquet bytes of one `points` row (measured: `sweeps/quick.toml`, 2000 rows, 335216 B, and
+/// quick72, 72 rows, 25344 B: 161 B a row beyond the footer).
+pub const POINTS_PARQUET_ROW_BYTES: u64 = 161;
+/// Parquet bytes of one `poincare` row (measured: quick.toml, 128000 rows, 4885047 B: 38 B).
+pub const POINCARE_PARQUET_ROW_BYTES: u64 = 38;
+/// Parquet bytes of one `spectra` row, full or peaks (measured: quick.toml's peaks, 32000 rows,
+/// 320176 B; quick72's full spectra, 147456 rows, 1429776 B: 10 B a row either way).
+pub const SPECTRUM_PARQUET_ROW_BYTES: u64 = 10;
+/// Parquet bytes of one `basins` row (not measured at scale: `basins.csv`'s ratio to its CSV
+/// row taken as the poincaré table's, about 1/3).
+pub const BASINS_PARQUET_ROW_BYTES: u64 = 25;
+/// Parquet bytes per column of a file whatever its rows: footer, schema, column statistics
+/// (quick72's `points.parquet`: 37 columns, about 13.8 kB beyond its rows).
+pub const PARQUET_COLUMN_BYTES: u64 = 370;
+
 /// Total estimated table bytes above which `check` warns (10 GB).
 pub const OUTPUT_WARN_BYTES: u64 = 10_000_000_000;
 
@@ -38,6 +54,18 @@ pub struct FileSize {
     pub rows: u64,
     /// Estimated CSV bytes: rows × the measured bytes per row.
     pub csv_bytes: u64,
+    /// Estimated bytes of its Parquet twin: rows × the measured Parquet bytes per row, plus the
+    /// footer ([`PARQUET_COLUMN_BYTES`] a column).
+    pub parquet_bytes: u64,
+}
+
+/// Bytes the tables take in the formats written.
+pub fn written_bytes(files: &[FileSize], formats: Formats) -> u64 {
+    files.iter().fold(0u64, |t, f| {
+        let csv = if formats.csv { f.csv_bytes } else { 0 };
+        let parquet = if formats.parquet { f.parquet_bytes } else { 0 };
+        t.saturating_add(csv).saturating_add(parquet)
+    })
 }
 
 /// The estimated size of every table `spec`'s run writes, in the order the run writes them
@@ -45,38 +73,48 @@ pub struct FileSize {
 pub fn estimate(spec: &Spec) -> Vec<FileSize> {
     let it = &spec.integration;
     let rows = (spec.n_points() as u64).saturating_mul(spec.directions.len() as u64);
-    let file = |file, rows: u64, row_bytes: u64| FileSize { file, rows, csv_bytes: rows.saturating_mul(row_bytes) };
+    let columns = crate::results::table_files(spec);
+    let file = |file: &'static str, rows: u64, row_bytes: u64, parquet_row_bytes: u64| {
+        let n_columns = columns.iter().find(|(name, _)| *name == file).map_or(0, |(_, c)| c.len()) as u64;
+        FileSize {
+            file,
+            rows,
+            csv_bytes: rows.saturating_mul(row_bytes),
+            parquet_bytes: rows.saturating_mul(parquet_row_bytes).saturating_add(n_columns * PARQUET_COLUMN_BYTES),
+        }
+    };
     let points_row = POINTS_ROW_BYTES + if spec.initial.is_some() { POINTS_ENSEMBLE_ROW_BYTES } else { 0 };
-    let mut out = vec![file(POINTS_CSV, rows, points_row)];
+    let mut out = vec![file(POINTS_CSV, rows, points_row, POINTS_PARQUET_ROW_BYTES)];
     if spec.output.poincare {
-        out.push(file(POINCARE_CSV, rows.saturating_mul(it.record_revs as u64), POINCARE_ROW_BYTES));
+        let n = rows.saturating_mul(it.record_revs as u64);
+        out.push(file(POINCARE_CSV, n, POINCARE_ROW_BYTES, POINCARE_PARQUET_ROW_BYTES));
     }
     let bins = (it.record_revs as u64).saturating_mul(it.record_samples_per_rev as u64) / 2;
-    let per_point = spec.output.spectra.rows_per_coord(bins).saturating_mul(2);
+    let n = rows.saturating_mul(spec.output.spectra.rows_per_coord(bins).saturating_mul(2));
     match spec.output.spectra {
         Spectra::Off => {}
-        Spectra::Full => out.push(file(SPECTRA_CSV, rows.saturating_mul(per_point), SPECTRUM_FULL_ROW_BYTES)),
-        Spectra::Peaks(_) => out.push(file(SPECTRA_CSV, rows.saturating_mul(per_point), SPECTRUM_PEAK_ROW_BYTES)),
+        Spectra::Full => out.push(file(SPECTRA_CSV, n, SPECTRUM_FULL_ROW_BYTES, SPECTRUM_PARQUET_ROW_BYTES)),
+        Spectra::Peaks(_) => out.push(file(SPECTRA_CSV, n, SPECTRUM_PEAK_ROW_BYTES, SPECTRUM_PARQUET_ROW_BYTES)),
     }
     if let Some(i) = spec.initial.as_ref().filter(|i| !i.basin_x0_um.is_empty()) {
         // One row per parameter set and grid cell.
         let cells = (i.basin_x0_um.len() as u64).saturating_mul(i.basin_y0_um.len() as u64);
         let sets = rows / spec.starts().len().max(1) as u64;
-        out.push(file(BASINS_CSV, sets.saturating_mul(cells), BASINS_ROW_BYTES));
+        out.push(file(BASINS_CSV, sets.saturating_mul(cells), BASINS_ROW_BYTES, BASINS_PARQUET_ROW_BYTES));
     }
     out
 }
 
-/// The warning for a total over [`OUTPUT_WARN_BYTES`], naming the keys that shrink it; `None`
-/// below it.
-pub fn warning(files: &[FileSize]) -> Option<String> {
-    let total = files.iter().fold(0u64, |t, f| t.saturating_add(f.csv_bytes));
+/// The warning for tables over [`OUTPUT_WARN_BYTES`] in the formats written, naming the keys
+/// that shrink them; `None` below it.
+pub fn warning(files: &[FileSize], formats: Formats) -> Option<String> {
+    let total = written_bytes(files, formats);
     (total > OUTPUT_WARN_BYTES).then(|| {
         let largest = files.iter().max_by_key(|f| f.csv_bytes).map_or("", |f| f.file);
         format!(
-            "the tables would be about {:.1} GB of CSV (over {:.0} GB; the largest is {largest}); to shrink them: \
+            "the tables would be about {:.1} GB (over {:.0} GB; the largest is {largest}); to shrink them: \
              output.spectra = \"peaks\" (with a smaller output.spectra_peaks) or \"off\", output.poincare = false, \
-             a shorter integration.record_revs, or a compact output.format",
+             a shorter integration.record_revs, or output.format = \"parquet\" (no CSV twins)",
             total as f64 / 1e9,
             OUTPUT_WARN_BYTES as f64 / 1e9
         )
@@ -109,10 +147,13 @@ mod tests {
 
     #[test]
     fn the_warning_names_the_keys_only_above_the_threshold() {
+        let both = Formats { csv: true, parquet: true };
         let small = estimate(&spec("spectra = \"full\""));
-        assert_eq!(warning(&small), None);
-        let big = [FileSize { file: SPECTRA_CSV, rows: 1, csv_bytes: OUTPUT_WARN_BYTES + 1 }];
-        let w = warning(&big).unwrap();
+        assert_eq!(warning(&small, both), None);
+        let big = [FileSize { file: SPECTRA_CSV, rows: 1, csv_bytes: OUTPUT_WARN_BYTES + 1, parquet_bytes: 1 }];
+        // Written as Parquet alone the same table is far below the threshold.
+        assert_eq!(warning(&big, Formats { csv: false, parquet: true }), None);
+        let w = warning(&big, both).unwrap();
         for key in
             ["output.spectra", "output.spectra_peaks", "output.poincare", "integration.record_revs", "output.format"]
         {

@@ -1069,17 +1069,31 @@ pub fn check_limited(spec: &Spec, limit: &MemoryLimit) -> Result<String> {
     if let Some(line) = gpu_cost {
         let _ = writeln!(s, "  {line}");
     }
-    let bytes = sizes.iter().fold(0u64, |t, f| t.saturating_add(f.csv_bytes));
-    let per_file: Vec<String> =
-        sizes.iter().map(|f| format!("{} {} ({} rows)", f.file, limits::bytes_text(f.csv_bytes), f.rows)).collect();
+    let formats = spec.output.format.formats(rows as usize);
+    let bytes = crate::outsize::written_bytes(&sizes, formats);
+    let per_file: Vec<String> = sizes
+        .iter()
+        .map(|f| {
+            let mut files = Vec::new();
+            if formats.csv {
+                files.push(format!("{} {}", f.file, limits::bytes_text(f.csv_bytes)));
+            }
+            if formats.parquet {
+                let twin = crate::format::parquet_twin(f.file).unwrap_or(f.file);
+                files.push(format!("{twin} {}", limits::bytes_text(f.parquet_bytes)));
+            }
+            format!("{} ({} rows)", files.join(", "), f.rows)
+        })
+        .collect();
     let _ = writeln!(
         s,
-        "  estimated output size: {} of CSV in {}: {}",
+        "  estimated output size: {} in {} (output.format = \"{}\"): {}",
         limits::bytes_text(bytes),
         spec.output.dir.display(),
-        per_file.join(", ")
+        spec.output.format.name(),
+        per_file.join("; ")
     );
-    if let Some(w) = crate::outsize::warning(&sizes) {
+    if let Some(w) = crate::outsize::warning(&sizes, formats) {
         let _ = writeln!(s, "warning: {w}");
     }
     Ok(s)

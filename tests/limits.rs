@@ -368,20 +368,29 @@ fn the_output_size_estimate_is_within_a_factor_of_a_real_runs_files() {
             &["points.csv", "poincare.csv", "spectra.csv"]
         };
         assert_eq!(files, want, "{name}: the tables the run writes");
+        // A small run writes both formats (`output.format = "auto"`).
         for f in &sizes {
-            let real = std::fs::metadata(out.join(f.file)).unwrap().len() as f64;
-            let ratio = f.csv_bytes as f64 / real;
-            assert!(
-                (1.0 / OUTPUT_ESTIMATE_FACTOR..=OUTPUT_ESTIMATE_FACTOR).contains(&ratio),
-                "{name}/{}: estimated {} bytes, written {real} (ratio {ratio:.2})",
-                f.file,
-                f.csv_bytes
-            );
+            let twin = sweep_gpu::format::parquet_twin(f.file).unwrap();
+            for (file, estimated) in [(f.file, f.csv_bytes), (twin, f.parquet_bytes)] {
+                let real = std::fs::metadata(out.join(file)).unwrap().len() as f64;
+                let ratio = estimated as f64 / real;
+                assert!(
+                    (1.0 / OUTPUT_ESTIMATE_FACTOR..=OUTPUT_ESTIMATE_FACTOR).contains(&ratio),
+                    "{name}/{file}: estimated {estimated} bytes, written {real} (ratio {ratio:.2})"
+                );
+            }
         }
         // `check` prints the same estimate per file, without a warning at this size.
         let text = String::from_utf8(bin().arg("check").arg(&path).output().unwrap().stdout).unwrap();
         for f in &sizes {
-            let line = format!("{} {} ({} rows)", f.file, sweep_gpu::limits::bytes_text(f.csv_bytes), f.rows);
+            let line = format!(
+                "{} {}, {} {} ({} rows)",
+                f.file,
+                sweep_gpu::limits::bytes_text(f.csv_bytes),
+                sweep_gpu::format::parquet_twin(f.file).unwrap(),
+                sweep_gpu::limits::bytes_text(f.parquet_bytes),
+                f.rows
+            );
             assert!(text.contains(&line), "{line} not in {text}");
         }
         assert!(!text.contains("warning"), "{text}");
@@ -391,9 +400,10 @@ fn the_output_size_estimate_is_within_a_factor_of_a_real_runs_files() {
 #[test]
 fn check_warns_above_ten_gigabytes_naming_the_keys_that_shrink_it() {
     let dir = tempfile::tempdir().unwrap();
-    // 200 × 300 × 2 laws = 120 000 points of 2048 full-spectrum rows each: about 12 GB.
+    // 200 × 300 × 2 laws = 120 000 points of 2048 full-spectrum rows each: about 12 GB of
+    // CSV (and 2.5 GB of Parquet beside it).
     let text = "[axes]\nspeed_rad_s = { from = 100, to = 1200, steps = 200 }\n\
-                clearance_um = { from = 5, to = 80, steps = 300 }\n[output]\nspectra = \"full\"\n";
+                clearance_um = { from = 5, to = 80, steps = 300 }\n[output]\nspectra = \"full\"\nformat = \"both\"\n";
     let path = write(&dir, "big.toml", text);
     let out = bin().arg("check").arg(&path).output().unwrap();
     assert_eq!(out.status.code(), Some(0), "a warning, not an error");
@@ -405,7 +415,14 @@ fn check_warns_above_ten_gigabytes_naming_the_keys_that_shrink_it() {
     }
     assert!(warning.contains("largest is spectra.csv"), "{warning}");
     // The same grid with the default peaks is far below the threshold.
-    let path = write(&dir, "peaks.toml", &text.replace("spectra = \"full\"", "spectra = \"peaks\""));
-    let stdout = String::from_utf8(bin().arg("check").arg(&path).output().unwrap().stdout).unwrap();
-    assert!(stdout.contains("estimated output size") && !stdout.contains("warning:"), "{stdout}");
+    // The same grid with the default peaks, or as Parquet alone (what `auto` writes for it), is
+    // below the threshold.
+    for (name, other) in [
+        ("peaks", text.replace("spectra = \"full\"", "spectra = \"peaks\"")),
+        ("auto", text.replace("format = \"both\"", "format = \"auto\"")),
+    ] {
+        let path = write(&dir, &format!("{name}.toml"), &other);
+        let stdout = String::from_utf8(bin().arg("check").arg(&path).output().unwrap().stdout).unwrap();
+        assert!(stdout.contains("estimated output size") && !stdout.contains("warning:"), "{name}: {stdout}");
+    }
 }
