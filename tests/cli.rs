@@ -333,7 +333,7 @@ fn peak_spectra_are_the_largest_local_maxima_of_the_full_ones_and_change_no_obse
             .unwrap()
             .map(|f| f.unwrap().file_name().into_string().unwrap())
             .collect();
-        assert!(names.iter().any(|n| n.starts_with("spectrum-point_") && n.ends_with(".png")), "{names:?}");
+        assert!(names.iter().any(|n| n == "spectrum-point.png"), "{names:?}");
         assert!(names.iter().any(|n| n.starts_with("spectrum-map_x")), "{names:?}");
     }
     let page = std::fs::read_to_string(peaks_dir.join("report.html")).unwrap();

@@ -79,7 +79,8 @@
 //!   (only when ≥ 2 speeds; needs `points.csv` beside it for the speeds). With
 //!   `output.spectra = "peaks"` (from `manifest.json`) a note says that the orders between
 //!   the peaks are drawn at the floor.
-//! * `spectrum-point_ID.png`: the spectra of x (above) and y of one point, every law at its
+//! * `spectrum-point.png`: the spectra of x and y of chosen points (one point: x above y;
+//!   several: a row of x and y per point, titled by its parameters), every law at its
 //!   parameters overlaid (Hertz solid, cubic dashed), log amplitude over four decades below
 //!   the largest, dashed marks at 1×, Nbκ (the run's bearing, from `manifest.json`), 2Nbκ
 //!   and 1/2, 1/3, 1/4. A full spectrum is a line; peaks (`output.spectra = "peaks"`) are
@@ -265,12 +266,16 @@ pub fn plot_points(points_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Res
     Ok(draw_points(points_csv, out_dir, opts)?.files)
 }
 
-fn draw_points(points_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Drawn, PlotError> {
-    let mut rows = data::load_points(points_csv)?;
-    // An ensemble run: the maps and curves show its first initial state.
+/// An ensemble run's maps, curves and spectra show its first initial state: keeps its rows.
+fn first_initial_state(rows: &mut Vec<data::PointRow>) {
     if let Some(first) = rows.first().and_then(|r| r.initial_state.clone()) {
         rows.retain(|r| r.initial_state.as_deref() == Some(first.as_str()));
     }
+}
+
+fn draw_points(points_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<Drawn, PlotError> {
+    let mut rows = data::load_points(points_csv)?;
+    first_initial_state(&mut rows);
     let mut written = Drawn::default();
     style::ensure_dir(out_dir)?;
     maps::amplitude_maps(&rows, out_dir, opts, &mut written)?;
@@ -318,7 +323,8 @@ fn draw_spectra(spectra_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Resul
     if !points_csv.is_file() {
         return Ok(written);
     }
-    let points = data::load_points(&points_csv)?;
+    let mut points = data::load_points(&points_csv)?;
+    first_initial_state(&mut points);
     style::ensure_dir(out_dir)?;
     let info =
         opts.run_spectra.unwrap_or_else(|| RunSpectra::of_dir(spectra_csv.parent().unwrap_or_else(|| Path::new("."))));

@@ -1,5 +1,5 @@
-//! The per-point spectrum figure from `spectra.csv`, `spectrum-point_ID`: x above y, laws
-//! overlaid, log amplitude with 1×, Nbκ, 2Nbκ and the subharmonics 1/2, 1/3, 1/4 marked. A
+//! The per-point spectrum figure from `spectra.csv`, `spectrum-point`: x and y of each chosen
+//! point, laws overlaid, log amplitude with 1×, Nbκ, 2Nbκ and the subharmonics 1/2, 1/3, 1/4 marked. A
 //! full spectrum is a connected line; the peaks of `output.spectra = "peaks"` are stems with a
 //! marker at each peak (a line through them would invent the spectrum between).
 //!
@@ -91,7 +91,9 @@ fn chosen<'a>(
     // (point_id, direction) → every amplitude of its x and y, the series in file order.
     let mut series: Vec<((&str, &str), Vec<f64>)> = Vec::new();
     let mut index: HashMap<(&str, &str), usize> = HashMap::new();
-    for s in spectra.iter().filter(|s| &s.law == law) {
+    // Only rows of points.csv as drawn (an ensemble's first initial state).
+    let known: HashSet<&str> = points.iter().map(|r| r.point_id.as_str()).collect();
+    for s in spectra.iter().filter(|s| &s.law == law && known.contains(s.point_id.as_str())) {
         let key = (s.point_id.as_str(), s.direction.as_str());
         let i = *index.entry(key).or_insert_with(|| {
             series.push((key, Vec::new()));
@@ -193,7 +195,10 @@ pub(crate) fn point_panels(
     (panels, any_peaks)
 }
 
-/// `spectrum-point_ID`: the spectra of x and y of each chosen point ([`chosen`]), every law.
+/// `spectrum-point`: the spectra of x and y of each chosen point ([`chosen`]), every law at its
+/// parameters; one row of two panels per point (one point: x above y). Panels are titled by
+/// the parameters, not the `point_id`, so an ensemble run draws the same figure as the run of
+/// its first initial state.
 pub(crate) fn point_spectra(
     points: &[PointRow],
     spectra: &[SpectrumRow],
@@ -203,59 +208,73 @@ pub(crate) fn point_spectra(
     written: &mut Drawn,
 ) -> Result<(), PlotError> {
     let max_order = opts.max_order.max(0.5);
+    let mut panels = Vec::new();
+    let mut peaks = false;
+    let mut laws: Vec<String> = Vec::new();
     for at in chosen(points, spectra, opts)? {
-        let (panels, peaks) = point_panels(points, spectra, at, info, max_order);
-        if panels.iter().all(|p| p.lines.is_empty()) {
+        let (mut two, p) = point_panels(points, spectra, at, info, max_order);
+        if two.iter().all(|p| p.lines.is_empty()) {
             continue;
         }
-        let laws = sorted_laws(points.iter().filter(|r| r.p == at.p).map(|r| r.law.as_str()));
-        let mut legend = vec![Legend::Heading("contact law".into())];
-        for (i, law) in laws.iter().enumerate() {
-            if peaks {
-                // As drawn: the first law's markers hollow and larger, so coinciding peaks show both.
-                let m = if i == 0 { Marker::Ring } else { Marker::Circle };
-                legend.push(Legend::Marker(m, law_color(law), law_name(law)));
-            } else {
-                legend.push(Legend::Line(law_color(law), 2, law_dash(law), law_name(law)));
-            }
-        }
-        legend.push(Legend::Heading("marked orders".into()));
-        legend.push(Legend::Note(format!("1×: shaft; Nbκ = {}: ball pass", fmt_num(info.vc_order))));
-        legend.push(Legend::Note("1/2, 1/3, 1/4: subharmonics".into()));
-        let what = match (peaks, info.kind) {
-            (true, Some(Spectra::Peaks(k))) => {
-                format!(
-                    "stems: the {k} largest peaks per coordinate (output.spectra = \"peaks\"), nothing drawn between"
-                )
-            }
-            (true, _) => "stems: the peaks spectra.csv holds, nothing drawn between".to_string(),
-            (false, _) => "the full one-sided spectrum (Hann window, DC excluded)".to_string(),
-        };
-        let fig = PanelFig {
-            title: format!(
-                "Amplitude spectra of x and y · point {}, {}: ω = {} rad/s, 2δ₀ = {} µm, e = {} µm, m = {} kg",
-                at.point_id,
-                direction_words(&at.direction),
+        peaks |= p;
+        for (panel, c) in two.iter_mut().zip(Coord::both()) {
+            panel.title = format!(
+                "{} · ω = {} rad/s, 2δ₀ = {} µm, e = {} µm, m = {} kg, {}",
+                c.key(),
                 fmt_num(at.p[0]),
                 fmt_num(at.p[1]),
                 fmt_num(at.p[2]),
-                fmt_num(at.p[3])
-            ),
-            subtitle: format!(
-                "{what}; log amplitude, four decades below the largest; {}",
-                if opts.points.is_empty() {
-                    "the point with the richest spectrum; choose with --point ID"
-                } else {
-                    "the points asked for"
-                }
-            ),
-            panels,
-            cols: 1,
-            legend,
-            colorbar: None,
-            size: TALL_FIGURE_SIZE,
-        };
-        style::render(&fig, out, &format!("spectrum-point_{}", at.point_id), opts, written)?;
+                fmt_num(at.p[3]),
+                direction_words(&at.direction)
+            );
+        }
+        panels.extend(two);
+        for l in sorted_laws(points.iter().filter(|r| r.p == at.p).map(|r| r.law.as_str())) {
+            if !laws.contains(&l) {
+                laws.push(l);
+            }
+        }
     }
-    Ok(())
+    if panels.is_empty() {
+        return Ok(());
+    }
+    let mut legend = vec![Legend::Heading("contact law".into())];
+    for (i, law) in laws.iter().enumerate() {
+        if peaks {
+            // As drawn: the first law's markers hollow and larger, so coinciding peaks show both.
+            let m = if i == 0 { Marker::Ring } else { Marker::Circle };
+            legend.push(Legend::Marker(m, law_color(law), law_name(law)));
+        } else {
+            legend.push(Legend::Line(law_color(law), 2, law_dash(law), law_name(law)));
+        }
+    }
+    legend.push(Legend::Heading("marked orders".into()));
+    legend.push(Legend::Note(format!("1×: shaft; Nbκ = {}: ball pass", fmt_num(info.vc_order))));
+    legend.push(Legend::Note("1/2, 1/3, 1/4: subharmonics".into()));
+    let what = match (peaks, info.kind) {
+        (true, Some(Spectra::Peaks(k))) => {
+            format!("stems: the {k} largest peaks per coordinate (output.spectra = \"peaks\"), nothing drawn between")
+        }
+        (true, _) => "stems: the peaks spectra.csv holds, nothing drawn between".to_string(),
+        (false, _) => "the full one-sided spectrum (Hann window, DC excluded)".to_string(),
+    };
+    let n = panels.len();
+    let (cols, size) = if n <= 2 { (1, TALL_FIGURE_SIZE) } else { (2, style::grid_size(n, 2)) };
+    let fig = PanelFig {
+        title: "Amplitude spectra of x and y of chosen points".into(),
+        subtitle: format!(
+            "{what}; log amplitude, four decades below the largest; {}",
+            if opts.points.is_empty() {
+                "the point with the richest spectrum; choose with --point ID"
+            } else {
+                "the points asked for"
+            }
+        ),
+        panels,
+        cols,
+        legend,
+        colorbar: None,
+        size,
+    };
+    style::render(&fig, out, "spectrum-point", opts, written)
 }

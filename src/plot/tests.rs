@@ -343,7 +343,7 @@ const DEFAULT_FIGURES: [&str; 19] = [
     "bifurcation_y_by-clearance.png",
     "spectrum-map_x_by-clearance.png",
     "spectrum-map_y_by-clearance.png",
-    "spectrum-point_1.png",
+    "spectrum-point.png",
     "poincare-xy.png",
     "trace-time_300rad_s.png",
     "trace-spectrum_300rad_s.png",
@@ -1310,7 +1310,7 @@ fn the_manifest_tells_peaks_from_full_and_gives_the_ball_pass_order() {
     }
     std::fs::write(d.0.join(SPECTRA_CSV), s).unwrap();
     let drawn = draw_dir(&d.0, &opts_png_only()).unwrap();
-    let fig = drawn.figures.iter().find(|f| f.0.file_name().unwrap() == "spectrum-point_1.png");
+    let fig = drawn.figures.iter().find(|f| f.0.file_name().unwrap() == "spectrum-point.png");
     let (png, caption) = fig.unwrap_or_else(|| panic!("{:?}", names(&drawn.files)));
     assert!(caption.contains("the 3 largest peaks per coordinate (output.spectra = \"peaks\")"), "{caption}");
     assert_not_blank(png, TALL_FIGURE_SIZE);
