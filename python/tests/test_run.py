@@ -71,6 +71,8 @@ def test_points_frame_equals_the_cli_points_csv_of_quick(quick, read_csv):
     assert len(res.points) == 2000 == len(cli["point_id"])
     assert_frame_equals_csv(res.points, cli, "points")
     assert_frame_equals_csv(res.poincare, read_csv(cli_dir / "poincare.csv"), "poincare")
+    assert_frame_equals_csv(res.spectra, read_csv(cli_dir / "spectra.csv"), "spectra")
+    assert len(res.spectra) == 2000 * 2 * 8, "the default: 8 peaks per point and coordinate"
     assert res.manifest["rows"] == 2000
     # Not a CSV round trip: the frames come from Parquet, typed.
     assert res.points["speed_rad_s"].dtype == np.float64
