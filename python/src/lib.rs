@@ -141,27 +141,32 @@ fn run(
             }
             worker.is_finished()
         });
+        let mut reported = Ok(());
         if let Some(cb) = &progress {
             let now = (bar.position(), bar.length());
             if now != shown {
                 shown = now;
-                cb.call1((now.0, now.1))?;
+                reported = cb.call1((now.0, now.1)).map(drop);
             }
         }
-        if let Err(interrupt) = py.check_signals() {
+        // Ctrl-C, or an exception in the progress callback: stop the run, then raise.
+        if let Err(interrupt) = reported.and_then(|()| py.check_signals()) {
             stop.store(SIGINT, Ordering::SeqCst);
             let result = py.detach(|| worker.join());
-            return Err(match result {
-                Ok(Err(e)) if e.downcast_ref::<Interrupted>().is_some() => {
-                    let i = e.downcast_ref::<Interrupted>().expect("checked");
-                    PyKeyboardInterrupt::new_err(format!(
+            let staged = match &result {
+                Ok(Err(e)) => e.downcast_ref::<Interrupted>().map(|i| {
+                    format!(
                         "the run was interrupted: {} of {} chunks are finished and kept in {}; call run() again \
                          with the same spec and out and resume=True to finish it",
                         i.done,
                         i.total,
                         i.staging.display()
-                    ))
-                }
+                    )
+                }),
+                _ => None,
+            };
+            return Err(match staged {
+                Some(text) if interrupt.is_instance_of::<PyKeyboardInterrupt>(py) => PyKeyboardInterrupt::new_err(text),
                 _ => interrupt,
             });
         }

@@ -239,3 +239,20 @@ def test_progress_reaches_the_total(tmp_path):
     )
     assert seen and seen[-1] == (16, 16)
     assert all(a[0] <= b[0] for a, b in zip(seen, seen[1:]))
+
+
+def test_an_exception_in_the_progress_callback_stops_the_run(tmp_path):
+    def broken(done, total):
+        raise ZeroDivisionError("progress display broke")
+
+    out = tmp_path / "out"
+    with pytest.raises(ZeroDivisionError, match="progress display broke"):
+        sweep_gpu._native.run(
+            sweep_gpu._native.spec_toml_from_json(json.dumps(SMALL)),
+            "<dict>",
+            backend="cpu",
+            out=str(out),
+            chunk_lanes=2,
+            progress=broken,
+        )
+    assert not (out / "points.parquet").exists(), "a stopped run published its tables"
