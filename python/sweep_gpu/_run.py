@@ -27,7 +27,8 @@ def _spec_text(spec: SpecLike) -> tuple[str, str, Optional[str]]:
     """The spec's TOML text, its name in messages and its path (when it is a file)."""
     if isinstance(spec, Mapping):
         return _native.spec_toml_from_json(json.dumps(spec)), "<dict>", None
-    if isinstance(spec, os.PathLike) or (isinstance(spec, str) and "\n" not in spec and spec.endswith(".toml")):
+    one_line = isinstance(spec, str) and "\n" not in spec
+    if isinstance(spec, os.PathLike) or (one_line and (spec.endswith(".toml") or os.path.isfile(spec))):
         path = os.fspath(spec)
         try:
             text = Path(path).read_text()
