@@ -18,7 +18,7 @@ use arrow_array::{Array, ArrayRef, RecordBatch, RecordBatchReader};
 use arrow_cast::cast::cast;
 use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use arrow_select::concat::concat_batches;
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::arrow::arrow_reader::{ParquetRecordBatchReader, ParquetRecordBatchReaderBuilder};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::properties::WriterProperties;
@@ -251,6 +251,15 @@ impl PartWriter {
     }
 }
 
+/// The Parquet file `path`, read in batches of [`READ_BATCH_ROWS`] rows.
+fn batches(path: &Path) -> Result<ParquetRecordBatchReader> {
+    let f = File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    Ok(ParquetRecordBatchReaderBuilder::try_new(f)
+        .with_context(|| format!("reading {}", path.display()))?
+        .with_batch_size(READ_BATCH_ROWS)
+        .build()?)
+}
+
 /// Writes `out` (atomically: complete or not at all) from the rows of the Parquet files
 /// `inputs` in order, which must all have `schema`: row groups of [`ROW_GROUP_ROWS`] rows from
 /// the first row on, each written in one call, so the file depends on the rows alone.
@@ -266,11 +275,7 @@ pub fn assemble(inputs: &[PathBuf], schema: &SchemaRef, out: &Path) -> Result<()
             Ok(())
         };
         for p in inputs {
-            let f = File::open(p).with_context(|| format!("opening {}", p.display()))?;
-            let reader = ParquetRecordBatchReaderBuilder::try_new(f)
-                .with_context(|| format!("reading {}", p.display()))?
-                .with_batch_size(READ_BATCH_ROWS)
-                .build()?;
+            let reader = batches(p)?;
             let theirs = reader.schema();
             if theirs.fields() != schema.fields() {
                 bail!("{} has other columns or types than {}", p.display(), out.display());
@@ -316,11 +321,7 @@ fn normalized(batch: &RecordBatch, schema: &SchemaRef) -> Result<RecordBatch> {
 /// The table in the Parquet file `path` as the CSV text its CSV twin holds: the header, then
 /// every row, each value written as the CSV writer writes it (nulls as empty fields).
 pub fn csv_text(path: &Path) -> Result<Vec<u8>> {
-    let f = File::open(path).with_context(|| format!("opening {}", path.display()))?;
-    let reader = ParquetRecordBatchReaderBuilder::try_new(f)
-        .with_context(|| format!("reading {}", path.display()))?
-        .with_batch_size(READ_BATCH_ROWS)
-        .build()?;
+    let reader = batches(path)?;
     let schema = reader.schema();
     let mut w = csv::Writer::from_writer(Vec::new());
     w.write_record(schema.fields().iter().map(|f| f.name()))?;
