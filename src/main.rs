@@ -264,6 +264,14 @@ enum LawChoice {
     Both,
 }
 
+impl LawChoice {
+    /// The paper's law(s) this choice names.
+    fn laws(self) -> Vec<ContactLaw> {
+        let name = self.to_possible_value().expect("no variant is skipped");
+        ContactLaw::paper_laws(name.get_name()).expect("the choices are the library's words")
+    }
+}
+
 /// `static`: the cases are every (law, mass, clearance) of the flags' lists, or of a spec's
 /// laws and axes; the bearing is the SKF 6312 with any flag's value, or the spec's.
 #[derive(Args)]
@@ -599,11 +607,7 @@ fn load_spec(path: &std::path::Path) -> Result<Spec> {
 }
 
 fn trace_cmd(a: &TraceArgs) -> Result<()> {
-    let laws = match a.law {
-        LawChoice::Hertz => vec![ContactLaw::PAPER_HERTZ],
-        LawChoice::Cubic => vec![ContactLaw::PAPER_CUBIC],
-        LawChoice::Both => vec![ContactLaw::PAPER_HERTZ, ContactLaw::PAPER_CUBIC],
-    };
+    let laws = a.law.laws();
     let request = sweep_gpu::trace::TraceRequest {
         laws,
         mass_kg: a.mass_kg,
@@ -656,11 +660,7 @@ fn static_cmd(a: &StaticArgs) -> Result<()> {
             set(&mut b.contact_pressure_limit_mpa, a.contact_pressure_limit_mpa);
             // The library names the field; the command line names its flag.
             b.validate("").map_err(|e| InputError { key: format!("--{}", e.key.replace('_', "-")), ..e })?;
-            let laws = match a.law {
-                LawChoice::Hertz => vec![ContactLaw::PAPER_HERTZ],
-                LawChoice::Cubic => vec![ContactLaw::PAPER_CUBIC],
-                LawChoice::Both => vec![ContactLaw::PAPER_HERTZ, ContactLaw::PAPER_CUBIC],
-            };
+            let laws = a.law.laws();
             (b, laws, a.gravity_m_s2, a.mass_kg.clone(), a.clearance_um.clone())
         }
     };

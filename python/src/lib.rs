@@ -183,12 +183,7 @@ fn run(
 
 /// The paper's contact law(s) by name: `hertz`, `cubic` or `both`.
 fn laws(name: &str, key: &str) -> PyResult<Vec<ContactLaw>> {
-    match name {
-        "hertz" => Ok(vec![ContactLaw::PAPER_HERTZ]),
-        "cubic" => Ok(vec![ContactLaw::PAPER_CUBIC]),
-        "both" => Ok(vec![ContactLaw::PAPER_HERTZ, ContactLaw::PAPER_CUBIC]),
-        other => Err(to_py(InputError::new(key, other, "must be hertz, cubic or both").into())),
-    }
+    ContactLaw::paper_laws(name).ok_or_else(|| to_py(InputError::new(key, name, "must be hertz, cubic or both").into()))
 }
 
 /// `sweep-gpu trace` at one speed, without files: per law its steps per revolution and the

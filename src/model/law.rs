@@ -37,6 +37,17 @@ impl ContactLaw<f64> {
     /// The paper's cubic law (Eq. 7).
     pub const PAPER_CUBIC: Self = ContactLaw::Cubic { a: PAPER_CUBIC[0], b: PAPER_CUBIC[1], c: PAPER_CUBIC[2] };
 
+    /// The paper's law(s) by the `trace`/`static` choice `hertz`, `cubic` or `both` (`None`
+    /// for any other word).
+    pub fn paper_laws(choice: &str) -> Option<Vec<Self>> {
+        match choice {
+            "hertz" => Some(vec![Self::PAPER_HERTZ]),
+            "cubic" => Some(vec![Self::PAPER_CUBIC]),
+            "both" => Some(vec![Self::PAPER_HERTZ, Self::PAPER_CUBIC]),
+            _ => None,
+        }
+    }
+
     /// The names of the laws in files, in display order: `hertz`, `cubic`, `power`.
     pub const NAMES: [&'static str; 3] = ["hertz", "cubic", "power"];
 
