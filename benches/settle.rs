@@ -20,7 +20,10 @@
 //!
 //! `cargo bench --bench settle`; `SETTLE_BENCH_SPEEDS` (default 50) × `SETTLE_BENCH_CLEARANCES`
 //! (default 10) × 2 laws points, `SETTLE_BENCH_WINDOW` revolutions per settle window (default:
-//! the spec's for 64 recorded revolutions). Prints the lines BENCHMARKS.md quotes.
+//! the spec's for 64 recorded revolutions), `SETTLE_BENCH_ROTOR` extra `[axes]` lines for
+//! another rotor (e.g. `"eccentricity_um = 40\nmass_kg = 250"`; default: the spec's
+//! defaults), `SETTLE_BENCH_LADDER=0` to skip the fixed-transient ladder. Prints the lines
+//! BENCHMARKS.md quotes.
 
 use rayon::prelude::*;
 use std::time::Instant;
@@ -103,10 +106,11 @@ fn failing<'a>(
 fn main() {
     let (speeds, clearances) = (env("SETTLE_BENCH_SPEEDS", 50), env("SETTLE_BENCH_CLEARANCES", 10));
     let window = env("SETTLE_BENCH_WINDOW", sweep_gpu::spec::default_window_revs(64) as usize);
+    let rotor = std::env::var("SETTLE_BENCH_ROTOR").unwrap_or_default();
     let spec = sweep_gpu::spec::parse(
         &format!(
             "name = \"settle-bench\"\n[axes]\nspeed_rad_s = {{ from = 100, to = 1200, steps = {speeds} }}\n\
-             clearance_um = {{ from = 10, to = 40, steps = {clearances} }}\n[integration]\nsettle_window_revs = {window}\n\
+             clearance_um = {{ from = 10, to = 40, steps = {clearances} }}\n{rotor}\n[integration]\nsettle_window_revs = {window}\n\
              [output]\ndir = \"unused\"\n"
         ),
         "settle-bench",

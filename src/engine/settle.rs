@@ -301,25 +301,50 @@ fn merge(rec: &mut Raw, w: Raw) {
     rec.failure = rec.failure.or(w.failure);
 }
 
-/// The section parametrisations [`section_residual`] tries: `(k1, k2, a)` with `k1 · k2 ≤ 4`,
-/// `a < k2`: classes `r mod k1`, phase `frac(r · (vc_order + a) / k2)` (module docs).
-const PARAMETRISATIONS: [(u64, u64, u64); 15] = [
-    (1, 1, 0),
-    (2, 1, 0),
-    (3, 1, 0),
-    (4, 1, 0),
-    (1, 2, 0),
-    (1, 2, 1),
-    (2, 2, 0),
-    (2, 2, 1),
-    (1, 3, 0),
-    (1, 3, 1),
-    (1, 3, 2),
-    (1, 4, 0),
-    (1, 4, 1),
-    (1, 4, 2),
-    (1, 4, 3),
-];
+/// The largest cover `k1 · k2` [`section_residual`] tries: the periods up to 8 that the motion
+/// classes know (module docs).
+pub const MAX_COVER: u64 = 8;
+
+/// The section parametrisations [`section_residual`] tries, simplest first: `(k1, k2, a)` with
+/// `k1 · k2 ≤` [`MAX_COVER`] and `a < k2 / gcd(k1, k2)` (within a class `r mod k1` a larger
+/// offset repeats a smaller one's phase steps): classes `r mod k1`, phase
+/// `frac(r · (vc_order + a) / k2)`.
+const PARAMETRISATIONS: [(u64, u64, u64); covers().0] = {
+    let (_, padded) = covers();
+    let mut table = [(0, 0, 0); covers().0];
+    let mut i = 0;
+    while i < table.len() {
+        table[i] = padded[i];
+        i += 1;
+    }
+    table
+};
+
+/// The number of [`PARAMETRISATIONS`] and the table, padded to 64 (a `const` array's length
+/// must be known before it is filled).
+const fn covers() -> (usize, [(u64, u64, u64); 64]) {
+    let mut table = [(0, 0, 0); 64];
+    let mut n = 0;
+    let mut product = 1;
+    while product <= MAX_COVER {
+        let mut k2 = 1;
+        while k2 <= product {
+            if product % k2 == 0 {
+                let k1 = product / k2;
+                let offsets = k2 / crate::observe::poincare::gcd(k1 as usize, k2 as usize) as u64;
+                let mut a = 0;
+                while a < offsets {
+                    table[n] = (k1, k2, a);
+                    n += 1;
+                    a += 1;
+                }
+            }
+            k2 += 1;
+        }
+        product += 1;
+    }
+    (n, table)
+}
 
 /// Largest deviation of the section `cur` (states once per revolution from revolution
 /// `cur_rev`) from the curve through the section `prev` (from revolution `prev_rev`), in m:
@@ -330,7 +355,9 @@ const PARAMETRISATIONS: [(u64, u64, u64); 15] = [
 /// parametrised by a phase `frac(r · (vc_order + a) / k2)` of revolution `r` in each class
 /// `r mod k1` ([`PARAMETRISATIONS`]: `k1 = 2` is a torus around a period-2 orbit, `k2 = 2` a
 /// period-doubled ball-pass modulation, whose section alternates between two branches with a
-/// parity that slips every `1/(2·frac(vc_order))` revolutions). Each new point is compared
+/// parity that slips every `1/(2·frac(vc_order))` revolutions; `k1 = 4, k2 = 2` a torus around
+/// a period-2 orbit whose sidebands sit at `1/4 ± vc_order/2`, as at 1011 rad/s on the cubic
+/// law in the hysteresis band, whose section no cover with `k1 · k2 ≤ 4` fits). Each new point is compared
 /// with the cubic (4-point Lagrange) interpolation, in that phase, of the previous points of
 /// its class; when the nodes' phases coincide (an integer order, or a phase-locked class) with
 /// its nearest node. The result is the smallest over the parametrisations whose classes hold
@@ -494,8 +521,56 @@ mod tests {
         let r = section_residual(&half(100), 100, &half(132), 132, order, 500.0);
         assert!(r < 2e-8, "{r}: 1e-3 of the 20 µm branches");
         // Classes r mod k with the phase frac(r · order) alone see the branches swap.
-        let classes = residual_over(&PARAMETRISATIONS[..4], &half(100), 100, &half(132), 132, order, 500.0);
+        let plain: Vec<_> = PARAMETRISATIONS.iter().copied().filter(|p| p.1 == 1).collect();
+        let classes = residual_over(&plain, &half(100), 100, &half(132), 132, order, 500.0);
         assert!(classes > 1e-6, "{classes}");
+    }
+
+    #[test]
+    fn a_torus_on_the_eightfold_cover_is_one_curve() {
+        // Cubic law, 1011 rad/s, 2δ0 = 29.59 µm (the settle bench's grid): a torus around a
+        // period-2 orbit with sidebands at 1/4 ± vc_order/2. 2048 revolutions of its section
+        // are a curve only on the k1 = 4, k2 = 2 cover: the next 64 lie on it to 2.5e-5 of the
+        // amplitude, and 6e-3 off it on the best cover with k1 · k2 ≤ 4.
+        let spec = crate::spec::parse(
+            "name = \"cover\"\n[laws]\nenabled = [\"cubic\"]\n[axes]\nspeed_rad_s = 1011.111111111111\n\
+             clearance_um = 29.591836734693878\n[output]\ndir = \"unused\"\n",
+            "cover",
+        )
+        .expect("spec");
+        let job = &super::super::plan(&spec)[0].jobs[0];
+        let w = job.point.speed_rad_s;
+        let mut t =
+            crate::integrate::Trajectory::new(&job.system, w, job.steps_per_rev, super::super::cpu::start_state(job));
+        t.run(1344, |_| {}).expect("transient");
+        let mut s = Vec::new();
+        t.run(2048 + 64, |v| {
+            if v.step == 0 {
+                s.push(*v.state)
+            }
+        })
+        .expect("record");
+        let amp =
+            0.5 * (s.iter().map(|p| p[1]).fold(f64::MIN, f64::max) - s.iter().map(|p| p[1]).fold(f64::MAX, f64::min));
+        let vc = job.system.bearing.vc_order();
+        let (nodes, next) = s.split_at(2048);
+        let all = section_residual(nodes, 1344, next, 1344 + 2048, vc, w) / amp;
+        let small: Vec<_> = PARAMETRISATIONS.iter().copied().filter(|p| p.0 * p.1 <= 4).collect();
+        let coarse = residual_over(&small, nodes, 1344, next, 1344 + 2048, vc, w) / amp;
+        assert!(all < 1e-4 && coarse > 1e-3, "{all:e} on every cover, {coarse:e} on k1 · k2 ≤ 4");
+    }
+
+    #[test]
+    fn the_covers_are_distinct_and_simplest_first() {
+        let products: Vec<u64> = PARAMETRISATIONS.iter().map(|p| p.0 * p.1).collect();
+        assert!(products.windows(2).all(|w| w[0] <= w[1]) && products.last() == Some(&MAX_COVER));
+        // Two offsets of one (k1, k2) are the same parametrisation when k2 divides k1 · (a − a').
+        for (i, p) in PARAMETRISATIONS.iter().enumerate() {
+            for q in &PARAMETRISATIONS[..i] {
+                assert!(!(p.0 == q.0 && p.1 == q.1 && (p.0 * p.2.abs_diff(q.2)) % p.1 == 0), "{p:?} repeats {q:?}");
+            }
+        }
+        assert_eq!(PARAMETRISATIONS.len(), 52);
     }
 
     #[test]

@@ -518,7 +518,8 @@ fn torus(k: usize) -> Motion {
     }
 }
 
-fn gcd(a: usize, b: usize) -> usize {
+/// Greatest common divisor (`gcd(a, 0) = a`).
+pub const fn gcd(a: usize, b: usize) -> usize {
     if b == 0 {
         a
     } else {
