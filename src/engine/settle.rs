@@ -210,22 +210,24 @@ impl Settler {
                 section_residual(sec, rev, &w.strobe, w.first_rev, self.vc_order, self.speed_rad_s)
             };
             let residual = against(*prev_rev, prev);
-            // The residual against the last windows together: a denser curve, so a lower
-            // interpolation floor (module docs).
-            let dense = if self.history.len() > 1 {
-                let all: Vec<[f64; 4]> = self.history.iter().flat_map(|(_, s)| s.iter().copied()).collect();
-                against(self.history[0].0, &all)
-            } else {
-                residual
-            };
             let lyap = self.cautious_lyap1();
             // The contraction per window; without λ1 nothing is known (q = 1).
             let q = lyap.map_or(1.0, |l| (l * self.window_revs as f64 * self.rev_s).exp());
             let scale = scale(&w.x, &w.y);
             // Contraction may explain a residual away only where it is an interpolation floor:
-            // small against the denser curve, and not too coarse against the last window.
-            let floor = dense <= MAX_FLOOR_REL * scale && residual <= MAX_COARSE_FLOOR_REL * scale;
-            self.drift = if floor { residual.min(q * self.drift) } else { residual };
+            // small against the last windows together (a denser curve, so a lower floor), and
+            // not too coarse against the last window. The denser residual is computed only
+            // where it can change the bound.
+            let floor = residual <= MAX_COARSE_FLOOR_REL * scale && q * self.drift < residual && {
+                let dense = if self.history.len() > 1 {
+                    let all: Vec<[f64; 4]> = self.history.iter().flat_map(|(_, s)| s.iter().copied()).collect();
+                    against(self.history[0].0, &all)
+                } else {
+                    residual
+                };
+                dense <= MAX_FLOOR_REL * scale
+            };
+            self.drift = if floor { q * self.drift } else { residual };
             self.drifts.push_front(self.drift);
             self.drifts.truncate(2 * HISTORY_WINDOWS);
             if self.windows >= self.min_windows {
@@ -309,7 +311,7 @@ pub const MAX_COVER: u64 = 8;
 /// `k1 · k2 ≤` [`MAX_COVER`] and `a < k2 / gcd(k1, k2)` (within a class `r mod k1` a larger
 /// offset repeats a smaller one's phase steps): classes `r mod k1`, phase
 /// `frac(r · (vc_order + a) / k2)`.
-const PARAMETRISATIONS: [(u64, u64, u64); covers().0] = {
+pub const PARAMETRISATIONS: [(u64, u64, u64); covers().0] = {
     let (_, padded) = covers();
     let mut table = [(0, 0, 0); covers().0];
     let mut i = 0;
@@ -374,7 +376,7 @@ pub fn section_residual(
 }
 
 /// [`section_residual`] over the parametrisations `params` only.
-fn residual_over(
+pub fn residual_over(
     params: &[(u64, u64, u64)],
     prev: &[[f64; 4]],
     prev_rev: u64,
@@ -387,37 +389,50 @@ fn residual_over(
     let dev = |a: &[f64; 4], b: &[f64; 4]| {
         ((a[0] - b[0]).abs().max((a[1] - b[1]).abs())).max(((a[2] - b[2]).abs().max((a[3] - b[3]).abs())) * inv_w)
     };
+    // r · vc_order split once per point into its whole part and its fraction, so that each
+    // parametrisation's phase is integer arithmetic plus one division.
+    let split = |rev0: u64, n: usize| -> Vec<(u64, u64, f64)> {
+        (rev0..rev0 + n as u64)
+            .map(|r| {
+                let x = r as f64 * vc_order;
+                (r, x.floor() as u64, x - x.floor())
+            })
+            .collect()
+    };
+    let (prev_at, cur_at) = (split(prev_rev, prev.len()), split(cur_rev, cur.len()));
+    let mut nodes: Vec<(f64, usize)> = Vec::with_capacity(prev.len());
     let mut best = f64::INFINITY;
     for &(k, k2, a) in params {
         if (prev.len() as u64) < 6 * k {
             continue;
         }
-        // frac(r · (vc + a) / k2), from the integer and fractional parts apart (r up to 2^32
-        // revolutions keeps full precision).
-        let phase = |r: u64| ((r as f64 * vc_order).rem_euclid(k2 as f64) + ((r % k2) * a) as f64) / k2 as f64 % 1.0;
+        // frac(r · (vc + a) / k2) = ((whole + (r mod k2) · a) mod k2 + fraction) / k2: exact up
+        // to the division, for r up to 2^32 revolutions.
+        let phase = |&(r, whole, fraction): &(u64, u64, f64)| {
+            let t = (((whole % k2) + (r % k2) * a) % k2) as f64 + fraction;
+            let t = t / k2 as f64;
+            if t >= 1.0 {
+                t - 1.0
+            } else {
+                t
+            }
+        };
+        // The first index of `class` in a run of revolutions from `rev0`.
+        let first = |rev0: u64, class: u64| ((class + k - rev0 % k) % k) as usize;
         let mut worst: f64 = 0.0;
         for class in 0..k {
-            // Nodes of this class sorted by phase.
-            let mut nodes: Vec<(f64, &[f64; 4])> = prev
-                .iter()
-                .enumerate()
-                .map(|(i, p)| (prev_rev + i as u64, p))
-                .filter(|(r, _)| r % k == class)
-                .map(|(r, p)| (phase(r), p))
-                .collect();
-            nodes.sort_by(|a, b| a.0.total_cmp(&b.0));
+            // Nodes of this class sorted by phase (ties in revolution order).
+            nodes.clear();
+            nodes.extend((first(prev_rev, class)..prev.len()).step_by(k as usize).map(|i| (phase(&prev_at[i]), i)));
+            nodes.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
             let n = nodes.len();
-            for (i, p) in cur.iter().enumerate() {
-                let r = cur_rev + i as u64;
-                if r % k != class {
-                    continue;
-                }
-                let t = phase(r);
+            for i in (first(cur_rev, class)..cur.len()).step_by(k as usize) {
+                let (p, t) = (&cur[i], phase(&cur_at[i]));
                 let pos = nodes.partition_point(|q| q.0 < t);
                 // Four cyclic neighbours around t, phases unwrapped by whole turns.
                 let node = |j: isize| {
                     let (q, m) = (j.div_euclid(n as isize), j.rem_euclid(n as isize) as usize);
-                    (nodes[m].0 + q as f64, nodes[m].1)
+                    (nodes[m].0 + q as f64, &prev[nodes[m].1])
                 };
                 let quad = [-2isize, -1, 0, 1].map(|o| node(pos as isize + o));
                 let span = quad[3].0 - quad[0].0;
