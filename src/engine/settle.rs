@@ -311,7 +311,7 @@ pub const MAX_COVER: u64 = 8;
 /// `k1 · k2 ≤` [`MAX_COVER`] and `a < k2 / gcd(k1, k2)` (within a class `r mod k1` a larger
 /// offset repeats a smaller one's phase steps): classes `r mod k1`, phase
 /// `frac(r · (vc_order + a) / k2)`.
-pub const PARAMETRISATIONS: [(u64, u64, u64); covers().0] = {
+const PARAMETRISATIONS: [(u64, u64, u64); covers().0] = {
     let (_, padded) = covers();
     let mut table = [(0, 0, 0); covers().0];
     let mut i = 0;
@@ -376,7 +376,7 @@ pub fn section_residual(
 }
 
 /// [`section_residual`] over the parametrisations `params` only.
-pub fn residual_over(
+fn residual_over(
     params: &[(u64, u64, u64)],
     prev: &[[f64; 4]],
     prev_rev: u64,

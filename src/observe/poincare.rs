@@ -519,7 +519,7 @@ fn torus(k: usize) -> Motion {
 }
 
 /// Greatest common divisor (`gcd(a, 0) = a`).
-pub const fn gcd(a: usize, b: usize) -> usize {
+pub(crate) const fn gcd(a: usize, b: usize) -> usize {
     if b == 0 {
         a
     } else {
