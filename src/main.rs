@@ -59,8 +59,9 @@ enum Command {
         /// Same as `--amplitude-scale log`.
         #[arg(long)]
         log_color: bool,
-        /// A point_id whose x–y Poincaré section is drawn (repeatable; default: the point
-        /// with the richest section).
+        /// A point_id whose x–y Poincaré section and spectra are drawn (repeatable; default:
+        /// the point with the richest section, and the one with the richest spectrum). A point
+        /// with no rows in spectra.csv (a failed one) is an error.
         #[arg(long = "point", value_name = "ID")]
         points: Vec<String>,
         /// Draw even if the CSV files do not match the sizes and SHA-256 in manifest.json.

@@ -167,7 +167,8 @@ pub struct PlotOptions {
     /// The slices drawn (fixed axes, facet axis) and the amplitude scale (default: every
     /// swept axis free, facets chosen per figure, log amplitudes when they span > 30×).
     pub selection: FigureSelection,
-    /// `point_id`s whose x–y Poincaré sections are drawn (empty: the richest section).
+    /// `point_id`s whose x–y Poincaré sections and spectra are drawn (empty: the richest
+    /// section and the richest spectrum).
     pub points: Vec<String>,
     /// Also write an SVG beside each PNG (default true).
     pub svg: bool,

@@ -214,7 +214,16 @@ pub(crate) fn point_spectra(
     for at in chosen(points, spectra, opts)? {
         let (mut two, p) = point_panels(points, spectra, at, info, max_order);
         if two.iter().all(|p| p.lines.is_empty()) {
-            continue;
+            if opts.points.is_empty() {
+                continue;
+            }
+            // A point asked for by name is drawn or refused, never dropped without a word.
+            return Err(crate::error::InputError::new(
+                "--point",
+                &at.point_id,
+                "must have rows in spectra.csv for spectrum-point (a failed point has none; its status in points.csv is not ok)",
+            )
+            .into());
         }
         peaks |= p;
         for (panel, c) in two.iter_mut().zip(Coord::both()) {

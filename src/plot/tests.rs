@@ -1314,6 +1314,10 @@ fn the_manifest_tells_peaks_from_full_and_gives_the_ball_pass_order() {
     let (png, caption) = fig.unwrap_or_else(|| panic!("{:?}", names(&drawn.files)));
     assert!(caption.contains("the 3 largest peaks per coordinate (output.spectra = \"peaks\")"), "{caption}");
     assert_not_blank(png, TALL_FIGURE_SIZE);
+    // A point asked for by name that has no spectrum is refused, naming the flag and the id.
+    let asked = PlotOptions { points: vec!["3".into()], ..opts_png_only() };
+    let err = draw_dir(&d.0, &asked).expect_err("point 3 has no spectra rows").to_string();
+    assert!(err.contains("`--point` = 3:") && err.contains("rows in spectra.csv"), "{err}");
     let cascade = drawn.figures.iter().find(|f| f.0.file_name().unwrap() == "spectrum-map_x_by-clearance.png");
     let (_, caption) = cascade.unwrap_or_else(|| panic!("{:?}", names(&drawn.files)));
     assert!(caption.contains("Spectral cascade"), "{caption}");
