@@ -304,8 +304,8 @@ fn merge(rec: &mut Raw, w: Raw) {
 }
 
 /// The largest cover `k1 · k2` [`section_residual`] tries: the periods up to 8 that the motion
-/// classes know (module docs).
-pub const MAX_COVER: u64 = 8;
+/// classes know (docs/model.md §8).
+const MAX_COVER: u64 = 8;
 
 /// The section parametrisations [`section_residual`] tries, simplest first: `(k1, k2, a)` with
 /// `k1 · k2 ≤` [`MAX_COVER`] and `a < k2 / gcd(k1, k2)` (within a class `r mod k1` a larger
@@ -359,9 +359,9 @@ const fn covers() -> (usize, [(u64, u64, u64); 64]) {
 /// period-doubled ball-pass modulation, whose section alternates between two branches with a
 /// parity that slips every `1/(2·frac(vc_order))` revolutions; `k1 = 4, k2 = 2` a torus around
 /// a period-2 orbit whose sidebands sit at `1/4 ± vc_order/2`, as at 1011 rad/s on the cubic
-/// law in the hysteresis band, whose section no cover with `k1 · k2 ≤ 4` fits). Each new point is compared
-/// with the cubic (4-point Lagrange) interpolation, in that phase, of the previous points of
-/// its class; when the nodes' phases coincide (an integer order, or a phase-locked class) with
+/// law in the hysteresis band, whose section no cover with `k1 · k2 ≤ 4` fits). Each new
+/// point is compared with the cubic (4-point Lagrange) interpolation, in that phase, of the
+/// previous points of its class; when the nodes' phases coincide (an integer order, or a phase-locked class) with
 /// its nearest node. The result is the smallest over the parametrisations whose classes hold
 /// at least 6 points.
 pub fn section_residual(
