@@ -27,58 +27,16 @@
 
 use rayon::prelude::*;
 use std::time::Instant;
-use sweep_gpu::engine::cpu::start_state;
-use sweep_gpu::engine::settle::section_residual;
+use sweep_gpu::engine::check::{four_times_change, lyapunov_after};
 use sweep_gpu::engine::simd::CpuSimdBackend;
 use sweep_gpu::engine::{self, Backend, Job};
-use sweep_gpu::integrate::Trajectory;
+use sweep_gpu::lyapunov::Estimate;
 
-/// Once-per-revolution states of the reference section after the 4× transient (module docs).
-const REFERENCE_REVS: u64 = 512;
+/// Revolutions λ1 is averaged over after the 4× transient of a chaotic verdict.
+const CHAOS_CHECK_REVS: u32 = 512;
 
 fn env(name: &str, default: usize) -> usize {
     std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
-}
-
-/// The largest deviation of the record after `revs` revolutions from the same trajectory's
-/// section after `4·revs`, relative to the half peak-to-peak amplitude (module docs); `None`
-/// when the integration failed.
-fn four_times_change(job: &Job, revs: u64, record: u64, tol: f64) -> Option<f64> {
-    let coarse = change_against(job, revs, record, REFERENCE_REVS)?;
-    // Just above the tolerance: again with a denser reference, whose interpolation floor is
-    // lower (each is the change plus a floor, so the smaller is the closer bound); ten times
-    // the tolerance is far above the coarse reference's floor.
-    if coarse > tol && coarse <= 10.0 * tol {
-        return Some(coarse.min(change_against(job, revs, record, 8 * REFERENCE_REVS)?));
-    }
-    Some(coarse)
-}
-
-/// [`four_times_change`] with a reference of `reference_revs` once-per-revolution states.
-fn change_against(job: &Job, revs: u64, record: u64, reference_revs: u64) -> Option<f64> {
-    let mut t = Trajectory::new(&job.system, job.point.speed_rad_s, job.steps_per_rev, start_state(job));
-    // The once-per-revolution states of the next `n` revolutions and their larger x/y half
-    // peak-to-peak over every step.
-    let strobe = |t: &mut Trajectory, n: u64| -> Option<(Vec<[f64; 4]>, f64)> {
-        let (mut s, mut lo, mut hi) = (Vec::new(), [f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-        t.run(n, |v| {
-            if v.step == 0 {
-                s.push(*v.state);
-            }
-            for k in 0..2 {
-                lo[k] = lo[k].min(v.state[k]);
-                hi[k] = hi[k].max(v.state[k]);
-            }
-        })
-        .ok()?;
-        Some((s, (0.5 * (hi[0] - lo[0])).max(0.5 * (hi[1] - lo[1]))))
-    };
-    t.run(revs, |_| {}).ok()?;
-    let (rec, _) = strobe(&mut t, record)?;
-    t.run((3 * revs).saturating_sub(record), |_| {}).ok()?;
-    let (reference, amp) = strobe(&mut t, reference_revs)?;
-    let dev = section_residual(&reference, 4 * revs, &rec, revs, job.system.bearing.vc_order(), job.point.speed_rad_s);
-    Some(dev / amp.max(sweep_gpu::engine::settle::SCALE_FLOOR_M))
 }
 
 /// The points of `pts` whose record still changes by more than `tol` under a 4× transient
@@ -123,24 +81,24 @@ fn main() {
     let raws = CpuSimdBackend::new().run(&lanes, &s, &|_| {}).expect("run");
     let detect_s = t0.elapsed().as_secs_f64();
     let points: Vec<(&Job, &engine::Raw)> = lanes.iter().zip(&raws).map(|(l, r)| (&l.jobs[0], &r[0])).collect();
-    let settled: Vec<&(&Job, &engine::Raw)> = points.iter().filter(|(_, r)| r.settled).collect();
+    let settled: Vec<&(&Job, &engine::Raw)> = points.iter().filter(|(_, r)| r.settled()).collect();
     let record = s.record_revs as u64;
     let detected_revs: u64 = points.iter().map(|(_, r)| r.settle_revs as u64 + record).sum();
     println!(
         "grid: {} points ({} settled, {} unsettled or chaotic, {} failed); detection ran in {detect_s:.1} s",
         points.len(),
         settled.len(),
-        points.iter().filter(|(_, r)| !r.settled && r.failure.is_none()).count(),
+        points.iter().filter(|(_, r)| !r.settled() && r.failure.is_none()).count(),
         points.iter().filter(|(_, r)| r.failure.is_some()).count()
     );
     // Where the revolutions go: settled, chaotic or unsettled points, and those at the cap.
     let cap = s.max_transient_revs / s.window_revs.max(1) * s.window_revs.max(1);
     for (what, keep) in [
-        ("settled", &(|r: &engine::Raw| r.settled) as &dyn Fn(&engine::Raw) -> bool),
+        ("settled", &(|r: &engine::Raw| r.settled()) as &dyn Fn(&engine::Raw) -> bool),
         ("not settled, stopped before the cap", &|r: &engine::Raw| {
-            !r.settled && r.failure.is_none() && r.settle_revs < cap
+            !r.settled() && r.failure.is_none() && r.settle_revs < cap
         }),
-        ("not settled, at the cap", &|r: &engine::Raw| !r.settled && r.failure.is_none() && r.settle_revs >= cap),
+        ("not settled, at the cap", &|r: &engine::Raw| !r.settled() && r.failure.is_none() && r.settle_revs >= cap),
     ] {
         let revs: Vec<u64> = points.iter().filter(|(_, r)| keep(r)).map(|(_, r)| r.settle_revs as u64).collect();
         println!(
@@ -151,7 +109,7 @@ fn main() {
         );
     }
     if std::env::var_os("SETTLE_BENCH_SHOW_CAPPED").is_some() {
-        for (job, raw) in points.iter().filter(|(_, r)| !r.settled && r.failure.is_none() && r.settle_revs >= cap) {
+        for (job, raw) in points.iter().filter(|(_, r)| !r.settled() && r.failure.is_none() && r.settle_revs >= cap) {
             println!(
                 "    at the cap: {} {:.4} rad/s {:.4} µm, λ1 {:?}",
                 job.system.law.name(),
@@ -191,6 +149,33 @@ fn main() {
          {detected_revs} ({:.0} per point)",
         settled.len(),
         detected_revs as f64 / points.len() as f64
+    );
+    // 4× test of the chaotic verdicts: λ1 over CHAOS_CHECK_REVS after a transient 4× as long
+    // as the detection's; a resolved λ1 < 0 there was a chaotic transient.
+    let chaotic: Vec<&(&Job, &engine::Raw)> = points
+        .iter()
+        .filter(|(_, r)| !r.settled() && r.failure.is_none() && r.lyapunov.as_ref().is_some_and(Estimate::expanding))
+        .collect();
+    let later: Vec<Option<Estimate>> =
+        chaotic.par_iter().map(|(job, raw)| lyapunov_after(job, 4 * raw.settle_revs, CHAOS_CHECK_REVS)).collect();
+    let regular = later.iter().filter(|l| l.as_ref().is_some_and(Estimate::contracting)).count();
+    let still = later.iter().filter(|l| l.as_ref().is_some_and(Estimate::expanding)).count();
+    for ((job, raw), l) in chaotic.iter().zip(&later).filter(|(_, l)| l.as_ref().is_some_and(Estimate::contracting)) {
+        println!(
+            "    chaotic after {} revolutions, regular after 4x: {} {:.0} rad/s {:.2} µm, λ1 {:?} then {:?}",
+            raw.settle_revs,
+            job.system.law.name(),
+            job.point.speed_rad_s,
+            job.point.clearance_um,
+            raw.lyapunov.as_ref().and_then(Estimate::largest),
+            l.as_ref().and_then(Estimate::largest)
+        );
+    }
+    println!(
+        "chaotic: {regular} of {} chaotic verdicts turn regular (λ1 < -3σ over {CHAOS_CHECK_REVS} revolutions) after a 4x \
+         transient ({:.2} %); {still} stay chaotic, the rest unresolved",
+        chaotic.len(),
+        100.0 * regular as f64 / chaotic.len().max(1) as f64
     );
     if std::env::var("SETTLE_BENCH_LADDER").as_deref() == Ok("0") {
         return;

@@ -37,7 +37,7 @@ struct Signature {
 }
 
 fn signature(r: &PointResult, fixed: bool) -> Option<Signature> {
-    if r.failure.is_some() || !(r.settled || fixed) {
+    if r.failure.is_some() || !(r.settled() || fixed) {
         return None;
     }
     let s = r.steady.as_ref()?;

@@ -123,6 +123,8 @@ pub mod col {
     pub const STATUS: &str = "status";
     pub const MOTION: &str = "motion";
     pub const SETTLED: &str = "settled";
+    pub const VERDICT: &str = "verdict";
+    pub const VERDICT_REASON: &str = "verdict_reason";
     pub const LYAP1_PER_S: &str = "lyap1_per_s";
     pub const LYAP1_STDERR_PER_S: &str = "lyap1_stderr_per_s";
     pub const X_HALF_P2P_UM: &str = "x_half_p2p_um";
@@ -164,10 +166,14 @@ pub const POINTS_COLUMNS: &[&str] = &[
     col::STATUS,
     col::MOTION,
     "subharmonic_order",
+    col::VERDICT,
+    col::VERDICT_REASON,
     col::SETTLED,
     "settle_revs",
+    "revs_integrated",
     col::LYAP1_PER_S,
     col::LYAP1_STDERR_PER_S,
+    "lyap_window_revs",
     "lyap2_per_s",
     "lyap3_per_s",
     "lyap4_per_s",
@@ -368,10 +374,14 @@ const COLUMN_TYPES: &[(&str, ColumnKind, Option<&str>)] = {
         (col::STATUS, Category, None),
         (col::MOTION, Category, None),
         ("subharmonic_order", Int, None),
+        (col::VERDICT, Category, None),
+        (col::VERDICT_REASON, Category, None),
         (col::SETTLED, Bool, None),
         ("settle_revs", Int, Some("rev")),
+        ("revs_integrated", Int, Some("rev")),
         (col::LYAP1_PER_S, Float, Some("1/s")),
         (col::LYAP1_STDERR_PER_S, Float, Some("1/s")),
+        ("lyap_window_revs", Int, Some("rev")),
         ("lyap2_per_s", Float, Some("1/s")),
         ("lyap3_per_s", Float, Some("1/s")),
         ("lyap4_per_s", Float, Some("1/s")),

@@ -29,3 +29,4 @@ pub mod statics;
 pub mod sweep;
 pub mod table2;
 pub mod trace;
+pub mod verdict;

@@ -44,6 +44,15 @@ impl LyapunovMode {
     }
 }
 
+/// Standard errors by which an exponent must clear zero to be resolved: `λ1 > 3σ` is chaos,
+/// `λ1 < −3σ` a contracting attractor (docs/model.md §7–8).
+pub const RESOLVED_SIGMAS: f64 = 3.0;
+
+/// Whether `λ1` with standard error `stderr` (1/s) has a resolved sign ([`RESOLVED_SIGMAS`]).
+pub fn resolved(lyap1_per_s: f64, stderr_per_s: f64) -> bool {
+    stderr_per_s.is_finite() && lyap1_per_s.abs() > RESOLVED_SIGMAS * stderr_per_s
+}
+
 /// Blocks the record window is cut into for the standard error (fewer when it is short).
 pub const BLOCKS: usize = 8;
 
@@ -107,6 +116,16 @@ impl Estimate {
     /// `(λ1, its standard error)` in 1/s.
     pub fn largest(&self) -> Option<(f64, f64)> {
         Some((*self.exponents_per_s.first()?, *self.stderr_per_s.first()?))
+    }
+
+    /// λ1 < 0, resolved ([`RESOLVED_SIGMAS`]): the attractor contracts.
+    pub fn contracting(&self) -> bool {
+        self.largest().is_some_and(|(l, se)| se.is_finite() && l < -RESOLVED_SIGMAS * se)
+    }
+
+    /// λ1 > 0, resolved ([`RESOLVED_SIGMAS`]): chaos.
+    pub fn expanding(&self) -> bool {
+        self.largest().is_some_and(|(l, se)| se.is_finite() && l > RESOLVED_SIGMAS * se)
     }
 }
 

@@ -99,12 +99,16 @@ fn points_row(id: usize, r: &PointResult, ensemble: bool) -> Vec<String> {
     let motion = r.motion();
     row.push(motion.map_or("failed".to_string(), |m| m.to_string()));
     row.push(motion.and_then(|m| m.subharmonic_order()).map_or(String::new(), |k| k.to_string()));
-    row.push(r.settled.to_string());
+    let (verdict, reason) = crate::verdict::of(r);
+    row.extend([verdict.to_string(), reason.to_string()]);
+    row.push(r.settled().to_string());
     row.push(r.settle_revs.to_string());
+    row.push(r.revs_integrated().to_string());
     let lyap = r.lyapunov.as_ref().filter(|_| r.failure.is_none());
     let exponent = |j: usize| lyap.and_then(|l| l.exponents_per_s.get(j)).map_or(String::new(), |v| num(*v));
     row.push(exponent(0));
     row.push(lyap.and_then(|l| l.stderr_per_s.first()).filter(|v| v.is_finite()).map_or(String::new(), |v| num(*v)));
+    row.push(if lyap.is_some() { r.lyap_window_revs.to_string() } else { String::new() });
     for j in 1..4 {
         row.push(exponent(j));
     }
@@ -485,8 +489,8 @@ impl ChunkStats {
             c.validity_exceeded_rows += r.validity_exceeded as usize;
             c.contact_pressure_exceeded_rows += r.limits_exceeded.contact_pressure as usize;
             c.deformation_range_exceeded_rows += r.limits_exceeded.deformation_range as usize;
-            c.unsettled_rows += (r.failure.is_none() && !r.settled) as usize;
-            c.total_rk4_steps += (r.settle_revs as u64 + r.strobe.len() as u64) * r.job.steps_per_rev as u64;
+            c.unsettled_rows += (r.failure.is_none() && !r.settled()) as usize;
+            c.total_rk4_steps += r.revs_integrated() * r.job.steps_per_rev as u64;
             if r.failure.is_some() {
                 c.failures.push(FailedPoint {
                     point_id: first_id + i,

@@ -93,6 +93,9 @@ pub enum SettleMode {
 
 /// Default `max_transient_revs`.
 pub const DEFAULT_MAX_TRANSIENT_REVS: u32 = 4096;
+/// Default `max_lyapunov_revs`: the λ1 window a record may be extended to while λ1 is
+/// unresolved (docs/model.md §8).
+pub const DEFAULT_MAX_LYAPUNOV_REVS: u32 = 1024;
 /// Default `settle_tol`.
 pub const DEFAULT_SETTLE_TOL: f64 = 1e-3;
 
@@ -127,6 +130,9 @@ pub struct Integration {
     pub lyapunov: LyapunovMode,
     /// Revolutions recorded for the observables.
     pub record_revs: u32,
+    /// Most revolutions the λ1 estimate spans: the record is extended, for λ1 alone, until
+    /// `|λ1| > 3σ` or this many revolutions (detected settling only).
+    pub max_lyapunov_revs: u32,
     /// Samples per revolution kept for the spectrum.
     pub record_samples_per_rev: u32,
 }
@@ -625,6 +631,7 @@ impl Spec {
         line(format!("record_revs = {}", i.record_revs));
         line(format!("record_samples_per_rev = {}", i.record_samples_per_rev));
         line(format!("max_transient_revs = {}", i.max_transient_revs));
+        line(format!("max_lyapunov_revs = {}", i.max_lyapunov_revs));
         line(format!("settle_window_revs = {}", i.settle_window_revs));
         line(format!("settle_tol = {:?}", i.settle_tol));
         line(format!("settle = \"{}\"", enum_name(&i.settle)));
@@ -729,6 +736,7 @@ const INTEGRATION_KEYS: &[&str] = &[
     "settle",
     "lyapunov",
     "record_revs",
+    "max_lyapunov_revs",
     "record_samples_per_rev",
 ];
 const OUTPUT_KEYS: &[&str] = &["dir", "poincare", "spectra", "spectra_peaks", "figures", "table2", "format"];
@@ -1138,6 +1146,14 @@ impl Parser<'_> {
                 format!("must divide integration.record_revs = {record_revs} (the record is whole windows)"),
             ));
         }
+        let max_lyapunov_revs = self.u32_or(
+            it,
+            "integration",
+            "max_lyapunov_revs",
+            DEFAULT_MAX_LYAPUNOV_REVS.max(record_revs),
+            record_revs,
+            10_000_000,
+        )?;
         let settle_tol = self.f64_or(it, "integration", "settle_tol", DEFAULT_SETTLE_TOL)?;
         if !(settle_tol > 0.0 && settle_tol < 1.0) {
             return Err(self.bad("integration.settle_tol", settle_tol, "must be a number in (0, 1)"));
@@ -1169,6 +1185,7 @@ impl Parser<'_> {
             settle,
             lyapunov,
             record_revs,
+            max_lyapunov_revs,
             record_samples_per_rev,
         };
         let out = self.section(t, "output", OUTPUT_KEYS)?;

@@ -94,6 +94,8 @@ pub fn plan_totals(spec: &Spec, schedule: &engine::Schedule) -> Result<PlanTotal
     };
     let (max_first, max_other) = (cap(min_first), cap(min_other));
     let rec = schedule.record_revs as i128;
+    // The record, or with detected settling and λ1 its extension's cap.
+    let most_rec = (schedule.max_lyapunov_windows() * schedule.window_revs.max(1)) as i128;
     let directions = spec.directions.clone();
     struct LaneTotals {
         vectorised: bool,
@@ -118,7 +120,7 @@ pub fn plan_totals(spec: &Spec, schedule: &engine::Schedule) -> Result<PlanTotal
                 let first = if d == Direction::Down { jobs.last() } else { jobs.first() };
                 let first = first.map_or(0, |j| j.steps_per_rev as i128);
                 lo += (min_other + rec) * all + (min_first - min_other) * first;
-                hi += (max_other + rec) * all + (max_first - max_other) * first;
+                hi += (max_other + most_rec) * all + (max_first - max_other) * first;
             }
             // Continuation lanes join the vectorised wave as independent points do.
             let vectorised = CpuSimdBackend::vectorises(&engine::lane(Direction::None, jobs.clone()));

@@ -54,7 +54,7 @@ fn a_speed_where_run_up_and_run_down_differ_has_two_coexisting_attractors() {
     assert_eq!(res[0].job.point.start, Start::Equilibrium);
     assert_eq!(res[1].job.point.start, Start::Orbit { radius_um: 650.0 });
     for r in &res {
-        assert!(r.settled, "{:?}", r.job.point);
+        assert!(r.settled(), "{:?}", r.job.point);
         assert_eq!(r.coexisting, Some(2));
     }
     // Ids by increasing amplitude; each attractor is the branch continuation finds.
@@ -191,7 +191,7 @@ fn the_attractor_rule_tells_apart_motion_and_amplitude_and_skips_unsettled_point
         }
     }
     // An unsettled point gets no id and does not count.
-    res[0].settled = false;
+    res[0].settle_end = sweep_gpu::engine::SettleEnd::Cap;
     sweep_gpu::ensemble::assign(&mut res, &spec);
     assert_eq!(res[0].attractor, None);
 }

@@ -306,7 +306,7 @@ dir = "unused"
     let mut worst = 0.0f64;
     for (a, b) in gr.iter().zip(&cr) {
         assert_eq!(a.settle_revs, b.settle_revs, "{:?}", b.job.point);
-        assert!(b.settled, "{:?} settles", b.job.point);
+        assert!(b.settled(), "{:?} settles", b.job.point);
         let (ga, ca) = (a.lyapunov.as_ref().unwrap(), b.lyapunov.as_ref().unwrap());
         assert_eq!(ca.exponents_per_s.len(), 4);
         let pairs =
@@ -388,5 +388,30 @@ dir = "unused"
         assert!(ends.len() >= 3, "{name}: the points finish at different windows");
         assert_eq!(packed, idle, "{name}: compaction changed a result");
         assert!(packed_work < idle_work, "{name}: compaction saved nothing");
+    }
+}
+
+#[test]
+fn both_kernels_give_the_cpu_verdicts_on_the_72_point_fixture() {
+    // Detected settling, λ1 and its extension as the main job runs them: the verdict of a
+    // point (docs/model.md §8) rests on thresholds, so a last-digit difference may flip one
+    // near a boundary; at least 98 % must agree (71 of 72).
+    let spec = sweep_gpu::spec::load(std::path::Path::new("tests/fixtures/quick72.toml")).unwrap();
+    let cpu = run(&spec, &CpuBackend);
+    let verdicts = |r: &[PointResult]| r.iter().map(sweep_gpu::verdict::of).collect::<Vec<_>>();
+    let reference = verdicts(&cpu);
+    assert!(reference.iter().any(|v| v.0 == sweep_gpu::verdict::Verdict::Chaotic), "{reference:?}");
+    for precision in [Precision::F64, Precision::F32] {
+        let Some(g) = gpu(precision) else { continue };
+        let got = verdicts(&run(&spec, &g));
+        let same = got.iter().zip(&reference).filter(|(a, b)| a.0 == b.0).count();
+        let differ: Vec<_> = got
+            .iter()
+            .zip(&reference)
+            .zip(&cpu)
+            .filter(|((a, b), _)| a.0 != b.0)
+            .map(|((a, b), c)| (c.job.point.speed_rad_s, c.job.point.clearance_um, a.1, b.1))
+            .collect();
+        assert!(same * 100 >= 98 * reference.len(), "{precision:?}: {same} of {} agree: {differ:?}", reference.len());
     }
 }

@@ -59,16 +59,18 @@ dir = "unused"
     let (up, down) = (up[0], down[0]);
     let (lo, hi) = up.band_rad_s.expect("both directions were run");
     assert_eq!(down.band_rad_s, Some((lo, hi)));
-    // Run-up falls off the large branch at the top of the band, run-down climbs onto it at the
-    // bottom, each between two consecutive speeds of the grid (step 50 rad/s) and within a step
-    // of the band's edge.
+    // Run-up falls off the large branch near the top of the band, run-down climbs onto it at
+    // the bottom, each between two consecutive speeds of the grid (step 50 rad/s) and within a
+    // step of the band's edge. (After its jump the run-up lands on a second torus/P2 branch,
+    // y ≈ 165 µm at 1050 rad/s against the run-down's 64 µm, which joins the run-down at
+    // 1100 rad/s: the band reaches one step past the jump, and the top edge is within two.)
     let step = 50.0;
     assert!(up.amplitude_after_m * 3.0 < up.amplitude_before_m, "{up:?}");
     assert!(down.amplitude_after_m > 2.0 * down.amplitude_before_m, "{down:?}");
     assert_eq!(up.speed_after_rad_s - up.speed_before_rad_s, step);
     assert_eq!(down.speed_before_rad_s - down.speed_after_rad_s, step);
     assert!(
-        (up.speed_before_rad_s - hi).abs() <= step && (down.speed_after_rad_s - lo).abs() <= step,
+        (up.speed_before_rad_s - hi).abs() <= 2.0 * step && (down.speed_after_rad_s - lo).abs() <= step,
         "{up:?} {down:?}"
     );
     // The band spans the disagreement of the two curves: every speed where their steady

@@ -153,12 +153,12 @@ fn the_issue_torus_is_a_torus_and_chaos_is_chaotic() {
     // Cubic, 700 rad/s, m = 500 kg, c = 5000 N·s/m, e = 20 µm, 2δ0 = 20 µm: a smooth stable
     // torus whose section wiggles with the ball-pass phase, once mislabelled by a section-only rule.
     let (raw, motion) = run_point(ContactLaw::PAPER_CUBIC, 700.0, 20.0);
-    assert!(raw.settled, "settles (after {} revolutions)", raw.settle_revs);
+    assert!(raw.settled(), "settles (after {} revolutions)", raw.settle_revs);
     let (l1, se) = raw.lyapunov.as_ref().unwrap().largest().unwrap();
     assert!(l1 < -se, "regular: λ1 = {l1} ± {se}");
     assert_eq!(motion, Motion::Torus);
     let (raw, motion) = run_point(ContactLaw::PAPER_HERTZ, 1000.0, 40.0);
     assert_eq!(motion, Motion::Chaotic, "{:?}", raw.lyapunov);
-    assert!(!raw.settled, "a chaotic point has no settled state");
+    assert!(!raw.settled(), "a chaotic point has no settled state");
     assert_eq!(LyapunovMode::Largest.vectors(), 1);
 }

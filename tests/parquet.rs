@@ -82,11 +82,12 @@ fn parquet_tables_hold_the_csv_values_typed_with_units_dictionaries_zstd_and_fix
         for (i, f) in schema.fields().iter().enumerate() {
             let name = f.name().as_str();
             let want = match name {
-                "law" | "direction" | "motion" | "status" | "backend" | "coord" => {
+                "law" | "direction" | "motion" | "verdict" | "verdict_reason" | "status" | "backend" | "coord" => {
                     DataType::Dictionary(Box::new(DataType::Int32), Box::new(DataType::Utf8))
                 }
                 "settled" | "validity_exceeded" => DataType::Boolean,
-                "point_id" | "steps_per_rev" | "subharmonic_order" | "settle_revs" | "rev" => DataType::Int64,
+                "point_id" | "steps_per_rev" | "subharmonic_order" | "settle_revs" | "revs_integrated"
+                | "lyap_window_revs" | "rev" => DataType::Int64,
                 _ => DataType::Float64,
             };
             assert_eq!(f.data_type(), &want, "{parquet} {name}");
@@ -97,7 +98,7 @@ fn parquet_tables_hold_the_csv_values_typed_with_units_dictionaries_zstd_and_fix
                 "damping_n_s_per_m" => Some("N*s/m"),
                 "max_contact_pressure_mpa" => Some("MPa"),
                 "vx_mm_s" | "vy_mm_s" => Some("mm/s"),
-                "settle_revs" | "rev" => Some("rev"),
+                "settle_revs" | "revs_integrated" | "lyap_window_revs" | "rev" => Some("rev"),
                 n if n.starts_with("lyap") => Some("1/s"),
                 n if n.ends_with("_um") => Some("um"),
                 _ => None,

@@ -17,6 +17,7 @@ const SCHEDULE: Schedule = Schedule {
     window_revs: 40,
     settle_tol: None,
     record_revs: 40,
+    max_lyapunov_revs: 40,
     record_samples_per_rev: 32,
     lyapunov: LyapunovMode::Largest,
 };

@@ -68,6 +68,7 @@ fn defaults_fill_what_is_left_out() {
     let i = &s.integration;
     assert_eq!((i.transient_revs, i.settle_revs, i.max_transient_revs, i.settle_window_revs), (64, 32, 4096, 32));
     assert_eq!((i.settle_tol, i.settle, i.lyapunov), (1e-3, SettleMode::Detect, LyapunovMode::Largest));
+    assert_eq!(i.max_lyapunov_revs, 1024);
     assert_eq!(parse(&s.to_toml(), "rt.toml").unwrap(), s);
     let long = parse("[axes]\nspeed_rad_s = 300\n[integration]\nrecord_revs = 1000\n", "long.toml").unwrap();
     assert_eq!(long.integration.settle_window_revs, 25, "the largest divisor of 1000 in 16..=32");
@@ -140,6 +141,11 @@ fn every_validation_rule_has_a_failing_example() {
         "record_revs = 32",
         "record_revs = 32\nmax_transient_revs = 10",
         &["integration.max_transient_revs", "10", "from 50"],
+    );
+    rejects(
+        "record_revs = 32",
+        "record_revs = 32\nmax_lyapunov_revs = 16",
+        &["integration.max_lyapunov_revs", "16", "from 32"],
     );
     rejects("poincare = false", "poincare = 1", &["output.poincare", "true or false"]);
     rejects(r#"dir = "out/t""#, r#"dir = """#, &["output.dir", "non-empty"]);

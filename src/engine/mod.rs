@@ -1,6 +1,7 @@
 //! The sweep engine: plans lanes of rotor instances from a spec, hands them to a backend
 //! (CPU or GPU) and turns what comes back into steady-state observables per point.
 
+pub mod check;
 pub mod cpu;
 pub mod gpu;
 pub mod select;
@@ -17,6 +18,7 @@ use crate::model::System;
 use crate::observe::{Extremes, LabelRule, Motion, SpectrumAnalyzer, SteadyState};
 use crate::spec::{Direction, Mode, Point, Spec, Spectra, Start};
 use rayon::prelude::*;
+pub use settle::SettleEnd;
 
 /// One point of a lane, ready to integrate.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -51,6 +53,9 @@ pub struct Schedule {
     pub settle_tol: Option<f64>,
     /// Revolutions recorded.
     pub record_revs: u32,
+    /// Most revolutions the λ1 estimate spans: the record, extended window by window while λ1
+    /// is unresolved (detected settling with λ1 only; else the record alone).
+    pub max_lyapunov_revs: u32,
     /// Samples per revolution kept in the decimated record.
     pub record_samples_per_rev: u32,
     /// Lyapunov exponents computed.
@@ -67,8 +72,23 @@ impl Schedule {
             window_revs: crate::spec::default_window_revs(record_revs),
             settle_tol: Some(crate::spec::DEFAULT_SETTLE_TOL),
             record_revs,
+            max_lyapunov_revs: record_revs.max(crate::spec::DEFAULT_MAX_LYAPUNOV_REVS),
             record_samples_per_rev,
             lyapunov: LyapunovMode::Largest,
+        }
+    }
+
+    /// Windows of the record.
+    pub fn record_windows(&self) -> u32 {
+        (self.record_revs / self.window_revs.max(1)).max(1)
+    }
+
+    /// Most windows the λ1 estimate spans: the record, or the extension's cap when it applies
+    /// (detected settling with λ1).
+    pub fn max_lyapunov_windows(&self) -> u32 {
+        match (self.settle_tol, self.lyapunov.vectors()) {
+            (Some(_), 1..) => (self.max_lyapunov_revs / self.window_revs.max(1)).max(self.record_windows()),
+            _ => self.record_windows(),
         }
     }
 
@@ -106,13 +126,18 @@ pub struct Raw {
     pub backend: String,
     /// Revolutions integrated at the point before its record began.
     pub settle_revs: u32,
-    /// Whether the settle test passed (else the record may still drift).
-    pub settled: bool,
-    /// Lyapunov exponents over the record.
+    /// How the settling ended (settled, or why not).
+    pub settle_end: SettleEnd,
+    /// Lyapunov exponents over the record and its extension (`log_growth`).
     pub lyapunov: Option<Estimate>,
 }
 
 impl Raw {
+    /// Whether the settle test passed (else the record may still drift).
+    pub fn settled(&self) -> bool {
+        self.settle_end.settled()
+    }
+
     /// An empty window starting at revolution `first_rev`.
     pub fn window(first_rev: u64, backend: &str) -> Self {
         Raw { first_rev, backend: backend.into(), ..Raw::empty_record() }
@@ -133,7 +158,7 @@ impl Raw {
             failure: None,
             backend: String::new(),
             settle_revs: 0,
-            settled: false,
+            settle_end: SettleEnd::Fixed,
             lyapunov: None,
         }
     }
@@ -390,6 +415,7 @@ pub fn schedule(spec: &Spec) -> Schedule {
         window_revs: it.settle_window_revs,
         settle_tol: (it.settle == crate::spec::SettleMode::Detect).then_some(it.settle_tol),
         record_revs: it.record_revs,
+        max_lyapunov_revs: it.max_lyapunov_revs,
         record_samples_per_rev: it.record_samples_per_rev,
         lyapunov: it.lyapunov,
     }
@@ -411,8 +437,8 @@ pub fn lane_steps_checked(lane: &Lane, s: &Schedule) -> Option<(u64, u64)> {
         let min = min.div_ceil(w) * w;
         let max = if fixed { min } else { (s.max_transient_revs as u64 / w * w).max(min) };
         let n = j.steps_per_rev as u64;
-        let rec = s.record_revs as u64;
-        Some((lo.checked_add((min + rec).checked_mul(n)?)?, hi.checked_add((max + rec).checked_mul(n)?)?))
+        let (rec, most_rec) = (s.record_revs as u64, (s.max_lyapunov_windows() * s.window_revs.max(1)) as u64);
+        Some((lo.checked_add((min + rec).checked_mul(n)?)?, hi.checked_add((max + most_rec).checked_mul(n)?)?))
     })
 }
 
@@ -471,8 +497,10 @@ pub struct PointResult {
     pub backend: String,
     /// Revolutions integrated at the point before its record.
     pub settle_revs: u32,
-    /// Whether the steady state was detected.
-    pub settled: bool,
+    /// How the settling ended (the evidence of the verdict).
+    pub settle_end: SettleEnd,
+    /// Revolutions the λ1 estimate spans: the record and its extension (0 without λ1).
+    pub lyap_window_revs: u32,
     /// Lyapunov exponents over the record.
     pub lyapunov: Option<Estimate>,
     /// With `[initial]`: the attractor the point settled on (0-based per parameter set, by
@@ -486,6 +514,17 @@ impl PointResult {
     /// `ok`, `nan` or `diverged`.
     pub fn status(&self) -> &'static str {
         self.failure.map_or("ok", |f| f.status())
+    }
+
+    /// Whether the steady state was detected.
+    pub fn settled(&self) -> bool {
+        self.settle_end.settled()
+    }
+
+    /// Revolutions integrated at the point: its settling, and its record or the λ1 window,
+    /// whichever is longer.
+    pub fn revs_integrated(&self) -> u64 {
+        self.settle_revs as u64 + (self.strobe.len() as u64).max(self.lyap_window_revs as u64)
     }
 
     /// The motion label, `failed` for a failed point.
@@ -561,8 +600,12 @@ pub fn summarize(
                             (&raw.y, &raw.record_y),
                             &strobe,
                             raw.lyapunov.as_ref().and_then(Estimate::largest),
-                            // Fixed transients are assumed steady (the `settled` column still says false).
-                            raw.settled || s.settle_tol.is_none(),
+                            // Fixed transients are assumed steady, and so is a resolved contraction
+                            // (λ1 < −3σ) at the cap: its class is named, the `settled` column still
+                            // says false (docs/model.md §8).
+                            raw.settled()
+                                || s.settle_tol.is_none()
+                                || raw.lyapunov.as_ref().is_some_and(Estimate::contracting),
                             &rule,
                         )?)
                     }
@@ -608,7 +651,8 @@ pub fn summarize(
                     spectra,
                     backend: raw.backend,
                     settle_revs: raw.settle_revs,
-                    settled: raw.settled,
+                    settle_end: raw.settle_end,
+                    lyap_window_revs: (raw.log_growth.len() / s.lyapunov.vectors().max(1)) as u32,
                     lyapunov: raw.lyapunov,
                     attractor: None,
                     coexisting: None,

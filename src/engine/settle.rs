@@ -26,29 +26,40 @@
 //!   [`MAX_COARSE_FLOOR_REL`]. Otherwise `drift_k = residual_k`: a section that no forcing
 //!   phase describes (a third, slow frequency, intermittency) is not a floor, and such points
 //!   had passed the contraction argument while still changing by up to 30 %.
+//! - **Long λ1.** Once the latest half of the settling holds [`LONG_LYAP_MIN_WINDOWS`]
+//!   windows, λ1 over that half and its standard error (of block means) decide more: resolved
+//!   below zero (by [`RESOLVED_SIGMAS`] standard errors to start, by two to go on), the
+//!   attractor contracts, `q` comes from `mean + 2σ` and the floor test is waived (slow tori,
+//!   tori whose contact kinks keep the residual above its floor).
 //! - With `scale = max(x, y half peak-to-peak of the window, 1 nm)`, the point has settled
 //!   once past the minimum when, in two consecutive windows, `drift ≤ settle_tol · scale` and
 //!   the drift still to come, `drift · q/(1 − q)`, is within [`TO_COME_SHARE`] of that bound
-//!   (a λ1 close to 0⁻ means a slow approach; `q ≥ 1` never settles). Without λ1
-//!   (`lyapunov = "off"`) `q = 1`: the residual itself must be within the bound, which a rough
-//!   torus may never reach (it is then reported `unsettled`).
-//! - A point whose finite-time λ1 is positive in the last two windows after
-//!   [`CHAOS_STOP_REVS`] revolutions is chaotic: it has no settled state, stops settling and
-//!   is recorded with `settled = false`. So is a point whose drift bound has **stagnated**
-//!   after as many revolutions (its smallest over the last [`HISTORY_WINDOWS`] windows at
-//!   least [`STAGNANT_RATIO`] times the smallest over the ones before, no window passing):
-//!   waiting for the cap would not change the verdict. A point that reaches the cap is
-//!   recorded the same way (reported `unsettled` unless chaotic).
-//! - The record is the next `record_revs / window_revs` windows.
+//!   (a λ1 close to 0⁻ means a slow approach; `q ≥ 1` never settles); [`SettleEnd`] says
+//!   which bound it was.
+//! - Chaos must survive time: after [`CHAOS_STOP_REVS`] revolutions, a long λ1 above zero by
+//!   [`RESOLVED_SIGMAS`] standard errors, still positive over the latest quarter, stops the
+//!   settling. Without λ1 (`lyapunov = "off"`) `q = 1`, and a point whose drift bound has
+//!   **stagnated** after [`STAGNANT_STOP_REVS`] (its smallest over the last
+//!   [`HISTORY_WINDOWS`] windows at least [`STAGNANT_RATIO`] times the smallest over the ones
+//!   before, no window passing) stops: without λ1 more time cannot change the verdict. With
+//!   λ1 every other point integrates on to `max_transient_revs`.
+//! - The record is the next `record_revs / window_revs` windows; with detected settling and
+//!   λ1 the λ1 estimate goes on window by window while `|λ1| ≤ 3σ`, up to
+//!   `max_lyapunov_revs` (those windows carry only their log growths).
 
 use super::{Job, Raw, Schedule};
-use crate::lyapunov::estimate;
+use crate::lyapunov::{estimate, resolved, RESOLVED_SIGMAS};
 use crate::observe::Extremes;
 use std::collections::VecDeque;
 use std::f64::consts::TAU;
 
-/// Revolutions of settling after which a positive running λ1 ends the settling (module docs).
-pub const CHAOS_STOP_REVS: u32 = 256;
+/// Revolutions of settling before a resolved positive λ1 may end the settling as chaos
+/// (module docs): a chaotic transient that ends on a torus must have had this long to end.
+pub const CHAOS_STOP_REVS: u32 = 1024;
+
+/// Fewest settling windows in the latest half of a point's settling for the long λ1 to count
+/// (module docs).
+pub const LONG_LYAP_MIN_WINDOWS: usize = 8;
 
 /// Settling windows whose sections together form the denser reference curve (module docs).
 pub const HISTORY_WINDOWS: usize = 4;
@@ -67,6 +78,36 @@ pub const TO_COME_SHARE: f64 = 0.5;
 /// A drift bound falling by less than this factor over [`HISTORY_WINDOWS`] windows has
 /// stagnated (module docs).
 pub const STAGNANT_RATIO: f64 = 0.8;
+
+/// Revolutions after which a point without λ1 whose drift bound has stagnated stops settling
+/// (module docs).
+pub const STAGNANT_STOP_REVS: u32 = 256;
+
+/// How a point's settling ended (docs/model.md §8): the evidence its verdict rests on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SettleEnd {
+    /// Fixed transients: never judged.
+    Fixed,
+    /// Settled: the section residual itself within the bound in two consecutive windows.
+    Section,
+    /// Settled: the drift bound from contraction at λ1 within the bound.
+    Contraction,
+    /// Stopped: a long λ1 resolved above zero (chaos).
+    Chaos,
+    /// Stopped without λ1: the drift bound stagnated.
+    Stagnant,
+    /// Stopped at `max_transient_revs` with the verdict still open.
+    Cap,
+    /// The integration failed (NaN or divergence).
+    Failed,
+}
+
+impl SettleEnd {
+    /// Whether the steady state was detected.
+    pub fn settled(self) -> bool {
+        matches!(self, SettleEnd::Section | SettleEnd::Contraction)
+    }
+}
 
 /// Amplitude floor of the settle scale, m (module docs).
 pub const SCALE_FLOOR_M: f64 = 1e-9;
@@ -102,13 +143,23 @@ pub struct Settler {
     window_lyap: VecDeque<f64>,
     /// Bound on the drift of the section over the last window, m (module docs).
     drift: f64,
+    /// λ1 of every settling window after the first, oldest first, 1/s.
+    all_lyap: Vec<f64>,
     /// Drift bounds of the last `2 · HISTORY_WINDOWS` windows, newest first, m.
     drifts: VecDeque<f64>,
     /// Consecutive windows that passed the settle test.
     passes: u32,
+    /// Whether the last window's drift bound came from contraction rather than its residual.
+    contracted: bool,
+    /// Whether the long λ1 was resolved below zero at the last window (module docs).
+    contracting: bool,
     /// The record gathered so far (`Some` once settling is over), and windows still to record.
     record: Option<Raw>,
     record_left: u32,
+    /// Most windows the λ1 estimate may span (the record and its extension).
+    max_lyap_windows: u32,
+    /// Windows the λ1 estimate spans so far.
+    lyap_windows: u32,
 }
 
 impl Settler {
@@ -125,7 +176,9 @@ impl Settler {
                 Some(_) => (s.max_transient_revs / w).max(min_windows),
                 None => min_windows,
             },
-            record_windows: (s.record_revs / w).max(1),
+            record_windows: s.record_windows(),
+            max_lyap_windows: s.max_lyapunov_windows(),
+            lyap_windows: 0,
             settle_tol: s.settle_tol,
             vc_order: job.system.bearing.vc_order(),
             speed_rad_s: job.point.speed_rad_s,
@@ -135,8 +188,11 @@ impl Settler {
             history: VecDeque::new(),
             window_lyap: VecDeque::new(),
             drift: f64::INFINITY,
+            all_lyap: Vec::new(),
             drifts: VecDeque::new(),
             passes: 0,
+            contracted: false,
+            contracting: false,
             record: None,
             record_left: 0,
         }
@@ -147,24 +203,34 @@ impl Settler {
         self.window_revs
     }
 
-    /// Whether the next window belongs to the record (backends keep decimated samples only then).
+    /// Whether the next window belongs to the record (backends keep decimated samples only
+    /// then; the windows that only extend the λ1 estimate are not part of it).
     pub fn recording(&self) -> bool {
-        self.record.is_some() || self.max_windows == 0
+        (self.record.is_some() && self.record_left > 0) || self.max_windows == 0
+    }
+
+    /// The long λ1 (1/s) and its standard error: over the latest half of the settling (the
+    /// earlier half is the transient's), with the record's estimator (the mean, and the spread
+    /// of [`crate::lyapunov::BLOCKS`] block means: a torus's finite-time values telescope, so
+    /// blocks of many windows scatter far less than single windows); `None` before that half
+    /// holds [`LONG_LYAP_MIN_WINDOWS`] windows.
+    fn long_lyap(&self) -> Option<(f64, f64)> {
+        let l = &self.all_lyap;
+        let half = &l[l.len() / 2..];
+        (half.len() >= LONG_LYAP_MIN_WINDOWS).then(|| estimate(half, 1, 1.0)?.largest()).flatten()
     }
 
     /// A cautious contraction rate, 1/s: the larger of the last two windows' λ1 and the mean
     /// of the last [`HISTORY_WINDOWS`] plus two standard errors (a finite-time λ1 scatters by
     /// ~1/s over 64 revolutions, by far more near chaos).
     fn cautious_lyap1(&self) -> Option<f64> {
-        let l = &self.window_lyap;
+        let l: Vec<f64> = self.window_lyap.iter().copied().collect();
         let last_two = l.iter().take(2).copied().reduce(f64::max)?;
         if l.len() < 2 {
             return Some(last_two);
         }
-        let n = l.len() as f64;
-        let mean = l.iter().sum::<f64>() / n;
-        let var = l.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
-        Some(last_two.max(mean + 2.0 * (var / n).sqrt()))
+        let (mean, se) = mean_and_stderr(&l);
+        Some(last_two.max(mean + 2.0 * se))
     }
 
     /// Whether the drift bound has stopped falling: the smallest of the last
@@ -179,22 +245,30 @@ impl Settler {
     /// Takes the next window of the point.
     pub fn feed(&mut self, w: Raw) -> Fed {
         if let Some(rec) = &mut self.record {
-            merge(rec, w);
-            self.record_left -= 1;
-            if rec.failure.is_some() || self.record_left == 0 {
+            if self.record_left > 0 {
+                merge(rec, w);
+                self.record_left -= 1;
+            } else {
+                // A window that only extends the λ1 estimate (module docs).
+                rec.log_growth.extend_from_slice(&w.log_growth);
+                rec.final_state = w.final_state;
+                rec.failure = rec.failure.or(w.failure);
+            }
+            self.lyap_windows += 1;
+            if rec.failure.is_some() || (self.record_left == 0 && !self.extend_lyap()) {
                 return Fed::Done(Box::new(self.finish()));
             }
             return Fed::More;
         }
         if self.max_windows == 0 {
             // No settling allowed: this window is the record's first.
-            self.start_record(false);
+            self.start_record(if self.settle_tol.is_some() { SettleEnd::Cap } else { SettleEnd::Fixed });
             return self.feed(w);
         }
         if w.failure.is_some() {
             let mut raw = w;
             raw.settle_revs = self.windows * self.window_revs;
-            raw.settled = false;
+            raw.settle_end = SettleEnd::Failed;
             return Fed::Done(Box::new(raw));
         }
         self.windows += 1;
@@ -203,6 +277,7 @@ impl Settler {
             let lyap = growth / (self.window_revs as f64 * self.rev_s);
             self.window_lyap.push_front(lyap);
             self.window_lyap.truncate(HISTORY_WINDOWS);
+            self.all_lyap.push(lyap);
         }
         let mut done = None;
         if let Some((prev_rev, prev)) = self.history.back() {
@@ -210,7 +285,18 @@ impl Settler {
                 section_residual(sec, rev, &w.strobe, w.first_rev, self.vc_order, self.speed_rad_s)
             };
             let residual = against(*prev_rev, prev);
-            let lyap = self.cautious_lyap1();
+            // A long λ1 resolved below zero is a contracting attractor: its rate bounds the
+            // transient, and no third frequency or intermittency can hide in the residual.
+            // It must clear zero by RESOLVED_SIGMAS standard errors to start contracting, and
+            // by two to go on (q < 1), so that a bound near the threshold does not flicker.
+            let long = self.long_lyap();
+            let sigmas = if self.contracting { 2.0 } else { RESOLVED_SIGMAS };
+            let contracting = long.is_some_and(|(m, se)| m + sigmas * se < 0.0);
+            self.contracting = contracting;
+            let lyap = match long {
+                Some((m, se)) if contracting => Some(m + 2.0 * se),
+                _ => self.cautious_lyap1(),
+            };
             // The contraction per window; without λ1 nothing is known (q = 1).
             let q = lyap.map_or(1.0, |l| (l * self.window_revs as f64 * self.rev_s).exp());
             let scale = scale(&w.x, &w.y);
@@ -218,40 +304,50 @@ impl Settler {
             // small against the last windows together (a denser curve, so a lower floor), and
             // not too coarse against the last window. The denser residual is computed only
             // where it can change the bound.
-            let floor = residual <= MAX_COARSE_FLOOR_REL * scale && q * self.drift < residual && {
-                let dense = if self.history.len() > 1 {
-                    let all: Vec<[f64; 4]> = self.history.iter().flat_map(|(_, s)| s.iter().copied()).collect();
-                    against(self.history[0].0, &all)
-                } else {
-                    residual
-                };
-                dense <= MAX_FLOOR_REL * scale
-            };
+            let floor = q * self.drift < residual
+                && (contracting
+                    || residual <= MAX_COARSE_FLOOR_REL * scale && {
+                        let dense = if self.history.len() > 1 {
+                            let all: Vec<[f64; 4]> = self.history.iter().flat_map(|(_, s)| s.iter().copied()).collect();
+                            against(self.history[0].0, &all)
+                        } else {
+                            residual
+                        };
+                        dense <= MAX_FLOOR_REL * scale
+                    });
             self.drift = if floor { q * self.drift } else { residual };
+            self.contracted = floor;
             self.drifts.push_front(self.drift);
             self.drifts.truncate(2 * HISTORY_WINDOWS);
             if self.windows >= self.min_windows {
                 let to_come = if q < 1.0 { self.drift * q / (1.0 - q) } else { f64::INFINITY };
                 let bound = self.settle_tol.map_or(f64::NEG_INFINITY, |t| t * scale);
-                let late = self.windows * self.window_revs >= CHAOS_STOP_REVS;
-                let chaotic = late && self.window_lyap.len() >= 2 && self.window_lyap.iter().take(2).all(|&l| l > 0.0);
+                let revs = self.windows * self.window_revs;
+                // Chaos that survives time: a long λ1 resolved above zero after
+                // CHAOS_STOP_REVS, still positive over the latest quarter.
+                let chaotic = revs >= CHAOS_STOP_REVS
+                    && long.is_some_and(|(m, se)| m > RESOLVED_SIGMAS * se)
+                    && mean_and_stderr(&self.all_lyap[3 * self.all_lyap.len() / 4..]).0 > 0.0;
                 if self.drift <= bound && (to_come <= TO_COME_SHARE * bound || lyap.is_none()) {
                     self.passes += 1;
                 } else {
                     self.passes = 0;
                 }
                 if self.passes >= 2 {
-                    done = Some(true);
-                } else if chaotic || (late && self.passes == 0 && self.stagnant()) {
-                    done = Some(false);
+                    done = Some(if self.contracted { SettleEnd::Contraction } else { SettleEnd::Section });
+                } else if chaotic {
+                    done = Some(SettleEnd::Chaos);
+                } else if self.tangents == 0 && revs >= STAGNANT_STOP_REVS && self.passes == 0 && self.stagnant() {
+                    // Without λ1 nothing more time can teach: the drift bound is the residual.
+                    done = Some(SettleEnd::Stagnant);
                 }
             }
         }
         if done.is_none() && self.windows >= self.max_windows {
-            done = Some(false);
+            done = Some(SettleEnd::Cap);
         }
         match done {
-            Some(settled) => self.start_record(settled),
+            Some(end) => self.start_record(end),
             None => {
                 self.history.push_back((w.first_rev, w.strobe));
                 if self.history.len() > HISTORY_WINDOWS {
@@ -262,10 +358,23 @@ impl Settler {
         Fed::More
     }
 
-    fn start_record(&mut self, settled: bool) {
+    /// Whether the λ1 estimate over the record so far is unresolved (`|λ1| ≤ 3σ`) and may
+    /// span another window.
+    fn extend_lyap(&self) -> bool {
+        let Some(rec) = &self.record else { return false };
+        self.lyap_windows < self.max_lyap_windows
+            && estimate(&rec.log_growth, self.tangents, self.rev_s)
+                .and_then(|e| e.largest())
+                .is_some_and(|(l, se)| !resolved(l, se))
+    }
+
+    fn start_record(&mut self, end: SettleEnd) {
         let mut rec = Raw::empty_record();
         rec.settle_revs = self.windows * self.window_revs;
-        rec.settled = settled;
+        rec.settle_end = match (end, self.settle_tol) {
+            (SettleEnd::Cap, None) => SettleEnd::Fixed,
+            (end, _) => end,
+        };
         self.record = Some(rec);
         self.record_left = self.record_windows;
         self.history.clear();
@@ -278,6 +387,17 @@ impl Settler {
         }
         rec
     }
+}
+
+/// The mean of `v` and its standard error (`sd/√n`; 0 for fewer than two values).
+fn mean_and_stderr(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    if v.len() < 2 {
+        return (mean, 0.0);
+    }
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, (var / n).sqrt())
 }
 
 /// `max(x, y half peak-to-peak, SCALE_FLOOR_M)`, m.

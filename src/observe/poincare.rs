@@ -267,7 +267,7 @@ impl Default for LabelRule {
             curve_phase_misfit: 0.05,
             curve_min_island_points: 24,
             island_rel_spread: 0.3,
-            chaos_sigmas: 3.0,
+            chaos_sigmas: crate::lyapunov::RESOLVED_SIGMAS,
             regular_sigmas: 1.0,
             sub_max_order: 2.0,
             sub_min_rel_peak: 0.05,
