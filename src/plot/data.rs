@@ -72,6 +72,9 @@ pub(crate) struct PointRow {
     pub initial_state: Option<String>,
     /// The `settled` column (steady state detected); `None` without it or when empty.
     pub settled: Option<bool>,
+    /// The `verdict` column and its reason (`None` without them, as in older files, or when
+    /// empty; the report then flags by `status` and `settled`).
+    pub verdict: Option<(crate::verdict::Verdict, String)>,
 }
 
 impl PointRow {
@@ -171,6 +174,7 @@ pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
     let c_l1_err = t.opt_col(col::LYAP1_STDERR_PER_S);
     let c_initial = t.opt_col(col::INITIAL_STATE);
     let c_settled = t.opt_col(col::SETTLED);
+    let c_verdict = t.opt_col(col::VERDICT).zip(t.opt_col(col::VERDICT_REASON));
     let mut out = Vec::with_capacity(t.rows.len());
     for (line, rec) in &t.rows {
         let line = *line;
@@ -193,6 +197,21 @@ pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
             _ => Ok(None),
         };
         let (lyap1, lyap1_stderr) = (opt(c_l1)?, opt(c_l1_err)?);
+        let verdict = match c_verdict {
+            Some((cv, _)) if t.str(rec, cv).is_empty() => None,
+            Some((cv, cr)) => {
+                let v = t.str(rec, cv);
+                let v = v.parse().map_err(|()| PlotError::BadValue {
+                    file: t.file.clone(),
+                    line,
+                    column: col::VERDICT.into(),
+                    value: crate::error::elide(v, crate::error::MAX_VALUE_CHARS),
+                    expected: "regular, chaotic, uncertified or failed",
+                })?;
+                Some((v, t.str(rec, cr).to_string()))
+            }
+            None => None,
+        };
         out.push(PointRow {
             point_id: t.nonempty(line, rec, c_id)?,
             law: t.file_word(line, rec, c_law)?,
@@ -211,6 +230,7 @@ pub(crate) fn load_points(path: &Path) -> Result<Vec<PointRow>, PlotError> {
                 Some("false") => Some(false),
                 _ => None,
             },
+            verdict,
         });
     }
     Ok(out)

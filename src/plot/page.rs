@@ -1,7 +1,7 @@
 //! `report.html`: one self-contained page per run directory — run summary, the manifest's
-//! key facts, the table of flagged points (failed, unsettled, validity exceeded), every
-//! figure of `figures/` with a one-line caption, and the jumps / Table 2 tables when the run
-//! has them. Figures are linked beside it (relative paths), nothing is fetched from outside.
+//! key facts, the verdicts per motion class, every figure of `figures/` with a one-line
+//! caption, the jumps / Table 2 tables when the run has them, and last the flagged points
+//! (uncertified, failed, still drifting, validity exceeded) grouped by reason. Figures are linked beside it (relative paths), nothing is fetched from outside.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -13,8 +13,9 @@ use super::style::{fmt_num, Drawn};
 use super::PlotError;
 use crate::format::{FIGURES_DIR, JUMPS_CSV, MANIFEST_JSON, POINTS_CSV, REPORT_HTML, STREAMED_TABLES, TABLE2_CSV};
 use crate::output::{replace_atomically, Temporary};
+use crate::verdict::Verdict;
 
-/// Most flagged points listed (the rest are counted).
+/// Most flagged points listed per reason (the rest are counted).
 pub const MAX_FLAGGED_ROWS: usize = 200;
 /// Most rows of a table (jumps, Table 2) shown on the page.
 pub const MAX_TABLE_ROWS: usize = 500;
@@ -93,7 +94,15 @@ pub fn report_html(dir: &Path, drawn: &Drawn) -> Result<String, PlotError> {
         let _ = writeln!(h, "<p>{}</p>", esc(d));
     }
     let figures = figure_list(dir, drawn)?;
-    let mut sections = vec![("summary", "Summary"), ("flagged", "Flagged points")];
+    let points_csv = dir.join(POINTS_CSV);
+    let points = if table_file(&points_csv).is_some() { load_points(&points_csv)? } else { Vec::new() };
+    let has_verdicts = !points.is_empty() && points.iter().all(|r| r.verdict.is_some());
+    // The answer first: the verdicts and the figures, then the tables, the flagged points last.
+    let mut sections = vec![("summary", "Summary")];
+    if has_verdicts {
+        sections.push(("verdicts", "Verdicts"));
+    }
+    sections.push(("figures", "Figures"));
     let jumps = dir.join(JUMPS_CSV);
     let table2 = dir.join(TABLE2_CSV);
     if jumps.is_file() {
@@ -102,7 +111,7 @@ pub fn report_html(dir: &Path, drawn: &Drawn) -> Result<String, PlotError> {
     if table2.is_file() {
         sections.push(("table2", "Table 2"));
     }
-    sections.push(("figures", "Figures"));
+    sections.push(("flagged", "Flagged points"));
     h.push_str("<nav><ul>\n");
     for (id, title) in &sections {
         let _ = writeln!(h, "<li><a href=\"#{id}\">{title}</a></li>");
@@ -114,8 +123,6 @@ pub fn report_html(dir: &Path, drawn: &Drawn) -> Result<String, PlotError> {
     let mut row = |k: &str, v: String| {
         let _ = writeln!(h, "<tr><th>{}</th><td>{}</td></tr>", esc(k), esc(&v));
     };
-    let points_csv = dir.join(POINTS_CSV);
-    let points = if table_file(&points_csv).is_some() { load_points(&points_csv)? } else { Vec::new() };
     if let Some(m) = &manifest {
         let s = |v: &serde_json::Value| match v {
             serde_json::Value::String(s) => s.clone(),
@@ -187,63 +194,8 @@ pub fn report_html(dir: &Path, drawn: &Drawn) -> Result<String, PlotError> {
         h.push_str("</ul>\n");
     }
 
-    // Flagged points.
-    h.push_str("<h2 id=\"flagged\">Flagged points</h2>\n");
-    let flagged: Vec<(&super::data::PointRow, Vec<&str>)> = points
-        .iter()
-        .filter_map(|r| {
-            let mut why = Vec::new();
-            if !r.ok {
-                why.push("failed (nan/diverged)");
-            }
-            if r.ok && (r.motion == "unsettled" || r.settled == Some(false)) {
-                why.push("unsettled (steady state not detected)");
-            }
-            if r.validity_exceeded {
-                why.push("invalid contact (validity range exceeded)");
-            }
-            (!why.is_empty()).then_some((r, why))
-        })
-        .collect();
-    if flagged.is_empty() {
-        h.push_str("<p>None: every point ran, settled and stayed within its law's validity range.</p>\n");
-    } else {
-        let _ = writeln!(h, "<p class=\"flag\">{} of {} rows flagged.</p>", flagged.len(), points.len());
-        h.push_str("<table>\n<tr><th>point_id</th><th>law</th><th>direction</th>");
-        for a in AXES.iter() {
-            let _ = write!(h, "<th>{}</th>", esc(a.column));
-        }
-        h.push_str("<th>motion</th><th>flag</th></tr>\n");
-        for (r, why) in flagged.iter().take(MAX_FLAGGED_ROWS) {
-            let _ = write!(
-                h,
-                "<tr><td>{}</td><td>{}</td><td>{}</td>",
-                esc(&r.point_id),
-                esc(&law_name(&r.law)),
-                esc(direction_words(&r.direction))
-            );
-            for v in r.p {
-                let _ = write!(h, "<td>{}</td>", fmt_num(v));
-            }
-            let _ = writeln!(h, "<td>{}</td><td>{}</td></tr>", esc(&r.motion), esc(&why.join("; ")));
-        }
-        h.push_str("</table>\n");
-        if flagged.len() > MAX_FLAGGED_ROWS {
-            let _ = writeln!(h, "<p>… and {} more (see {POINTS_CSV}).</p>", flagged.len() - MAX_FLAGGED_ROWS);
-        }
-    }
-
-    for (path, id, title) in [(&jumps, "jumps", "Jumps"), (&table2, "table2", "Table 2")] {
-        if path.is_file() {
-            let file = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-            let _ = writeln!(
-                h,
-                "<h2 id=\"{id}\">{title}</h2>\n<p>From <a href=\"{}\">{}</a>.</p>",
-                href(&file),
-                esc(&file)
-            );
-            csv_table(&mut h, path)?;
-        }
+    if has_verdicts {
+        verdict_section(&mut h, &points);
     }
 
     // Figures.
@@ -276,6 +228,21 @@ pub fn report_html(dir: &Path, drawn: &Drawn) -> Result<String, PlotError> {
         }
         h.push_str("</figcaption>\n</figure>\n");
     }
+
+    for (path, id, title) in [(&jumps, "jumps", "Jumps"), (&table2, "table2", "Table 2")] {
+        if path.is_file() {
+            let file = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let _ = writeln!(
+                h,
+                "<h2 id=\"{id}\">{title}</h2>\n<p>From <a href=\"{}\">{}</a>.</p>",
+                href(&file),
+                esc(&file)
+            );
+            csv_table(&mut h, path)?;
+        }
+    }
+
+    flagged_section(&mut h, &points);
     h.push_str("</body>\n</html>\n");
     Ok(h)
 }
@@ -348,4 +315,119 @@ fn csv_table(h: &mut String, path: &Path) -> Result<(), PlotError> {
         let _ = writeln!(h, "<p>… and {} more rows.</p>", t.rows.len() - MAX_TABLE_ROWS);
     }
     Ok(())
+}
+
+/// The verdict summary: rows per verdict and motion class (docs/model.md §8).
+fn verdict_section(h: &mut String, points: &[super::data::PointRow]) {
+    let mut counts: BTreeMap<(Verdict, &str), usize> = BTreeMap::new();
+    let mut classes: Vec<&str> = Vec::new();
+    for r in points {
+        let Some((v, _)) = &r.verdict else { continue };
+        let class = if r.ok { r.motion.as_str() } else { "failed" };
+        *counts.entry((*v, class)).or_default() += 1;
+        if !classes.contains(&class) {
+            classes.push(class);
+        }
+    }
+    classes.sort_by_key(|c| super::style::motion_rank(c));
+    let _ = writeln!(
+        h,
+        "<h2 id=\"verdicts\">Verdicts</h2>\n<p>What the run concludes at each point: <em>regular</em> (settled, with \
+         its motion class, or λ1 &lt; 0 resolved), <em>chaotic</em> (λ1 &gt; 0 resolved), <em>uncertified</em> \
+         (the reason is in the flagged points) or <em>failed</em>; rows by verdict and motion class.</p>\n<table>"
+    );
+    h.push_str("<tr><th>verdict</th>");
+    for c in &classes {
+        let _ = write!(h, "<th>{}</th>", esc(c));
+    }
+    h.push_str("<th>all</th></tr>\n");
+    for v in Verdict::ALL {
+        let total: usize = classes.iter().map(|c| counts.get(&(v, *c)).copied().unwrap_or(0)).sum();
+        if total == 0 {
+            continue;
+        }
+        let _ = write!(h, "<tr><th>{v}</th>");
+        for c in &classes {
+            match counts.get(&(v, *c)) {
+                Some(n) => {
+                    let _ = write!(h, "<td>{n}</td>");
+                }
+                None => h.push_str("<td></td>"),
+            }
+        }
+        let _ = writeln!(h, "<td>{total} ({:.1} %)</td></tr>", 100.0 * total as f64 / points.len() as f64);
+    }
+    h.push_str("</table>\n");
+}
+
+/// The points that need a second look, one table per reason (at most [`MAX_FLAGGED_ROWS`]
+/// rows each): without a verdict column (older files) by status and `settled`.
+fn flagged_section(h: &mut String, points: &[super::data::PointRow]) {
+    h.push_str("<h2 id=\"flagged\">Flagged points</h2>\n");
+    let mut groups: BTreeMap<(u8, String), Vec<&super::data::PointRow>> = BTreeMap::new();
+    for r in points {
+        let mut add = |rank: u8, why: String| groups.entry((rank, why)).or_default().push(r);
+        match &r.verdict {
+            Some((v, reason)) if crate::verdict::needs_attention(*v, reason) => {
+                let text = crate::verdict::describe(reason).unwrap_or("");
+                let rank = match v {
+                    Verdict::Uncertified => 0,
+                    Verdict::Regular | Verdict::Chaotic => 1,
+                    Verdict::Failed => 2,
+                };
+                add(rank, format!("{v}: {reason} — {text}"));
+            }
+            Some(_) => {}
+            None if !r.ok => add(0, "failed (nan/diverged)".into()),
+            None if r.motion == "unsettled" || r.settled == Some(false) => {
+                add(1, "unsettled (steady state not detected)".into())
+            }
+            None => {}
+        }
+        if r.validity_exceeded {
+            add(u8::MAX, "invalid contact (validity range exceeded)".into());
+        }
+    }
+    if groups.is_empty() {
+        h.push_str("<p>None: every point has a verdict, settled and stayed within its law's validity range.</p>\n");
+        return;
+    }
+    let flagged: std::collections::BTreeSet<&str> = groups.values().flatten().map(|r| r.point_id.as_str()).collect();
+    let _ = writeln!(
+        h,
+        "<p class=\"flag\">{} of {} rows flagged, by reason (a row may have more than one).</p>",
+        flagged.len(),
+        points.len()
+    );
+    for ((_, why), rows) in &groups {
+        let _ = writeln!(h, "<h3>{} ({} rows)</h3>", esc(why), rows.len());
+        h.push_str("<table>\n<tr><th>point_id</th><th>law</th><th>direction</th>");
+        for a in AXES.iter() {
+            let _ = write!(h, "<th>{}</th>", esc(a.column));
+        }
+        h.push_str("<th>motion</th><th>λ1 [1/s]</th></tr>\n");
+        for r in rows.iter().take(MAX_FLAGGED_ROWS) {
+            let _ = write!(
+                h,
+                "<tr><td>{}</td><td>{}</td><td>{}</td>",
+                esc(&r.point_id),
+                esc(&law_name(&r.law)),
+                esc(direction_words(&r.direction))
+            );
+            for v in r.p {
+                let _ = write!(h, "<td>{}</td>", fmt_num(v));
+            }
+            let lyap = match (r.lyap1, r.lyap1_stderr) {
+                (Some(l), Some(e)) => format!("{} ± {}", fmt_num(l), fmt_num(e)),
+                (Some(l), None) => fmt_num(l),
+                _ => String::new(),
+            };
+            let motion = if r.ok { r.motion.as_str() } else { "failed" };
+            let _ = writeln!(h, "<td>{}</td><td>{}</td></tr>", esc(motion), esc(&lyap));
+        }
+        h.push_str("</table>\n");
+        if rows.len() > MAX_FLAGGED_ROWS {
+            let _ = writeln!(h, "<p>… and {} more (see {POINTS_CSV}).</p>", rows.len() - MAX_FLAGGED_ROWS);
+        }
+    }
 }

@@ -137,6 +137,12 @@ fn write_points_as(dir: &Path, layout: Layout) {
                             let off = layout == Layout::LyapOff || !ok || (law == "cubic" && w == 500.0 && cl == 20.0);
                             let f = |v: f64| if ok { v.to_string() } else { String::new() };
                             let sub = motion.parse::<crate::observe::Motion>().ok().and_then(|m| m.subharmonic_order());
+                            let verdict = match (ok, motion) {
+                                (false, _) => ("failed", status),
+                                (_, "chaotic") => ("chaotic", "lyapunov_positive"),
+                                (_, "unsettled") => ("uncertified", "lyapunov_unresolved"),
+                                _ => ("regular", "section"),
+                            };
                             let line = points_line(&[
                                 ("point_id", id.to_string()),
                                 ("law", law.into()),
@@ -150,6 +156,8 @@ fn write_points_as(dir: &Path, layout: Layout) {
                                 ("status", status.into()),
                                 ("motion", if ok { motion.into() } else { "failed".into() }),
                                 ("subharmonic_order", sub.map_or(String::new(), |k| k.to_string())),
+                                ("verdict", verdict.0.into()),
+                                ("verdict_reason", verdict.1.into()),
                                 ("settled", (motion != "unsettled" && motion != "chaotic").to_string()),
                                 ("settle_revs", "256".into()),
                                 ("lyap1_per_s", if off { String::new() } else { l1.to_string() }),
@@ -1143,15 +1151,34 @@ fn report_page_shows_every_figure_and_its_links_resolve() {
     let body: String = html.root_element().text().collect();
     assert!(body.contains("a <test> run") && body.contains("a note"), "manifest facts");
     assert!(text.contains("a &lt;test&gt; run"));
-    let flagged: Vec<_> = html.select(&sel("#flagged ~ table")).next().unwrap().select(&sel("tr")).collect();
-    // The fixture: 2 failed rows (cubic 1200/80 × 2 eccentricities × 2 directions = 4, Hertz
-    // 100/10 run-down × 2 eccentricities = 2), and its validity flags.
-    let failed = flagged.iter().filter(|r| r.text().any(|t| t.contains("failed"))).count();
-    assert_eq!(failed, 6, "failed rows");
-    // Unsettled: `settled` false (chaotic and unsettled at 1100–1200 rad/s, 80 µm: 2 speeds ×
-    // 2 eccentricities × 2 laws × 2 directions, less the 4 failed cubic rows).
-    let unsettled = flagged.iter().filter(|r| r.text().any(|t| t.contains("unsettled"))).count();
-    assert_eq!(unsettled, 12, "unsettled rows");
+    // The answer first: the verdicts and the figures come before the flagged points.
+    let at = |id: &str| text.find(&format!("id=\"{id}\"")).unwrap_or_else(|| panic!("no #{id}"));
+    assert!(at("summary") < at("verdicts") && at("verdicts") < at("figures") && at("figures") < at("flagged"));
+    // Rows per verdict (the fixture: 384 rows; 6 failed: cubic 1200/80 × 2 eccentricities × 2
+    // directions, Hertz 100/10 run-down × 2 eccentricities; chaotic run-up and uncertified
+    // run-down at 1100–1200 rad/s, 80 µm, 8 each less the 2 failed cubic ones).
+    let verdict_rows: Vec<Vec<String>> = html
+        .select(&sel("#verdicts ~ table"))
+        .next()
+        .unwrap()
+        .select(&sel("tr"))
+        .map(|r| r.select(&sel("th, td")).map(|c| c.text().collect::<String>()).collect())
+        .collect();
+    let total = |v: &str| {
+        let row = verdict_rows.iter().find(|r| r[0] == v).unwrap_or_else(|| panic!("no {v} row: {verdict_rows:?}"));
+        row.last().unwrap().split(' ').next().unwrap().parse::<usize>().unwrap()
+    };
+    assert_eq!((total("regular"), total("chaotic"), total("uncertified"), total("failed")), (366, 6, 6, 6));
+    // Flagged points, one table per reason after the heading.
+    let groups: Vec<String> = html.select(&sel("#flagged ~ h3")).map(|h| h.text().collect::<String>()).collect();
+    let group_rows = |what: &str| {
+        let i = groups.iter().position(|g| g.starts_with(what)).unwrap_or_else(|| panic!("no {what}: {groups:?}"));
+        html.select(&sel("#flagged ~ table")).nth(i).unwrap().select(&sel("tr")).count() - 1
+    };
+    assert_eq!(group_rows("failed: nan"), 2, "{groups:?}");
+    assert_eq!(group_rows("failed: diverged"), 4);
+    assert_eq!(group_rows("uncertified: lyapunov_unresolved"), 6);
+    assert!(groups.iter().all(|g| !g.starts_with("chaotic")), "chaos is an answer, not a flag: {groups:?}");
     assert!(html.select(&sel("#jumps")).next().is_some(), "jumps section");
     let jump_rows = html.select(&sel("#jumps ~ table")).next().unwrap().select(&sel("tr")).count();
     assert_eq!(jump_rows, 2, "header and one jump");
