@@ -29,7 +29,7 @@ use rayon::prelude::*;
 use std::time::Instant;
 use sweep_gpu::engine::check::{four_times_change, lyapunov_after};
 use sweep_gpu::engine::simd::CpuSimdBackend;
-use sweep_gpu::engine::{self, Backend, Job};
+use sweep_gpu::engine::{self, Backend, Job, SettleEnd};
 use sweep_gpu::lyapunov::Estimate;
 
 /// Revolutions λ1 is averaged over after the 4× transient of a chaotic verdict.
@@ -150,11 +150,12 @@ fn main() {
         settled.len(),
         detected_revs as f64 / points.len() as f64
     );
-    // 4× test of the chaotic verdicts: λ1 over CHAOS_CHECK_REVS after a transient 4× as long
-    // as the detection's; a resolved λ1 < 0 there was a chaotic transient.
+    // 4× test of the chaotic verdicts (the settling stopped for chaos, λ1 > 3σ over the
+    // record: docs/model.md §8): λ1 over CHAOS_CHECK_REVS after a transient 4× as long as the
+    // detection's; a resolved λ1 < 0 there was a chaotic transient.
     let chaotic: Vec<&(&Job, &engine::Raw)> = points
         .iter()
-        .filter(|(_, r)| !r.settled() && r.failure.is_none() && r.lyapunov.as_ref().is_some_and(Estimate::expanding))
+        .filter(|(_, r)| r.settle_end == SettleEnd::Chaos && r.lyapunov.as_ref().is_some_and(Estimate::expanding))
         .collect();
     let later: Vec<Option<Estimate>> =
         chaotic.par_iter().map(|(job, raw)| lyapunov_after(job, 4 * raw.settle_revs, CHAOS_CHECK_REVS)).collect();

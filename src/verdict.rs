@@ -4,8 +4,10 @@
 //!
 //! The rule, first match wins:
 //! 1. the integration failed: **failed** (`nan`, `diverged`);
-//! 2. `λ1 > 3σ`: **chaotic** (`lyapunov_positive`), unless the section settled, which
-//!    contradicts it: **uncertified** (`settled_lyapunov_positive`);
+//! 2. `λ1 > 3σ`: **chaotic** (`lyapunov_positive`) where the settling stopped for chaos
+//!    that survived time (or was fixed); **uncertified** where the section settled, which
+//!    contradicts it (`settled_lyapunov_positive`), or where the settling never stayed
+//!    chaotic (`chaos_not_sustained`: a long chaotic transient or intermittency);
 //! 3. settled, with a motion class: **regular**, by the section residual (`section`) or by
 //!    the drift bound from contraction at λ1 (`contraction`);
 //! 4. `λ1 < −3σ` over the record (a contracting attractor): **regular**, either settled with
@@ -61,7 +63,12 @@ pub const REASONS: &[(&str, Verdict, &str)] = &[
         Verdict::Regular,
         "λ1 < 0 resolved, the section not settled (at max_transient_revs, or fixed transients): amplitudes may still drift",
     ),
-    ("lyapunov_positive", Verdict::Chaotic, "λ1 > 3σ (with detected settling: after at least 1024 revolutions)"),
+    ("lyapunov_positive", Verdict::Chaotic, "λ1 > 3σ, and with detected settling chaotic for 1024 revolutions"),
+    (
+        "chaos_not_sustained",
+        Verdict::Uncertified,
+        "λ1 > 3σ over the record, but the settling never stayed chaotic: a long transient or intermittency",
+    ),
     ("settled_lyapunov_positive", Verdict::Uncertified, "the section settled but λ1 > 3σ: the evidence disagrees"),
     ("lyapunov_unresolved", Verdict::Uncertified, "|λ1| ≤ 3σ: marginal, intermittent or a third frequency"),
     ("lyapunov_off", Verdict::Uncertified, "no λ1 and no settled class (lyapunov = \"off\")"),
@@ -106,7 +113,9 @@ fn reason(r: &PointResult) -> &'static str {
     let classed = r.motion().and_then(Motion::subharmonic_order).is_some();
     match () {
         _ if positive && r.settled() => "settled_lyapunov_positive",
-        _ if positive => "lyapunov_positive",
+        // Chaos must have survived time: the settling stopped for it (or was fixed).
+        _ if positive && matches!(r.settle_end, SettleEnd::Chaos | SettleEnd::Fixed) => "lyapunov_positive",
+        _ if positive => "chaos_not_sustained",
         _ if r.settled() && classed && r.settle_end == SettleEnd::Contraction => "contraction",
         _ if r.settled() && classed => "section",
         _ if negative && r.settled() => "class_open",

@@ -29,8 +29,11 @@
 //! - **Long λ1.** Once the latest half of the settling holds [`LONG_LYAP_MIN_WINDOWS`]
 //!   windows, λ1 over that half and its standard error (of block means) decide more: resolved
 //!   below zero (by [`RESOLVED_SIGMAS`] standard errors to start, by two to go on), the
-//!   attractor contracts, `q` comes from `mean + 2σ` and the floor test is waived (slow tori,
-//!   tori whose contact kinks keep the residual above its floor).
+//!   attractor contracts and `q` comes from `mean + 2σ`, far sharper than a few windows'
+//!   values (slow tori; tori whose contact kinks keep the residual above `settle_tol`, where
+//!   the drift still to come decides). The floor test stays: waiving it let points with
+//!   λ1 < 0 over thousands of revolutions settle while they still moved by 0.01–0.6 of their
+//!   amplitude.
 //! - With `scale = max(x, y half peak-to-peak of the window, 1 nm)`, the point has settled
 //!   once past the minimum when, in two consecutive windows, `drift ≤ settle_tol · scale` and
 //!   the drift still to come, `drift · q/(1 − q)`, is within [`TO_COME_SHARE`] of that bound
@@ -285,10 +288,10 @@ impl Settler {
                 section_residual(sec, rev, &w.strobe, w.first_rev, self.vc_order, self.speed_rad_s)
             };
             let residual = against(*prev_rev, prev);
-            // A long λ1 resolved below zero is a contracting attractor: its rate bounds the
-            // transient, and no third frequency or intermittency can hide in the residual.
-            // It must clear zero by RESOLVED_SIGMAS standard errors to start contracting, and
-            // by two to go on (q < 1), so that a bound near the threshold does not flicker.
+            // A long λ1 resolved below zero is a contracting attractor: its rate, far sharper
+            // than a few windows' finite-time values, bounds the transient. It must clear zero
+            // by RESOLVED_SIGMAS standard errors to start contracting, and by two to go on
+            // (q < 1), so that a bound near the threshold does not flicker.
             let long = self.long_lyap();
             let sigmas = if self.contracting { 2.0 } else { RESOLVED_SIGMAS };
             let contracting = long.is_some_and(|(m, se)| m + sigmas * se < 0.0);
@@ -304,17 +307,15 @@ impl Settler {
             // small against the last windows together (a denser curve, so a lower floor), and
             // not too coarse against the last window. The denser residual is computed only
             // where it can change the bound.
-            let floor = q * self.drift < residual
-                && (contracting
-                    || residual <= MAX_COARSE_FLOOR_REL * scale && {
-                        let dense = if self.history.len() > 1 {
-                            let all: Vec<[f64; 4]> = self.history.iter().flat_map(|(_, s)| s.iter().copied()).collect();
-                            against(self.history[0].0, &all)
-                        } else {
-                            residual
-                        };
-                        dense <= MAX_FLOOR_REL * scale
-                    });
+            let floor = q * self.drift < residual && residual <= MAX_COARSE_FLOOR_REL * scale && {
+                let dense = if self.history.len() > 1 {
+                    let all: Vec<[f64; 4]> = self.history.iter().flat_map(|(_, s)| s.iter().copied()).collect();
+                    against(self.history[0].0, &all)
+                } else {
+                    residual
+                };
+                dense <= MAX_FLOOR_REL * scale
+            };
             self.drift = if floor { q * self.drift } else { residual };
             self.contracted = floor;
             self.drifts.push_front(self.drift);
