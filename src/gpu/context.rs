@@ -72,17 +72,14 @@ pub struct AdapterSummary {
     pub driver_info: String,
     /// SHADER_F64 supported (needed by the f64 kernel).
     pub shader_f64: bool,
-    pub max_buffer_size_bytes: u64,
-    pub max_storage_buffer_binding_size_bytes: u64,
-    pub max_storage_buffers_per_shader_stage: u32,
-    pub max_compute_workgroups_per_dimension: u32,
-    pub max_compute_invocations_per_workgroup: u32,
+    /// The adapter's limits (buffer and binding sizes in bytes), which the device is opened
+    /// with and `sizing::check_limits` judges.
+    pub limits: wgpu::Limits,
 }
 
 impl AdapterSummary {
     fn of(adapter: &wgpu::Adapter) -> Self {
         let info = adapter.get_info();
-        let limits = adapter.limits();
         AdapterSummary {
             name: info.name,
             device_type: format!("{:?}", info.device_type),
@@ -90,11 +87,7 @@ impl AdapterSummary {
             driver: info.driver,
             driver_info: info.driver_info,
             shader_f64: adapter.features().contains(wgpu::Features::SHADER_F64),
-            max_buffer_size_bytes: limits.max_buffer_size,
-            max_storage_buffer_binding_size_bytes: limits.max_storage_buffer_binding_size,
-            max_storage_buffers_per_shader_stage: limits.max_storage_buffers_per_shader_stage,
-            max_compute_workgroups_per_dimension: limits.max_compute_workgroups_per_dimension,
-            max_compute_invocations_per_workgroup: limits.max_compute_invocations_per_workgroup,
+            limits: adapter.limits(),
         }
     }
 }
@@ -111,11 +104,11 @@ impl std::fmt::Display for AdapterSummary {
             self.driver,
             self.driver_info,
             if self.shader_f64 { "yes" } else { "no" },
-            self.max_buffer_size_bytes >> 20,
-            self.max_storage_buffer_binding_size_bytes >> 20,
-            self.max_storage_buffers_per_shader_stage,
-            self.max_compute_workgroups_per_dimension,
-            self.max_compute_invocations_per_workgroup,
+            self.limits.max_buffer_size >> 20,
+            self.limits.max_storage_buffer_binding_size >> 20,
+            self.limits.max_storage_buffers_per_shader_stage,
+            self.limits.max_compute_workgroups_per_dimension,
+            self.limits.max_compute_invocations_per_workgroup,
         )
     }
 }
@@ -273,7 +266,7 @@ impl GpuContext {
         let desc = wgpu::DeviceDescriptor {
             label: Some("sweep-gpu"),
             required_features: features,
-            required_limits: adapter.limits(),
+            required_limits: summary.limits.clone(),
             experimental_features: wgpu::ExperimentalFeatures::disabled(),
             memory_hints: wgpu::MemoryHints::Performance,
             trace: wgpu::Trace::Off,

@@ -111,6 +111,14 @@ mod tests {
                 // bind_group binds buffers 0..7, and 7..9 with tangent vectors.
                 let bound = if k > 0 { 9 } else { 7 };
                 assert_eq!(entries.iter().map(|e| e.binding).collect::<Vec<_>>(), (0..bound).collect::<Vec<u32>>());
+                let storage = entries
+                    .iter()
+                    .filter(|e| {
+                        matches!(e.ty, wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { .. }, .. })
+                    })
+                    .count();
+                // What the limits are checked against is what the kernel binds.
+                assert_eq!(storage as u32, crate::gpu::sizing::storage_buffers(k), "{precision:?} k = {k}");
                 let read_only: Vec<bool> = entries
                     .iter()
                     .map(|e| match e.ty {

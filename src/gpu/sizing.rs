@@ -66,6 +66,47 @@ pub struct Sizing {
     pub record_buffer_bytes: u64,
 }
 
+/// Storage buffers the kernel with `tangents` tangent vectors binds in its one compute stage:
+/// params, states, accums, the revolution phases and the two records (bindings 1–6), and the
+/// tangent vectors and their growth record (7–8). `pipeline`'s reflected layout is tested
+/// against it.
+pub fn storage_buffers(tangents: usize) -> u32 {
+    if tangents > 0 {
+        8
+    } else {
+        6
+    }
+}
+
+/// Whether an adapter with `limits` can run the kernel with `tangents` tangent vectors at
+/// all: enough storage buffers per stage and bindings per group, and a workgroup of
+/// [`WORKGROUP_SIZE`] invocations. The error names each limit short, the adapter's value and
+/// the kernel's need (`downlevel_defaults` adapters have 4 storage buffers per stage).
+pub fn check_limits(limits: &wgpu::Limits, tangents: usize) -> Result<(), GpuError> {
+    let storage = storage_buffers(tangents);
+    let needs = [
+        ("max_storage_buffers_per_shader_stage", limits.max_storage_buffers_per_shader_stage, storage),
+        ("max_uniform_buffers_per_shader_stage", limits.max_uniform_buffers_per_shader_stage, 1),
+        ("max_bindings_per_bind_group", limits.max_bindings_per_bind_group, storage + 1),
+        ("max_compute_workgroup_size_x", limits.max_compute_workgroup_size_x, WORKGROUP_SIZE),
+        ("max_compute_invocations_per_workgroup", limits.max_compute_invocations_per_workgroup, WORKGROUP_SIZE),
+        ("max_compute_workgroups_per_dimension", limits.max_compute_workgroups_per_dimension, 1),
+    ];
+    let short: Vec<String> = needs
+        .iter()
+        .filter(|(_, have, need)| have < need)
+        .map(|(name, have, need)| format!("{name} is {have}, the kernel needs {need}"))
+        .collect();
+    if short.is_empty() {
+        return Ok(());
+    }
+    let what = if tangents > 0 { format!(" with {tangents} tangent vector(s) (lyapunov)") } else { String::new() };
+    Err(GpuError::Limits(format!(
+        "the adapter's limits are too small for the kernel{what}: {}; use backend = \"cpu\" or another adapter",
+        short.join(", ")
+    )))
+}
+
 /// Sub-batch and dispatch sizing for `n_instances` lanes under the device `limits`.
 ///
 /// Lanes per sub-batch = the largest count such that (a) one 1-D dispatch covers it
@@ -83,6 +124,7 @@ pub fn plan_sizing(
     max_steps_per_rev: u32,
     lane_struct_bytes: [usize; 3],
 ) -> Result<Sizing, GpuError> {
+    check_limits(limits, config.lyapunov.vectors())?;
     if max_steps_per_rev == 0 || max_steps_per_rev > config.max_steps_per_dispatch {
         return Err(GpuError::Limits(format!(
             "steps_per_rev {max_steps_per_rev} must be in 1..={}",
@@ -142,4 +184,52 @@ pub fn memory_plan(
 /// `record_bytes` (0 when K = 0).
 pub(crate) fn growth_buffer_bytes(record_bytes: u64, k: u64) -> u64 {
     (record_bytes / 4 * k).next_multiple_of(16)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const STRUCTS: [usize; 3] = [88, 48, 56];
+
+    fn config(lyapunov: LyapunovMode) -> BatchConfig {
+        BatchConfig { lyapunov, ..BatchConfig::new(Precision::F64, 0.38486, 16) }
+    }
+
+    #[test]
+    fn wgpu_default_limits_fit_every_kernel_within_their_bindings() {
+        let limits = wgpu::Limits::defaults();
+        assert_eq!(limits.max_storage_buffer_binding_size, 128 << 20);
+        for mode in [LyapunovMode::Off, LyapunovMode::Largest, LyapunovMode::Spectrum] {
+            let z = plan_sizing(&limits, 5_000_000, &config(mode), 256, STRUCTS).unwrap();
+            let lanes = z.lanes_per_sub_batch as u64;
+            // Every per-lane buffer of a sub-batch, and each record, within the 128 MiB binding.
+            let per_lane = (STRUCTS.into_iter().max().unwrap() as u64).max(4 * mode.vectors() as u64 * 8);
+            assert!(lanes * per_lane <= 128 << 20, "{mode:?}: {z:?}");
+            assert!(z.record_buffer_bytes <= 128 << 20);
+            assert!(z.sub_batches * z.lanes_per_sub_batch >= 5_000_000);
+            assert!(limits.max_storage_buffers_per_shader_stage >= storage_buffers(mode.vectors()));
+        }
+    }
+
+    #[test]
+    fn downlevel_limits_are_refused_with_the_limit_named() {
+        // 4 storage buffers per stage: neither kernel fits, and the error says which limit.
+        let limits = wgpu::Limits::downlevel_defaults();
+        assert_eq!(limits.max_storage_buffers_per_shader_stage, 4);
+        for (mode, need) in [(LyapunovMode::Off, 6), (LyapunovMode::Spectrum, 8)] {
+            let e = plan_sizing(&limits, 1000, &config(mode), 256, STRUCTS).unwrap_err().to_string();
+            assert!(e.contains(&format!("max_storage_buffers_per_shader_stage is 4, the kernel needs {need}")), "{e}");
+            assert!(!e.contains("max_compute_workgroup_size_x"), "downlevel has 256 invocations: {e}");
+        }
+        // No compute at all (WebGL2): the compute limits are named too.
+        let e = check_limits(&wgpu::Limits::downlevel_webgl2_defaults(), 0).unwrap_err().to_string();
+        for name in ["max_storage_buffers_per_shader_stage", "max_compute_invocations_per_workgroup"] {
+            assert!(e.contains(name), "{e}");
+        }
+        // Exactly enough is enough.
+        let tight = wgpu::Limits { max_storage_buffers_per_shader_stage: 6, ..wgpu::Limits::defaults() };
+        assert!(check_limits(&tight, 0).is_ok());
+        assert!(check_limits(&tight, 1).unwrap_err().to_string().contains("is 6, the kernel needs 8"));
+    }
 }
