@@ -4,7 +4,7 @@
 use crate::error::{finite, non_negative, positive, InputError};
 use crate::lyapunov::LyapunovMode;
 use crate::model::law::{PAPER_CUBIC, PAPER_HERTZ_CB};
-use crate::model::{Bearing, ContactLaw, Precision, Rotor, System};
+use crate::model::{Bearing, ContactLaw, Rotor, System};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use toml::{Table, Value};
@@ -48,6 +48,24 @@ impl Direction {
             Direction::Down => "down",
         }
     }
+}
+
+/// The GPU kernel's precision a spec asks for (`precision`; the CPU path is always f64).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PrecisionChoice {
+    /// The f32 kernel (the default: every adapter has it).
+    F32,
+    /// The f64 kernel: an adapter with SHADER_F64, else the CPU under `backend = "auto"`.
+    F64,
+    /// f64 where the adapter has SHADER_F64 and every law has an f64 kernel, else f32 with a
+    /// note (`engine::select`).
+    Auto,
+}
+
+impl PrecisionChoice {
+    /// Every choice, in the order the spec's `precision` key lists them.
+    pub const NAMES: [&'static str; 3] = ["f32", "f64", "auto"];
 }
 
 /// Which engine integrates the sweep.
@@ -355,7 +373,7 @@ pub struct Spec {
     /// are this close, rad/s (src/jumps.rs); `None`: the jumps are known to the speed grid.
     pub jump_tol_rad_s: Option<f64>,
     pub backend: BackendChoice,
-    pub precision: Precision,
+    pub precision: PrecisionChoice,
     pub bearing: Bearing,
     pub laws: Vec<NamedLaw>,
     pub damping_n_s_per_m: f64,
@@ -1059,9 +1077,10 @@ impl Parser<'_> {
             "cpu" => BackendChoice::Cpu,
             _ => BackendChoice::Auto,
         };
-        let precision = match self.choice(t, "precision", "f32", &["f32", "f64"])? {
-            "f64" => Precision::F64,
-            _ => Precision::F32,
+        let precision = match self.choice(t, "precision", "f32", &PrecisionChoice::NAMES)? {
+            "f64" => PrecisionChoice::F64,
+            "auto" => PrecisionChoice::Auto,
+            _ => PrecisionChoice::F32,
         };
         let bearing = self.bearing(self.section(t, "bearing", BEARING_KEYS)?)?;
         let laws = self.laws(self.section(t, "laws", LAW_KEYS)?)?;

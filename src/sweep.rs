@@ -289,7 +289,11 @@ pub fn run_with(spec: &Spec, opts: &RunOptions) -> Result<String> {
     let threads = rayon::current_num_threads() as u64;
     let memory = limits::fit(spec, &opts.memory_limit, opts.chunk_budget_bytes, threads)?;
     let budget = memory.chunk_points.saturating_mul(memory.point_bytes).min(opts.chunk_budget_bytes);
-    let sel = select_backend(spec)?;
+    let mut sel = select_backend(spec)?;
+    for w in &sel.warnings {
+        eprintln!("warning: {w}");
+    }
+    sel.notes.append(&mut sel.warnings);
     run_on_with(spec, sel.backend, sel.adapter, sel.notes, &RunOptions { chunk_budget_bytes: budget, ..opts.clone() })
 }
 
@@ -302,15 +306,6 @@ pub fn run_on(
     chunk_budget_bytes: u64,
 ) -> Result<String> {
     run_on_with(spec, backend, None, notes, &RunOptions { quiet, chunk_budget_bytes, ..RunOptions::default() })
-}
-
-/// The precision a backend computes in, from its description.
-fn precision_of(description: &str, spec: &Spec) -> String {
-    if description.starts_with("gpu") {
-        spec.precision.wgsl().to_string()
-    } else {
-        "f64".to_string()
-    }
 }
 
 /// Which signal, if any, asked the run to stop.
@@ -855,8 +850,12 @@ impl Session<'_> {
             };
             integration_s += t0.elapsed().as_secs_f64();
             let describe = backend.describe();
-            let mut stats =
-                ChunkStats::of(&results, first_id + manifest.rows, describe.clone(), precision_of(&describe, spec));
+            let mut stats = ChunkStats::of(
+                &results,
+                first_id + manifest.rows,
+                describe.clone(),
+                backend.precision().wgsl().to_string(),
+            );
             stats.notes = chunk_notes;
             steps_here += stats.total_rk4_steps;
             if spec.jump_tol_rad_s.is_some() {
@@ -902,7 +901,7 @@ impl Session<'_> {
         };
         if manifest.backend.is_empty() {
             manifest.backend = backend.describe();
-            manifest.precision = precision_of(&manifest.backend, spec);
+            manifest.precision = backend.precision().wgsl().to_string();
         }
         finish_manifest_notes(&mut manifest, spec);
         // Figures from this run's staged tables alone.

@@ -232,6 +232,9 @@ impl sweep_gpu::engine::Backend for LostDevice {
     fn describe(&self) -> String {
         "gpu (test device)".into()
     }
+    fn precision(&self) -> sweep_gpu::model::Precision {
+        sweep_gpu::model::Precision::F32
+    }
     fn run(
         &self,
         lanes: &[sweep_gpu::engine::Lane],

@@ -415,3 +415,57 @@ fn both_kernels_give_the_cpu_verdicts_on_the_72_point_fixture() {
         assert!(same * 100 >= 98 * reference.len(), "{precision:?}: {same} of {} agree: {differ:?}", reference.len());
     }
 }
+
+/// `precision = "auto"` through the binary: the f64 kernel on an adapter with SHADER_F64
+/// (llvmpipe here), recorded in the manifest with the choice; `precision = "f64"` under
+/// `backend = "auto"` with only a software adapter runs on the f64 CPU path and says why.
+/// (Adapters without SHADER_F64 are tried in `engine::select`'s tests, mocked.)
+#[test]
+fn precision_auto_takes_f64_where_the_adapter_has_it_and_the_manifest_says_so() {
+    let Some(c) = test_context(true) else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = tmp.path().join("p.toml");
+    std::fs::write(
+        &spec,
+        "name = \"p\"\nprecision = \"auto\"\n[laws]\nenabled = [\"hertz\"]\n[axes]\nspeed_rad_s = [400, 800]\n\
+         [integration]\nsteps_per_rev = 128\ntransient_revs = 16\nrecord_revs = 16\n[output]\nfigures = false\n",
+    )
+    .unwrap();
+    let run = |out: &str, backend: &str| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_sweep-gpu"))
+            .args(["run", "-q", "--backend", backend, "--out"])
+            .arg(tmp.path().join(out))
+            .arg(&spec)
+            .env_remove("WGPU_ADAPTER_NAME")
+            .env_remove("SWEEP_GPU_ADAPTER")
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        (manifest(&tmp.path().join(out)), String::from_utf8_lossy(&o.stderr).into_owned())
+    };
+    let (m, stderr) = run("gpu", "gpu");
+    assert_eq!(m["precision"], "f64", "{}", m["backend"]);
+    assert_eq!(m["spec"]["precision"], "auto");
+    assert!(m["backend"].as_str().unwrap().ends_with("f64 kernel)"), "{}", m["backend"]);
+    let note = format!("adapter: {}, precision f64", c.summary.name);
+    assert!(m["notes"].as_array().unwrap().iter().any(|n| n == &note), "{}", m["notes"]);
+    assert!(!stderr.contains("warning"), "no fallback, no warning: {stderr}");
+    // A power law has no f64 kernel: auto takes f32 and says so on stderr despite `-q`.
+    let text = std::fs::read_to_string(&spec).unwrap();
+    let power = "enabled = [\"hertz\", \"power\"]\npower_k_n_per_m_pow_n = 3.3e9\npower_exponent = 1.4";
+    std::fs::write(&spec, text.replace("enabled = [\"hertz\"]", power)).unwrap();
+    let (m, stderr) = run("power", "gpu");
+    assert_eq!(m["precision"], "f32");
+    let warning = "precision \"auto\": f32, since law `power` has no f64 kernel";
+    assert!(stderr.contains(&format!("warning: {warning}")), "{stderr}");
+    assert!(m["notes"].as_array().unwrap().iter().any(|n| n.as_str().unwrap().starts_with(warning)), "{}", m["notes"]);
+    std::fs::write(&spec, text).unwrap();
+    if c.summary.device_type == "Cpu" {
+        std::fs::write(&spec, std::fs::read_to_string(&spec).unwrap().replace("\"auto\"", "\"f64\"")).unwrap();
+        let (m, _) = run("auto", "auto");
+        assert_eq!(m["precision"], "f64");
+        assert!(m["backend"].as_str().unwrap().starts_with("cpu"), "{}", m["backend"]);
+        let why = m["notes"][0].as_str().unwrap();
+        assert!(why.starts_with("auto: using the CPU") && why.contains(&c.summary.name), "{why}");
+    }
+}

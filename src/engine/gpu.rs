@@ -5,9 +5,7 @@ use super::cpu::start_state;
 use super::settle::{Fed, Settler};
 use super::{Backend, FailureKind, Lane, PlanTotals, Raw, Schedule};
 use crate::gpu::sizing::memory_plan;
-use crate::gpu::{
-    measure_throughput_with, AdapterChoice, BatchConfig, GpuBatch, GpuContext, GpuError, GpuInstance, LaneResult,
-};
+use crate::gpu::{measure_throughput_with, BatchConfig, GpuBatch, GpuContext, GpuInstance, LaneResult};
 use crate::model::Precision;
 use crate::observe::Extremes;
 use crate::spec::Spec;
@@ -42,13 +40,6 @@ impl GpuBackend {
         GpuBackend { ctx, precision, max_lanes_per_sub_batch: None, compact: true, lane_windows: AtomicU64::new(0) }
     }
 
-    /// The backend on the adapter the environment picks ([`AdapterChoice::from_env`]) that can
-    /// run `precision` (SHADER_F64 for f64).
-    pub fn open(precision: Precision) -> Result<Self, GpuError> {
-        let choice = AdapterChoice { require_f64: precision == Precision::F64, ..AdapterChoice::from_env() };
-        Ok(GpuBackend::new(Arc::new(GpuContext::new(&choice)?), precision))
-    }
-
     /// The label stored with every point this backend integrated.
     fn label(&self) -> String {
         format!("gpu:{}:{}", self.ctx.summary.name, self.precision.wgsl())
@@ -77,6 +68,10 @@ impl GpuBackend {
 }
 
 impl Backend for GpuBackend {
+    fn precision(&self) -> Precision {
+        self.precision
+    }
+
     fn describe(&self) -> String {
         let s = &self.ctx.summary;
         format!(

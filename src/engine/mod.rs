@@ -184,6 +184,10 @@ impl FailureKind {
 pub trait Backend: Sync {
     /// Words for the manifest and the console: kind, adapter, precision.
     fn describe(&self) -> String;
+    /// The precision it integrates in (the CPU paths are f64).
+    fn precision(&self) -> crate::model::Precision {
+        crate::model::Precision::F64
+    }
     /// Integrates every lane; `progress(n)` is called as `n` more points finish.
     fn run(
         &self,
