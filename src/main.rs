@@ -407,7 +407,26 @@ fn memory_size(s: &str) -> Result<u64, String> {
     sweep_gpu::limits::parse_size(s)
 }
 
+/// The command line as the manifests record it (UTF-8 text, JSON): an argument that is not
+/// UTF-8 is an input error naming it, not a panic in `std::env::args`.
+fn command_line() -> Result<Vec<String>, InputError> {
+    std::env::args_os()
+        .enumerate()
+        .map(|(i, a)| {
+            a.into_string().map_err(|a| {
+                InputError::new(
+                    format!("argument {i}"),
+                    format!("{:?}", a.to_string_lossy()),
+                    "is not valid UTF-8; the manifest records the command line as UTF-8 text, so paths and \
+                     values must be UTF-8 (rename the directory or file)",
+                )
+            })
+        })
+        .collect()
+}
+
 fn run(cli: Cli) -> Result<()> {
+    command_line()?;
     // A SWEEP_GPU_ADAPTER that is not a number is refused, never ignored.
     sweep_gpu::gpu::adapter_index_from_env()?;
     match cli.command {
@@ -422,7 +441,7 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(o) = a.out {
                 fit.out = o;
             }
-            println!("{}", sweep_gpu::fit::run(&fit, std::env::args().collect(), a.quiet)?);
+            println!("{}", sweep_gpu::fit::run(&fit, command_line()?, a.quiet)?);
             Ok(())
         }
         Command::Plot { dir, fix, facet, amplitude_scale, log_color, points, no_verify } => {
@@ -470,7 +489,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Merge { out, shards } => {
-            println!("{}", sweep_gpu::shard::merge(&out, &shards, std::env::args().collect())?);
+            println!("{}", sweep_gpu::shard::merge(&out, &shards, command_line()?)?);
             Ok(())
         }
         Command::Slurm(a) => slurm_cmd(&a),
@@ -530,7 +549,7 @@ fn run_cmd(a: RunArgs) -> Result<()> {
         resume: a.resume,
         chunk_lanes: a.chunk_lanes.map(|n| usize::try_from(n).unwrap_or(usize::MAX)),
         stop: Some(stop_on_signals()?),
-        source: SpecSource { text: Some(text), path, overrides, command_line: std::env::args().collect() },
+        source: SpecSource { text: Some(text), path, overrides, command_line: command_line()? },
         memory_limit: MemoryLimit::from_flag(a.memory_limit),
         shard,
         ..RunOptions::default()
@@ -622,10 +641,9 @@ fn trace_cmd(a: &TraceArgs) -> Result<()> {
             record_revs: a.record_revs,
         },
     };
-    let dirs =
-        sweep_gpu::trace::write_speeds(&request, &a.speed_rad_s, &a.out, std::env::args().collect(), &mut |line| {
-            println!("{line}")
-        })?;
+    let dirs = sweep_gpu::trace::write_speeds(&request, &a.speed_rad_s, &a.out, command_line()?, &mut |line| {
+        println!("{line}")
+    })?;
     for d in dirs {
         println!("Wrote {} (trace.csv, manifest.json, figures/, report.html)", d.display());
     }

@@ -219,3 +219,24 @@ fn long_value_lists_are_elided_in_messages() {
     let msg = parse(&cases[2], "long.toml").unwrap_err().to_string();
     assert!(msg.contains("malformed TOML at line 2, column") && msg.contains('^'), "{msg}");
 }
+
+#[test]
+fn a_non_utf8_argument_is_an_input_error_naming_it_not_a_panic() {
+    use std::os::unix::ffi::OsStrExt;
+    let tmp = tempfile::tempdir().unwrap();
+    let bad = tmp.path().join(std::ffi::OsStr::from_bytes(b"z\xff"));
+    for (args, after) in [
+        (vec!["run", "tests/fixtures/quick72.toml", "--backend", "cpu", "-q", "--out"], vec![]),
+        (vec!["trace", "--speed-rad-s", "500", "--out"], vec![]),
+        (vec!["merge"], vec!["shard"]),
+        (vec!["static", "--csv"], vec![]),
+    ] {
+        let o = bin().args(&args).arg(&bad).args(&after).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("argument") && err.contains("not valid UTF-8") && err.contains("z\u{fffd}"), "{err}");
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(!bad.exists(), "{args:?}: nothing written");
+    }
+    assert_eq!(std::fs::read_dir(tmp.path()).unwrap().count(), 0, "nothing beside it either");
+}
