@@ -250,7 +250,10 @@ pub fn fit(
         } else if smallest.plan_bytes >= smallest.lane_bytes {
             (
                 "axes".to_string(),
-                format!("{} points", smallest.plan_bytes / std::mem::size_of::<Job>() as u64),
+                match spec.directions.len() {
+                    0 | 1 => format!("{} points", spec.n_points()),
+                    d => format!("{} points × {d} directions", spec.n_points()),
+                },
                 format!("the plan alone needs {} of host memory; sweep fewer points", bytes_text(smallest.plan_bytes)),
             )
         } else {

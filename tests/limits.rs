@@ -80,12 +80,9 @@ fn check_on_fifty_million_points_takes_seconds_and_little_memory() {
     // The plan it describes would need gigabytes: the estimate says so, and the default limit
     // of a small machine refuses it.
     assert!(stdout.contains("GiB"), "{stdout}");
-    bin()
-        .args(["check", "--memory-limit", "2G"])
-        .arg(&spec)
-        .assert()
-        .code(2)
-        .stderr(contains("`axes`").and(contains("the plan alone needs")).and(contains("--memory-limit")));
+    bin().args(["check", "--memory-limit", "2G"]).arg(&spec).assert().code(2).stderr(
+        contains("`axes` = 50000000 points").and(contains("the plan alone needs")).and(contains("--memory-limit")),
+    );
 }
 
 #[test]
