@@ -42,12 +42,23 @@ pub fn elide(text: &str, max: usize) -> String {
     format!("{head} … ({n} characters) … {tail}")
 }
 
+/// `value` as a message shows it: the shorter of its decimal and exponent forms (`1e300`, not
+/// 301 digits; `1e-6`, `22.02`).
+pub fn shown(value: f64) -> String {
+    let (plain, exp) = (format!("{value}"), format!("{value:e}"));
+    if exp.len() < plain.len() {
+        exp
+    } else {
+        plain
+    }
+}
+
 /// Checks that `value` is finite and strictly positive.
 pub fn positive(key: &str, value: f64) -> Result<(), InputError> {
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {
-        Err(InputError::new(key, value, "must be a finite number > 0"))
+        Err(InputError::new(key, shown(value), "must be a finite number > 0"))
     }
 }
 
@@ -56,7 +67,7 @@ pub fn non_negative(key: &str, value: f64) -> Result<(), InputError> {
     if value.is_finite() && value >= 0.0 {
         Ok(())
     } else {
-        Err(InputError::new(key, value, "must be a finite number >= 0"))
+        Err(InputError::new(key, shown(value), "must be a finite number >= 0"))
     }
 }
 
@@ -65,7 +76,7 @@ pub fn finite(key: &str, value: f64) -> Result<(), InputError> {
     if value.is_finite() {
         Ok(())
     } else {
-        Err(InputError::new(key, value, "must be a finite number"))
+        Err(InputError::new(key, shown(value), "must be a finite number"))
     }
 }
 

@@ -1,7 +1,7 @@
 //! The sweep spec (TOML): parse, validate with errors that name key, value and range, and
 //! expand into the list of rotor instances to integrate. `sweeps/README.md` documents each key.
 
-use crate::error::{finite, non_negative, positive, InputError};
+use crate::error::{non_negative, positive, shown, InputError};
 use crate::lyapunov::LyapunovMode;
 use crate::model::law::{PAPER_CUBIC, PAPER_HERTZ_CB};
 use crate::model::{Bearing, ContactLaw, Rotor, System};
@@ -789,6 +789,11 @@ pub const SECTIONS: &[(&str, &[&str])] = &[
 pub const MASS_KG_RANGE: (f64, f64) = (1e-6, 1e7);
 /// Allowed values of `axes.clearance_um`, µm (also `static --clearance-um`).
 pub const CLEARANCE_UM_RANGE: (f64, f64) = (0.0, 1e4);
+/// Allowed values of `axes.eccentricity_um`, µm (also `trace --eccentricity-um`).
+pub const ECCENTRICITY_UM_RANGE: (f64, f64) = (0.0, 1e4);
+/// Allowed values of `rotor.gravity_m_s2`, m/s² (also `static --gravity-m-s2`): none to a
+/// thousand g, the load a bearing test rig applies at most.
+pub const GRAVITY_M_S2_RANGE: (f64, f64) = (0.0, 1e4);
 
 /// Largest number of points a spec may expand to (a guard against typos like `steps = 1e9`).
 pub const MAX_POINTS: usize = 50_000_000;
@@ -1088,14 +1093,18 @@ impl Parser<'_> {
         let damping_n_s_per_m = self.f64_or(rotor, "rotor", "damping_n_s_per_m", Rotor::default().damping_n_s_per_m)?;
         non_negative("rotor.damping_n_s_per_m", damping_n_s_per_m).map_err(|e| self.err(e))?;
         let gravity_m_s2 = self.f64_or(rotor, "rotor", "gravity_m_s2", Rotor::default().gravity_m_s2)?;
-        finite("rotor.gravity_m_s2", gravity_m_s2).map_err(|e| self.err(e))?;
+        let (lo, hi) = GRAVITY_M_S2_RANGE;
+        if !(gravity_m_s2.is_finite() && (lo..=hi).contains(&gravity_m_s2)) {
+            return Err(self.bad("rotor.gravity_m_s2", shown(gravity_m_s2), format!("must be from {lo} to {hi} m/s²")));
+        }
 
         let axes = self
             .section(t, "axes", AXIS_KEYS)?
             .ok_or_else(|| self.bad("axes", "(missing)", "a table [axes] with at least speed_rad_s is required"))?;
         let speed_rad_s = self.axis(axes, "speed_rad_s", None, 1e-3, 1e5)?;
         let clearance_um = self.axis(axes, "clearance_um", Some(20.0), CLEARANCE_UM_RANGE.0, CLEARANCE_UM_RANGE.1)?;
-        let eccentricity_um = self.axis(axes, "eccentricity_um", Some(20.0), 0.0, 1e4)?;
+        let eccentricity_um =
+            self.axis(axes, "eccentricity_um", Some(20.0), ECCENTRICITY_UM_RANGE.0, ECCENTRICITY_UM_RANGE.1)?;
         let mass_kg = self.axis(axes, "mass_kg", Some(500.0), MASS_KG_RANGE.0, MASS_KG_RANGE.1)?;
         let initial = self.initial(t, mode)?;
         let n_starts = match &initial {
@@ -1548,12 +1557,11 @@ impl Parser<'_> {
                 return Err(self.bad("laws.enabled", v, "must be a non-empty list of \"hertz\", \"cubic\", \"power\""))
             }
         };
-        let mut out: Vec<NamedLaw> = Vec::new();
-        for n in names {
-            if out.iter().any(|l| l.name == n) {
-                return Err(self.bad("laws.enabled", format!("\"{n}\""), "each law may appear once"));
-            }
-            let law = match n.as_str() {
+        // A law's coefficients, checked where given whether or not the law is enabled (a law
+        // switched off keeps no unchecked numbers); a disabled power law's missing key stands
+        // in as a valid value, since only an enabled one needs both.
+        let law_of = |n: &str, enabled: bool| -> Result<ContactLaw, SpecError> {
+            let law = match n {
                 "hertz" => ContactLaw::Hertz { cb: self.f64_or(t, "laws", "hertz_cb_n_per_m1_5", PAPER_HERTZ_CB)? },
                 "cubic" => ContactLaw::Cubic {
                     a: self.f64_or(t, "laws", "cubic_a_n_per_m3", PAPER_CUBIC[0])?,
@@ -1561,15 +1569,29 @@ impl Parser<'_> {
                     c: self.f64_or(t, "laws", "cubic_c_n_per_m", PAPER_CUBIC[2])?,
                 },
                 _ => {
-                    let need = |k: &str| match t.and_then(|t| t.get(k)) {
+                    let need = |k: &str, stand_in: f64| match t.and_then(|t| t.get(k)) {
                         Some(v) => number(v).ok_or_else(|| self.bad(&format!("laws.{k}"), v, "must be a number")),
+                        None if !enabled => Ok(stand_in),
                         None => Err(self.bad(&format!("laws.{k}"), "(missing)", "required when \"power\" is enabled")),
                     };
-                    ContactLaw::Power { k: need("power_k_n_per_m_pow_n")?, n: need("power_exponent")? }
+                    ContactLaw::Power { k: need("power_k_n_per_m_pow_n", 1.0)?, n: need("power_exponent", 1.5)? }
                 }
             };
             law.validate("laws.").map_err(|e| self.err(e))?;
-            out.push(NamedLaw::new(law));
+            Ok(law)
+        };
+        let mut out: Vec<NamedLaw> = Vec::new();
+        for n in &names {
+            if out.iter().any(|l| l.name == n) {
+                return Err(self.bad("laws.enabled", format!("\"{n}\""), "each law may appear once"));
+            }
+            out.push(NamedLaw::new(law_of(n, true)?));
+        }
+        for n in ["hertz", "cubic", "power"] {
+            let given = LAW_KEYS.iter().any(|k| k.starts_with(n) && t.is_some_and(|t| t.contains_key(*k)));
+            if given && !names.iter().any(|e| e == n) {
+                law_of(n, false)?;
+            }
         }
         Ok(out)
     }

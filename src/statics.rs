@@ -223,8 +223,9 @@ pub struct StaticCase {
 }
 
 /// Solves every case of `laws` × `masses` (kg) × `clearances` (2δ0, µm) on `bearing` under
-/// `gravity_m_s2` (in that order, clearance fastest). A value out of range is an error naming
-/// `mass_kg`, `clearance_um` or `gravity_m_s2`; more than [`MAX_STATIC_CASES`] names `cases`.
+/// `gravity_m_s2` (in that order, clearance fastest). A value out of range, or a mass or
+/// clearance given twice, is an error naming `mass_kg`, `clearance_um` or `gravity_m_s2`; more
+/// than [`MAX_STATIC_CASES`] names `cases`.
 pub fn static_cases(
     bearing: &crate::model::Bearing,
     laws: &[ContactLaw],
@@ -240,8 +241,18 @@ pub fn static_cases(
     if let Some(&c) = clearances_um.iter().find(|c| !(c.is_finite() && **c >= lo && **c <= hi)) {
         return Err(InputError::new("clearance_um", c, format!("must be a clearance from {lo} to {hi} µm")));
     }
-    if !(gravity_m_s2.is_finite() && (0.0..=1e4).contains(&gravity_m_s2)) {
-        return Err(InputError::new("gravity_m_s2", gravity_m_s2, "must be from 0 to 10000 m/s²"));
+    for (key, values, unit) in [("mass_kg", masses_kg, "kg"), ("clearance_um", clearances_um, "µm")] {
+        if let Some((i, v)) = values.iter().enumerate().find(|(i, v)| values[..*i].contains(v)) {
+            return Err(InputError::new(
+                key,
+                values.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(","),
+                format!("each value once: {v} {unit} is given again as value {}", i + 1),
+            ));
+        }
+    }
+    let (lo, hi) = crate::spec::GRAVITY_M_S2_RANGE;
+    if !(gravity_m_s2.is_finite() && (lo..=hi).contains(&gravity_m_s2)) {
+        return Err(InputError::new("gravity_m_s2", gravity_m_s2, format!("must be from {lo} to {hi} m/s²")));
     }
     let n = laws.len().saturating_mul(masses_kg.len()).saturating_mul(clearances_um.len());
     if n > MAX_STATIC_CASES {

@@ -171,16 +171,22 @@ impl TraceRequest {
             let allowed = format!("must be an integer from 0 to {MAX_TRACE_TRANSIENT_REVS}");
             return Err(InputError::new("--transient-revs", s.transient_revs, allowed));
         }
-        for (flag, v, max) in [
-            ("--mass-kg", self.mass_kg, 1e7),
-            ("--eccentricity-um", self.eccentricity_um, 1e4),
-            ("--clearance-um", self.clearance_um, 1e4),
+        use crate::spec::{CLEARANCE_UM_RANGE, ECCENTRICITY_UM_RANGE, MASS_KG_RANGE};
+        for (flag, v, (lo, hi), unit) in [
+            ("--mass-kg", self.mass_kg, MASS_KG_RANGE, "kg"),
+            ("--eccentricity-um", self.eccentricity_um, ECCENTRICITY_UM_RANGE, "µm"),
+            ("--clearance-um", self.clearance_um, CLEARANCE_UM_RANGE, "µm"),
         ] {
-            if !(v.is_finite() && v <= max) {
-                return Err(InputError::new(flag, v, format!("must be a finite number up to {max:e}")));
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                let axis = flag[2..].replace('-', "_");
+                return Err(InputError::new(
+                    flag,
+                    crate::error::shown(v),
+                    format!("must be from {lo} to {hi} {unit} (as axes.{axis})"),
+                ));
             }
         }
-        Ok(())
+        crate::error::non_negative("--damping-n-s-per-m", self.damping_n_s_per_m)
     }
 }
 

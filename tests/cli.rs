@@ -109,11 +109,17 @@ fn a_broken_spec_exits_2_naming_the_key() {
 fn bad_trace_arguments_exit_2() {
     bin().args(["trace", "--speed-rad-s", "0.01"]).assert().code(2).stderr(contains("too slow"));
     bin().args(["trace", "--speed-rad-s", "-3"]).assert().code(2).stderr(contains("--speed-rad-s"));
-    bin()
-        .args(["trace", "--speed-rad-s", "300", "--mass-kg", "-1"])
-        .assert()
-        .code(2)
-        .stderr(contains("rotor.mass_kg").and(contains("-1")));
+    // Each value is named by its flag, as written (not in metres, not halved).
+    for (flag, value, range) in [
+        ("--mass-kg", "-1", "from 0.000001 to 10000000 kg"),
+        ("--eccentricity-um", "-1", "from 0 to 10000 µm"),
+        ("--clearance-um", "-5", "from 0 to 10000 µm"),
+        ("--damping-n-s-per-m", "-2", ">= 0"),
+    ] {
+        bin().args(["trace", "--speed-rad-s", "300", &format!("{flag}={value}")]).assert().code(2).stderr(
+            contains(format!("`{flag}` = {value}: must be")).and(contains(range)).and(contains("rotor.").not()),
+        );
+    }
 }
 
 #[test]
@@ -196,6 +202,7 @@ fn bad_static_flags_exit_2_naming_flag_value_and_range() {
         (vec!["--inner-conformity", "0.4"], "--inner-conformity", "0.4", "(0.5, 1]"),
         (vec!["--n-balls", "2"], "--n-balls", "2", "from 3 to 64"),
         (vec!["--poisson-ratio", "0.5"], "--poisson-ratio", "0.5", "[0, 0.5)"),
+        (vec!["--mass-kg", "250,250"], "--mass-kg", "250,250", "each value once: 250 kg is given again"),
     ] {
         bin()
             .arg("static")

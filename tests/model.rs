@@ -215,7 +215,7 @@ fn invalid_parameters_are_rejected_with_name_value_and_range() {
         (System { rotor: Rotor { mass_kg: -1.0, ..base.rotor }, ..base }, "rotor.mass_kg", "-1"),
         (System { rotor: Rotor { damping_n_s_per_m: -5.0, ..base.rotor }, ..base }, "rotor.damping_n_s_per_m", "-5"),
         (System { rotor: Rotor { eccentricity_m: f64::NAN, ..base.rotor }, ..base }, "rotor.eccentricity_m", "NaN"),
-        (System { radial_clearance_m: -1e-6, ..base }, "radial_clearance_m", "-0.000001"),
+        (System { radial_clearance_m: -1e-6, ..base }, "radial_clearance_m", "-1e-6"),
         (System { radial_clearance_m: f64::INFINITY, ..base }, "radial_clearance_m", "inf"),
         (System { bearing: Bearing { n_balls: 2, ..Bearing::SKF_6312 }, ..base }, "bearing.n_balls", "2"),
         (

@@ -110,6 +110,27 @@ fn every_validation_rule_has_a_failing_example() {
     rejects("cubic_c_n_per_m = 3.365e7", "cubic_c_n_per_m = -1.0", &["laws.cubic_c_n_per_m", "-1", "> 0"]);
     rejects("damping_n_s_per_m = 4000", "damping_n_s_per_m = -3", &["rotor.damping_n_s_per_m", "-3", ">= 0"]);
     rejects("gravity_m_s2 = 9.81", "gravity_m_s2 = nan", &["rotor.gravity_m_s2", "NaN"]);
+    // As `static` limits it: 1e308 would make every point NaN.
+    rejects("gravity_m_s2 = 9.81", "gravity_m_s2 = 1e308", &["rotor.gravity_m_s2", "from 0 to 10000 m/s²"]);
+    // A disabled law's coefficients are checked too, and a disabled power law needs no pair.
+    let disabled = r#"enabled = ["cubic"]
+hertz_cb_n_per_m1_5 = -1"#;
+    rejects(r#"enabled = ["cubic", "hertz"]"#, disabled, &["laws.hertz_cb_n_per_m1_5", "-1", "> 0"]);
+    rejects(
+        r#"enabled = ["cubic", "hertz"]"#,
+        "enabled = [\"cubic\"]\npower_exponent = 9",
+        &["laws.power_exponent", "9"],
+    );
+    let half_power =
+        VALID.replacen(r#"enabled = ["cubic", "hertz"]"#, "enabled = [\"cubic\"]\npower_exponent = 1.4", 1);
+    assert!(parse(&half_power, "ok.toml").is_ok(), "a disabled power law with one valid key");
+    for (geometry, key) in [("1e-300", "ball_diameter_mm"), ("1e300", "outer_race_radius_mm")] {
+        let explicit = match key {
+            "ball_diameter_mm" => format!("n_balls = 8\nball_diameter_mm = {geometry}\ninner_race_radius_mm = 36.81\nouter_race_radius_mm = 58.835"),
+            _ => format!("n_balls = 8\nball_diameter_mm = 22.02\ninner_race_radius_mm = 36.81\nouter_race_radius_mm = {geometry}"),
+        };
+        rejects(r#"preset = "skf6312""#, &explicit, &[&format!("bearing.{key}"), geometry, "from 0.1 to 5000 mm"]);
+    }
     rejects("from = 100,", "from = -100,", &["axes.speed_rad_s", "-100", "from 0.001"]);
     rejects("steps = 4,", "steps = 0,", &["axes.speed_rad_s.steps", "0", "integer from 1"]);
     rejects(r#"scale = "log""#, r#"scale = "cubic""#, &["axes.speed_rad_s.scale", "cubic", "linear"]);

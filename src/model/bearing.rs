@@ -5,7 +5,7 @@
 use super::contact::{
     Material, BEARING_STEEL, DEFAULT_INNER_CONFORMITY, DEFAULT_OUTER_CONFORMITY, ISO76_BALL_PRESSURE_LIMIT_MPA,
 };
-use crate::error::{positive, InputError};
+use crate::error::{positive, shown, InputError};
 use serde::{Deserialize, Serialize};
 
 /// Geometry of a deep-groove ball bearing with a fixed outer race.
@@ -58,6 +58,9 @@ fn default_contact_pressure_limit_mpa() -> f64 {
 /// How much a ball may exceed the radial gap `ro − ri` between the raceways, as a fraction of
 /// the gap (rounding of catalogue dimensions); see [`Bearing::validate`].
 pub const GAP_ALLOWANCE: f64 = 0.01;
+
+/// Allowed ball diameters and raceway radii, mm.
+pub const GEOMETRY_MM_RANGE: (f64, f64) = (0.1, 5000.0);
 
 impl Bearing {
     /// SKF 6312 (paper Table 1): 8 balls of 22.02 mm, raceway diameters 73.62 / 117.67 mm.
@@ -112,9 +115,20 @@ impl Bearing {
         if self.n_balls < 3 || self.n_balls > 64 {
             return Err(InputError::new(format!("{prefix}n_balls"), self.n_balls, "must be an integer from 3 to 64"));
         }
-        positive(&format!("{prefix}ball_diameter_mm"), self.ball_diameter_mm)?;
-        positive(&format!("{prefix}inner_race_radius_mm"), self.inner_race_radius_mm)?;
-        positive(&format!("{prefix}outer_race_radius_mm"), self.outer_race_radius_mm)?;
+        let (lo, hi) = GEOMETRY_MM_RANGE;
+        for (key, v) in [
+            ("ball_diameter_mm", self.ball_diameter_mm),
+            ("inner_race_radius_mm", self.inner_race_radius_mm),
+            ("outer_race_radius_mm", self.outer_race_radius_mm),
+        ] {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                return Err(InputError::new(
+                    format!("{prefix}{key}"),
+                    shown(v),
+                    format!("must be from {lo} to {hi} mm (a miniature bearing to a slewing ring)"),
+                ));
+            }
+        }
         if self.inner_race_radius_mm >= self.outer_race_radius_mm {
             return Err(InputError::new(
                 format!("{prefix}inner_race_radius_mm"),
