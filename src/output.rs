@@ -30,9 +30,43 @@ pub enum Temporary {
     KeepExtension,
 }
 
+/// Whether `path` may be replaced by a rename: absent, or a regular file. A symlink (never
+/// followed where this crate writes), a directory, a FIFO or a device is an error that says
+/// which it is.
+pub fn check_replaceable(path: &Path) -> std::io::Result<()> {
+    let kind = match fs::symlink_metadata(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(e),
+        Ok(m) if m.file_type().is_file() => return Ok(()),
+        Ok(m) if m.file_type().is_symlink() => "a symbolic link",
+        Ok(m) if m.is_dir() => "a directory",
+        Ok(_) => "a FIFO, socket or device",
+    };
+    Err(std::io::Error::new(
+        std::io::ErrorKind::AlreadyExists,
+        format!(
+            "{} is {kind}, not a regular file: sweep-gpu replaces only regular files and follows no link where \
+             it writes; remove it or write elsewhere",
+            path.display()
+        ),
+    ))
+}
+
+/// Creates the temporary `tmp` afresh: a stale one (a killed process of the same PID, or a
+/// planted link) is removed first, and the new file is created exclusively (`O_EXCL`, so no
+/// link is followed).
+fn create_temporary(tmp: &Path) -> std::io::Result<fs::File> {
+    if fs::symlink_metadata(tmp).is_ok() {
+        fs::remove_file(tmp)?;
+    }
+    fs::OpenOptions::new().write(true).create_new(true).open(tmp)
+}
+
 /// The one way this crate writes a file that must appear complete or not at all: `write`
 /// creates the temporary sibling it is given, which is then renamed onto `path`; on any error
 /// (of `write`, or of the rename, reported through `rename_error`) the temporary is removed.
+/// A `path` that is not a regular file is refused before anything is written
+/// ([`check_replaceable`], through `rename_error`).
 pub fn replace_atomically<E>(
     path: &Path,
     temporary: Temporary,
@@ -43,6 +77,14 @@ pub fn replace_atomically<E>(
         Temporary::Partial => temp_path(path),
         Temporary::KeepExtension => temp_path_keeping_extension(path),
     };
+    if let Err(e) = check_replaceable(path) {
+        return Err(rename_error(e));
+    }
+    if fs::symlink_metadata(&tmp).is_ok() {
+        if let Err(e) = fs::remove_file(&tmp) {
+            return Err(rename_error(e));
+        }
+    }
     let result = write(&tmp).and_then(|()| fs::rename(&tmp, path).map_err(rename_error));
     if result.is_err() {
         let _ = fs::remove_file(&tmp);
@@ -57,14 +99,14 @@ pub fn write_atomic(path: &Path, fill: impl FnOnce(&mut dyn Write) -> Result<()>
         path,
         Temporary::Partial,
         |tmp| {
-            let file = fs::File::create(tmp).with_context(|| format!("creating {}", tmp.display()))?;
+            let file = create_temporary(tmp).with_context(|| format!("creating {}", tmp.display()))?;
             let mut w = BufWriter::new(file);
             fill(&mut w)?;
             w.flush()?;
             w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
             Ok(())
         },
-        |e| anyhow::Error::new(e).context(format!("renaming {} to {}", temp_path(path).display(), path.display())),
+        anyhow::Error::new,
     )
     .with_context(|| format!("writing {}", path.display()))
 }
@@ -80,8 +122,9 @@ pub struct AtomicCsv {
 impl AtomicCsv {
     /// Starts `path` with its header row.
     pub fn create(path: &Path, header: &[&str]) -> Result<Self> {
+        check_replaceable(path).with_context(|| format!("writing {}", path.display()))?;
         let tmp = temp_path(path);
-        let file = fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        let file = create_temporary(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
         let mut writer = csv::Writer::from_writer(BufWriter::new(file));
         writer.write_record(header).with_context(|| format!("writing {}", tmp.display()))?;
         Ok(AtomicCsv { path: path.to_path_buf(), tmp, writer: Some(writer) })
@@ -97,9 +140,14 @@ impl AtomicCsv {
     pub fn commit(mut self) -> Result<PathBuf> {
         let w = self.writer.take().expect("not committed");
         let file = w.into_inner().map_err(|e| e.into_error())?.into_inner().map_err(|e| e.into_error())?;
-        file.sync_all()?;
-        fs::rename(&self.tmp, &self.path)
-            .with_context(|| format!("renaming {} to {}", self.tmp.display(), self.path.display()))?;
+        let renamed = file.sync_all().and_then(|()| {
+            check_replaceable(&self.path)?;
+            fs::rename(&self.tmp, &self.path)
+        });
+        if let Err(e) = renamed {
+            let _ = fs::remove_file(&self.tmp);
+            return Err(e).with_context(|| format!("writing {}", self.path.display()));
+        }
         Ok(self.path.clone())
     }
 }

@@ -233,16 +233,29 @@ fn is_temporary(name: &str) -> bool {
     name.starts_with('.') && (name.ends_with(".partial") || name.contains(".tmp"))
 }
 
+/// Opens `path` to read and write, creating it, without following a symlink (`O_NOFOLLOW`)
+/// and only if it is a regular file: the lock and the journal are files this crate makes, and a
+/// link or FIFO planted at their names must never redirect a write.
+fn open_no_follow(path: &Path) -> std::io::Result<File> {
+    use std::os::unix::fs::OpenOptionsExt;
+    crate::output::check_replaceable(path)?;
+    let file = OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK)
+        .open(path)?;
+    if !file.metadata()?.is_file() {
+        return Err(std::io::Error::other(format!("{} is not a regular file", path.display())));
+    }
+    Ok(file)
+}
+
 /// Takes the lock file at `path` (created if needed) without waiting.
 fn acquire(path: &Path, dir: &Path, holder: &str) -> Result<File> {
     loop {
-        let file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(path)
-            .with_context(|| format!("opening the lock {}", path.display()))?;
+        let file = open_no_follow(path).with_context(|| format!("opening the lock {}", path.display()))?;
         match file.try_lock() {
             Ok(()) => {}
             Err(fs::TryLockError::WouldBlock) => {
@@ -399,13 +412,7 @@ pub struct Journal<T> {
 impl<T: Serialize + DeserializeOwned> Journal<T> {
     /// Opens (creating) the journal at `path` and reads its whole records.
     pub fn open(path: &Path) -> Result<Self> {
-        let mut file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(path)
-            .with_context(|| format!("opening {}", path.display()))?;
+        let mut file = open_no_follow(path).with_context(|| format!("opening {}", path.display()))?;
         let mut text = Vec::new();
         file.read_to_end(&mut text).with_context(|| format!("reading {}", path.display()))?;
         let (mut ends, mut records, mut pos) = (Vec::new(), Vec::new(), 0usize);

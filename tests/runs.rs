@@ -409,3 +409,50 @@ fn the_manifest_says_where_a_run_came_from_and_from_reproduces_it() {
     assert_eq!(stable(mb), stable(m));
     bin().args(["run", "--from"]).arg(a.join("points.csv")).assert().code(2).stderr(contains("--from"));
 }
+
+/// Nothing is written through a link, into a FIFO or onto a directory planted where the tool
+/// writes: the lock, a table, `static --csv`. Each is refused (exit 2), the link's target and
+/// the other thing are untouched, and no temporary is left behind.
+#[test]
+fn links_fifos_and_directories_where_a_file_goes_are_refused_and_left_alone() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = quick_spec(tmp.path(), false);
+    let precious = tmp.path().join("precious.txt");
+    std::fs::write(&precious, "mine").unwrap();
+    // The lock of `out` is a link to a user file.
+    let out = tmp.path().join("base");
+    std::os::unix::fs::symlink(&precious, tmp.path().join(".base.lock")).unwrap();
+    bin()
+        .args(["run", "--backend", "cpu", "-q", "--out"])
+        .arg(&out)
+        .arg(&spec)
+        .assert()
+        .code(2)
+        .stderr(contains(".base.lock").and(contains("symbolic link")));
+    assert_eq!(std::fs::read_to_string(&precious).unwrap(), "mine");
+    assert!(!out.exists());
+    // `static --csv` onto a link, a FIFO and a directory.
+    let fifo = tmp.path().join("fifo");
+    let c = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    let link = tmp.path().join("link.csv");
+    std::os::unix::fs::symlink(&precious, &link).unwrap();
+    let dir = tmp.path().join("dir.csv");
+    std::fs::create_dir(&dir).unwrap();
+    let reports = tempfile::tempdir().unwrap();
+    for (target, kind) in [(&link, "a symbolic link"), (&fifo, "a FIFO"), (&dir, "a directory")] {
+        let before = names_beside(&precious);
+        bin()
+            .args(["static", "--law", "hertz", "--out"])
+            .arg(reports.path().join("st"))
+            .arg("--csv")
+            .arg(target)
+            .assert()
+            .code(2)
+            .stderr(contains(kind).and(contains("not a regular file")));
+        assert_eq!(names_beside(&precious), before, "no temporary left beside {}", target.display());
+    }
+    assert_eq!(std::fs::read_to_string(&precious).unwrap(), "mine");
+    assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink());
+    assert!(std::fs::read_dir(&dir).unwrap().next().is_none());
+}
