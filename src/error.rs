@@ -100,8 +100,23 @@ pub fn error_text(e: &anyhow::Error) -> String {
 /// Whether `e` is the input's fault (a bad spec value, spec file, run directory, shard set or
 /// plot input): the binary exits with code 2 on it, and Python raises `ValueError` for it.
 pub fn is_input_error(e: &anyhow::Error) -> bool {
+    use std::io::ErrorKind::*;
     e.chain().any(|c| {
-        c.is::<InputError>()
+        // A path the user gave that cannot be used as given: missing, forbidden, of the wrong
+        // kind (a link, a directory, a FIFO where a file goes). A full disk or a failing
+        // device stays a run failure (exit 1).
+        c.downcast_ref::<std::io::Error>().is_some_and(|io| {
+            matches!(
+                io.kind(),
+                NotFound
+                    | PermissionDenied
+                    | AlreadyExists
+                    | NotADirectory
+                    | IsADirectory
+                    | ReadOnlyFilesystem
+                    | InvalidFilename
+            ) || io.raw_os_error() == Some(libc::ELOOP)
+        }) || c.is::<InputError>()
             || c.is::<crate::spec::SpecError>()
             || c.is::<crate::shard::MergeError>()
             || c.is::<crate::rundir::RunDirError>()
