@@ -90,6 +90,12 @@ pub const RUN_FILES: &[&str] = &[
     MANIFEST_JSON,
     REPORT_HTML,
 ];
+/// The files of a staging directory besides the run's own: the spec and chunk plan, the
+/// journal of finished chunks, the invocations (`src/rundir.rs`).
+pub const RUN_JSON: &str = "run.json";
+pub const JOURNAL_JSONL: &str = "journal.jsonl";
+pub const HISTORY_JSONL: &str = "history.jsonl";
+pub const STAGING_FILES: &[&str] = &[RUN_JSON, JOURNAL_JSONL, HISTORY_JSONL];
 /// The input files `plot` reads.
 pub const PLOT_INPUTS: &[&str] = &[
     POINTS_CSV,

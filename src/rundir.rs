@@ -24,7 +24,7 @@ use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 pub use crate::format::RUN_FILES;
-use crate::format::{FIGURES_DIR, MANIFEST_JSON, PLOT_INPUTS};
+use crate::format::{FIGURES_DIR, MANIFEST_JSON, PLOT_INPUTS, STAGED_PARTS_DIR, STAGING_FILES};
 
 /// Why a run directory cannot be used as asked. The binary exits with code 2 on it.
 #[derive(Debug, thiserror::Error)]
@@ -85,6 +85,14 @@ impl RunDir {
         let (Some(parent), Some(name)) = (real.parent(), real.file_name()) else {
             return Err(bad("cannot be the root directory".into()).into());
         };
+        if name.to_string_lossy().starts_with('.') {
+            return Err(bad(format!(
+                "its name {:?} starts with `.`: the names `.D.lock`, `.D.staging` and `.D.old-PID` beside a run \
+                 directory D are sweep-gpu's own, so a run directory's name may not start with `.`",
+                name.to_string_lossy()
+            ))
+            .into());
+        }
         let mut rd = RunDir {
             shown,
             parent: parent.to_path_buf(),
@@ -117,15 +125,28 @@ impl RunDir {
     }
 
     /// Removes a previous run left swapped out by a killed publish (putting it back when
-    /// the directory itself is missing) and stale temporary files.
+    /// the directory itself is missing) and stale temporary files. Only what proves to be
+    /// such a run is touched: named `.D.old-PID` exactly, a directory (not a link), holding
+    /// nothing but a run's files; anything else is left alone with a note.
     fn clear_leftovers(&mut self) -> Result<()> {
         let prefix = format!(".{}.old-", self.name);
-        let mut asides: Vec<PathBuf> = fs::read_dir(&self.parent)
-            .with_context(|| format!("listing {}", self.parent.display()))?
-            .filter_map(|e| e.ok())
-            .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
-            .map(|e| e.path())
-            .collect();
+        let mut asides = Vec::new();
+        for e in fs::read_dir(&self.parent).with_context(|| format!("listing {}", self.parent.display()))? {
+            let Ok(e) = e else { continue };
+            let name = e.file_name().to_string_lossy().into_owned();
+            let Some(pid) = name.strip_prefix(&prefix) else { continue };
+            let pid_named = !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit());
+            let is_dir = e.file_type().is_ok_and(|t| t.is_dir());
+            if pid_named && is_dir && foreign_entry(&e.path(), false)?.is_none() {
+                asides.push(e.path());
+            } else {
+                self.notes.push(format!(
+                    "left {} alone: it is not a run sweep-gpu swapped out of {}",
+                    e.path().display(),
+                    self.shown.display()
+                ));
+            }
+        }
         asides.sort();
         if !self.dir.exists() && asides.len() == 1 {
             let a = asides.pop().expect("one");
@@ -149,7 +170,6 @@ impl RunDir {
     /// only a sweep run's files ([`RUN_FILES`], `figures/` of PNG and SVG files, temporary
     /// files).
     pub fn check_replaceable(&self) -> Result<()> {
-        let foreign = |entry: String| RunDirError::Foreign { dir: self.shown.display().to_string(), entry };
         let Ok(meta) = fs::symlink_metadata(&self.dir) else { return Ok(()) };
         if !meta.is_dir() {
             return Err(RunDirError::BadPath {
@@ -158,24 +178,32 @@ impl RunDir {
             }
             .into());
         }
-        for e in fs::read_dir(&self.dir).with_context(|| format!("listing {}", self.shown.display()))? {
-            let e = e?;
-            let name = e.file_name().to_string_lossy().into_owned();
-            let ty = e.file_type()?;
-            if name == FIGURES_DIR && ty.is_dir() {
-                for f in fs::read_dir(e.path())? {
-                    let f = f?;
-                    let n = f.file_name().to_string_lossy().into_owned();
-                    let figure = n.ends_with(".png") || n.ends_with(".svg") || is_temporary(&n);
-                    if !f.file_type()?.is_file() || !figure {
-                        return Err(foreign(format!("{}/{n}", FIGURES_DIR)).into());
-                    }
-                }
-            } else if !(ty.is_file() && (RUN_FILES.contains(&name.as_str()) || is_temporary(&name))) {
-                return Err(foreign(name).into());
-            }
+        match foreign_entry(&self.dir, false)? {
+            Some(entry) => Err(RunDirError::Foreign { dir: self.shown.display().to_string(), entry }.into()),
+            None => Ok(()),
         }
-        Ok(())
+    }
+
+    /// Removes the staging directory, only if it proves to be one: a directory (not a
+    /// link) of a run's files and the staging's own ([`STAGING_FILES`]); else a
+    /// [`RunDirError::Foreign`] naming what does not belong.
+    pub fn discard_staging(&self) -> Result<()> {
+        let staging = self.staging();
+        let Ok(meta) = fs::symlink_metadata(&staging) else { return Ok(()) };
+        let shown = self.staging_shown().display().to_string();
+        let entry = if meta.is_dir() { foreign_entry(&staging, true)? } else { Some("(itself)".into()) };
+        if let Some(entry) = entry {
+            return Err(RunDirError::Foreign { dir: shown, entry }.into());
+        }
+        fs::remove_dir_all(&staging).with_context(|| format!("removing {shown}"))
+    }
+
+    /// An empty staging directory: the one left before discarded ([`RunDir::discard_staging`]).
+    pub fn fresh_staging(&self) -> Result<PathBuf> {
+        self.discard_staging()?;
+        let staging = self.staging();
+        fs::create_dir(&staging).with_context(|| format!("creating {}", self.staging_shown().display()))?;
+        Ok(staging)
     }
 
     /// Publishes the complete run in `staging` as the directory, in one atomic step: on
@@ -225,6 +253,40 @@ impl Drop for RunDir {
             drop(file);
         }
     }
+}
+
+/// The first entry of `dir` that is not part of a sweep-gpu run ([`RUN_FILES`], `figures/`
+/// of PNG and SVG files, temporary files; and for a `staging` directory its own
+/// [`STAGING_FILES`] and the Parquet parts in [`STAGED_PARTS_DIR`]), if any; a link is never
+/// part of one.
+fn foreign_entry(dir: &Path, staging: bool) -> Result<Option<String>> {
+    for e in fs::read_dir(dir).with_context(|| format!("listing {}", dir.display()))? {
+        let e = e?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        let ty = e.file_type()?;
+        let sub = match name.as_str() {
+            FIGURES_DIR => Some([".png", ".svg"].as_slice()),
+            STAGED_PARTS_DIR if staging => Some([".parquet"].as_slice()),
+            _ => None,
+        };
+        if let (Some(kinds), true) = (sub, ty.is_dir()) {
+            for f in fs::read_dir(e.path())? {
+                let f = f?;
+                let n = f.file_name().to_string_lossy().into_owned();
+                let ours = kinds.iter().any(|k| n.ends_with(k)) || is_temporary(&n);
+                if !f.file_type()?.is_file() || !ours {
+                    return Ok(Some(format!("{name}/{n}")));
+                }
+            }
+        } else if !(ty.is_file()
+            && (RUN_FILES.contains(&name.as_str())
+                || (staging && STAGING_FILES.contains(&name.as_str()))
+                || is_temporary(&name)))
+        {
+            return Ok(Some(name));
+        }
+    }
+    Ok(None)
 }
 
 /// Temporary names of [`crate::output`] (`.NAME.PID.partial`) and of the figures

@@ -517,11 +517,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>) -> Result<
         eprintln!("note: {n}");
     }
     rundir.check_replaceable()?;
-    let staging = rundir.staging();
-    if staging.exists() {
-        std::fs::remove_dir_all(&staging).with_context(|| format!("removing {}", staging.display()))?;
-    }
-    std::fs::create_dir(&staging).with_context(|| format!("creating {}", staging.display()))?;
+    let staging = rundir.fresh_staging()?;
     let made = (|| -> Result<Manifest> {
         let mut files = Vec::new();
         // The formats of the whole sweep's rows, as every shard chose them.

@@ -819,12 +819,12 @@ impl AxisDef {
 pub const MAX_NAME_CHARS: usize = 100;
 
 /// Whether `name` may name a run: 1 to [`MAX_NAME_CHARS`] ASCII letters, digits, `_`, `-` or
-/// `.`, and not `.` or `..`, so that `out/<name>` is one directory inside `out/`.
+/// `.`, not starting with `.`, so that `out/<name>` is one directory inside `out/` and never
+/// one of the names a run keeps beside its directory (`.D.lock`, `.D.staging`, `.D.old-PID`).
 pub fn is_identifier(name: &str) -> bool {
     !name.is_empty()
         && name.len() <= MAX_NAME_CHARS
-        && name != "."
-        && name != ".."
+        && !name.starts_with('.')
         && name.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'))
 }
 
@@ -1046,8 +1046,8 @@ impl Parser<'_> {
                 "name",
                 format!("{name:?}"),
                 format!(
-                    "must be an identifier of 1 to {MAX_NAME_CHARS} letters, digits, `_`, `-` or `.` (not `.` or `..`): \
-                     it names the default output directory out/<name>"
+                    "must be an identifier of 1 to {MAX_NAME_CHARS} letters, digits, `_`, `-` or `.`, not starting \
+                     with `.`: it names the default output directory out/<name>"
                 ),
             ));
         }

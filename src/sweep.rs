@@ -3,6 +3,7 @@
 use crate::engine::select::{estimates, select_backend};
 use crate::engine::{self, simd::CpuSimdBackend, Backend, PlanTotals};
 use crate::error::InputError;
+use crate::format::{HISTORY_JSONL, JOURNAL_JSONL, RUN_JSON};
 use crate::limits::{self, MemoryLimit};
 use crate::provenance::{now_utc, Adapter, Build, Event, Host, SpecSource};
 use crate::results::{digest_tree, ChunkPlan, ChunkStats, Manifest, Segment, TableWriter};
@@ -258,7 +259,7 @@ const STAGED_FORMAT: u32 = 1;
 
 impl StagedRun {
     fn read(staging: &Path) -> Option<StagedRun> {
-        let text = std::fs::read(staging.join("run.json")).ok()?;
+        let text = std::fs::read(staging.join(RUN_JSON)).ok()?;
         serde_json::from_slice(&text).ok()
     }
 }
@@ -408,9 +409,7 @@ pub fn run_on_with(
             Some(s) => staged = Some(check_staged(s, &spec_toml, &lanes, n_rows, opts.shard, &rundir)?),
             // Nothing resumable (or a kill during a publish left the previous run there).
             None if completed_here(&rundir.dir, &spec_toml, opts.shard) => {
-                if staging.exists() {
-                    std::fs::remove_dir_all(&staging).with_context(|| format!("removing {}", staging.display()))?;
-                }
+                rundir.discard_staging()?;
                 return Ok(format!(
                     "{} already holds this run, complete (manifest.json); nothing to resume",
                     rundir.shown.display()
@@ -432,10 +431,7 @@ pub fn run_on_with(
     let staged = match staged {
         Some(s) => s,
         None => {
-            if staging.exists() {
-                std::fs::remove_dir_all(&staging).with_context(|| format!("removing {}", staging.display()))?;
-            }
-            std::fs::create_dir(&staging).with_context(|| format!("creating {}", staging.display()))?;
+            rundir.fresh_staging()?;
             let started_utc = now_utc();
             let s = StagedRun {
                 format: STAGED_FORMAT,
@@ -452,15 +448,15 @@ pub fn run_on_with(
                 },
                 shard: opts.shard,
             };
-            crate::output::write_atomic(&staging.join("run.json"), |w| {
+            crate::output::write_atomic(&staging.join(RUN_JSON), |w| {
                 serde_json::to_writer_pretty(&mut *w, &s)?;
                 Ok(())
             })?;
             s
         }
     };
-    let mut history: Journal<Event> = Journal::open(&staging.join("history.jsonl"))?;
-    let mut journal: Journal<ChunkRecord> = Journal::open(&staging.join("journal.jsonl"))?;
+    let mut history: Journal<Event> = Journal::open(&staging.join(HISTORY_JSONL))?;
+    let mut journal: Journal<ChunkRecord> = Journal::open(&staging.join(JOURNAL_JSONL))?;
     let mut session = Session {
         spec,
         opts,
@@ -978,7 +974,7 @@ impl Session<'_> {
         self.check_stop()?;
         // From here on the run completes. The bookkeeping goes first (a kill now leaves a
         // staging directory that a resume starts anew), then publishing is one rename.
-        for f in ["run.json", "journal.jsonl", "history.jsonl"] {
+        for f in crate::format::STAGING_FILES {
             let p = self.staging.join(f);
             std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
         }

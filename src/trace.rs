@@ -275,9 +275,8 @@ pub struct TraceManifest {
 /// `out/trace_<speed>rad_s/` with `trace.csv`, `figures/` and `manifest.json`, staged beside
 /// it and swapped in whole (so no file of an earlier trace at that speed is left beside the new
 /// ones; other speeds' directories are not touched). Every speed is validated before any is
-/// integrated. A single-speed trace's `trace.csv` and `figures/trace-*` left directly in `out`
-/// by an older version are removed (they would read as part of the new output). Returns the
-/// directories written.
+/// integrated. A `trace.csv` directly in `out` (an older single-speed trace's, or a user's)
+/// is left alone with a note. Returns the directories written.
 pub fn write_speeds(
     base: &TraceRequest,
     speeds: &[f64],
@@ -299,7 +298,7 @@ pub fn write_speeds(
         requests.push(r);
     }
     ensure_dir(out)?;
-    remove_single_speed_leftovers(out, emit)?;
+    note_single_speed_leftovers(out, emit);
     let mut dirs = Vec::with_capacity(requests.len());
     for r in &requests {
         dirs.push(write_speed_dir(r, out, &command_line, emit)?);
@@ -307,31 +306,17 @@ pub fn write_speeds(
     Ok(dirs)
 }
 
-/// Removes what a single-speed `trace` of an older version wrote directly into `out`.
-fn remove_single_speed_leftovers(out: &Path, emit: &mut dyn FnMut(&str)) -> anyhow::Result<()> {
+/// Says so when `out` holds a `trace.csv` directly (what a single-speed `trace` of an older
+/// version wrote, or a user's file): it is not part of this trace's output, and is left alone,
+/// since nothing proves the tool made it.
+fn note_single_speed_leftovers(out: &Path, emit: &mut dyn FnMut(&str)) {
     let old = out.join(TRACE_CSV);
-    if !old.is_file() {
-        return Ok(());
+    if old.exists() {
+        emit(&format!(
+            "note: {} is not part of this trace (each speed has its own directory, trace_<speed>rad_s/); left alone",
+            old.display()
+        ));
     }
-    std::fs::remove_file(&old).with_context(|| format!("removing {}", old.display()))?;
-    let figs = out.join(crate::format::FIGURES_DIR);
-    let mut n = 0;
-    if let Ok(entries) = std::fs::read_dir(&figs) {
-        for e in entries.flatten() {
-            let name = e.file_name().to_string_lossy().into_owned();
-            if name.starts_with("trace-") && (name.ends_with(".png") || name.ends_with(".svg")) {
-                std::fs::remove_file(e.path()).with_context(|| format!("removing {}", e.path().display()))?;
-                n += 1;
-            }
-        }
-        let _ = std::fs::remove_dir(&figs); // only if now empty
-    }
-    emit(&format!(
-        "note: removed a single-speed trace's {} and {n} trace figures from {} (each speed now has its own directory)",
-        TRACE_CSV,
-        out.display()
-    ));
-    Ok(())
 }
 
 /// One speed's directory, staged and published whole.
@@ -346,11 +331,7 @@ fn write_speed_dir(
     let dir = out.join(crate::format::trace_speed_dir(r.settings.speed_rad_s));
     let rundir = crate::rundir::RunDir::lock(&dir, &format!("pid {}: sweep-gpu trace", std::process::id()))?;
     rundir.check_replaceable()?;
-    let staging = rundir.staging();
-    if staging.exists() {
-        std::fs::remove_dir_all(&staging).with_context(|| format!("removing {}", staging.display()))?;
-    }
-    std::fs::create_dir(&staging).with_context(|| format!("creating {}", staging.display()))?;
+    let staging = rundir.fresh_staging()?;
     let mut summary = Vec::new();
     let mut steps_used = Vec::new();
     let csv = write_traces_with(r, &staging, emit, &mut |law, tr| {

@@ -34,7 +34,9 @@ const SMALL: &str = "backend = \"cpu\"\n[axes]\nspeed_rad_s = [300, 500]\ncleara
 
 #[test]
 fn name_must_be_an_identifier() {
-    for bad in ["..", ".", "/abs/x", "a/b", "../up", "a\\\\b", "", "tab\\there", "x y", "ünï"] {
+    // A leading `.` would name one of a run's own siblings (`.base.staging`, `.base.old-1`).
+    for bad in ["..", ".", "/abs/x", "a/b", "../up", "a\\\\b", "", "tab\\there", "x y", "ünï", ".x", ".base.staging"]
+    {
         let text = format!("name = \"{bad}\"\n[axes]\nspeed_rad_s = 300\n");
         let err = parse(&text, "n.toml").expect_err(bad);
         let msg = err.to_string();
@@ -43,7 +45,7 @@ fn name_must_be_an_identifier() {
     }
     let long = "x".repeat(101);
     assert!(parse(&format!("name = \"{long}\"\n[axes]\nspeed_rad_s = 300\n"), "n.toml").is_err());
-    for good in ["quick", "fig9_clearance", "run-2.v3", ".x", "A1"] {
+    for good in ["quick", "fig9_clearance", "run-2.v3", "x.", "A1"] {
         let s = parse(&format!("name = \"{good}\"\n[axes]\nspeed_rad_s = 300\n"), "n.toml").unwrap();
         assert_eq!(s.output.dir, Path::new("out").join(good));
         assert_eq!(s.output.dir.components().count(), 2, "one directory inside out/");

@@ -4,6 +4,7 @@
 mod common;
 
 use assert_cmd::Command;
+use predicates::prelude::*;
 use predicates::str::contains;
 use std::path::Path;
 use sweep_gpu::format::TABLE2_COLUMNS;
@@ -225,8 +226,8 @@ fn manifest(dir: &Path) -> serde_json::Value {
 
 /// `trace` for several speeds writes one directory per speed (trace.csv of that speed only,
 /// its figures, a manifest with every parameter and the files' checksums); a later trace at
-/// one speed replaces that directory whole and leaves the others alone; a single-speed
-/// trace's files left in the output directory by an older version are removed.
+/// one speed replaces that directory whole and leaves the others alone; files the tool cannot
+/// prove it made (a single-speed trace's, a user's) are left alone, with a note.
 #[test]
 fn trace_writes_one_directory_and_manifest_per_speed() {
     let dir = tempfile::tempdir().unwrap();
@@ -242,8 +243,9 @@ fn trace_writes_one_directory_and_manifest_per_speed() {
         .args(["--speed-rad-s", "300,700", "--mass-kg", "400"])
         .assert()
         .success()
-        .stdout(contains("removed a single-speed trace"));
-    assert!(!out.join("trace.csv").exists() && !out.join("figures").exists());
+        .stdout(contains("trace.csv is not part of this trace").and(contains("left alone")));
+    assert_eq!(std::fs::read_to_string(out.join("trace.csv")).unwrap(), "law,speed_rad_s\n");
+    assert_eq!(std::fs::read_to_string(out.join("figures/trace-time_500rad_s.png")).unwrap(), "old");
     for speed in [300.0, 700.0] {
         let d = out.join(sweep_gpu::format::trace_speed_dir(speed));
         let (h, rows) = common::csv(&d.join("trace.csv"));

@@ -456,3 +456,34 @@ fn links_fifos_and_directories_where_a_file_goes_are_refused_and_left_alone() {
     assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink());
     assert!(std::fs::read_dir(&dir).unwrap().next().is_none());
 }
+
+/// A run removes or adopts only what proves to be its own: a user's `.base.old-photos/`, a
+/// `.base.old-7/` of other files with `base` absent, and a `.base.staging` that is no staging
+/// are left alone; a run directory named with a leading `.` is refused.
+#[test]
+fn a_run_never_removes_or_adopts_directories_it_did_not_make() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = quick_spec(tmp.path(), false);
+    let out = tmp.path().join("base");
+    let photos = tmp.path().join(".base.old-photos");
+    let mine = tmp.path().join(".base.old-7");
+    for d in [&photos, &mine] {
+        std::fs::create_dir(d).unwrap();
+        std::fs::write(d.join("holiday.jpg"), "mine").unwrap();
+    }
+    let run = |out: &Path| bin().args(["run", "--backend", "cpu", "-q", "--out"]).arg(out).arg(&spec).assert();
+    run(&out).success().stderr(contains("left").and(contains(".base.old-7")).and(contains("alone")));
+    for d in [&photos, &mine] {
+        assert_eq!(std::fs::read_to_string(d.join("holiday.jpg")).unwrap(), "mine", "{}", d.display());
+    }
+    assert!(out.join("manifest.json").is_file(), "base is the new run, not the adopted folder");
+    assert!(!out.join("holiday.jpg").exists());
+    // A staging directory holding a user's file is not discarded by a fresh run.
+    let staging = tmp.path().join(".base.staging");
+    std::fs::create_dir(&staging).unwrap();
+    std::fs::write(staging.join("notes.txt"), "mine").unwrap();
+    run(&out).code(2).stderr(contains(".base.staging").and(contains("notes.txt")));
+    assert_eq!(std::fs::read_to_string(staging.join("notes.txt")).unwrap(), "mine");
+    // `--out` may not name one of those siblings.
+    run(&tmp.path().join(".base.staging")).code(2).stderr(contains("starts with `.`"));
+}

@@ -27,7 +27,7 @@ use crate::output::{num, write_atomic};
 use crate::provenance::{now_utc, Adapter, Build, FileDigest, Host};
 use crate::rundir::RunDir;
 use crate::spec::{Direction, Point, Spec, Start};
-use anyhow::{Context, Result};
+use anyhow::Result;
 pub use file::{load, parse, FitSpec, Free, Param, Target};
 use search::Evaluated;
 use serde::Serialize;
@@ -313,11 +313,7 @@ pub fn run(fit: &FitSpec, command_line: Vec<String>, quiet: bool) -> Result<Stri
     let backend = selected.backend;
     let rundir = RunDir::lock(&fit.out, &format!("pid {}: sweep-gpu fit", std::process::id()))?;
     rundir.check_replaceable()?;
-    let staging = rundir.staging();
-    if staging.exists() {
-        std::fs::remove_dir_all(&staging).with_context(|| format!("removing {}", staging.display()))?;
-    }
-    std::fs::create_dir(&staging).with_context(|| format!("creating {}", staging.display()))?;
+    let staging = rundir.fresh_staging()?;
     let mut log = |line: &str| {
         if !quiet {
             eprintln!("{line}");
