@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, AtomicUsize};
 use std::sync::Arc;
 use sweep_gpu::error::{error_text, is_input_error, InputError};
-use sweep_gpu::limits::MemoryLimit;
+use sweep_gpu::limits::{read_text_bounded, MemoryLimit, MAX_MANIFEST_BYTES, MAX_SPEC_BYTES};
 use sweep_gpu::model::{Bearing, ContactLaw};
 use sweep_gpu::output::ensure_dir;
 use sweep_gpu::plot::{AmplitudeScale, FigureSelection, PlotOptions};
@@ -509,8 +509,8 @@ fn run_cmd(a: RunArgs) -> Result<()> {
     // The text, its name in messages, the spec path recorded, the overrides so far.
     let (text, label, path, mut overrides) = match (&a.spec, &a.from) {
         (Some(p), _) => {
-            let text =
-                std::fs::read_to_string(p).map_err(|source| SpecError::Io { path: p.display().to_string(), source })?;
+            let text = read_text_bounded(p, MAX_SPEC_BYTES)
+                .map_err(|source| SpecError::Io { path: p.display().to_string(), source })?;
             (text, p.display().to_string(), Some(p.display().to_string()), Overrides::default())
         }
         (None, Some(m)) => from_manifest(m)?,
@@ -563,7 +563,7 @@ fn run_cmd(a: RunArgs) -> Result<()> {
 /// spec path and the overrides it was run with.
 fn from_manifest(path: &std::path::Path) -> Result<(String, String, Option<String>, Overrides)> {
     let bad = |why: String| InputError::new("--from", path.display(), why);
-    let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot be read: {e}")))?;
+    let text = read_text_bounded(path, MAX_MANIFEST_BYTES).map_err(|e| bad(format!("cannot be read: {e}")))?;
     let m: serde_json::Value =
         serde_json::from_str(&text).map_err(|e| bad(format!("is not a manifest.json of `sweep-gpu run`: {e}")))?;
     let spec = m["spec_text"].as_str().or(m["spec_toml"].as_str()).ok_or_else(|| {
@@ -577,7 +577,7 @@ fn from_manifest(path: &std::path::Path) -> Result<(String, String, Option<Strin
 
 /// `slurm`: writes the scripts (and submits them with `--submit`).
 fn slurm_cmd(a: &SlurmArgs) -> Result<()> {
-    let text = std::fs::read_to_string(&a.spec)
+    let text = read_text_bounded(&a.spec, MAX_SPEC_BYTES)
         .map_err(|source| SpecError::Io { path: a.spec.display().to_string(), source })?;
     let mut spec = sweep_gpu::spec::parse(&text, &a.spec.display().to_string())?;
     if let Some(b) = a.backend {

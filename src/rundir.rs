@@ -414,11 +414,15 @@ pub enum Verified {
 /// present with its size and SHA-256, and no other input of `plot` present.
 pub fn verify(dir: &Path) -> Result<Verified> {
     let mpath = dir.join(MANIFEST_JSON);
-    let Ok(text) = fs::read_to_string(&mpath) else { return Ok(Verified::NoManifest) };
     let mismatch = |file: &str, why: String| RunDirError::Mismatch {
         file: dir.join(file).display().to_string(),
         manifest: mpath.display().to_string(),
         why,
+    };
+    let text = match crate::limits::read_text_bounded(&mpath, crate::limits::MAX_MANIFEST_BYTES) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Verified::NoManifest),
+        Err(e) => return Err(mismatch(MANIFEST_JSON, format!("it {e}")).into()),
     };
     let m: serde_json::Value = serde_json::from_str(&text).map_err(|e| mismatch("manifest.json", e.to_string()))?;
     let Some(files) = m.get("files").and_then(|f| f.as_array()) else { return Ok(Verified::NoChecksums) };

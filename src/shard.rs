@@ -321,7 +321,7 @@ struct Given {
 fn read_shard(dir: &Path) -> Result<Given> {
     let bad = |why: String| MergeError(format!("{}: {why}", dir.display()));
     let mpath = dir.join(crate::format::MANIFEST_JSON);
-    let text = match std::fs::read(&mpath) {
+    let text = match crate::limits::read_text_bounded(&mpath, crate::limits::MAX_MANIFEST_BYTES) {
         Ok(t) => t,
         Err(e) => {
             let staged = dir.file_name().map(|n| {
@@ -334,13 +334,15 @@ fn read_shard(dir: &Path) -> Result<Given> {
                 "holds no manifest.json: the shard is unfinished (its run is staged beside it); run it again \
                  with `run --shard K/N --resume` (or resubmit its array task) to finish it"
                     .to_string()
-            } else {
+            } else if e.kind() == std::io::ErrorKind::NotFound {
                 format!("holds no manifest.json ({e}): not a finished shard; run or resubmit it")
+            } else {
+                format!("its manifest.json cannot be read: it {e}")
             };
             return Err(bad(why).into());
         }
     };
-    let m: ShardManifest = serde_json::from_slice(&text)
+    let m: ShardManifest = serde_json::from_str(&text)
         .map_err(|e| bad(format!("manifest.json is not one of a `sweep-gpu run --shard` ({e})")))?;
     let Some(info) = m.shard.clone() else {
         return Err(bad("is a whole run, not a shard (its manifest.json has no `shard`)".into()).into());

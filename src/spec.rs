@@ -817,6 +817,8 @@ impl AxisDef {
 
 /// Longest `name` accepted.
 pub const MAX_NAME_CHARS: usize = 100;
+/// Longest `description` accepted, bytes.
+pub const MAX_DESCRIPTION_BYTES: usize = 64 << 10;
 
 /// Whether `name` may name a run: 1 to [`MAX_NAME_CHARS`] ASCII letters, digits, `_`, `-` or
 /// `.`, not starting with `.`, so that `out/<name>` is one directory inside `out/` and never
@@ -830,8 +832,8 @@ pub fn is_identifier(name: &str) -> bool {
 
 /// Reads, parses and validates a spec file.
 pub fn load(path: &Path) -> Result<Spec, SpecError> {
-    let text =
-        std::fs::read_to_string(path).map_err(|source| SpecError::Io { path: path.display().to_string(), source })?;
+    let text = crate::limits::read_text_bounded(path, crate::limits::MAX_SPEC_BYTES)
+        .map_err(|source| SpecError::Io { path: path.display().to_string(), source })?;
     parse(&text, &path.display().to_string())
 }
 
@@ -1052,6 +1054,13 @@ impl Parser<'_> {
             ));
         }
         let description = self.str_or(t, "description", "")?.to_string();
+        if description.len() > MAX_DESCRIPTION_BYTES {
+            return Err(self.bad(
+                "description",
+                format!("({} bytes)", description.len()),
+                format!("must be at most {MAX_DESCRIPTION_BYTES} bytes (it is copied into every manifest)"),
+            ));
+        }
         let mode = match self.choice(t, "mode", "independent", &["independent", "continuation"])? {
             "continuation" => Mode::Continuation,
             _ => Mode::Independent,

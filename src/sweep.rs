@@ -259,8 +259,8 @@ const STAGED_FORMAT: u32 = 1;
 
 impl StagedRun {
     fn read(staging: &Path) -> Option<StagedRun> {
-        let text = std::fs::read(staging.join(RUN_JSON)).ok()?;
-        serde_json::from_slice(&text).ok()
+        let text = crate::limits::read_text_bounded(&staging.join(RUN_JSON), crate::limits::MAX_MANIFEST_BYTES).ok()?;
+        serde_json::from_str(&text).ok()
     }
 }
 
@@ -559,8 +559,12 @@ fn check_staged(
 
 /// Whether `dir` holds a complete run of this spec (its manifest's `spec_toml`) and shard.
 fn completed_here(dir: &Path, spec_toml: &str, shard: Option<Shard>) -> bool {
-    let Ok(text) = std::fs::read(dir.join(crate::format::MANIFEST_JSON)) else { return false };
-    let Ok(m) = serde_json::from_slice::<serde_json::Value>(&text) else { return false };
+    let Ok(text) =
+        crate::limits::read_text_bounded(&dir.join(crate::format::MANIFEST_JSON), crate::limits::MAX_MANIFEST_BYTES)
+    else {
+        return false;
+    };
+    let Ok(m) = serde_json::from_str::<serde_json::Value>(&text) else { return false };
     let held = serde_json::from_value::<Option<ShardInfo>>(m["shard"].clone()).ok().flatten().map(|i| i.shard());
     m["spec_toml"].as_str() == Some(spec_toml)
         && held == shard

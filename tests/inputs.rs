@@ -242,3 +242,29 @@ fn a_non_utf8_argument_is_an_input_error_naming_it_not_a_panic() {
     }
     assert_eq!(std::fs::read_dir(tmp.path()).unwrap().count(), 0, "nothing beside it either");
 }
+
+#[test]
+fn every_read_of_a_user_file_is_bounded() {
+    // A file that never ends is refused after 4 MiB, not read until memory runs out.
+    for args in [vec!["check", "/dev/zero"], vec!["run", "--from", "/dev/zero"], vec!["fit", "/dev/zero"]] {
+        let t0 = std::time::Instant::now();
+        let o = bin().args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("larger than") && err.contains("MiB"), "{args:?}: {err}");
+        assert!(t0.elapsed() < std::time::Duration::from_secs(20), "{args:?} refused at once");
+    }
+    // A description of 100 KiB would be copied into every manifest.
+    let text = format!("description = \"{}\"\n[axes]\nspeed_rad_s = 300\n", "x".repeat(100 << 10));
+    let msg = parse(&text, "d.toml").unwrap_err().to_string();
+    assert!(msg.contains("`description` = (102400 bytes)") && msg.contains("at most 65536 bytes"), "{msg}");
+    // A manifest too large to be one is an error of `plot`, not an unverified drawing.
+    let tmp = tempfile::tempdir().unwrap();
+    let big = std::fs::File::create(tmp.path().join("manifest.json")).unwrap();
+    big.set_len(65 << 20).unwrap();
+    std::fs::write(tmp.path().join("points.csv"), "point_id\n").unwrap();
+    let o = bin().arg("plot").arg(tmp.path()).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("manifest.json") && err.contains("larger than 64.00 MiB"), "{err}");
+}

@@ -4,6 +4,7 @@
 use super::search::SearchSettings;
 use super::{Observable, Params, OBSERVABLES};
 use crate::error::InputError;
+use crate::limits::{read_text_bounded, MAX_SPEC_BYTES};
 use crate::spec::{Spec, CLEARANCE_UM_RANGE, MASS_KG_RANGE};
 use crate::table2::PAPER_TABLE2;
 use anyhow::{Context, Result};
@@ -215,7 +216,7 @@ fn tables<'t>(t: &'t Table, key: &str) -> Result<Vec<&'t Table>> {
 
 /// Reads and validates the fit file at `path` (its base spec too).
 pub fn load(path: &Path) -> Result<FitSpec> {
-    let text = std::fs::read_to_string(path)
+    let text = read_text_bounded(path, MAX_SPEC_BYTES)
         .map_err(|e| bad("FIT", path.display(), format!("must be a readable fit file: {e}")))?;
     parse(&text, path)
 }
@@ -231,7 +232,7 @@ pub fn parse(text: &str, path: &Path) -> Result<FitSpec> {
     let description = string(&t, "description", "description")?.unwrap_or("").to_string();
     let rel = string(&t, "spec", "spec")?.ok_or_else(|| bad("spec", "(missing)", "must name the base sweep spec"))?;
     let base_path = super::beside(path, rel);
-    let base_text = std::fs::read_to_string(&base_path)
+    let base_text = read_text_bounded(&base_path, MAX_SPEC_BYTES)
         .map_err(|e| bad("spec", rel, format!("must be a readable sweep spec ({}: {e})", base_path.display())))?;
     // The fit file's [integration] keys replace the base spec's.
     let mut base_table: Table =

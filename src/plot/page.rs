@@ -76,7 +76,9 @@ pub fn write_report(dir: &Path, drawn: &Drawn) -> Result<PathBuf, PlotError> {
 /// The page's HTML.
 pub fn report_html(dir: &Path, drawn: &Drawn) -> Result<String, PlotError> {
     let manifest: Option<serde_json::Value> =
-        std::fs::read_to_string(dir.join(MANIFEST_JSON)).ok().and_then(|t| serde_json::from_str(&t).ok());
+        crate::limits::read_text_bounded(&dir.join(MANIFEST_JSON), crate::limits::MAX_MANIFEST_BYTES)
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok());
     let name = manifest
         .as_ref()
         .and_then(|m| m["spec"]["name"].as_str().map(str::to_string))

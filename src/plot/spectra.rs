@@ -42,10 +42,13 @@ impl RunSpectra {
 
     /// From `dir/manifest.json`'s `spec_toml`, when it is there and parses.
     pub fn of_dir(dir: &Path) -> RunSpectra {
-        let spec = std::fs::read_to_string(dir.join(crate::format::MANIFEST_JSON))
-            .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .and_then(|m| m["spec_toml"].as_str().and_then(|s| crate::spec::parse(s, "manifest.json").ok()));
+        let spec = crate::limits::read_text_bounded(
+            &dir.join(crate::format::MANIFEST_JSON),
+            crate::limits::MAX_MANIFEST_BYTES,
+        )
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|m| m["spec_toml"].as_str().and_then(|s| crate::spec::parse(s, "manifest.json").ok()));
         match spec {
             Some(s) => RunSpectra::of_spec(&s),
             None => RunSpectra { kind: None, vc_order: Bearing::SKF_6312.vc_order() },
