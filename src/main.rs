@@ -94,6 +94,10 @@ enum Command {
         /// Every shard directory of the run, in any order, each once.
         #[arg(required = true, value_name = "SHARD_DIR")]
         shards: Vec<PathBuf>,
+        /// Merge shards that ran in different arithmetic (CPU and GPU, f32 and f64, or a
+        /// fallback part way), which is refused otherwise.
+        #[arg(long)]
+        allow_mixed: bool,
     },
     /// Write Slurm batch scripts for a sweep: a job array of N shards (`run --shard
     /// $SLURM_ARRAY_TASK_ID/N --resume`), a merge job after it (`--dependency=afterok`), and
@@ -488,8 +492,8 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Merge { out, shards } => {
-            println!("{}", sweep_gpu::shard::merge(&out, &shards, command_line()?)?);
+        Command::Merge { out, shards, allow_mixed } => {
+            println!("{}", sweep_gpu::shard::merge(&out, &shards, command_line()?, allow_mixed)?);
             Ok(())
         }
         Command::Slurm(a) => slurm_cmd(&a),

@@ -279,6 +279,9 @@ pub struct MergedShard {
     pub wall_time_s: f64,
     pub host: Host,
     pub backend: String,
+    /// The arithmetic it ran in (`f64` on the CPU; `… then …` after a fallback).
+    #[serde(default)]
+    pub precision: String,
     pub adapter: Option<Adapter>,
     pub chunks: ChunkPlan,
     pub history: Vec<Event>,
@@ -305,6 +308,8 @@ struct ShardManifest {
     history: Vec<Event>,
     spec_toml: String,
     backend: String,
+    #[serde(default)]
+    precision: String,
     adapter: Option<Adapter>,
     wall_time_s: f64,
     chunks: ChunkPlan,
@@ -353,6 +358,35 @@ fn read_shard(dir: &Path) -> Result<Given> {
 
 /// Checks that `given` are the shards of one sweep, each once, all of them; returns them in
 /// shard order.
+/// The arithmetic a shard ran in, each part of a fallback once: `cpu f64`, `gpu f32`, or
+/// `gpu f32 then cpu f64`.
+fn arithmetic(m: &ShardManifest) -> String {
+    let kinds = m.backend.split(" then ").map(|b| b.split([' ', ':']).next().unwrap_or(b));
+    kinds.zip(m.precision.split(" then ")).map(|(k, p)| format!("{k} {p}")).collect::<Vec<_>>().join(" then ")
+}
+
+/// Refuses shards that ran in different arithmetic (a CPU and a GPU, f32 and f64, or a shard
+/// that fell back part way): their values differ at the round-off of the coarser one, and a
+/// merged table would mix them without a word. `merge --allow-mixed` takes them.
+fn check_one_arithmetic(given: &[Given]) -> Result<()> {
+    let mut by: std::collections::BTreeMap<String, Vec<String>> = Default::default();
+    for g in given {
+        by.entry(arithmetic(&g.m)).or_default().push(g.info.shard().to_string());
+    }
+    let mixed_within = by.keys().find(|a| a.contains(" then "));
+    if by.len() == 1 && mixed_within.is_none() {
+        return Ok(());
+    }
+    let list: Vec<String> = by.iter().map(|(a, s)| format!("{} on {a}", s.join(", "))).collect();
+    Err(MergeError(format!(
+        "the shards ran in different arithmetic ({}); their values differ at the round-off of the coarser, so \
+         the merged tables would mix them: rerun the odd shards with the others' --backend (and the spec's \
+         precision), or pass --allow-mixed to merge them as they are (merged_from records each shard's)",
+        list.join("; ")
+    ))
+    .into())
+}
+
 fn check_cover(mut given: Vec<Given>) -> Result<Vec<Given>> {
     let first = &given[0];
     let (count, hash, build) = (first.info.count, first.info.spec_sha256.clone(), first.m.build.clone());
@@ -485,12 +519,15 @@ fn concatenate(name: &str, given: &[Given], out: &Path) -> Result<()> {
 /// published whole, as a run is): the tables concatenated, `jumps.csv` and the figures made
 /// from them, and a manifest equal to an unsharded run's but for its times, hosts, command
 /// line, history, chunk plan and `merged_from`. `command_line` is recorded in the manifest.
-pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>) -> Result<String> {
+pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>, allow_mixed: bool) -> Result<String> {
     let started = Instant::now();
     if dirs.is_empty() {
         return Err(MergeError("no shard directories given".into()).into());
     }
     let given = check_cover(dirs.iter().map(|d| read_shard(d)).collect::<Result<Vec<_>>>()?)?;
+    if !allow_mixed {
+        check_one_arithmetic(&given)?;
+    }
     let same =
         |a: &Path, b: &Path| matches!((std::fs::canonicalize(a), std::fs::canonicalize(b)), (Ok(x), Ok(y)) if x == y);
     if let Some(g) = given.iter().find(|g| same(&g.dir, out)) {
@@ -644,6 +681,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>) -> Result<
                 wall_time_s: g.m.wall_time_s,
                 host: g.m.host.clone(),
                 backend: g.m.backend.clone(),
+                precision: g.m.precision.clone(),
                 adapter: g.m.adapter.clone(),
                 chunks: g.m.chunks,
                 history: g.m.history.clone(),

@@ -120,9 +120,25 @@ fn beside(dir: &Path, suffix: &str) -> PathBuf {
     dir.with_file_name(name)
 }
 
+/// The backend the shards run on: `--gpus-per-shard` implies `gpu`, so that a shard that
+/// cannot get its GPU fails loudly instead of running on the CPU; `--backend cpu` with it is
+/// a contradiction, refused.
+fn shard_backend(job: &SlurmJob) -> Result<Option<BackendChoice>, InputError> {
+    match (job.gpus_per_shard, job.backend) {
+        (Some(_), None | Some(BackendChoice::Auto)) => Ok(Some(BackendChoice::Gpu)),
+        (Some(g), Some(BackendChoice::Cpu)) => Err(InputError::new(
+            "--backend",
+            "cpu",
+            format!("contradicts --gpus-per-shard {g}: a shard given a GPU runs on it; drop one of the two"),
+        )),
+        (_, b) => Ok(b),
+    }
+}
+
 /// Writes the scripts of `job` for `spec` (parsed from `job.spec_text`); refuses more shards
 /// than the spec has ensembles, a bad `--time` or `--partition`.
 pub fn write(job: &SlurmJob, spec: &Spec) -> Result<Written> {
+    let backend = shard_backend(job)?;
     if let Some(t) = &job.time {
         check_time(t)?;
     }
@@ -204,7 +220,7 @@ pub fn write(job: &SlurmJob, spec: &Spec) -> Result<Written> {
             env = crate::gpu::ADAPTER_ENV
         );
     }
-    let backend = job.backend.map(|b| format!(" --backend {}", b.name())).unwrap_or_default();
+    let backend = backend.map(|b| format!(" --backend {}", b.name())).unwrap_or_default();
     let _ = writeln!(
         sh,
         "exec {bin} run {} --shard \"$k/{n}\" --resume --quiet --out {}{backend}",

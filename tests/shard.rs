@@ -302,6 +302,17 @@ fn the_slurm_scripts_run_the_shards_and_the_merge_when_slurm_sets_the_task_id() 
     let single = whole(&spec, tmp.path());
     let err = refused(&["slurm", s(&spec), "--shards", "3", "--out", s(&tmp.path().join("a b"))]);
     assert!(err.contains("--out") && err.contains("#SBATCH"), "{err}");
+    // A shard given a GPU runs on it (`--backend gpu`), so one that cannot get it fails
+    // instead of running on the CPU; `--backend cpu` with a GPU is a contradiction.
+    let gpu_out = tmp.path().join("gpu");
+    let gpu = ["slurm", s(&spec), "--shards", "3", "--gpus-per-shard", "1", "--out", s(&gpu_out)];
+    ok(&gpu);
+    let array = std::fs::read_to_string(tmp.path().join("gpu.slurm/shards.sbatch")).unwrap();
+    for line in ["#SBATCH --gres=gpu:1", "SWEEP_GPU_ADAPTER", "--backend gpu"] {
+        assert!(array.contains(line), "shards.sbatch lacks `{line}`:\n{array}");
+    }
+    let err = refused(&[&gpu[..], &["--backend", "cpu"]].concat());
+    assert!(err.contains("`--backend` = cpu") && err.contains("--gpus-per-shard 1"), "{err}");
     // Shell-special characters in paths are quoted in the scripts' bodies.
     let out = tmp.path().join("cluster$run&x");
     let o = sweep(&[
@@ -313,8 +324,6 @@ fn the_slurm_scripts_run_the_shards_and_the_merge_when_slurm_sets_the_task_id() 
         "gpu",
         "--time",
         "0:30:00",
-        "--gpus-per-shard",
-        "1",
         "--backend",
         "cpu",
         "--out",
@@ -327,13 +336,13 @@ fn the_slurm_scripts_run_the_shards_and_the_merge_when_slurm_sets_the_task_id() 
         "#SBATCH --array=1-3",
         "#SBATCH --partition=gpu",
         "#SBATCH --time=0:30:00",
-        "#SBATCH --gres=gpu:1",
         "#SBATCH --job-name=sweep-small-map",
         "--shard \"$k/3\" --resume",
-        "SWEEP_GPU_ADAPTER",
+        "--backend cpu",
     ] {
         assert!(array.contains(line), "shards.sbatch lacks `{line}`:\n{array}");
     }
+    assert!(!array.contains("--gres") && !array.contains("SWEEP_GPU_ADAPTER"), "no GPU asked:\n{array}");
     let submit = std::fs::read_to_string(dir.join("submit.sh")).unwrap();
     assert!(submit.contains("sbatch --parsable --array=\"$array\""), "{submit}");
     assert!(submit.contains("--dependency=afterok:\"$shards\""), "{submit}");
@@ -352,4 +361,50 @@ fn the_slurm_scripts_run_the_shards_and_the_merge_when_slurm_sets_the_task_id() 
     let o = Command::new("bash").arg(dir.join("merge.sbatch")).output().unwrap();
     assert!(o.status.success(), "merge: {}", String::from_utf8_lossy(&o.stderr));
     assert_same_run(&single, &out);
+}
+
+/// Shards of one spec that ran in different arithmetic (here the f64 CPU and the f32 kernel on
+/// the test adapter, as `backend = "auto"` gives on nodes with and without a GPU) are refused
+/// by `merge`, naming each shard's; `--allow-mixed` merges them and the
+/// manifest records both. Skipped without an adapter (SWEEP_GPU_REQUIRE_ADAPTER=1 makes that a
+/// failure).
+#[test]
+fn merge_refuses_shards_of_mixed_arithmetic_unless_allowed() {
+    if sweep_gpu::gpu::context::test_context(false).is_none() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = tmp.path().join("small.toml");
+    let text = "name = \"small\"\n[laws]\nenabled = [\"hertz\"]\n[axes]\nspeed_rad_s = [400, 600, 800, 1000]\n\
+                [integration]\nsteps_per_rev = 128\ntransient_revs = 32\nrecord_revs = 32\n[output]\nfigures = false\n";
+    std::fs::write(&spec, text).unwrap();
+    let out = tmp.path().join("run");
+    // One spec under `backend = "auto"`: shard 1 on a node without a GPU (the CPU), shard 2
+    // on one whose adapter is named (the kernel).
+    let dirs: Vec<PathBuf> = [("1/2", None), ("2/2", Some("0"))]
+        .iter()
+        .map(|(k, adapter)| {
+            let mut c = Command::new(BIN);
+            c.args(["run", s(&spec), "-q", "--out", s(&out), "--shard", k]).env_remove("WGPU_ADAPTER_NAME");
+            match adapter {
+                Some(n) => c.env("SWEEP_GPU_ADAPTER", n),
+                None => c.env_remove("SWEEP_GPU_ADAPTER"),
+            };
+            let o = c.output().unwrap();
+            assert!(o.status.success(), "{k}: {}", String::from_utf8_lossy(&o.stderr));
+            tmp.path().join("run.shards").join(k.replace('/', "-of-"))
+        })
+        .collect();
+    let target = tmp.path().join("merged");
+    let o = merge(&target, &dirs);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("1/2 on cpu f64") && err.contains("2/2 on gpu f32") && err.contains("--allow-mixed"), "{err}");
+    assert!(!target.exists(), "nothing written");
+    let o = Command::new(BIN).arg("merge").arg("--allow-mixed").arg(&target).args(&dirs).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = common::manifest(&target);
+    let from = m["merged_from"].as_array().unwrap();
+    assert_eq!((from[0]["precision"].as_str(), from[1]["precision"].as_str()), (Some("f64"), Some("f32")));
+    assert_eq!(m["precision"], "f64 then f32");
 }
