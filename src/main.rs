@@ -176,6 +176,23 @@ struct SlurmArgs {
     /// CPUs per shard (`--cpus-per-task`).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     cpus_per_shard: Option<u32>,
+    /// Memory per shard (`--mem`: 8G, 16000M).
+    #[arg(long)]
+    mem_per_shard: Option<String>,
+    /// Slurm account of every job (`--account`).
+    #[arg(long)]
+    account: Option<String>,
+    /// Quality of service of every job (`--qos`).
+    #[arg(long)]
+    qos: Option<String>,
+    /// Partition of the merge job, a CPU job; default --partition unless the shards ask for
+    /// GPUs (then Slurm's default partition).
+    #[arg(long)]
+    merge_partition: Option<String>,
+    /// One more `#SBATCH` option for the shards' array, e.g. `--sbatch=--constraint=a100`;
+    /// repeatable.
+    #[arg(long = "sbatch", value_name = "OPTION", allow_hyphen_values = true)]
+    sbatch_extra: Vec<String>,
     /// Backend of every shard; overrides the spec's `backend`.
     #[arg(long, value_enum)]
     backend: Option<BackendArg>,
@@ -594,6 +611,11 @@ fn slurm_cmd(a: &SlurmArgs) -> Result<()> {
         time: a.time.clone(),
         gpus_per_shard: a.gpus_per_shard,
         cpus_per_shard: a.cpus_per_shard,
+        mem_per_shard: a.mem_per_shard.clone(),
+        account: a.account.clone(),
+        qos: a.qos.clone(),
+        merge_partition: a.merge_partition.clone(),
+        sbatch_extra: a.sbatch_extra.clone(),
         backend: a.backend.map(BackendChoice::from),
         out: a.out.clone().unwrap_or_else(|| spec.output.dir.clone()),
         scripts: a.scripts.clone(),

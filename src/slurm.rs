@@ -30,6 +30,16 @@ pub struct SlurmJob {
     pub time: Option<String>,
     pub gpus_per_shard: Option<u32>,
     pub cpus_per_shard: Option<u32>,
+    /// Memory per shard, in a form `sbatch --mem` takes (`8G`, `16000M`).
+    pub mem_per_shard: Option<String>,
+    /// Slurm account and QOS of every job.
+    pub account: Option<String>,
+    pub qos: Option<String>,
+    /// Partition of the merge job (a CPU job); default the shards' partition unless the
+    /// shards ask for GPUs, else Slurm's default partition.
+    pub merge_partition: Option<String>,
+    /// More `sbatch` options for the shards' array, each one `#SBATCH` line (`--constraint=a100`).
+    pub sbatch_extra: Vec<String>,
     pub backend: Option<BackendChoice>,
     /// The merged run directory (absolute or relative to `workdir`).
     pub out: PathBuf,
@@ -86,17 +96,54 @@ pub fn check_time(t: &str) -> Result<(), InputError> {
 
 /// Checks a partition name (a comma-separated list of names of letters, digits, `_ . -`).
 pub fn check_partition(p: &str) -> Result<(), InputError> {
-    let ok = !p.is_empty()
-        && p.split(',').all(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_alphanumeric() || b"_.-".contains(&b)));
+    check_names("--partition", p, "partition")
+}
+
+/// Checks `value` of `flag` as Slurm names of `what` (letters, digits, `_ . -`; several
+/// separated by commas).
+fn check_names(flag: &str, value: &str, what: &str) -> Result<(), InputError> {
+    let ok = !value.is_empty()
+        && value
+            .split(',')
+            .all(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_alphanumeric() || b"_.-".contains(&b)));
     if ok {
         Ok(())
     } else {
         Err(InputError::new(
-            "--partition",
-            format!("\"{p}\""),
-            "must be a partition name (letters, digits, `_`, `.`, `-`; several separated by commas)",
+            flag,
+            format!("\"{value}\""),
+            format!("must be a {what} name (letters, digits, `_`, `.`, `-`; several separated by commas)"),
         ))
     }
+}
+
+/// Checks an `sbatch --mem` value: a whole number with an optional unit K, M, G or T.
+fn check_mem(m: &str) -> Result<(), InputError> {
+    let digits = m.strip_suffix(['K', 'M', 'G', 'T']).unwrap_or(m);
+    if !digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit()) {
+        Ok(())
+    } else {
+        Err(InputError::new(
+            "--mem-per-shard",
+            format!("\"{m}\""),
+            "must be a whole number with K, M, G or T (sbatch --mem), e.g. 8G",
+        ))
+    }
+}
+
+/// Checks an extra `#SBATCH` option: one `--name` or `--name=value`, no whitespace (an
+/// `#SBATCH` line takes no quoting) and none of the options the scripts set themselves.
+fn check_extra(o: &str) -> Result<(), InputError> {
+    const OWN: &[&str] = &["--array", "--output", "--job-name", "--dependency", "--ntasks"];
+    let bad = |why: &str| InputError::new("--sbatch", format!("\"{o}\""), why.to_string());
+    if !o.starts_with("--") || o.len() < 3 || o.chars().any(|c| c.is_whitespace() || c.is_control()) {
+        return Err(bad("must be one sbatch option `--name` or `--name=value` without whitespace"));
+    }
+    let name = o.split('=').next().unwrap_or(o);
+    if OWN.contains(&name) {
+        return Err(bad("is set by the scripts themselves; use the slurm command's own flags"));
+    }
+    Ok(())
 }
 
 /// `s` quoted for a POSIX shell.
@@ -145,6 +192,21 @@ pub fn write(job: &SlurmJob, spec: &Spec) -> Result<Written> {
     if let Some(p) = &job.partition {
         check_partition(p)?;
     }
+    if let Some(p) = &job.merge_partition {
+        check_names("--merge-partition", p, "partition")?;
+    }
+    if let Some(a) = &job.account {
+        check_names("--account", a, "account")?;
+    }
+    if let Some(q) = &job.qos {
+        check_names("--qos", q, "QOS")?;
+    }
+    if let Some(m) = &job.mem_per_shard {
+        check_mem(m)?;
+    }
+    for o in &job.sbatch_extra {
+        check_extra(o)?;
+    }
     let n = job.shards;
     if n == 0 || n > MAX_SHARDS {
         return Err(InputError::new("--shards", n, format!("must be from 1 to {MAX_SHARDS}")).into());
@@ -180,28 +242,42 @@ pub fn write(job: &SlurmJob, spec: &Spec) -> Result<Written> {
     crate::output::write_atomic(&spec_path, |w| Ok(w.write_all(job.spec_text.as_bytes())?))?;
     let name = job_name(&spec.name);
     let bin = quote_path(&job.binary);
-    let head = |s: &mut String, what: &str, job_name: &str, log: &str| {
+    let head = |s: &mut String, what: &str, job_name: &str, log: &str, partition: Option<&String>| {
         let _ = writeln!(s, "#!/usr/bin/env bash");
         let _ = writeln!(s, "# Written by `sweep-gpu slurm` for spec `{}` ({n} shards): {what}.", spec.name);
         let _ = writeln!(s, "# Submit with submit.sh beside it.");
         let _ = writeln!(s, "#SBATCH --job-name={job_name}");
         let _ = writeln!(s, "#SBATCH --output={}", logs.join(log).display());
         let _ = writeln!(s, "#SBATCH --ntasks=1");
-        if let Some(p) = &job.partition {
-            let _ = writeln!(s, "#SBATCH --partition={p}");
-        }
-        if let Some(t) = &job.time {
-            let _ = writeln!(s, "#SBATCH --time={t}");
+        for (option, value) in [
+            ("partition", partition),
+            ("time", job.time.as_ref()),
+            ("account", job.account.as_ref()),
+            ("qos", job.qos.as_ref()),
+        ] {
+            if let Some(v) = value {
+                let _ = writeln!(s, "#SBATCH --{option}={v}");
+            }
         }
     };
+    // The merge is a CPU job: it goes where the shards go only if they ask for no GPU.
+    let merge_partition =
+        job.merge_partition.as_ref().or(job.partition.as_ref().filter(|_| job.gpus_per_shard.is_none()));
     let mut sh = String::new();
-    head(&mut sh, "one shard per array task", &format!("sweep-{name}"), "shard-%a.out");
+    // %A_%a: a resubmitted task writes a new log beside its failed attempt's.
+    head(&mut sh, "one shard per array task", &format!("sweep-{name}"), "shard-%A_%a.out", job.partition.as_ref());
     let _ = writeln!(sh, "#SBATCH --array=1-{n}");
     if let Some(c) = job.cpus_per_shard {
         let _ = writeln!(sh, "#SBATCH --cpus-per-task={c}");
     }
     if let Some(g) = job.gpus_per_shard {
         let _ = writeln!(sh, "#SBATCH --gres=gpu:{g}");
+    }
+    if let Some(m) = &job.mem_per_shard {
+        let _ = writeln!(sh, "#SBATCH --mem={m}");
+    }
+    for o in &job.sbatch_extra {
+        let _ = writeln!(sh, "#SBATCH {o}");
     }
     let _ = writeln!(sh, "set -euo pipefail");
     let _ = writeln!(sh, "cd {}", quote_path(&job.workdir));
@@ -228,7 +304,7 @@ pub fn write(job: &SlurmJob, spec: &Spec) -> Result<Written> {
         quote_path(&out)
     );
     let mut merge = String::new();
-    head(&mut merge, "the merge of the shards", &format!("sweep-{name}-merge"), "merge-%j.out");
+    head(&mut merge, "the merge of the shards", &format!("sweep-{name}-merge"), "merge-%j.out", merge_partition);
     let _ = writeln!(merge, "set -euo pipefail");
     let _ = writeln!(merge, "cd {}", quote_path(&job.workdir));
     let _ = writeln!(merge, "shards=()");
@@ -238,14 +314,14 @@ pub fn write(job: &SlurmJob, spec: &Spec) -> Result<Written> {
         "#!/usr/bin/env bash\n\
          # Submits the shards of `{spec}` as a job array (all {n}, or the array indices given, e.g.\n\
          # `submit.sh 3` or `submit.sh 2,5-7`: a resubmitted shard resumes) and the merge job after\n\
-         # them; prints `shards=<job id> merge=<job id>`. Cancel a merge left waiting on a failed array\n\
-         # (`scancel <job id>`) before resubmitting.\n\
+         # them; prints `shards=<job id> merge=<job id>`. A merge whose array failed is cancelled by\n\
+         # Slurm (--kill-on-invalid-dep), so a resubmission brings its own.\n\
          set -euo pipefail\n\
          here=$(cd \"$(dirname \"$0\")\" && pwd)\n\
          array=${{1:-1-{n}}}\n\
          shards=$(sbatch --parsable --array=\"$array\" \"$here/shards.sbatch\")\n\
          shards=${{shards%%;*}}\n\
-         merge=$(sbatch --parsable --dependency=afterok:\"$shards\" \"$here/merge.sbatch\")\n\
+         merge=$(sbatch --parsable --kill-on-invalid-dep=yes --dependency=afterok:\"$shards\" \"$here/merge.sbatch\")\n\
          merge=${{merge%%;*}}\n\
          echo \"shards=$shards merge=$merge\"\n",
         spec = spec.name
@@ -287,6 +363,77 @@ mod tests {
         check_partition("gpu,debug").unwrap();
         for p in ["", "a b", "x;rm", "a,,b", "p\n"] {
             assert!(check_partition(p).unwrap_err().to_string().contains("--partition"), "{p:?}");
+        }
+    }
+
+    fn job(dir: &Path) -> SlurmJob {
+        SlurmJob {
+            spec_text: std::fs::read_to_string("tests/fixtures/quick72.toml").unwrap(),
+            shards: 3,
+            partition: Some("gpu".into()),
+            time: None,
+            gpus_per_shard: Some(1),
+            cpus_per_shard: None,
+            mem_per_shard: Some("8G".into()),
+            account: Some("proj-42".into()),
+            qos: Some("normal".into()),
+            merge_partition: None,
+            sbatch_extra: vec!["--constraint=a100".into(), "--exclusive".into()],
+            backend: None,
+            out: dir.join("out"),
+            scripts: None,
+            binary: "/usr/bin/sweep-gpu".into(),
+            workdir: dir.to_path_buf(),
+        }
+    }
+
+    #[test]
+    fn the_scripts_carry_account_qos_memory_and_extra_options_and_the_merge_asks_no_gpu() {
+        let tmp = tempfile::tempdir().unwrap();
+        let job = job(tmp.path());
+        let spec = crate::spec::parse(&job.spec_text, "quick72.toml").unwrap();
+        let w = write(&job, &spec).unwrap();
+        let array = std::fs::read_to_string(&w.shards_sbatch).unwrap();
+        let merge = std::fs::read_to_string(&w.merge_sbatch).unwrap();
+        let submit = std::fs::read_to_string(&w.submit).unwrap();
+        for line in [
+            "#SBATCH --partition=gpu",
+            "#SBATCH --account=proj-42",
+            "#SBATCH --qos=normal",
+            "#SBATCH --gres=gpu:1",
+            "#SBATCH --mem=8G",
+            "#SBATCH --constraint=a100",
+            "#SBATCH --exclusive",
+            "shard-%A_%a.out",
+            "--backend gpu",
+        ] {
+            assert!(array.contains(line), "shards.sbatch lacks `{line}`:\n{array}");
+        }
+        // The merge: same account and QOS, not the GPU partition, no GPU, no memory ask.
+        assert!(merge.contains("#SBATCH --account=proj-42") && merge.contains("#SBATCH --qos=normal"), "{merge}");
+        for absent in ["--partition", "--gres", "--mem", "--constraint"] {
+            assert!(!merge.contains(absent), "merge.sbatch has `{absent}`:\n{merge}");
+        }
+        assert!(submit.contains("--kill-on-invalid-dep=yes --dependency=afterok:"), "{submit}");
+        // A merge partition given is used.
+        let w = write(&SlurmJob { merge_partition: Some("cpu".into()), ..job.clone() }, &spec).unwrap();
+        assert!(std::fs::read_to_string(&w.merge_sbatch).unwrap().contains("#SBATCH --partition=cpu"));
+        // Without GPUs the merge goes where the shards go.
+        let cpu = SlurmJob { gpus_per_shard: None, ..job.clone() };
+        let w = write(&cpu, &spec).unwrap();
+        assert!(std::fs::read_to_string(&w.merge_sbatch).unwrap().contains("#SBATCH --partition=gpu"));
+        // Bad values name their flag.
+        for (bad, flag) in [
+            (SlurmJob { account: Some("a b".into()), ..job.clone() }, "--account"),
+            (SlurmJob { qos: Some("q;x".into()), ..job.clone() }, "--qos"),
+            (SlurmJob { mem_per_shard: Some("8GB".into()), ..job.clone() }, "--mem-per-shard"),
+            (SlurmJob { sbatch_extra: vec!["--constraint a100".into()], ..job.clone() }, "--sbatch"),
+            (SlurmJob { sbatch_extra: vec!["--array=1-9".into()], ..job.clone() }, "--sbatch"),
+            (SlurmJob { merge_partition: Some("".into()), ..job.clone() }, "--merge-partition"),
+            (SlurmJob { backend: Some(BackendChoice::Cpu), ..job.clone() }, "--backend"),
+        ] {
+            let e = write(&bad, &spec).unwrap_err().to_string();
+            assert!(e.contains(&format!("`{flag}`")), "{flag}: {e}");
         }
     }
 

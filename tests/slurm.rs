@@ -204,30 +204,28 @@ fn a_sharded_sweep_on_slurm_with_a_killed_shard_resubmitted_merges_to_the_single
         said.split_whitespace().find_map(|w| w.strip_prefix(k)).unwrap_or_else(|| panic!("{said}")).to_string()
     };
     let (array, merge) = (id("shards="), id("merge="));
-    // The merge waits on the array and can never start once task 3 failed.
+    // The merge waits on the array, which fails at task 3.
     cluster.wait(&array, |_| false);
     for k in [1, 2, 4] {
         assert!(shards.join(format!("{k}-of-4/manifest.json")).is_file(), "shard {k} finished");
     }
-    let log3 = std::fs::read_to_string(scripts.join("logs/shard-3.out")).unwrap();
+    // Logs are named by array and task (%A_%a): a resubmission keeps the failed attempt's.
+    let failed_log = scripts.join(format!("logs/shard-{array}_3.out"));
+    let log3 = std::fs::read_to_string(&failed_log).unwrap();
     assert!(log3.contains("notes.txt") && log3.contains("not part of a sweep-gpu run"), "{log3}");
     assert!(staging.join("journal.jsonl").is_file(), "the failed task left the staged chunks");
-    let waiting = cluster.queue();
-    assert!(
-        waiting.iter().any(|(id, state, reason)| id == &merge && state == "PENDING" && reason.contains("Dependency")),
-        "merge {merge} should be pending on its dependency: {waiting:?}"
-    );
+    // Slurm cancels the merge whose dependency can never be met (--kill-on-invalid-dep).
+    cluster.wait(&merge, |_| false);
     assert!(!out.exists(), "no merge before every shard succeeded");
-    let o = cluster.cmd("scancel").arg(&merge).output().unwrap();
-    assert!(o.status.success());
 
     // Shard 3 alone, resubmitted: it resumes, and the new merge runs after it.
     std::fs::remove_file(&blocker).unwrap();
     let (array2, merge2) = cluster.submit(&submit, &["3"]);
     cluster.wait(&array2, |_| false);
     cluster.wait(&merge2, |_| false);
-    let log3 = std::fs::read_to_string(scripts.join("logs/shard-3.out")).unwrap();
+    let log3 = std::fs::read_to_string(scripts.join(format!("logs/shard-{array2}_3.out"))).unwrap();
     assert!(log3.contains(&format!("{kept} of 18 chunks are done")), "shard 3 resumed: {log3}");
+    assert!(std::fs::read_to_string(&failed_log).unwrap().contains("notes.txt"), "the failed attempt's log is kept");
     let merge_log = std::fs::read_to_string(scripts.join(format!("logs/merge-{merge2}.out"))).unwrap();
     assert!(merge_log.contains("merged 4 shards"), "{merge_log}");
     common::assert_same_run(&single, &out);
