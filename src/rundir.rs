@@ -329,9 +329,7 @@ fn acquire(path: &Path, dir: &Path, holder: &str) -> Result<File> {
                 };
                 return Err(RunDirError::Busy { dir: dir.display().to_string(), holder }.into());
             }
-            Err(fs::TryLockError::Error(e)) => {
-                return Err(e).with_context(|| format!("locking {}", path.display()));
-            }
+            Err(fs::TryLockError::Error(e)) => return Err(lock_error(e, path)),
         }
         if !same_file(&file, path) {
             continue; // its previous holder removed it after we opened it: take the new one
@@ -340,6 +338,25 @@ fn acquire(path: &Path, dir: &Path, holder: &str) -> Result<File> {
         (&file).write_all(holder.as_bytes())?;
         return Ok(file);
     }
+}
+
+/// The error of a failed `flock` on `path`: where the file system has no such locks (Lustre
+/// mounted without `-o flock`, some NFS setups: ENOLCK, EOPNOTSUPP, ENOSYS) it says so and
+/// names the ways out, since a run without its lock could be overwritten by another.
+fn lock_error(e: std::io::Error, path: &Path) -> anyhow::Error {
+    let unsupported = [libc::ENOLCK, libc::EOPNOTSUPP, libc::ENOSYS].contains(&e.raw_os_error().unwrap_or(0));
+    if !unsupported {
+        return anyhow::Error::new(e).context(format!("locking {}", path.display()));
+    }
+    RunDirError::BadPath {
+        dir: path.display().to_string(),
+        why: format!(
+            "its file system does not support file locks (flock: {e}), as on Lustre mounted without `-o flock`; \
+             mount it with `-o flock` (or `-o localflock` on one node), or write the run to a local or other \
+             file system with --out and copy it"
+        ),
+    }
+    .into()
 }
 
 /// Whether `path` still names the file `file` has open.
@@ -391,7 +408,7 @@ fn exchange(a: &Path, b: &Path) -> Result<bool> {
 pub fn read_lock(dir: &Path) -> Result<Option<File>> {
     loop {
         let Ok(d) = File::open(dir) else { return Ok(None) };
-        d.lock_shared().with_context(|| format!("locking {}", dir.display()))?;
+        d.lock_shared().map_err(|e| lock_error(e, dir))?;
         if same_file(&d, dir) {
             return Ok(Some(d));
         }
@@ -542,6 +559,18 @@ mod tests {
         assert_eq!(j.records(), &[vec![1], vec![2, 3]]);
         j.append(vec![6]).unwrap();
         assert_eq!(fs::read_to_string(&p).unwrap(), "[1]\n[2,3]\n[6]\n");
+    }
+
+    #[test]
+    fn a_file_system_without_locks_is_named_with_the_ways_out() {
+        for errno in [libc::ENOLCK, libc::EOPNOTSUPP, libc::ENOSYS] {
+            let e = lock_error(std::io::Error::from_raw_os_error(errno), Path::new("/lustre/out/.run.lock"));
+            let text = e.to_string();
+            assert!(e.downcast_ref::<RunDirError>().is_some(), "an input error (exit 2)");
+            assert!(text.contains("/lustre/out/.run.lock") && text.contains("-o flock") && text.contains("--out"), "{text}");
+        }
+        let other = lock_error(std::io::Error::from_raw_os_error(libc::EIO), Path::new("x"));
+        assert!(other.downcast_ref::<RunDirError>().is_none() && other.to_string().contains("locking x"));
     }
 
     #[test]
