@@ -71,7 +71,15 @@ impl RunDir {
     pub fn lock(dir: &Path, holder: &str) -> Result<RunDir> {
         let shown = dir.to_path_buf();
         let bad = |why: String| RunDirError::BadPath { dir: dir.display().to_string(), why };
-        let real = if fs::symlink_metadata(dir).is_ok() {
+        let real = if let Ok(meta) = fs::symlink_metadata(dir) {
+            if meta.file_type().is_symlink() {
+                let target = fs::read_link(dir).map(|t| t.display().to_string()).unwrap_or_default();
+                return Err(bad(format!(
+                    "is a symbolic link (to {target}); the lock and staging go beside the run directory, so \
+                     name the directory itself"
+                ))
+                .into());
+            }
             fs::canonicalize(dir).map_err(|e| bad(e.to_string()))?
         } else {
             let name = match dir.components().next_back() {

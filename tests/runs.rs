@@ -487,3 +487,36 @@ fn a_run_never_removes_or_adopts_directories_it_did_not_make() {
     // `--out` may not name one of those siblings.
     run(&tmp.path().join(".base.staging")).code(2).stderr(contains("starts with `.`"));
 }
+
+/// `--out` naming a symlink is refused (its lock and staging would go beside the target), and
+/// `plot` writes no figure through a symlinked `figures/`.
+#[test]
+fn a_symlinked_output_directory_or_figures_directory_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = quick_spec(tmp.path(), false);
+    let elsewhere = tmp.path().join("elsewhere");
+    std::fs::create_dir(&elsewhere).unwrap();
+    let link = tmp.path().join("link");
+    std::os::unix::fs::symlink(&elsewhere, &link).unwrap();
+    bin()
+        .args(["run", "--backend", "cpu", "-q", "--out"])
+        .arg(&link)
+        .arg(&spec)
+        .assert()
+        .code(2)
+        .stderr(contains("is a symbolic link").and(contains("name the directory itself")));
+    assert_eq!(std::fs::read_dir(&elsewhere).unwrap().count(), 0);
+    assert_eq!(names_beside(&link), ["elsewhere", "link", "quick-false.toml"], "no lock or staging beside");
+    // A finished run whose figures/ is then a link to a directory of the user's.
+    let out = tmp.path().join("run");
+    bin().args(["run", "--backend", "cpu", "-q", "--out"]).arg(&out).arg(&spec).assert().success();
+    let _ = std::fs::remove_dir_all(out.join("figures"));
+    std::os::unix::fs::symlink(&elsewhere, out.join("figures")).unwrap();
+    bin()
+        .args(["plot", "--no-verify"])
+        .arg(&out)
+        .assert()
+        .code(2)
+        .stderr(contains("figures").and(contains("is a symbolic link")));
+    assert_eq!(std::fs::read_dir(&elsewhere).unwrap().count(), 0, "nothing drawn into the link's target");
+}

@@ -310,7 +310,16 @@ pub struct Drawn {
     pub figures: Vec<(PathBuf, String)>,
 }
 
+/// Creates the figures directory `dir` if needed; a symbolic link there is refused, so no
+/// figure is written through one.
 pub(crate) fn ensure_dir(dir: &Path) -> Result<(), PlotError> {
+    if std::fs::symlink_metadata(dir).is_ok_and(|m| m.file_type().is_symlink()) {
+        let why = "is a symbolic link; figures are written only into a real directory (remove the link)";
+        return Err(PlotError::Io {
+            file: dir.to_path_buf(),
+            source: std::io::Error::new(std::io::ErrorKind::AlreadyExists, why),
+        });
+    }
     std::fs::create_dir_all(dir).map_err(|e| PlotError::Io { file: dir.to_path_buf(), source: e })
 }
 
