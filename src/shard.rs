@@ -352,12 +352,19 @@ fn read_shard(dir: &Path) -> Result<Given> {
     let Some(info) = m.shard.clone() else {
         return Err(bad("is a whole run, not a shard (its manifest.json has no `shard`)".into()).into());
     };
-    crate::rundir::verify(dir)?;
+    // Every table is checked against the manifest's sizes and SHA-256; a manifest without
+    // them proves nothing about the tables, so it is refused.
+    if crate::rundir::verify(dir)? == crate::rundir::Verified::NoChecksums {
+        return Err(bad(
+            "its manifest.json lists no `files` with sizes and SHA-256, so its tables cannot be checked; run the \
+             shard again"
+                .into(),
+        )
+        .into());
+    }
     Ok(Given { dir: dir.to_path_buf(), m, info })
 }
 
-/// Checks that `given` are the shards of one sweep, each once, all of them; returns them in
-/// shard order.
 /// The arithmetic a shard ran in, each part of a fallback once: `cpu f64`, `gpu f32`, or
 /// `gpu f32 then cpu f64`.
 fn arithmetic(m: &ShardManifest) -> String {
@@ -387,6 +394,8 @@ fn check_one_arithmetic(given: &[Given]) -> Result<()> {
     .into())
 }
 
+/// Checks that `given` are the shards of one sweep, each once, all of them; returns them in
+/// shard order.
 fn check_cover(mut given: Vec<Given>) -> Result<Vec<Given>> {
     let first = &given[0];
     let (count, hash, build) = (first.info.count, first.info.spec_sha256.clone(), first.m.build.clone());

@@ -281,6 +281,15 @@ fn a_merge_names_missing_duplicate_foreign_and_unfinished_shards() {
     assert!(err.contains("points.csv") && err.contains("does not match"), "{err}");
     rows.pop();
     std::fs::write(d[2].join("points.csv"), &rows).unwrap();
+    // A shard manifest without its files' checksums proves nothing about its tables.
+    let mpath = d[1].join("manifest.json");
+    let kept = std::fs::read_to_string(&mpath).unwrap();
+    let mut m: serde_json::Value = serde_json::from_str(&kept).unwrap();
+    m.as_object_mut().unwrap().remove("files");
+    std::fs::write(&mpath, serde_json::to_string(&m).unwrap()).unwrap();
+    let err = err_of(&d);
+    assert!(err.contains("2-of-4") && err.contains("lists no `files`"), "{err}");
+    std::fs::write(&mpath, kept).unwrap();
     // An unfinished shard: staged, not published.
     std::fs::remove_dir_all(&d[3]).unwrap();
     std::fs::create_dir(d[3].with_file_name(".4-of-4.staging")).unwrap();
