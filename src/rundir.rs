@@ -575,7 +575,10 @@ mod tests {
             let e = lock_error(std::io::Error::from_raw_os_error(errno), Path::new("/lustre/out/.run.lock"));
             let text = e.to_string();
             assert!(e.downcast_ref::<RunDirError>().is_some(), "an input error (exit 2)");
-            assert!(text.contains("/lustre/out/.run.lock") && text.contains("-o flock") && text.contains("--out"), "{text}");
+            assert!(
+                text.contains("/lustre/out/.run.lock") && text.contains("-o flock") && text.contains("--out"),
+                "{text}"
+            );
         }
         let other = lock_error(std::io::Error::from_raw_os_error(libc::EIO), Path::new("x"));
         assert!(other.downcast_ref::<RunDirError>().is_none() && other.to_string().contains("locking x"));

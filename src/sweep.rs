@@ -457,6 +457,12 @@ pub fn run_on_with(
     };
     let mut history: Journal<Event> = Journal::open(&staging.join(HISTORY_JSONL))?;
     let mut journal: Journal<ChunkRecord> = Journal::open(&staging.join(JOURNAL_JSONL))?;
+    check_plan(&staged.chunks, lanes.len(), crate::ensemble::ensemble_size(spec), journal.records()).map_err(
+        |why| RunDirError::Resume {
+            staging: rundir.staging_shown().display().to_string(),
+            why: format!("{why}: run.json or journal.jsonl was edited; run without --resume to start over"),
+        },
+    )?;
     let mut session = Session {
         spec,
         opts,
@@ -555,6 +561,30 @@ fn check_staged(
         .into());
     }
     Ok(s)
+}
+
+/// Checks a staged chunk plan (run.json, which a user can edit) against the lanes and the
+/// journal: whole ensembles per chunk, the chunk count the lanes give, and every journaled
+/// chunk holding exactly the lanes the plan gives it. Says what disagrees.
+fn check_plan(plan: &ChunkPlan, n_lanes: usize, ensemble: usize, records: &[ChunkRecord]) -> Result<(), String> {
+    let lpc = plan.lanes_per_chunk;
+    if lpc == 0 || plan.chunks != n_lanes.div_ceil(lpc) || (lpc < n_lanes && lpc % ensemble.max(1) != 0) {
+        return Err(format!(
+            "its chunk plan ({lpc} lanes per chunk, {} chunks) does not fit the {n_lanes} lanes in whole ensembles of \
+             {ensemble}",
+            plan.chunks
+        ));
+    }
+    for (i, r) in records.iter().enumerate() {
+        let want = [i * lpc, ((i + 1) * lpc).min(n_lanes)];
+        if r.chunk != i || r.lanes != want {
+            return Err(format!(
+                "journaled chunk {} holds lanes {}..{}, the plan gives chunk {i} lanes {}..{}",
+                r.chunk, r.lanes[0], r.lanes[1], want[0], want[1]
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Whether `dir` holds a complete run of this spec (its manifest's `spec_toml`) and shard.

@@ -520,3 +520,38 @@ fn a_symlinked_output_directory_or_figures_directory_is_refused() {
         .stderr(contains("figures").and(contains("is a symbolic link")));
     assert_eq!(std::fs::read_dir(&elsewhere).unwrap().count(), 0, "nothing drawn into the link's target");
 }
+
+/// `--resume` trusts no edited plan: a run.json whose lanes per chunk no longer match its
+/// journal is refused, naming both (it gave duplicated rows before).
+#[test]
+fn resume_refuses_an_edited_chunk_plan() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = quick_spec(tmp.path(), false);
+    let out = tmp.path().join("plan");
+    let mut child = spawn(&spec, &out, &["--chunk-lanes", "2"]);
+    wait_until(&mut child, "a chunk", || journaled(&out) >= 1);
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let run_json = staging(&out).join("run.json");
+    let mut plan: Value = serde_json::from_str(&std::fs::read_to_string(&run_json).unwrap()).unwrap();
+    assert_eq!(plan["chunks"]["lanes_per_chunk"], 2, "{plan}");
+    let chunks = plan["chunks"]["chunks"].as_u64().unwrap();
+    // Three per chunk with the chunk count adjusted to match: the journal still says two.
+    plan["chunks"]["lanes_per_chunk"] = 3.into();
+    plan["chunks"]["chunks"] = (chunks * 2).div_ceil(3).into();
+    std::fs::write(&run_json, serde_json::to_string(&plan).unwrap()).unwrap();
+    bin().args(["run", "--backend", "cpu", "-q", "--resume", "--out"]).arg(&out).arg(&spec).assert().code(2).stderr(
+        contains("journaled chunk 0 holds lanes 0..2, the plan gives chunk 0 lanes 0..3").and(contains("edited")),
+    );
+    // A plan whose chunk count does not fit its lanes.
+    plan["chunks"]["lanes_per_chunk"] = 2.into();
+    plan["chunks"]["chunks"] = (chunks + 5).into();
+    std::fs::write(&run_json, serde_json::to_string(&plan).unwrap()).unwrap();
+    bin()
+        .args(["run", "--backend", "cpu", "-q", "--resume", "--out"])
+        .arg(&out)
+        .arg(&spec)
+        .assert()
+        .code(2)
+        .stderr(contains("does not fit the"));
+}
