@@ -481,6 +481,18 @@ fn run(cli: Cli) -> Result<()> {
                         "note: {} predates checksums; the CSV files are not verified",
                         dir.join(sweep_gpu::format::MANIFEST_JSON).display()
                     ),
+                    // A run's tables without its manifest: drawn, but not silently.
+                    Verified::NoManifest
+                        if [sweep_gpu::format::POINTS_CSV, sweep_gpu::format::POINTS_PARQUET]
+                            .iter()
+                            .any(|t| dir.join(t).is_file()) =>
+                    {
+                        eprintln!(
+                            "warning: {} has no manifest.json, so its tables are drawn unverified (they may be edited \
+                             or of several runs)",
+                            dir.display()
+                        )
+                    }
                     Verified::NoManifest | Verified::Files(_) => {}
                 }
             }
@@ -541,8 +553,24 @@ fn run_cmd(a: RunArgs) -> Result<()> {
     if let Some(b) = a.backend {
         overrides.backend = Some(BackendChoice::from(b).name().to_string());
     }
-    if let Some(o) = &a.out {
-        overrides.out = Some(o.display().to_string());
+    match &a.out {
+        Some(o) => overrides.out = Some(o.display().to_string()),
+        // A manifest (a file anyone can edit) does not send a rerun outside the working
+        // directory: its stored `out` must be relative and free of `..`.
+        None => {
+            if let Some(o) = overrides.out.as_deref().filter(|o| {
+                let p = std::path::Path::new(o);
+                p.is_absolute() || p.components().any(|c| c == std::path::Component::ParentDir)
+            }) {
+                return Err(InputError::new(
+                    "overrides.out",
+                    format!("{o:?}"),
+                    "a manifest's stored output directory must be relative and without `..` to be taken by \
+                     `run --from`; give --out to say where the rerun goes",
+                )
+                .into());
+            }
+        }
     }
     if let Some(b) = &overrides.backend {
         spec.backend = BackendChoice::from_name(b)

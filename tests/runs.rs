@@ -85,6 +85,11 @@ fn stable(m: Value) -> Value {
     s
 }
 
+/// `sweep-gpu run --backend cpu -q --out OUT SPEC` with `extra`, to assert on.
+fn run_cpu(spec: &Path, out: &Path, extra: &[&str]) -> assert_cmd::assert::Assert {
+    bin().args(["run", "--backend", "cpu", "-q", "--out"]).arg(out).arg(spec).args(extra).assert()
+}
+
 fn names_beside(out: &Path) -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir(out.parent().unwrap())
         .unwrap()
@@ -408,6 +413,13 @@ fn the_manifest_says_where_a_run_came_from_and_from_reproduces_it() {
     assert_eq!(mb["overrides"]["backend"], "cpu");
     assert_eq!(stable(mb), stable(m));
     bin().args(["run", "--from"]).arg(a.join("points.csv")).assert().code(2).stderr(contains("--from"));
+    // The stored `out` is absolute (a temporary directory): a rerun goes there only by --out.
+    bin()
+        .args(["run", "-q", "--from"])
+        .arg(&from)
+        .assert()
+        .code(2)
+        .stderr(contains("`overrides.out`").and(contains("give --out")));
 }
 
 /// Nothing is written through a link, into a FIFO or onto a directory planted where the tool
@@ -422,13 +434,7 @@ fn links_fifos_and_directories_where_a_file_goes_are_refused_and_left_alone() {
     // The lock of `out` is a link to a user file.
     let out = tmp.path().join("base");
     std::os::unix::fs::symlink(&precious, tmp.path().join(".base.lock")).unwrap();
-    bin()
-        .args(["run", "--backend", "cpu", "-q", "--out"])
-        .arg(&out)
-        .arg(&spec)
-        .assert()
-        .code(2)
-        .stderr(contains(".base.lock").and(contains("symbolic link")));
+    run_cpu(&spec, &out, &[]).code(2).stderr(contains(".base.lock").and(contains("symbolic link")));
     assert_eq!(std::fs::read_to_string(&precious).unwrap(), "mine");
     assert!(!out.exists());
     // `static --csv` onto a link, a FIFO and a directory.
@@ -471,8 +477,7 @@ fn a_run_never_removes_or_adopts_directories_it_did_not_make() {
         std::fs::create_dir(d).unwrap();
         std::fs::write(d.join("holiday.jpg"), "mine").unwrap();
     }
-    let run = |out: &Path| bin().args(["run", "--backend", "cpu", "-q", "--out"]).arg(out).arg(&spec).assert();
-    run(&out).success().stderr(contains("left").and(contains(".base.old-7")).and(contains("alone")));
+    run_cpu(&spec, &out, &[]).success().stderr(contains("left").and(contains(".base.old-7")).and(contains("alone")));
     for d in [&photos, &mine] {
         assert_eq!(std::fs::read_to_string(d.join("holiday.jpg")).unwrap(), "mine", "{}", d.display());
     }
@@ -482,10 +487,10 @@ fn a_run_never_removes_or_adopts_directories_it_did_not_make() {
     let staging = tmp.path().join(".base.staging");
     std::fs::create_dir(&staging).unwrap();
     std::fs::write(staging.join("notes.txt"), "mine").unwrap();
-    run(&out).code(2).stderr(contains(".base.staging").and(contains("notes.txt")));
+    run_cpu(&spec, &out, &[]).code(2).stderr(contains(".base.staging").and(contains("notes.txt")));
     assert_eq!(std::fs::read_to_string(staging.join("notes.txt")).unwrap(), "mine");
     // `--out` may not name one of those siblings.
-    run(&tmp.path().join(".base.staging")).code(2).stderr(contains("starts with `.`"));
+    run_cpu(&spec, &tmp.path().join(".base.staging"), &[]).code(2).stderr(contains("starts with `.`"));
 }
 
 /// `--out` naming a symlink is refused (its lock and staging would go beside the target), and
@@ -498,18 +503,17 @@ fn a_symlinked_output_directory_or_figures_directory_is_refused() {
     std::fs::create_dir(&elsewhere).unwrap();
     let link = tmp.path().join("link");
     std::os::unix::fs::symlink(&elsewhere, &link).unwrap();
-    bin()
-        .args(["run", "--backend", "cpu", "-q", "--out"])
-        .arg(&link)
-        .arg(&spec)
-        .assert()
+    run_cpu(&spec, &link, &[])
         .code(2)
         .stderr(contains("is a symbolic link").and(contains("name the directory itself")));
     assert_eq!(std::fs::read_dir(&elsewhere).unwrap().count(), 0);
     assert_eq!(names_beside(&link), ["elsewhere", "link", "quick-false.toml"], "no lock or staging beside");
     // A finished run whose figures/ is then a link to a directory of the user's.
     let out = tmp.path().join("run");
-    bin().args(["run", "--backend", "cpu", "-q", "--out"]).arg(&out).arg(&spec).assert().success();
+    run_cpu(&spec, &out, &[]).success();
+    // Its tables without their manifest: drawn, with a warning.
+    std::fs::remove_file(out.join("manifest.json")).unwrap();
+    bin().arg("plot").arg(&out).assert().success().stderr(contains("has no manifest.json").and(contains("unverified")));
     let _ = std::fs::remove_dir_all(out.join("figures"));
     std::os::unix::fs::symlink(&elsewhere, out.join("figures")).unwrap();
     bin()
@@ -540,18 +544,12 @@ fn resume_refuses_an_edited_chunk_plan() {
     plan["chunks"]["lanes_per_chunk"] = 3.into();
     plan["chunks"]["chunks"] = (chunks * 2).div_ceil(3).into();
     std::fs::write(&run_json, serde_json::to_string(&plan).unwrap()).unwrap();
-    bin().args(["run", "--backend", "cpu", "-q", "--resume", "--out"]).arg(&out).arg(&spec).assert().code(2).stderr(
+    run_cpu(&spec, &out, &["--resume"]).code(2).stderr(
         contains("journaled chunk 0 holds lanes 0..2, the plan gives chunk 0 lanes 0..3").and(contains("edited")),
     );
     // A plan whose chunk count does not fit its lanes.
     plan["chunks"]["lanes_per_chunk"] = 2.into();
     plan["chunks"]["chunks"] = (chunks + 5).into();
     std::fs::write(&run_json, serde_json::to_string(&plan).unwrap()).unwrap();
-    bin()
-        .args(["run", "--backend", "cpu", "-q", "--resume", "--out"])
-        .arg(&out)
-        .arg(&spec)
-        .assert()
-        .code(2)
-        .stderr(contains("does not fit the"));
+    run_cpu(&spec, &out, &["--resume"]).code(2).stderr(contains("does not fit the"));
 }
