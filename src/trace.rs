@@ -2,7 +2,7 @@
 //! the steady-state time history kept (the data behind paper Figs. 6–8), its `trace.csv`, and
 //! for several speeds one directory per speed with its figures and `manifest.json`.
 
-use crate::engine::{resolve_steps_per_rev, too_slow};
+use crate::engine::{resolve_steps_per_rev, too_slow, CauseKeys};
 use crate::error::{positive, InputError};
 use crate::format::{TRACE_COLUMNS, TRACE_CSV};
 use crate::integrate::{step_floor, MAX_STEPS_PER_REV};
@@ -74,7 +74,8 @@ pub fn trace(system: &System, s: &TraceSettings) -> Result<Trace, TraceError> {
     let steps = resolve_steps_per_rev(system, s.speed_rad_s, s.steps_per_rev, 1);
     if steps > MAX_STEPS_PER_REV {
         let floor = step_floor(system, s.speed_rad_s);
-        return Err(TraceError::Input(too_slow("--speed-rad-s", s.speed_rad_s, &floor)));
+        let keys = CauseKeys { speed: "--speed-rad-s", damping: "--damping-n-s-per-m", law: "--law" };
+        return Err(TraceError::Input(too_slow(keys, system, s.speed_rad_s, &floor)));
     }
     if s.record_revs == 0 || s.record_revs > MAX_TRACE_RECORD_REVS {
         return Err(TraceError::Input(InputError::new(

@@ -102,7 +102,21 @@ fn a_broken_spec_exits_2_naming_the_key() {
     bin().args(["check"]).arg(&spec).assert().success();
     // Valid on its face, but far too slow for a stable step at 256 steps per revolution.
     std::fs::write(&spec, "[axes]\nspeed_rad_s = [0.01, 300]\n").unwrap();
-    bin().args(["check"]).arg(&spec).assert().code(2).stderr(contains("axes.speed_rad_s").and(contains("0.01")));
+    bin().args(["check"]).arg(&spec).assert().code(2).stderr(contains("`axes.speed_rad_s` = 0.01: is too slow"));
+    // The same limit reached by another cause names that cause's key: a damping no stable step
+    // survives, a law with no equilibrium under the load.
+    std::fs::write(&spec, "[rotor]\ndamping_n_s_per_m = 1e13\n[axes]\nspeed_rad_s = 30\n").unwrap();
+    bin()
+        .args(["check"])
+        .arg(&spec)
+        .assert()
+        .code(2)
+        .stderr(contains("`rotor.damping_n_s_per_m` = 1e13: is too heavy").and(contains("at axes.speed_rad_s = 30")));
+    let soft = "[laws]\nenabled = [\"cubic\"]\ncubic_a_n_per_m3 = -1e22\ncubic_b_n_per_m2 = 0\ncubic_c_n_per_m = 1e3\n";
+    std::fs::write(&spec, format!("{soft}[axes]\nspeed_rad_s = 300\n")).unwrap();
+    bin().args(["check"]).arg(&spec).assert().code(2).stderr(
+        contains("`laws` = ae [N/m^3] = -1e22").and(contains("gives no equilibrium")).and(contains("too slow").not()),
+    );
 }
 
 #[test]

@@ -211,27 +211,58 @@ pub fn resolve_steps_per_rev(system: &System, speed_rad_s: f64, requested: u32, 
     n.div_ceil(record_samples_per_rev).saturating_mul(record_samples_per_rev)
 }
 
-/// The error for a point whose step floor exceeds [`MAX_STEPS_PER_REV`] steps per revolution
-/// (a speed far below the natural frequencies, a heavy damping, no equilibrium), under the
-/// key `key`, with the reason.
-pub fn too_slow(key: &str, speed_rad_s: f64, floor: &StepFloor) -> InputError {
+/// The keys (spec keys or flags) a [`too_slow`] error may name: the one of its cause.
+#[derive(Debug, Clone, Copy)]
+pub struct CauseKeys<'a> {
+    /// The speed (`axes.speed_rad_s`, `--speed-rad-s`).
+    pub speed: &'a str,
+    /// The damping (`rotor.damping_n_s_per_m`, `--damping-n-s-per-m`).
+    pub damping: &'a str,
+    /// The contact law (`laws`, `--law`).
+    pub law: &'a str,
+}
+
+impl CauseKeys<'static> {
+    /// The spec's keys.
+    pub const SPEC: Self = CauseKeys { speed: "axes.speed_rad_s", damping: "rotor.damping_n_s_per_m", law: "laws" };
+}
+
+/// The error for a point of `system` at `speed_rad_s` whose step floor exceeds
+/// [`MAX_STEPS_PER_REV`] steps per revolution, under the key of its cause: the speed where it
+/// is far below the natural frequencies, the damping where it is too heavy for a stable step,
+/// the law where it gives no equilibrium under the load.
+pub fn too_slow(keys: CauseKeys, system: &System, speed_rad_s: f64, floor: &StepFloor) -> InputError {
     let needs = match floor.steps_per_rev {
         u32::MAX => format!("more than {MAX_STEPS_PER_REV}"),
         n => n.to_string(),
     };
-    let hint = match floor.reason {
-        FloorReason::NoEquilibrium { .. } => "lower the load (speed, eccentricity or mass) or change the law",
-        FloorReason::Damping { .. } => "raise the lowest speed, lower rotor.damping_n_s_per_m or raise the mass",
-        FloorReason::Oscillation { .. } => "raise the lowest speed",
-    };
-    InputError::new(
-        key,
-        speed_rad_s,
-        format!(
-            "is too slow for this rotor: a stable step needs {needs} steps per revolution, over the limit of \
-             {MAX_STEPS_PER_REV}, because {floor}; {hint}"
+    let why = format!(
+        "a stable step needs {needs} steps per revolution, over the limit of {MAX_STEPS_PER_REV}, because {floor}"
+    );
+    let speed = crate::error::shown(speed_rad_s);
+    match floor.reason {
+        FloorReason::Oscillation { .. } => {
+            InputError::new(keys.speed, &speed, format!("is too slow for this rotor: {why}; raise the lowest speed"))
+        }
+        FloorReason::Damping { .. } => InputError::new(
+            keys.damping,
+            crate::error::shown(system.rotor.damping_n_s_per_m),
+            format!("is too heavy for this rotor at {} = {speed}: {why}; lower it or raise the mass", keys.speed),
         ),
-    )
+        FloorReason::NoEquilibrium { .. } => {
+            let law: Vec<String> =
+                system.law.coefficients().iter().map(|(n, v)| format!("{n} = {}", crate::error::shown(*v))).collect();
+            InputError::new(
+                keys.law,
+                law.join(", "),
+                format!(
+                    "gives no equilibrium under the load at {} = {speed}: {why}; change the law's coefficients or \
+                     lower the load (speed, eccentricity or mass)",
+                    keys.speed
+                ),
+            )
+        }
+    }
 }
 
 /// Rejects a plan with a point that is [`too_slow`].
@@ -244,7 +275,7 @@ pub fn validate_plan(lanes: &[Lane]) -> Result<(), InputError> {
 
 /// [`too_slow`] for a job, with the reason recomputed.
 pub fn job_too_slow(j: &Job) -> InputError {
-    too_slow("axes.speed_rad_s", j.point.speed_rad_s, &step_floor(&j.system, j.point.speed_rad_s))
+    too_slow(CauseKeys::SPEC, &j.system, j.point.speed_rad_s, &step_floor(&j.system, j.point.speed_rad_s))
 }
 
 /// The job of `point`: its system and steps per revolution.
