@@ -219,6 +219,10 @@ impl RunDir {
     /// old run is renamed aside and the new one into place; the old run is then removed.
     /// Waits for `plot` commands reading the old run (they hold a shared lock on it).
     pub fn publish(&self, staging: &Path) -> Result<()> {
+        // What a killed writer left in the staging (`.points.parquet.PID.partial`) is never
+        // published.
+        remove_stale_temporaries(staging);
+        remove_stale_temporaries(&staging.join(FIGURES_DIR));
         self.check_replaceable()?;
         if self.dir.exists() {
             let d = File::open(&self.dir).with_context(|| format!("opening {}", self.shown.display()))?;

@@ -415,6 +415,20 @@ pub fn run_on_with(
                     rundir.shown.display()
                 ));
             }
+            // A kill between dropping the bookkeeping and the swap: the staging holds the
+            // complete run, checked against its manifest, so publishing it finishes the run.
+            None if completed_here(&staging, &spec_toml, opts.shard) => {
+                let parts = staging.join(crate::format::STAGED_PARTS_DIR);
+                if parts.exists() {
+                    std::fs::remove_dir_all(&parts).with_context(|| format!("removing {}", parts.display()))?;
+                }
+                rundir.publish(&staging)?;
+                return Ok(format!(
+                    "published the complete run staged in {} into {} (its publishing was interrupted)",
+                    rundir.staging_shown().display(),
+                    rundir.shown.display()
+                ));
+            }
             None if staging.exists() => eprintln!(
                 "note: {} holds no readable run.json; starting the run anew",
                 rundir.staging_shown().display()

@@ -553,3 +553,27 @@ fn resume_refuses_an_edited_chunk_plan() {
     std::fs::write(&run_json, serde_json::to_string(&plan).unwrap()).unwrap();
     run_cpu(&spec, &out, &["--resume"]).code(2).stderr(contains("does not fit the"));
 }
+
+/// A kill after the bookkeeping is dropped but before the swap leaves the complete run in the
+/// staging: `--resume` publishes it as it is (no integration again), and no temporary a killed
+/// writer left there is published with it.
+#[test]
+fn resume_after_a_kill_during_publishing_publishes_the_staged_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = quick_spec(tmp.path(), false);
+    let out = tmp.path().join("pub");
+    run_cpu(&spec, &out, &[]).success();
+    let made = common::files(&out);
+    let manifest_made = std::fs::read(out.join("manifest.json")).unwrap();
+    // The state such a kill leaves: the run complete in the staging, nothing at `pub`, and a
+    // temporary of a process that is gone (no PID is this large).
+    std::fs::rename(&out, staging(&out)).unwrap();
+    std::fs::write(staging(&out).join(".points.parquet.4194305.partial"), "half").unwrap();
+    let t0 = Instant::now();
+    run_cpu(&spec, &out, &["--resume"]).success().stdout(contains("published the complete run staged in"));
+    assert!(t0.elapsed() < Duration::from_secs(20));
+    assert_eq!(std::fs::read(out.join("manifest.json")).unwrap(), manifest_made);
+    assert!(!staging(&out).exists());
+    assert_eq!(common::files(&out), made, "the staged run, published as it was");
+    assert_eq!(names_beside(&out), ["pub", "quick-false.toml"]);
+}
