@@ -905,7 +905,9 @@ impl Session<'_> {
             if spec.jump_tol_rad_s.is_some() {
                 for (k, r) in results.iter().enumerate() {
                     if let Some(seed) = crate::jumps::seed_of(r) {
-                        seeds.insert(manifest.rows + k, seed);
+                        // By the row id of the whole run, which the jumps carry (a shard's rows
+                        // start at `first_id`).
+                        seeds.insert(first_id + manifest.rows + k, seed);
                     }
                 }
             }

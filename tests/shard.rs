@@ -417,3 +417,32 @@ fn merge_refuses_shards_of_mixed_arithmetic_unless_allowed() {
     assert_eq!((from[0]["precision"].as_str(), from[1]["precision"].as_str()), (Some("f64"), Some("f32")));
     assert_eq!(m["precision"], "f64 then f32");
 }
+
+/// A shard refines its jumps from the states of its own rows, looked up by the whole run's row
+/// ids (a shard's rows start at its first row): with 16 continuation lanes in 7 shards, a later
+/// shard's local row numbers overlap its global ones, and a lookup by the local number took
+/// another point's state, so `jumps.csv` came out with other edges than the single run's.
+#[test]
+fn sharded_jump_refinement_gives_the_single_runs_edges() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = tmp.path().join("refine.toml");
+    std::fs::write(
+        &spec,
+        "name = \"refine\"\nmode = \"continuation\"\ndirection = \"both\"\njump_tol_rad_s = 20\n\
+         [laws]\nenabled = [\"hertz\", \"cubic\"]\n[axes]\nspeed_rad_s = { from = 500, to = 1200, steps = 15 }\n\
+         clearance_um = [10, 40]\nmass_kg = [250, 500]\n\
+         [integration]\nsteps_per_rev = 128\ntransient_revs = 32\nsettle_revs = 16\nrecord_revs = 32\n\
+         [output]\nfigures = false\n",
+    )
+    .unwrap();
+    let single = whole(&spec, tmp.path());
+    let out = tmp.path().join("merged");
+    merged(&out, &shards(&spec, &out, 7));
+    let (a, b) = (
+        std::fs::read_to_string(single.join("jumps.csv")).unwrap(),
+        std::fs::read_to_string(out.join("jumps.csv")).unwrap(),
+    );
+    assert!(a.lines().count() > 2, "the spec has jumps to refine: {a}");
+    assert_eq!(a, b, "jumps.csv of 7 shards");
+    assert_same_run(&single, &out);
+}
