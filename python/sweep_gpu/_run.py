@@ -181,7 +181,8 @@ class Result:
     def to_xarray(self):
         """``points`` as an ``xarray.Dataset`` over the swept axes (and ``law``, ``direction``,
         ``initial_state`` for ensembles), every variable and coordinate with its unit in
-        ``attrs["units"]``."""
+        ``attrs["units"]``; ``point_id`` is kept as a variable, so that a cell leads back to its
+        Poincaré and spectrum rows, and ``attrs["sweep"]`` is the spec's name."""
         import xarray as xr  # noqa: F401  (an optional dependency: pip install xarray)
 
         df = self.points
@@ -190,10 +191,10 @@ class Result:
         for c in POINT_KEYS:
             if c in frame.columns:
                 frame[c] = frame[c].astype(str)
-        ds = frame.set_index(dims).drop(columns=["point_id"], errors="ignore").to_xarray()
+        ds = frame.set_index(dims).to_xarray()
         for name, unit in self.units("points").items():
             if name in ds.variables:
                 ds[name].attrs["units"] = unit
-        ds.attrs["sweep"] = self.manifest.get("spec_name", self.dir.name)
+        ds.attrs["sweep"] = self.manifest.get("spec", {}).get("name", self.dir.name)
         ds.attrs["source"] = str(self.dir)
         return ds

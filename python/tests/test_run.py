@@ -122,6 +122,11 @@ def test_to_xarray_is_a_dataset_over_the_swept_axes_with_units(quick):
         clearance_um=row["clearance_um"],
     )
     assert float(cell.squeeze()) == row["x_half_p2p_um"]
+    # The cell leads back to its row (and so to its Poincaré and spectrum rows), and the
+    # dataset names the sweep, not the directory it was written to.
+    at = {k: row[k] for k in ("law", "direction", "speed_rad_s", "clearance_um")}
+    assert int(ds["point_id"].sel(**at).squeeze()) == row["point_id"]
+    assert ds.attrs["sweep"] == "quick" and res.dir.name == "py"
 
 
 def test_a_dict_a_toml_string_and_a_file_run_the_same(tmp_path):
