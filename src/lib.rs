@@ -2,6 +2,7 @@
 //! parameter grids on the GPU (WGSL) with an f64 CPU reference.
 
 pub mod bench;
+pub mod bounded;
 pub mod columnar;
 pub mod engine;
 pub mod ensemble;

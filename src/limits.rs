@@ -1,8 +1,7 @@
 //! Limits checked before anything large is allocated: the host memory a run will hold, from
 //! counts in checked arithmetic, against a budget (`--memory-limit`, by default the memory
 //! available), so that a spec too large for the machine is refused with the key to change
-//! instead of aborting on an allocation; and the bounded read of every text file a user can
-//! hand the tool (specs, fit files, manifests, run plans).
+//! instead of aborting on an allocation.
 
 use crate::engine::{Job, Lane, PlanShape};
 use crate::error::InputError;
@@ -275,35 +274,6 @@ pub fn fit(
     }
     let budget = max_chunk_budget.min(limit.bytes - fixed);
     estimate(spec, budget, threads)
-}
-
-/// Most bytes of a spec or fit file read (a spec is kilobytes; lists of ten thousand values
-/// fit many times over).
-pub const MAX_SPEC_BYTES: u64 = 4 << 20;
-/// Most bytes of a `manifest.json` or `run.json` read.
-pub const MAX_MANIFEST_BYTES: u64 = 64 << 20;
-
-/// The text of the file at `path`, read only up to `max_bytes`: a larger file, or one that
-/// never ends (`/dev/zero`, a FIFO), is an error saying so before more is held in memory; text
-/// that is not UTF-8 is an error too.
-pub fn read_text_bounded(path: &std::path::Path, max_bytes: u64) -> std::io::Result<String> {
-    use std::io::Read;
-    let too_big = || {
-        std::io::Error::new(
-            std::io::ErrorKind::InvalidData,
-            format!("is larger than {}, the most read from such a file", bytes_text(max_bytes)),
-        )
-    };
-    let file = std::fs::File::open(path)?;
-    if file.metadata().is_ok_and(|m| m.is_file() && m.len() > max_bytes) {
-        return Err(too_big());
-    }
-    let mut bytes = Vec::new();
-    file.take(max_bytes + 1).read_to_end(&mut bytes)?;
-    if bytes.len() as u64 > max_bytes {
-        return Err(too_big());
-    }
-    String::from_utf8(bytes).map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidData, "is not UTF-8 text"))
 }
 
 #[cfg(test)]

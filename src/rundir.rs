@@ -448,7 +448,7 @@ pub fn verify(dir: &Path) -> Result<Verified> {
         manifest: mpath.display().to_string(),
         why,
     };
-    let text = match crate::limits::read_text_bounded(&mpath, crate::limits::MAX_MANIFEST_BYTES) {
+    let text = match crate::bounded::read_text_bounded(&mpath, crate::bounded::MAX_MANIFEST_BYTES) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Verified::NoManifest),
         Err(e) => return Err(mismatch(MANIFEST_JSON, format!("it {e}")).into()),

@@ -326,7 +326,7 @@ struct Given {
 fn read_shard(dir: &Path) -> Result<Given> {
     let bad = |why: String| MergeError(format!("{}: {why}", dir.display()));
     let mpath = dir.join(crate::format::MANIFEST_JSON);
-    let text = match crate::limits::read_text_bounded(&mpath, crate::limits::MAX_MANIFEST_BYTES) {
+    let text = match crate::bounded::read_text_bounded(&mpath, crate::bounded::MAX_MANIFEST_BYTES) {
         Ok(t) => t,
         Err(e) => {
             let staged = dir.file_name().map(|n| {

@@ -832,7 +832,7 @@ pub fn is_identifier(name: &str) -> bool {
 
 /// Reads, parses and validates a spec file.
 pub fn load(path: &Path) -> Result<Spec, SpecError> {
-    let text = crate::limits::read_text_bounded(path, crate::limits::MAX_SPEC_BYTES)
+    let text = crate::bounded::read_text_bounded(path, crate::bounded::MAX_SPEC_BYTES)
         .map_err(|source| SpecError::Io { path: path.display().to_string(), source })?;
     parse(&text, &path.display().to_string())
 }

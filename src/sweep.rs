@@ -259,7 +259,8 @@ const STAGED_FORMAT: u32 = 1;
 
 impl StagedRun {
     fn read(staging: &Path) -> Option<StagedRun> {
-        let text = crate::limits::read_text_bounded(&staging.join(RUN_JSON), crate::limits::MAX_MANIFEST_BYTES).ok()?;
+        let text =
+            crate::bounded::read_text_bounded(&staging.join(RUN_JSON), crate::bounded::MAX_MANIFEST_BYTES).ok()?;
         serde_json::from_str(&text).ok()
     }
 }
@@ -604,7 +605,7 @@ fn check_plan(plan: &ChunkPlan, n_lanes: usize, ensemble: usize, records: &[Chun
 /// Whether `dir` holds a complete run of this spec (its manifest's `spec_toml`) and shard.
 fn completed_here(dir: &Path, spec_toml: &str, shard: Option<Shard>) -> bool {
     let Ok(text) =
-        crate::limits::read_text_bounded(&dir.join(crate::format::MANIFEST_JSON), crate::limits::MAX_MANIFEST_BYTES)
+        crate::bounded::read_text_bounded(&dir.join(crate::format::MANIFEST_JSON), crate::bounded::MAX_MANIFEST_BYTES)
     else {
         return false;
     };

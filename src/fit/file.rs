@@ -3,8 +3,8 @@
 
 use super::search::SearchSettings;
 use super::{Observable, Params, OBSERVABLES};
+use crate::bounded::{read_text_bounded, MAX_SPEC_BYTES};
 use crate::error::InputError;
-use crate::limits::{read_text_bounded, MAX_SPEC_BYTES};
 use crate::spec::{Spec, CLEARANCE_UM_RANGE, MASS_KG_RANGE};
 use crate::table2::PAPER_TABLE2;
 use anyhow::{Context, Result};

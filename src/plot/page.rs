@@ -76,7 +76,7 @@ pub fn write_report(dir: &Path, drawn: &Drawn) -> Result<PathBuf, PlotError> {
 /// The page's HTML.
 pub fn report_html(dir: &Path, drawn: &Drawn) -> Result<String, PlotError> {
     let manifest: Option<serde_json::Value> =
-        crate::limits::read_text_bounded(&dir.join(MANIFEST_JSON), crate::limits::MAX_MANIFEST_BYTES)
+        crate::bounded::read_text_bounded(&dir.join(MANIFEST_JSON), crate::bounded::MAX_MANIFEST_BYTES)
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok());
     let name = manifest

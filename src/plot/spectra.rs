@@ -42,9 +42,9 @@ impl RunSpectra {
 
     /// From `dir/manifest.json`'s `spec_toml`, when it is there and parses.
     pub fn of_dir(dir: &Path) -> RunSpectra {
-        let spec = crate::limits::read_text_bounded(
+        let spec = crate::bounded::read_text_bounded(
             &dir.join(crate::format::MANIFEST_JSON),
-            crate::limits::MAX_MANIFEST_BYTES,
+            crate::bounded::MAX_MANIFEST_BYTES,
         )
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
