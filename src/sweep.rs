@@ -419,11 +419,7 @@ pub fn run_on_with(
             // A kill between dropping the bookkeeping and the swap: the staging holds the
             // complete run, checked against its manifest, so publishing it finishes the run.
             None if completed_here(&staging, &spec_toml, opts.shard) => {
-                let parts = staging.join(crate::format::STAGED_PARTS_DIR);
-                if parts.exists() {
-                    std::fs::remove_dir_all(&parts).with_context(|| format!("removing {}", parts.display()))?;
-                }
-                rundir.publish(&staging)?;
+                publish_staged(&rundir, &staging)?;
                 return Ok(format!(
                     "published the complete run staged in {} into {} (its publishing was interrupted)",
                     rundir.staging_shown().display(),
@@ -600,6 +596,26 @@ fn check_plan(plan: &ChunkPlan, n_lanes: usize, ensemble: usize, records: &[Chun
         }
     }
     Ok(())
+}
+
+/// Publishes the complete run in `staging`: drops its bookkeeping (run.json first, so that a
+/// kill from here on leaves a staging `--resume` publishes as it is) and the Parquet parts,
+/// skipping what an interrupted publish already dropped, then swaps it in.
+fn publish_staged(rundir: &RunDir, staging: &Path) -> Result<()> {
+    for f in crate::format::STAGING_FILES {
+        let p = staging.join(f);
+        match std::fs::remove_file(&p) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(e).with_context(|| format!("removing {}", p.display()))
+            }
+            _ => {}
+        }
+    }
+    let parts = staging.join(crate::format::STAGED_PARTS_DIR);
+    if parts.exists() {
+        std::fs::remove_dir_all(&parts).with_context(|| format!("removing {}", parts.display()))?;
+    }
+    rundir.publish(staging)
 }
 
 /// Whether `dir` holds a complete run of this spec (its manifest's `spec_toml`) and shard.
@@ -1025,15 +1041,7 @@ impl Session<'_> {
         self.check_stop()?;
         // From here on the run completes. The bookkeeping goes first (a kill now leaves a
         // staging directory that a resume starts anew), then publishing is one rename.
-        for f in crate::format::STAGING_FILES {
-            let p = self.staging.join(f);
-            std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
-        }
-        let parts = self.staging.join(crate::format::STAGED_PARTS_DIR);
-        if parts.exists() {
-            std::fs::remove_dir_all(&parts).with_context(|| format!("removing {}", parts.display()))?;
-        }
-        rundir.publish(&self.staging)?;
+        publish_staged(rundir, &self.staging)?;
         let shown = &rundir.shown;
         let mut s = String::new();
         write!(

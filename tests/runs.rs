@@ -569,6 +569,8 @@ fn resume_after_a_kill_during_publishing_publishes_the_staged_run() {
     // temporary of a process that is gone (no PID is this large).
     std::fs::rename(&out, staging(&out)).unwrap();
     std::fs::write(staging(&out).join(".points.parquet.4194305.partial"), "half").unwrap();
+    // Killed after run.json went, before the journal did.
+    std::fs::write(staging(&out).join("journal.jsonl"), "{}\n").unwrap();
     let t0 = Instant::now();
     run_cpu(&spec, &out, &["--resume"]).success().stdout(contains("published the complete run staged in"));
     assert!(t0.elapsed() < Duration::from_secs(20));
