@@ -7,6 +7,7 @@ pub mod columnar;
 pub mod engine;
 pub mod ensemble;
 pub mod error;
+pub mod exit;
 pub mod fit;
 pub mod format;
 pub mod gpu;

@@ -570,13 +570,100 @@ pub struct Manifest<'a> {
     pub files: Vec<FileDigest>,
     /// A shard's place in its sweep (`run --shard K/N` only).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub shard: Option<crate::shard::ShardInfo>,
+    pub shard: Option<ShardInfo>,
     /// The shards a `merge` joined, in order (merged runs only).
     #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub merged_from: Vec<crate::shard::MergedShard>,
+    pub merged_from: Vec<MergedShard>,
+}
+
+/// `shard` in a shard's `manifest.json`: its place in the sweep and what the merge needs to
+/// write the whole run's manifest.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ShardInfo {
+    /// `K` (from 1) and `N`.
+    pub index: usize,
+    pub count: usize,
+    /// [`crate::shard::spec_sha256`] of the spec it ran.
+    pub spec_sha256: String,
+    /// Lanes `[first, end)` of the whole plan, and the plan's lanes.
+    pub lanes: [usize; 2],
+    pub total_lanes: usize,
+    /// Row ids `[first, end)` of the whole run, and the run's rows.
+    pub rows: [u64; 2],
+    pub total_rows: u64,
+    /// The notes on how the backend was chosen (the run's first notes).
+    pub selection_notes: Vec<String>,
+    /// Each chunk's accounting, in order.
+    pub chunk_stats: Vec<ChunkStats>,
+    /// With `jump_tol_rad_s`: the refined edges of the jumps of this shard's lanes, by the
+    /// row id of the point before each jump (merge writes them into `jumps.csv`).
+    #[serde(default)]
+    pub jump_edges: Vec<(usize, crate::jumps::Edge)>,
+}
+
+/// One entry of a merged run's `merged_from`: where and when a shard ran.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct MergedShard {
+    /// `K/N`.
+    pub shard: String,
+    /// The shard directory as given to `merge`.
+    pub dir: String,
+    pub run_id: String,
+    pub lanes: [usize; 2],
+    pub rows: [u64; 2],
+    pub started_utc: String,
+    pub finished_utc: String,
+    /// Wall time of the invocation that finished the shard, s.
+    pub wall_time_s: f64,
+    pub host: Host,
+    pub backend: String,
+    /// The arithmetic it ran in (`f64` on the CPU; `… then …` after a fallback).
+    #[serde(default)]
+    pub precision: String,
+    pub adapter: Option<Adapter>,
+    pub chunks: ChunkPlan,
+    pub history: Vec<Event>,
 }
 
 impl<'a> Manifest<'a> {
+    /// Adds the notes a run's manifest ends with, from its accounting: which rows left a declared
+    /// validity limit (also printed as a warning), and a warning on failed points.
+    pub fn finish_notes(&mut self, spec: &Spec) {
+        if self.validity_exceeded_rows > 0 {
+            let mut limits = Vec::new();
+            if self.contact_pressure_exceeded_rows > 0 {
+                limits.push(format!(
+                    "{} above the contact pressure limit bearing.contact_pressure_limit_mpa = {} MPa (column \
+                     max_contact_pressure_mpa)",
+                    self.contact_pressure_exceeded_rows, spec.bearing.contact_pressure_limit_mpa
+                ));
+            }
+            if self.deformation_range_exceeded_rows > 0 {
+                let ranges: Vec<String> = spec
+                    .laws
+                    .iter()
+                    .filter(|l| l.law.validity_limit_m().is_finite())
+                    .map(|l| format!("{} {} µm", l.name, l.law.validity_limit_m() * 1e6))
+                    .collect();
+                limits.push(format!(
+                    "{} beyond their law's fit range of deformation ({}; column max_deformation_um)",
+                    self.deformation_range_exceeded_rows,
+                    ranges.join(", ")
+                ));
+            }
+            let note = format!(
+                "{} rows left a declared validity limit (column validity_exceeded): {}",
+                self.validity_exceeded_rows,
+                limits.join("; ")
+            );
+            eprintln!("warning: {note}");
+            self.notes.push(note);
+        }
+        if !self.failures.is_empty() {
+            eprintln!("warning: {} points failed (NaN or divergence); see self.json", self.failures.len());
+        }
+    }
+
     pub fn new(spec: &'a Spec, chunks: ChunkPlan) -> Self {
         Manifest {
             tool: "sweep-gpu",

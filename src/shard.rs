@@ -22,7 +22,8 @@
 use crate::engine::{self, Lane, Schedule};
 use crate::error::InputError;
 use crate::provenance::{now_utc, Adapter, Build, Event, FileDigest, Host, Overrides};
-use crate::results::{digest_tree, table_files, ChunkPlan, ChunkStats, Manifest};
+use crate::results::{digest_tree, table_files, ChunkPlan, Manifest, MergedShard};
+pub use crate::results::ShardInfo;
 use crate::rundir::RunDir;
 use crate::spec::Spec;
 use anyhow::{Context, Result};
@@ -232,59 +233,10 @@ pub fn spec_sha256(spec: &Spec) -> String {
     crate::provenance::hex(&Sha256::digest(s.to_toml().as_bytes()))
 }
 
-/// `shard` in a shard's `manifest.json`: its place in the sweep and what the merge needs to
-/// write the whole run's manifest.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct ShardInfo {
-    /// `K` (from 1) and `N`.
-    pub index: usize,
-    pub count: usize,
-    /// [`spec_sha256`] of the spec it ran.
-    pub spec_sha256: String,
-    /// Lanes `[first, end)` of the whole plan, and the plan's lanes.
-    pub lanes: [usize; 2],
-    pub total_lanes: usize,
-    /// Row ids `[first, end)` of the whole run, and the run's rows.
-    pub rows: [u64; 2],
-    pub total_rows: u64,
-    /// The notes on how the backend was chosen (the run's first notes).
-    pub selection_notes: Vec<String>,
-    /// Each chunk's accounting, in order.
-    pub chunk_stats: Vec<ChunkStats>,
-    /// With `jump_tol_rad_s`: the refined edges of the jumps of this shard's lanes, by the
-    /// row id of the point before each jump (merge writes them into `jumps.csv`).
-    #[serde(default)]
-    pub jump_edges: Vec<(usize, crate::jumps::Edge)>,
-}
-
-impl ShardInfo {
-    pub fn shard(&self) -> Shard {
-        Shard { index: self.index, count: self.count }
+impl From<&ShardInfo> for Shard {
+    fn from(info: &ShardInfo) -> Shard {
+        Shard { index: info.index, count: info.count }
     }
-}
-
-/// One entry of a merged run's `merged_from`: where and when a shard ran.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct MergedShard {
-    /// `K/N`.
-    pub shard: String,
-    /// The shard directory as given to `merge`.
-    pub dir: String,
-    pub run_id: String,
-    pub lanes: [usize; 2],
-    pub rows: [u64; 2],
-    pub started_utc: String,
-    pub finished_utc: String,
-    /// Wall time of the invocation that finished the shard, s.
-    pub wall_time_s: f64,
-    pub host: Host,
-    pub backend: String,
-    /// The arithmetic it ran in (`f64` on the CPU; `… then …` after a fallback).
-    #[serde(default)]
-    pub precision: String,
-    pub adapter: Option<Adapter>,
-    pub chunks: ChunkPlan,
-    pub history: Vec<Event>,
 }
 
 /// Why shards cannot be merged. The binary exits with code 2 on it.
@@ -378,7 +330,7 @@ fn arithmetic(m: &ShardManifest) -> String {
 fn check_one_arithmetic(given: &[Given]) -> Result<()> {
     let mut by: std::collections::BTreeMap<String, Vec<String>> = Default::default();
     for g in given {
-        by.entry(arithmetic(&g.m)).or_default().push(g.info.shard().to_string());
+        by.entry(arithmetic(&g.m)).or_default().push(Shard::from(&g.info).to_string());
     }
     let mixed_within = by.keys().find(|a| a.contains(" then "));
     if by.len() == 1 && mixed_within.is_none() {
@@ -412,8 +364,8 @@ fn check_cover(mut given: Vec<Given>) -> Result<Vec<Given>> {
         if g.info.count != count {
             return Err(MergeError(format!(
                 "{b} is shard {} but {a} is shard {}: the shards must be of one split",
-                g.info.shard(),
-                first.info.shard()
+                Shard::from(&g.info),
+                Shard::from(&first.info)
             ))
             .into());
         }
@@ -543,7 +495,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>, allow_mixe
         return Err(MergeError(format!(
             "the output directory {} is shard {} itself; merge into another directory",
             out.display(),
-            g.info.shard()
+            Shard::from(&g.info)
         ))
         .into());
     }
@@ -631,7 +583,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>, allow_mixe
         if let (Some(tol), Some(e)) = (spec.jump_tol_rad_s, &edges) {
             manifest.notes.push(crate::jumps::refinement_note(e, tol));
         }
-        crate::sweep::finish_manifest_notes(&mut manifest, &spec);
+        manifest.finish_notes(&spec);
         // The figures as the run draws them (its `[output.figures]` selection).
         let mut drawn = crate::plot::Drawn::default();
         if spec.output.figures {
@@ -680,7 +632,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>, allow_mixe
         manifest.merged_from = given
             .iter()
             .map(|g| MergedShard {
-                shard: g.info.shard().to_string(),
+                shard: Shard::from(&g.info).to_string(),
                 dir: g.dir.display().to_string(),
                 run_id: g.m.run_id.clone(),
                 lanes: g.info.lanes,

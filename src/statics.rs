@@ -233,11 +233,11 @@ pub fn static_cases(
     masses_kg: &[f64],
     clearances_um: &[f64],
 ) -> Result<Vec<StaticCase>, InputError> {
-    let (lo, hi) = crate::spec::MASS_KG_RANGE;
+    let (lo, hi) = crate::model::ranges::MASS_KG_RANGE;
     if let Some(&m) = masses_kg.iter().find(|m| !(m.is_finite() && **m >= lo && **m <= hi)) {
         return Err(InputError::new("mass_kg", m, format!("must be a mass from {lo} to {hi} kg")));
     }
-    let (lo, hi) = crate::spec::CLEARANCE_UM_RANGE;
+    let (lo, hi) = crate::model::ranges::CLEARANCE_UM_RANGE;
     if let Some(&c) = clearances_um.iter().find(|c| !(c.is_finite() && **c >= lo && **c <= hi)) {
         return Err(InputError::new("clearance_um", c, format!("must be a clearance from {lo} to {hi} µm")));
     }
@@ -250,7 +250,7 @@ pub fn static_cases(
             ));
         }
     }
-    let (lo, hi) = crate::spec::GRAVITY_M_S2_RANGE;
+    let (lo, hi) = crate::model::ranges::GRAVITY_M_S2_RANGE;
     if !(gravity_m_s2.is_finite() && (lo..=hi).contains(&gravity_m_s2)) {
         return Err(InputError::new("gravity_m_s2", gravity_m_s2, format!("must be from {lo} to {hi} m/s²")));
     }

@@ -626,48 +626,10 @@ fn completed_here(dir: &Path, spec_toml: &str, shard: Option<Shard>) -> bool {
         return false;
     };
     let Ok(m) = serde_json::from_str::<serde_json::Value>(&text) else { return false };
-    let held = serde_json::from_value::<Option<ShardInfo>>(m["shard"].clone()).ok().flatten().map(|i| i.shard());
+    let held = serde_json::from_value::<Option<ShardInfo>>(m["shard"].clone()).ok().flatten().map(|i| Shard::from(&i));
     m["spec_toml"].as_str() == Some(spec_toml)
         && held == shard
         && crate::rundir::verify(dir).is_ok_and(|v| v != Verified::NoChecksums)
-}
-
-/// Adds the notes a run's manifest ends with, from its accounting: which rows left a declared
-/// validity limit (also printed as a warning), and a warning on failed points.
-pub(crate) fn finish_manifest_notes(manifest: &mut Manifest, spec: &Spec) {
-    if manifest.validity_exceeded_rows > 0 {
-        let mut limits = Vec::new();
-        if manifest.contact_pressure_exceeded_rows > 0 {
-            limits.push(format!(
-                "{} above the contact pressure limit bearing.contact_pressure_limit_mpa = {} MPa (column \
-                 max_contact_pressure_mpa)",
-                manifest.contact_pressure_exceeded_rows, spec.bearing.contact_pressure_limit_mpa
-            ));
-        }
-        if manifest.deformation_range_exceeded_rows > 0 {
-            let ranges: Vec<String> = spec
-                .laws
-                .iter()
-                .filter(|l| l.law.validity_limit_m().is_finite())
-                .map(|l| format!("{} {} µm", l.name, l.law.validity_limit_m() * 1e6))
-                .collect();
-            limits.push(format!(
-                "{} beyond their law's fit range of deformation ({}; column max_deformation_um)",
-                manifest.deformation_range_exceeded_rows,
-                ranges.join(", ")
-            ));
-        }
-        let note = format!(
-            "{} rows left a declared validity limit (column validity_exceeded): {}",
-            manifest.validity_exceeded_rows,
-            limits.join("; ")
-        );
-        eprintln!("warning: {note}");
-        manifest.notes.push(note);
-    }
-    if !manifest.failures.is_empty() {
-        eprintln!("warning: {} points failed (NaN or divergence); see manifest.json", manifest.failures.len());
-    }
 }
 
 /// The state of one invocation of a staged run.
@@ -966,7 +928,7 @@ impl Session<'_> {
             manifest.backend = backend.describe();
             manifest.precision = backend.precision().wgsl().to_string();
         }
-        finish_manifest_notes(&mut manifest, spec);
+        manifest.finish_notes(spec);
         // Figures from this run's staged tables alone.
         let fig_dir = self.staging.join(crate::format::FIGURES_DIR);
         if fig_dir.exists() {

@@ -172,7 +172,7 @@ impl TraceRequest {
             let allowed = format!("must be an integer from 0 to {MAX_TRACE_TRANSIENT_REVS}");
             return Err(InputError::new("--transient-revs", s.transient_revs, allowed));
         }
-        use crate::spec::{CLEARANCE_UM_RANGE, ECCENTRICITY_UM_RANGE, MASS_KG_RANGE};
+        use crate::model::ranges::{CLEARANCE_UM_RANGE, ECCENTRICITY_UM_RANGE, MASS_KG_RANGE};
         for (flag, v, (lo, hi), unit) in [
             ("--mass-kg", self.mass_kg, MASS_KG_RANGE, "kg"),
             ("--eccentricity-um", self.eccentricity_um, ECCENTRICITY_UM_RANGE, "µm"),

@@ -165,7 +165,7 @@ fn ensembles_are_identical_on_both_cpu_paths_and_with_one_or_two_threads() {
     // The explicit start reached the backends: x0 = 10 µm, vx0 = 20 mm/s.
     let lanes = engine::plan(&spec);
     let j = &lanes[2].jobs[0];
-    assert_eq!(sweep_gpu::engine::cpu::start_state(j), [10.0 * 1e-6, -5.0 * 1e-6, 20.0 * 1e-3, 0.0]);
+    assert_eq!(j.start_state(), [10.0 * 1e-6, -5.0 * 1e-6, 20.0 * 1e-3, 0.0]);
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! The vectorised CPU backend against the scalar f64 reference (issue 6, item 2).
 
-use sweep_gpu::engine::cpu::{start_state, CpuBackend};
+use sweep_gpu::engine::cpu::CpuBackend;
 use sweep_gpu::engine::simd::{CpuSimdBackend, Isa, WIDTHS};
 use sweep_gpu::engine::{resolve_steps_per_rev, Backend, FailureKind, Job, Lane, Raw, Schedule};
 use sweep_gpu::integrate::Trajectory;
@@ -114,7 +114,7 @@ impl Obs {
 
 /// The scalar reference's observables with the start state moved by `dx` m in x.
 fn scalar_perturbed(job: &Job, dx: f64) -> Option<Obs> {
-    let mut start = start_state(job);
+    let mut start = job.start_state();
     start[0] += dx;
     let mut t = Trajectory::new(&job.system, job.point.speed_rad_s, job.steps_per_rev, start);
     t.run(SCHEDULE.transient_revs as u64, |_| {}).ok()?;

@@ -2,7 +2,7 @@
 //! how far its record moves under a 4× longer transient, and its λ1 after one. The settle
 //! bench and the verdict tests use these; the run does not.
 
-use super::cpu::{start_state, CpuBackend};
+use super::cpu::CpuBackend;
 use super::settle::{section_residual, SCALE_FLOOR_M};
 use super::{Backend, Job, Lane, Schedule};
 use crate::integrate::Trajectory;
@@ -28,7 +28,7 @@ pub fn four_times_change(job: &Job, revs: u64, record: u64, tol: f64) -> Option<
 
 /// [`four_times_change`] against a reference of `reference_revs` once-per-revolution states.
 fn change_against(job: &Job, revs: u64, record: u64, reference_revs: u64) -> Option<f64> {
-    let mut t = Trajectory::new(&job.system, job.point.speed_rad_s, job.steps_per_rev, start_state(job));
+    let mut t = Trajectory::new(&job.system, job.point.speed_rad_s, job.steps_per_rev, job.start_state());
     // The once-per-revolution states of the next `n` revolutions and their larger x/y half
     // peak-to-peak over every step, m.
     let strobe = |t: &mut Trajectory, n: u64| -> Option<(Vec<[f64; 4]>, f64)> {

@@ -4,8 +4,6 @@ use super::settle::{Fed, Settler};
 use super::{Backend, FailureKind, Job, Lane, Raw, Schedule};
 use crate::integrate::{Failure, StepView, Trajectory};
 use crate::lyapunov::initial_tangents;
-use crate::spec::Start;
-use crate::statics::equilibrium;
 use rayon::prelude::*;
 
 /// Integrates lanes on the CPU in f64, one lane per rayon task.
@@ -36,27 +34,6 @@ pub(crate) fn run_lane(lane: &Lane, s: &Schedule, progress: &(dyn Fn(u64) + Sync
             raw
         })
         .collect()
-}
-
-/// The state `[x, y, vx, vy]` (m, m/s) a lane starts from, on every backend: the job's
-/// [`Start`] (by default the static equilibrium at cage angle 0, at rest). A continuation lane
-/// and a restart after a failure start from the equilibrium (continuation jobs have no other).
-pub fn start_state(job: &Job) -> [f64; 4] {
-    let equilibrium = || match equilibrium(&job.system, 0.0) {
-        Ok(eq) => [eq.x_m, eq.y_m, 0.0, 0.0],
-        // No equilibrium (cannot happen for a validated system): start centred.
-        Err(_) => [0.0; 4],
-    };
-    match job.point.start {
-        Start::Equilibrium => equilibrium(),
-        Start::Orbit { radius_um } => {
-            let [x, y, _, _] = equilibrium();
-            let r = radius_um * 1e-6;
-            [x + r, y, 0.0, r * job.point.speed_rad_s]
-        }
-        Start::State { x_um, y_um, vx_mm_s, vy_mm_s } => [x_um * 1e-6, y_um * 1e-6, vx_mm_s * 1e-3, vy_mm_s * 1e-3],
-        Start::Grid { x_um, y_um, .. } => [x_um * 1e-6, y_um * 1e-6, 0.0, 0.0],
-    }
 }
 
 /// Integrates one job, continuing `traj` if there is one, window by window until its
@@ -92,7 +69,7 @@ fn run_job(traj: &mut Option<Trajectory>, clock: &mut u64, job: &Job, first: boo
 /// A trajectory of `job` from its static equilibrium, with the schedule's tangent vectors.
 pub fn start_trajectory(job: &Job, s: &Schedule) -> Trajectory {
     let speed = job.point.speed_rad_s;
-    let mut t = Trajectory::new(&job.system, speed, job.steps_per_rev, start_state(job));
+    let mut t = Trajectory::new(&job.system, speed, job.steps_per_rev, job.start_state());
     t.tangents = initial_tangents(s.lyapunov.vectors(), speed);
     t
 }

@@ -1,7 +1,6 @@
 //! The GPU backend: lanes of a plan integrated by the WGSL kernel window by window, state and
 //! tangent vectors kept on the device, finished lanes dropped from the batch as they pile up.
 
-use super::cpu::start_state;
 use super::settle::{Fed, Settler};
 use super::{Backend, FailureKind, Lane, PlanTotals, Raw, Schedule};
 use crate::gpu::sizing::memory_plan;
@@ -103,7 +102,7 @@ impl Backend for GpuBackend {
         // Batch lane `b` integrates `lanes[slots[b]]`; `instances` is in batch order.
         let mut slots: Vec<usize> = (0..lanes.len()).collect();
         let mut instances: Vec<GpuInstance> = lanes.iter().map(|l| instance(l, 0)).collect();
-        let starts: Vec<[f64; 4]> = lanes.iter().map(|l| start_state(&l.jobs[0])).collect();
+        let starts: Vec<[f64; 4]> = lanes.iter().map(|l| l.jobs[0].start_state()).collect();
         let mut batch = GpuBatch::new(self.ctx.clone(), &instances, &starts, config)
             .with_context(|| format!("setting up {} GPU lanes", lanes.len()))?;
         let mut out: Vec<Vec<Raw>> = lanes.iter().map(|l| Vec::with_capacity(l.jobs.len())).collect();
@@ -141,7 +140,7 @@ impl Backend for GpuBackend {
                 // A lane that failed restarts from the equilibrium at its new point with fresh
                 // tangent vectors at its new speed (as on the CPU).
                 let states: Vec<[f64; 4]> =
-                    restart.iter().map(|&b| start_state(&lanes[slots[b]].jobs[out[slots[b]].len()])).collect();
+                    restart.iter().map(|&b| lanes[slots[b]].jobs[out[slots[b]].len()].start_state()).collect();
                 batch.restart_lanes(&restart, &states)?;
             }
             let live: Vec<usize> = (0..slots.len()).filter(|&b| settlers[slots[b]].is_some()).collect();

@@ -17,6 +17,7 @@ use crate::model::contact::BallContacts;
 use crate::model::System;
 use crate::observe::{Extremes, LabelRule, Motion, SpectrumAnalyzer, SteadyState};
 use crate::spec::{Direction, Mode, Point, Spec, Spectra, Start};
+use crate::statics::equilibrium;
 use rayon::prelude::*;
 pub use settle::SettleEnd;
 
@@ -27,6 +28,29 @@ pub struct Job {
     pub system: System,
     /// RK4 steps per revolution at this point (floor applied, a multiple of the record rate).
     pub steps_per_rev: u32,
+}
+
+impl Job {
+    /// The state `[x, y, vx, vy]` (m, m/s) a lane starts from, on every backend: the job's
+    /// [`Start`] (by default the static equilibrium at cage angle 0, at rest). A continuation lane
+    /// and a restart after a failure start from the equilibrium (continuation jobs have no other).
+    pub fn start_state(&self) -> [f64; 4] {
+        let equilibrium = || match equilibrium(&self.system, 0.0) {
+            Ok(eq) => [eq.x_m, eq.y_m, 0.0, 0.0],
+            // No equilibrium (cannot happen for a validated system): start centred.
+            Err(_) => [0.0; 4],
+        };
+        match self.point.start {
+            Start::Equilibrium => equilibrium(),
+            Start::Orbit { radius_um } => {
+                let [x, y, _, _] = equilibrium();
+                let r = radius_um * 1e-6;
+                [x + r, y, 0.0, r * self.point.speed_rad_s]
+            }
+            Start::State { x_um, y_um, vx_mm_s, vy_mm_s } => [x_um * 1e-6, y_um * 1e-6, vx_mm_s * 1e-3, vy_mm_s * 1e-3],
+            Start::Grid { x_um, y_um, .. } => [x_um * 1e-6, y_um * 1e-6, 0.0, 0.0],
+        }
+    }
 }
 
 /// A sequence of points integrated one after another from one state: a continuation branch,

@@ -17,7 +17,7 @@
 // Loops run over instance indices on purpose: that is the shape the vectoriser wants.
 #![allow(clippy::needless_range_loop)]
 
-use super::cpu::{run_lane, start_state};
+use super::cpu::run_lane;
 use super::settle::{Fed, Settler};
 use super::{Backend, FailureKind, Job, Lane, PlanTotals, Raw, Schedule};
 use crate::integrate::{shaft_table, step_size_s, CagePhase, DIVERGENCE_LIMIT_M};
@@ -264,7 +264,7 @@ impl CpuSimdBackend {
                     lane,
                     job: 0,
                     settler: Settler::new(job, true, s),
-                    state: start_state(job),
+                    state: job.start_state(),
                     tangents: initial_tangents(k, job.point.speed_rad_s),
                 }
             })
@@ -325,7 +325,7 @@ impl CpuSimdBackend {
                             p.settler = Settler::new(next, false, s);
                             if failed {
                                 // Restart from the equilibrium at the next speed, on the wave's clock.
-                                p.state = start_state(next);
+                                p.state = next.start_state();
                                 p.tangents = initial_tangents(k, next.point.speed_rad_s);
                             }
                         }

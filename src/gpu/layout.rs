@@ -275,8 +275,7 @@ gpu_struct! {
 
 // ---------------------------------------------------------------- host → device encoding
 
-use super::batch::GpuInstance;
-use super::sizing::BatchConfig;
+use super::config::{BatchConfig, GpuInstance};
 use crate::integrate::DIVERGENCE_LIMIT_M;
 use crate::model::ContactLaw;
 

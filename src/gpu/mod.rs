@@ -3,13 +3,19 @@
 //! * [`context`]: adapters, device, [`GpuError`].
 //! * [`layout`]: `#[repr(C)]` structs shared with `shaders/rotor.wgsl` (WGSL text generated from them), and their host→device encoding.
 //! * [`shader`]: kernel assembly (precision, ball-loop and tangent unrolling) and naga validation.
-//! * [`sizing`]: [`BatchConfig`], sub-batch and dispatch [`Sizing`], the device memory plan (what `check` needs).
+//! * [`config`]: what a batch runs: [`GpuInstance`] and the batch-wide [`BatchConfig`].
+//! * [`sizing`]: sub-batch and dispatch [`Sizing`], the device memory plan (what `check` needs).
 //! * `pipeline`: the kernel's pipeline, bind-group layout and bind groups.
-//! * [`batch`]: [`GpuBatch`]: buffers, dispatch, read-back, lane retention, [`LaneResult`].
+//! * `device`: one precision's sub-batch buffers, dispatch loop and read-back.
+//! * [`lane`]: what a lane hands back, [`LaneResult`].
+//! * [`batch`]: [`GpuBatch`], the precision-free batch: uploads, runs, lane retention.
 //! * [`throughput`]: benchmark helper.
 
 pub mod batch;
+pub mod config;
 pub mod context;
+mod device;
+pub mod lane;
 pub mod layout;
 mod pipeline;
 pub mod shader;
@@ -20,7 +26,10 @@ pub mod throughput;
 mod tests;
 
 pub use crate::model::Precision;
-pub use batch::{BatchConfig, CoordStats, GpuBatch, GpuInstance, Health, LaneResult, Sizing};
+pub use batch::GpuBatch;
+pub use lane::{CoordStats, Health, LaneResult};
+pub use config::{BatchConfig, GpuInstance};
+pub use sizing::Sizing;
 pub use context::{
     adapter_index_from_env, list_adapters, AdapterChoice, AdapterSummary, GpuContext, GpuError, ADAPTER_ENV,
 };

@@ -1,61 +1,11 @@
-//! Sizing of a GPU batch, the one part of the GPU host the sweep's plan needs: the batch-wide
-//! settings, sub-batches and revolutions per dispatch within an adapter's limits, and the
+//! Sizing of a GPU batch, the one part of the GPU host the sweep's plan needs: sub-batches and revolutions per dispatch within an adapter's limits, and the
 //! device memory one sub-batch takes (bytes).
 
+use super::config::{BatchConfig, MAX_REVS_PER_DISPATCH};
 use super::context::GpuError;
 use super::layout::{LaneAccum, LaneParams, LaneState, Real};
 use super::shader::WORKGROUP_SIZE;
-use crate::lyapunov::LyapunovMode;
 use crate::model::Precision;
-
-/// Default bound on RK4 steps (= loop iterations) per invocation per dispatch. llvmpipe stops
-/// every loop of an invocation after 65535 iterations in total; the kernel's only loop is the
-/// step loop (the ball and tangent loops are unrolled), so 16384 leaves a 4x margin.
-pub const DEFAULT_MAX_STEPS_PER_DISPATCH: u32 = 16384;
-/// Largest number of revolutions one dispatch integrates (bounds the phase table).
-pub const MAX_REVS_PER_DISPATCH: u32 = 4096;
-/// Default byte budget of each record buffer (Poincaré, decimated) of a sub-batch.
-pub const DEFAULT_RECORD_BUDGET_BYTES: u64 = 64 << 20;
-
-/// Batch-wide settings.
-#[derive(Clone, Debug)]
-pub struct BatchConfig {
-    pub precision: Precision,
-    /// κ = ri/(ri+ro) (0.38486 for SKF 6312).
-    pub cage_ratio: f64,
-    /// S: decimated x, y samples per recording revolution (0 = none). Divides every N.
-    pub record_samples_per_rev: u32,
-    /// Test/tuning hook: cap on lanes per sub-batch (None = adapter limits only).
-    pub max_lanes_per_sub_batch: Option<usize>,
-    /// Bound on steps per invocation per dispatch (see [`DEFAULT_MAX_STEPS_PER_DISPATCH`]).
-    pub max_steps_per_dispatch: u32,
-    /// Byte budget of each record buffer.
-    pub record_budget_bytes: u64,
-    /// Length unit L of the device state [m] (1.0 = SI metres). See the module report on scaling.
-    pub length_unit_m: f64,
-    /// Test hook: the device step counter under-reports by this many steps per dispatch.
-    pub debug_drop_steps: u32,
-    /// Tangent vectors each lane carries (`LyapunovMode::vectors`: 0, 1 or 4; docs/model.md §7).
-    /// With `Off` the kernel holds no tangent code at all.
-    pub lyapunov: LyapunovMode,
-}
-
-impl BatchConfig {
-    /// Defaults for a precision, κ and S.
-    pub fn new(precision: Precision, cage_ratio: f64, record_samples_per_rev: u32) -> Self {
-        BatchConfig {
-            precision,
-            cage_ratio,
-            record_samples_per_rev,
-            max_lanes_per_sub_batch: None,
-            max_steps_per_dispatch: DEFAULT_MAX_STEPS_PER_DISPATCH,
-            record_budget_bytes: DEFAULT_RECORD_BUDGET_BYTES,
-            length_unit_m: 1.0,
-            debug_drop_steps: 0,
-            lyapunov: LyapunovMode::Off,
-        }
-    }
-}
 
 /// Sizing chosen for a batch (exposed for tests and logs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -189,6 +139,7 @@ pub(crate) fn growth_buffer_bytes(record_bytes: u64, k: u64) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::lyapunov::LyapunovMode;
 
     const STRUCTS: [usize; 3] = [88, 48, 56];
 

@@ -3,6 +3,7 @@
 pub mod bearing;
 pub mod contact;
 pub mod law;
+pub mod ranges;
 pub mod real;
 pub mod rhs;
 pub mod rotor;

@@ -4,11 +4,14 @@
 //! Depends only on `std`, `rustfft` and `serde`. Lengths carry the unit of the samples
 //! given (the sweep records metres); frequencies are orders (multiples of the shaft speed ω).
 
+pub mod classify;
+pub mod motion;
 pub mod poincare;
 pub mod spectrum;
 pub mod stats;
 
-pub use poincare::{Evidence, LabelRule, Motion, ParseMotionError};
+pub use classify::{Evidence, LabelRule};
+pub use motion::{Motion, ParseMotionError};
 pub use spectrum::{Peak, Spectrum, SpectrumAnalyzer, SpectrumError};
 pub use stats::Extremes;
 

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use super::PlotError;
+use super::error::PlotError;
 
 /// A CSV file read whole: header and records, each record with its line number.
 pub(crate) struct Table {

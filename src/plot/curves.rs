@@ -18,7 +18,8 @@ use super::select::{log_amplitudes, view, Family};
 use super::style::{
     self, cols_for, direction_color, diverging, grid_size, law_color, robust_absmax, Drawn, Legend, Marker, GREY,
 };
-use super::{PlotError, PlotOptions};
+use super::error::PlotError;
+use super::options::PlotOptions;
 
 const DASH: (u32, u32) = (10, 6);
 const DOT: (u32, u32) = (2, 5);

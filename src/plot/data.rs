@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use super::csvio::{Col, Table};
-use super::PlotError;
+use super::error::PlotError;
 use crate::format::{col, AXIS_COLUMNS, FIG3_COLUMNS, FIG4_COLUMNS};
 use crate::model::ContactLaw;
 use crate::spec::Direction;

@@ -14,7 +14,8 @@ use super::data::{
 use super::heatmap::{axis_kind, saturation_note, Cell, HeatmapFig, MapPanel, Scale};
 use super::select::{log_amplitudes, view, Family, View};
 use super::style::{self, cols_for, motion_color, motion_rank, robust_absmax, Drawn};
-use super::{PlotError, PlotOptions};
+use super::error::PlotError;
+use super::options::PlotOptions;
 
 /// The (law, direction) pairs present in `rows`, laws in display order.
 fn combos(rows: &[PointRow]) -> Vec<(String, &'static str)> {

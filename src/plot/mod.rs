@@ -131,6 +131,7 @@ mod error;
 mod heatmap;
 mod maps;
 mod objective;
+mod options;
 pub mod page;
 mod panel;
 mod select;
@@ -148,53 +149,13 @@ pub use crate::spec::{AmplitudeScale, FigureSelection};
 /// The reader of `points.csv`, shared with [`crate::jumps`].
 pub(crate) use data::load_points;
 pub use error::PlotError;
-pub use spectra::RunSpectra;
+pub use options::{PlotOptions, RunSpectra, FIGURE_SIZE, TALL_FIGURE_SIZE};
 pub use style::Drawn;
-
-/// Pixel size of single-panel figures (width, height).
-pub const FIGURE_SIZE: (u32, u32) = (1200, 800);
-/// Pixel size of the two-panel (x above y) trace figures.
-pub const TALL_FIGURE_SIZE: (u32, u32) = (1200, 1000);
 
 /// The file names `plot_dir` looks for, and its figures directory (the on-disk format's).
 pub use crate::format::{
     BASINS_CSV, FIG3_CSV, FIG4_CSV, FIGURES_DIR, POINCARE_CSV, POINTS_CSV, SPECTRA_CSV, TRACE_CSV,
 };
-
-/// Options shared by all figures.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PlotOptions {
-    /// The slices drawn (fixed axes, facet axis) and the amplitude scale (default: every
-    /// swept axis free, facets chosen per figure, log amplitudes when they span > 30×).
-    pub selection: FigureSelection,
-    /// `point_id`s whose x–y Poincaré sections and spectra are drawn (empty: the richest
-    /// section and the richest spectrum).
-    pub points: Vec<String>,
-    /// Also write an SVG beside each PNG (default true).
-    pub svg: bool,
-    /// Upper end of the order axis of spectra (frequency / shaft speed; default 8).
-    pub max_order: f64,
-    /// Revolutions shown in the trace time-history figure, counted back from the end of
-    /// the record (default 5; 0 shows the whole record). The spectrum always uses the
-    /// whole record.
-    pub trace_revolutions: usize,
-    /// What the run's `spectra.csv` holds and its ball-pass order, when the caller has the
-    /// spec (`run`, `merge`); `None` (default): read from the directory's `manifest.json`.
-    pub run_spectra: Option<RunSpectra>,
-}
-
-impl Default for PlotOptions {
-    fn default() -> Self {
-        PlotOptions {
-            selection: FigureSelection::default(),
-            points: Vec::new(),
-            svg: true,
-            max_order: 8.0,
-            trace_revolutions: 5,
-            run_spectra: None,
-        }
-    }
-}
 
 /// Writes every figure that the CSV files present in `dir` support into `dir/figures/`.
 ///

@@ -7,7 +7,8 @@ use std::path::Path;
 use super::csvio::Table;
 use super::heatmap::{Cell, HeatmapFig, Scale};
 use super::style::{self, fmt_num, Drawn, Legend};
-use super::{PlotError, PlotOptions};
+use super::error::PlotError;
+use super::options::PlotOptions;
 use crate::format::FIT_EVALUATIONS_COLUMNS;
 
 /// One heatmap per slice pair of `evaluations.csv`.

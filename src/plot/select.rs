@@ -5,7 +5,7 @@
 
 use super::data::{fixed_text, same, swept, Axis, SPEED};
 use super::style::fmt_file;
-use super::PlotError;
+use super::error::PlotError;
 use crate::spec::{check_figure_selection, AmplitudeScale, FigureSelection, AUTO_LOG_SPAN, MAX_FACETS};
 
 /// What a figure family puts on its axes.

@@ -16,45 +16,13 @@ use super::data::{direction_words, law_name, sorted_laws, Coord, PointRow, Spect
 use super::panel::{Line, Panel, PanelFig, Scatter};
 use super::style::{self, fmt_num, law_color, Drawn, Legend, Marker};
 use super::trace::{spectrum_marks, SPECTRUM_DECADES_FLOOR};
-use super::{PlotError, PlotOptions, TALL_FIGURE_SIZE};
-use crate::model::Bearing;
+use super::error::PlotError;
+use super::options::{PlotOptions, TALL_FIGURE_SIZE};
+use super::options::RunSpectra;
 use crate::spec::Spectra;
 
 /// Fewest bins of a full spectrum a spec allows (4 revolutions × 8 samples / 2).
 pub(crate) const MIN_FULL_BINS: usize = 16;
-
-/// What a run's `spectra.csv` holds and its bearing's ball-pass order: from the spec when the
-/// caller has it (`run`, `merge`: [`RunSpectra::of_spec`]), else from the manifest beside the
-/// file ([`RunSpectra::of_dir`]).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RunSpectra {
-    /// `None`: no readable manifest (told from the data).
-    pub kind: Option<Spectra>,
-    /// Ball-pass order Nbκ of the run's bearing.
-    pub vc_order: f64,
-}
-
-impl RunSpectra {
-    /// Of the run of `spec`.
-    pub fn of_spec(spec: &crate::spec::Spec) -> RunSpectra {
-        RunSpectra { kind: Some(spec.output.spectra), vc_order: spec.bearing.vc_order() }
-    }
-
-    /// From `dir/manifest.json`'s `spec_toml`, when it is there and parses.
-    pub fn of_dir(dir: &Path) -> RunSpectra {
-        let spec = crate::bounded::read_text_bounded(
-            &dir.join(crate::format::MANIFEST_JSON),
-            crate::bounded::MAX_MANIFEST_BYTES,
-        )
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|m| m["spec_toml"].as_str().and_then(|s| crate::spec::parse(s, "manifest.json").ok()));
-        match spec {
-            Some(s) => RunSpectra::of_spec(&s),
-            None => RunSpectra { kind: None, vc_order: Bearing::SKF_6312.vc_order() },
-        }
-    }
-}
 
 /// Whether a series (one point and coordinate, ascending order) is a full spectrum by the data
 /// rule of the module docs.

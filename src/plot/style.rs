@@ -10,7 +10,8 @@ use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use plotters::style::text_anchor;
 
-use super::{PlotError, PlotOptions};
+use super::error::PlotError;
+use super::options::PlotOptions;
 use crate::output::{replace_atomically, Temporary};
 
 /// DejaVu Sans, embedded so that text renders the same without system fonts.
@@ -49,11 +50,11 @@ pub(crate) const SMALL_PANEL: (u32, u32) = (560, 400);
 /// Most panels a row of small multiples holds.
 pub(crate) const MAX_COLS: usize = 4;
 
-/// Size of a figure of `n` panels laid out `cols` to a row: [`super::FIGURE_SIZE`] for one
+/// Size of a figure of `n` panels laid out `cols` to a row: [`super::options::FIGURE_SIZE`] for one
 /// panel, else [`SMALL_PANEL`] per panel plus the title and legend column.
 pub(crate) fn grid_size(n: usize, cols: usize) -> (u32, u32) {
     if n <= 1 {
-        return super::FIGURE_SIZE;
+        return super::options::FIGURE_SIZE;
     }
     let cols = cols.clamp(1, n);
     let rows = n.div_ceil(cols);
@@ -293,7 +294,7 @@ pub(crate) type DResult<T = ()> = Result<T, DrawErr>;
 /// A figure that can be drawn on any plotters backend.
 pub(crate) trait Figure {
     fn size(&self) -> (u32, u32) {
-        super::FIGURE_SIZE
+        super::options::FIGURE_SIZE
     }
     /// One line saying what the figure shows (the report page's caption).
     fn caption(&self) -> String;

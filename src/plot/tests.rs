@@ -1252,7 +1252,8 @@ fn spectrum_rows(id: &str, law: &str, bins: &[(f64, f64)]) -> Vec<super::data::S
 
 #[test]
 fn peak_spectra_are_drawn_as_stems_and_full_ones_as_lines() {
-    use super::spectra::{looks_full, point_panels, RunSpectra};
+    use super::options::RunSpectra;
+    use super::spectra::{looks_full, point_panels};
     use crate::spec::Spectra;
     let d = TempDir::new("spectra-kind");
     write_points(&d.0);
@@ -1306,7 +1307,7 @@ fn peak_spectra_are_drawn_as_stems_and_full_ones_as_lines() {
 
 #[test]
 fn the_manifest_tells_peaks_from_full_and_gives_the_ball_pass_order() {
-    use super::spectra::RunSpectra;
+    use super::options::RunSpectra;
     use crate::spec::Spectra;
     let d = TempDir::new("spectra-manifest");
     let info = RunSpectra::of_dir(&d.0);

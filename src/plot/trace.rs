@@ -11,7 +11,8 @@ use super::curves::law_dash;
 use super::data::{distinct, law_name, same, sorted_laws, Coord, TraceRow};
 use super::panel::{Line, Panel, PanelFig, Scatter};
 use super::style::{self, fmt_file, fmt_num, law_color, Drawn, Legend, Marker};
-use super::{PlotError, PlotOptions, TALL_FIGURE_SIZE};
+use super::error::PlotError;
+use super::options::{PlotOptions, TALL_FIGURE_SIZE};
 
 /// See [`super::amplitude_spectrum`]: the crate's spectrum analyser over the last whole
 /// revolutions (one-sided, Hann window, `A cos` shows as `A`, DC excluded).
@@ -240,7 +241,7 @@ pub(crate) fn trace_figures(
             cols: 1,
             legend,
             colorbar: None,
-            size: super::FIGURE_SIZE,
+            size: super::options::FIGURE_SIZE,
         };
         style::render(&fig, out, &format!("trace-orbit_{speed_key}"), opts, written)?;
     }
