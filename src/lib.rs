@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod bounded;
+pub mod check;
 pub mod columnar;
 pub mod engine;
 pub mod ensemble;

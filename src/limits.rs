@@ -309,3 +309,7 @@ mod tests {
         assert_eq!(bytes_text(3 << 29), "1.50 GiB");
     }
 }
+
+/// Host memory the raw records and results of one chunk of lanes may take, bytes: a sweep of
+/// any size runs chunk by chunk, each written out before the next starts.
+pub const CHUNK_BUDGET_BYTES: u64 = 4 << 30;

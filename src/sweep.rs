@@ -1,19 +1,18 @@
-//! The `run` and `check` jobs: spec → plan → backend → observables → files and figures.
+//! The `run` job: spec → plan → backend → observables → files and figures, staged and
+//! published whole, resumable chunk by chunk.
 
-use crate::engine::select::{estimates, select_backend};
-use crate::engine::{self, simd::CpuSimdBackend, Backend, PlanTotals};
-use crate::error::InputError;
+use crate::engine::select::select_backend;
+use crate::engine::{self, simd::CpuSimdBackend, Backend};
 use crate::format::{HISTORY_JSONL, JOURNAL_JSONL, RUN_JSON};
-use crate::limits::{self, MemoryLimit};
+use crate::limits::{self, MemoryLimit, CHUNK_BUDGET_BYTES};
 use crate::provenance::{now_utc, Adapter, Build, Event, Host, SpecSource};
 use crate::results::{digest_tree, ChunkPlan, ChunkStats, Manifest, Segment, TableWriter};
 use crate::rundir::{Journal, RunDir, RunDirError, Verified};
 use crate::shard::{Shard, ShardInfo, ShardPlan};
 use crate::spec::Spec;
-use crate::spec::{BackendChoice, Direction};
+use crate::spec::BackendChoice;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -21,151 +20,6 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc::{self, RecvTimeoutError};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-
-/// Most points `check` evaluates one by one (each a static equilibrium for its step floor); a
-/// larger plan is estimated from a sample of about this many points.
-pub const CHECK_SAMPLE_POINTS: u64 = 1 << 15;
-/// Speeds sampled per continuation lane when the plan is sampled.
-const CHECK_SAMPLE_SPEEDS: u64 = 64;
-
-/// splitmix64: a fixed, well-spread sequence of sample indices.
-fn spread(i: u64) -> u64 {
-    let mut z = i.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
-/// The step totals of `spec`'s plan without building it: every point when there are at most
-/// [`CHECK_SAMPLE_POINTS`], else a sample (spread over the grid, with every corner of it at
-/// its lowest and highest speed, where the step floor is most and least demanding) scaled to
-/// the whole. A sampled point whose step floor exceeds the limit is an input error.
-pub fn plan_totals(spec: &Spec, schedule: &engine::Schedule) -> Result<PlanTotals, InputError> {
-    let shape = engine::PlanShape::of(spec)?;
-    let rows = shape.jobs().ok_or_else(engine::too_many_steps)?;
-    let lanes = shape.lanes().ok_or_else(engine::too_many_steps)?;
-    let (base, jpl) = (shape.base_lanes, shape.jobs_per_lane);
-    let exact = base.checked_mul(jpl).is_some_and(|n| n <= CHECK_SAMPLE_POINTS);
-    let n_speeds = spec.speed_rad_s.len();
-    let by_speed = |better: fn(f64, f64) -> bool| {
-        (0..n_speeds).fold(0, |b, i| if better(spec.speed_rad_s[i], spec.speed_rad_s[b]) { i } else { b }) as u64
-    };
-    let (slowest, fastest) = (by_speed(|a, b| a < b), by_speed(|a, b| a > b));
-    let (lane_ids, speed_ids): (Vec<u64>, Vec<u64>) = if exact {
-        ((0..base).collect(), (0..jpl).collect())
-    } else {
-        let n = jpl.min(CHECK_SAMPLE_SPEEDS);
-        let mut speeds: Vec<u64> = (0..n).map(|k| if n == 1 { 0 } else { k * (jpl - 1) / (n - 1) }).collect();
-        let mut ids: Vec<u64> = (0..(CHECK_SAMPLE_POINTS / n).min(base)).map(|i| spread(i) % base).collect();
-        // The corners of the grid (first and last law, mass, eccentricity, clearance), at the
-        // lowest and highest speed.
-        let dims = [spec.laws.len(), spec.mass_kg.len(), spec.eccentricity_um.len(), spec.clearance_um.len()];
-        for corner in 0..16u32 {
-            let combo = dims
-                .iter()
-                .enumerate()
-                .fold(0u64, |c, (d, &len)| c * len as u64 + if corner >> d & 1 == 1 { len as u64 - 1 } else { 0 });
-            match spec.mode {
-                crate::spec::Mode::Continuation => ids.push(combo),
-                crate::spec::Mode::Independent => {
-                    // The first initial state of the corner (the ensemble is fastest).
-                    let ns = spec.starts().len() as u64;
-                    ids.extend([(combo * n_speeds as u64 + slowest) * ns, (combo * n_speeds as u64 + fastest) * ns])
-                }
-            }
-        }
-        if spec.mode == crate::spec::Mode::Continuation {
-            speeds.extend([slowest, fastest]);
-        }
-        ids.sort_unstable();
-        ids.dedup();
-        speeds.sort_unstable();
-        speeds.dedup();
-        (ids, speeds)
-    };
-    let w = schedule.window_revs.max(1) as i128;
-    let windows = |revs: u32| (revs as i128 + w - 1) / w * w;
-    let (min_first, min_other) = (windows(schedule.transient_revs), windows(schedule.settle_revs));
-    let cap = |min: i128| {
-        if schedule.settle_tol.is_none() {
-            min
-        } else {
-            (schedule.max_transient_revs as i128 / w * w).max(min)
-        }
-    };
-    let (max_first, max_other) = (cap(min_first), cap(min_other));
-    let rec = schedule.record_revs as i128;
-    // The record, or with detected settling and λ1 its extension's cap.
-    let most_rec = (schedule.max_lyapunov_windows() * schedule.window_revs.max(1)) as i128;
-    let directions = spec.directions.clone();
-    struct LaneTotals {
-        vectorised: bool,
-        lo: i128,
-        hi: i128,
-        min_n: u32,
-        max_n: u32,
-    }
-    let per_lane: Vec<Result<LaneTotals, (u64, InputError)>> = lane_ids
-        .par_iter()
-        .map(|&lane| {
-            let points = engine::base_lane_points(spec, lane as usize, &speed_ids);
-            let jobs: Vec<engine::Job> = points.into_iter().map(|p| engine::job(spec, p)).collect();
-            if let Some(j) = jobs.iter().find(|j| j.steps_per_rev > engine::MAX_STEPS_PER_REV) {
-                return Err((lane, engine::job_too_slow(j)));
-            }
-            let sum: i128 = jobs.iter().map(|j| j.steps_per_rev as i128).sum();
-            // Every point of the lane, from the sampled ones.
-            let all = sum * jpl as i128 / jobs.len() as i128;
-            let (mut lo, mut hi) = (0, 0);
-            for &d in &directions {
-                let first = if d == Direction::Down { jobs.last() } else { jobs.first() };
-                let first = first.map_or(0, |j| j.steps_per_rev as i128);
-                lo += (min_other + rec) * all + (min_first - min_other) * first;
-                hi += (max_other + most_rec) * all + (max_first - max_other) * first;
-            }
-            // Continuation lanes join the vectorised wave as independent points do.
-            let vectorised = CpuSimdBackend::vectorises(&engine::lane(Direction::None, jobs.clone()));
-            let min_n = jobs.iter().map(|j| j.steps_per_rev).min().unwrap_or(0);
-            let max_n = jobs.iter().map(|j| j.steps_per_rev).max().unwrap_or(0);
-            Ok(LaneTotals { vectorised, lo, hi, min_n, max_n })
-        })
-        .collect();
-    if let Some(e) = per_lane.iter().filter_map(|r| r.as_ref().err()).min_by_key(|(lane, _)| *lane) {
-        return Err(e.1.clone());
-    }
-    let sampled = lane_ids.len() as i128;
-    let scale = |v: i128| v * base as i128 / sampled;
-    let mut t = PlanTotals {
-        lanes,
-        rows,
-        min_steps_per_rev: u32::MAX,
-        sampled_points: (!exact).then_some(lane_ids.len() as u64 * speed_ids.len() as u64),
-        ..PlanTotals::default()
-    };
-    let (mut simd, mut scalar) = ((0i128, 0i128, 0i128), (0i128, 0i128, 0i128));
-    for l in per_lane.into_iter().flatten() {
-        let kind = if l.vectorised { &mut simd } else { &mut scalar };
-        kind.0 += l.lo;
-        kind.1 += l.hi;
-        kind.2 += directions.len() as i128;
-        t.min_steps_per_rev = t.min_steps_per_rev.min(l.min_n);
-        t.max_steps_per_rev = t.max_steps_per_rev.max(l.max_n);
-    }
-    let fit = |v: i128| u64::try_from(scale(v)).map_err(|_| engine::too_many_steps());
-    t.simd = (fit(simd.0)?, fit(simd.1)?, fit(simd.2)?);
-    t.scalar = (fit(scalar.0)?, fit(scalar.1)?, fit(scalar.2)?);
-    if t.simd.1.checked_add(t.scalar.1).is_none() {
-        return Err(engine::too_many_steps());
-    }
-    if t.min_steps_per_rev == u32::MAX {
-        t.min_steps_per_rev = 0;
-    }
-    Ok(t)
-}
-
-/// Host memory the raw records and results of one chunk of lanes may take, bytes: a sweep of
-/// any size runs chunk by chunk, each written out before the next starts.
-pub const CHUNK_BUDGET_BYTES: u64 = 4 << 30;
 
 /// Host bytes one point holds between integration and writing (records, strobe, spectra).
 fn bytes_per_point(spec: &Spec) -> u64 {
@@ -736,30 +590,107 @@ impl Session<'_> {
         }
     }
 
+    /// Runs the staged sweep to its published directory, phase by phase: the tables opened
+    /// (or resumed), the chunks integrated, the derived tables, the figures, the manifest,
+    /// then the publish. Returns the summary `run` prints.
     #[allow(clippy::too_many_arguments)]
     fn run(
         &mut self,
         rundir: &RunDir,
         staged: &StagedRun,
         lanes: Vec<engine::Lane>,
-        mut backend: Box<dyn Backend + Send>,
+        backend: Box<dyn Backend + Send>,
         adapter: Option<Adapter>,
-        mut notes: Vec<String>,
+        notes: Vec<String>,
         journal: &mut Journal<ChunkRecord>,
         history: &Journal<Event>,
         started: Instant,
     ) -> Result<String> {
-        let (spec, opts) = (self.spec, self.opts);
+        let (spec, plan) = (self.spec, staged.chunks);
         let schedule = engine::schedule(spec);
-        let n_jobs = staged.rows;
-        let plan = staged.chunks;
+        let mut tables = self.open_tables(staged.rows, journal)?;
+        self.announce(staged.rows, &notes, backend.as_ref());
+        let bar = self.progress_bar(staged.rows);
+        let mut manifest = Manifest::new(spec, plan);
+        for r in journal.records() {
+            manifest.add(&r.stats);
+        }
+        bar.set_position(manifest.rows as u64);
+        let chunks = self.integrate_chunks(lanes, backend, &schedule, plan, &mut tables, journal, &mut manifest, &bar);
+        bar.finish_and_clear();
+        let chunks = chunks?;
+        self.check_stop()?;
+        let csv_files = tables.finish()?;
+        let derived = self.derived_tables(&chunks, &schedule, &mut manifest)?;
+        if manifest.backend.is_empty() {
+            manifest.backend = chunks.backend.describe();
+            manifest.precision = chunks.backend.precision().wgsl().to_string();
+        }
+        manifest.finish_notes(spec);
+        let drawn = self.figures(&mut manifest)?;
+        if let Some(p) = &self.shard {
+            manifest.shard = Some(ShardInfo {
+                index: p.shard.index,
+                count: p.shard.count,
+                spec_sha256: crate::shard::spec_sha256(spec),
+                lanes: p.lanes,
+                total_lanes: p.total_lanes,
+                rows: p.rows,
+                total_rows: p.total_rows,
+                selection_notes: notes.clone(),
+                chunk_stats: journal.records().iter().map(|r| r.stats.clone()).collect(),
+                jump_edges: derived
+                    .found
+                    .iter()
+                    .map(|j| j.before.point_id)
+                    .zip(derived.edges.iter().flatten().copied())
+                    .collect(),
+            });
+        }
+        manifest.notes = notes.into_iter().chain(std::mem::take(&mut manifest.notes)).collect();
+        manifest.run_id = staged.run_id.clone();
+        manifest.spec_path = staged.source.path.clone();
+        manifest.spec_text = staged.source.text.clone();
+        manifest.overrides = staged.source.overrides.clone();
+        manifest.command_line = staged.source.command_line.clone();
+        manifest.started_utc = staged.started_utc.clone();
+        manifest.adapter = adapter;
+        manifest.history = history.records().to_vec();
+        manifest.history.push(Event { chunks_done: Some(plan.chunks), ..Event::now("completed") });
+        manifest.finished_utc = manifest.history.last().map(|e| e.utc.clone()).unwrap_or_default();
+        manifest.files = csv_files.iter().map(|(_, d)| d.clone()).collect();
+        for p in derived.jumps.iter().chain(&derived.table2) {
+            manifest.files.push(crate::provenance::FileDigest::of_top_level(p)?);
+        }
+        manifest.files.extend(digest_tree(&self.staging, crate::format::FIGURES_DIR)?);
+        manifest.files.sort_by(|a, b| a.path.cmp(&b.path));
+        manifest.wall_time_s = started.elapsed().as_secs_f64();
+        manifest.write(&self.staging)?;
+        // The page that shows the run, last: it reads the manifest and lists the figures (a
+        // shard has none: `merge` writes the whole run's).
+        if self.shard.is_none() {
+            crate::plot::page::write_report(&self.staging, &drawn)?;
+        }
+        self.check_stop()?;
+        // From here on the run completes. The bookkeeping goes first (a kill now leaves a
+        // staging directory that a resume starts anew), then publishing is one rename.
+        publish_staged(rundir, &self.staging)?;
+        let written: Vec<&PathBuf> =
+            csv_files.iter().map(|(p, _)| p).chain(&derived.jumps).chain(&derived.table2).collect();
+        self.summary(&rundir.shown, &manifest, &chunks, &written, drawn.files.len())
+    }
+
+    /// The tables of the run, new or (after an interruption) resumed at the last chunk whose
+    /// files match the journal; the journal is cut back to it.
+    fn open_tables(&mut self, n_jobs: u64, journal: &mut Journal<ChunkRecord>) -> Result<TableWriter> {
+        let spec = self.spec;
         let segments: Vec<Vec<Segment>> = journal.records().iter().map(|r| r.files.clone()).collect();
         let rows_before = |k: usize| journal.records().iter().take(k).map(|r| r.stats.rows).sum::<usize>();
         // Row ids are the whole run's: a shard's start at its first row.
-        let first_id = self.shard.map_or(0, |p| p.rows[0] as usize);
+        let first_id = self.first_id();
         // The formats follow the whole sweep's rows, so that every shard writes the same files.
         let formats = spec.output.format.formats(self.shard.map_or(n_jobs, |p| p.total_rows) as usize);
-        let (mut tables, kept) = if journal.records().is_empty() {
+        let (tables, kept) = if journal.records().is_empty() {
             (TableWriter::create(&self.staging, spec, formats, first_id)?, 0)
         } else {
             TableWriter::resume(&self.staging, spec, formats, &segments, first_id, rows_before)?
@@ -773,65 +704,86 @@ impl Session<'_> {
             eprintln!(
                 "resuming the run staged in {}: {kept} of {} chunks are done",
                 self.staging_shown.display(),
-                plan.chunks
+                self.total_chunks
             );
         }
-        if !opts.quiet {
-            for n in &notes {
-                eprintln!("note: {n}");
-            }
-            match &self.shard {
-                Some(p) => eprintln!(
-                    "sweep `{}`, shard {}: lanes {}..{} of {}, {n_jobs} of {} points on {}",
-                    spec.name,
-                    p.shard,
-                    p.lanes[0],
-                    p.lanes[1],
-                    p.total_lanes,
-                    p.total_rows,
-                    backend.describe()
-                ),
-                None => eprintln!("sweep `{}`: {n_jobs} points on {}", spec.name, backend.describe()),
-            }
+        Ok(tables)
+    }
+
+    /// The first row id of this invocation's rows in the whole run (a shard's first row).
+    fn first_id(&self) -> usize {
+        self.shard.map_or(0, |p| p.rows[0] as usize)
+    }
+
+    /// Prints the notes on the backend and the sweep's header (not with `quiet`).
+    fn announce(&self, n_jobs: u64, notes: &[String], backend: &(dyn Backend + Send)) {
+        if self.opts.quiet {
+            return;
         }
-        let bar = match &opts.progress {
-            Some(bar) => {
-                bar.set_length(n_jobs);
-                bar.clone()
-            }
-            None => {
-                let target = if opts.quiet { ProgressDrawTarget::hidden() } else { ProgressDrawTarget::stderr() };
-                let bar = ProgressBar::with_draw_target(Some(n_jobs), target);
-                bar.set_style(
-                    ProgressStyle::with_template("{bar:40} {pos}/{len} points  {elapsed_precise} elapsed, ETA {eta}")
-                        .expect("static template"),
-                );
-                bar
-            }
-        };
-        let mut manifest = Manifest::new(spec, plan);
-        for r in journal.records() {
-            manifest.add(&r.stats);
+        for n in notes {
+            eprintln!("note: {n}");
         }
-        bar.set_position(manifest.rows as u64);
+        let spec = self.spec;
+        match &self.shard {
+            Some(p) => eprintln!(
+                "sweep `{}`, shard {}: lanes {}..{} of {}, {n_jobs} of {} points on {}",
+                spec.name,
+                p.shard,
+                p.lanes[0],
+                p.lanes[1],
+                p.total_lanes,
+                p.total_rows,
+                backend.describe()
+            ),
+            None => eprintln!("sweep `{}`: {n_jobs} points on {}", spec.name, backend.describe()),
+        }
+    }
+
+    /// The caller's progress bar, or a bar of the points on stderr (hidden with `quiet`).
+    fn progress_bar(&self, n_jobs: u64) -> ProgressBar {
+        if let Some(bar) = &self.opts.progress {
+            bar.set_length(n_jobs);
+            return bar.clone();
+        }
+        let target = if self.opts.quiet { ProgressDrawTarget::hidden() } else { ProgressDrawTarget::stderr() };
+        let bar = ProgressBar::with_draw_target(Some(n_jobs), target);
+        bar.set_style(
+            ProgressStyle::with_template("{bar:40} {pos}/{len} points  {elapsed_precise} elapsed, ETA {eta}")
+                .expect("static template"),
+        );
+        bar
+    }
+
+    /// Integrates the chunks not yet done, each written to the tables and journalled before
+    /// the next starts. Under `backend = "auto"` a GPU fault moves the rest to the CPU.
+    #[allow(clippy::too_many_arguments)]
+    fn integrate_chunks(
+        &mut self,
+        lanes: Vec<engine::Lane>,
+        mut backend: Box<dyn Backend + Send>,
+        schedule: &engine::Schedule,
+        plan: ChunkPlan,
+        tables: &mut TableWriter,
+        journal: &mut Journal<ChunkRecord>,
+        manifest: &mut Manifest,
+        bar: &ProgressBar,
+    ) -> Result<Integrated> {
+        let spec = self.spec;
+        let first_id = self.first_id();
         let lanes = Arc::new(lanes);
-        let stop = opts.stop.as_ref();
+        let stop = self.opts.stop.as_ref();
         let mut fell_back = false;
-        let mut integration_s = 0.0;
-        let mut steps_here = 0u64;
+        let (mut integration_s, mut steps) = (0.0, 0u64);
         // With `jump_tol_rad_s`: per row, the state a jump refinement continues from.
         let mut seeds: std::collections::HashMap<usize, [f64; 4]> = Default::default();
-        for i in kept..plan.chunks {
-            if let Err(e) = self.check_stop() {
-                bar.finish_and_clear();
-                return Err(e);
-            }
+        for i in self.chunks_done..plan.chunks {
+            self.check_stop()?;
             let range = (i * plan.lanes_per_chunk, ((i + 1) * plan.lanes_per_chunk).min(lanes.len()));
             let t0 = Instant::now();
             let done = bar.position();
             let mut chunk_notes = Vec::new();
             let results = loop {
-                let (l, b, s, spectra) = (lanes.clone(), bar.clone(), schedule, spec.output.spectra);
+                let (l, b, s, spectra) = (lanes.clone(), bar.clone(), *schedule, spec.output.spectra);
                 let work = move || {
                     let chunk = &l[range.0..range.1];
                     let out = match backend.run(chunk, &s, &|n| b.inc(n)) {
@@ -842,10 +794,7 @@ impl Session<'_> {
                 };
                 let (b, out) = match unless_stopped(stop, work)? {
                     Ok(v) => v,
-                    Err(sig) => {
-                        bar.finish_and_clear();
-                        return Err(self.interrupted(sig));
-                    }
+                    Err(sig) => return Err(self.interrupted(sig)),
                 };
                 backend = b;
                 match out {
@@ -872,15 +821,14 @@ impl Session<'_> {
                 }
             };
             integration_s += t0.elapsed().as_secs_f64();
-            let describe = backend.describe();
             let mut stats = ChunkStats::of(
                 &results,
                 first_id + manifest.rows,
-                describe.clone(),
+                backend.describe(),
                 backend.precision().wgsl().to_string(),
             );
             stats.notes = chunk_notes;
-            steps_here += stats.total_rk4_steps;
+            steps += stats.total_rk4_steps;
             if spec.jump_tol_rad_s.is_some() {
                 for (k, r) in results.iter().enumerate() {
                     if let Some(seed) = crate::jumps::seed_of(r) {
@@ -896,19 +844,20 @@ impl Session<'_> {
             manifest.add(&stats);
             self.chunks_done = i + 1;
         }
-        bar.finish_and_clear();
-        self.check_stop()?;
-        let csv_files = tables.finish()?;
-        // Jumps and hysteresis bands of the continuation curves, from the staged points table.
+        Ok(Integrated { backend, integration_s, steps, seeds })
+    }
+
+    /// The tables derived from the staged points: the jumps of the continuation curves
+    /// (refined where their lanes ran) and paper Table 2. A shard writes neither (`merge`
+    /// makes them for the whole sweep, with the shards' refined edges).
+    fn derived_tables(&self, chunks: &Integrated, schedule: &engine::Schedule, manifest: &mut Manifest) -> Result<Derived> {
+        let spec = self.spec;
         let law_names: Vec<&str> = spec.laws.iter().map(|l| l.name).collect();
-        // Jumps are refined where their lanes ran (a shard refines its own, whole lanes);
-        // jumps.csv and the bands need the whole sweep, so a shard writes none: `merge` makes
-        // it, with the shards' refined edges.
         let continuation = spec.mode == crate::spec::Mode::Continuation;
         let found = if continuation { crate::jumps::detect_in(&self.staging, &law_names)? } else { Vec::new() };
         let edges = match spec.jump_tol_rad_s {
             Some(tol) if continuation => {
-                let edges = self.refine_jumps(&found, tol, &seeds, backend.as_ref(), &schedule)?;
+                let edges = self.refine_jumps(&found, tol, &chunks.seeds, chunks.backend.as_ref(), schedule)?;
                 manifest.notes.push(crate::jumps::refinement_note(&edges, tol));
                 Some(edges)
             }
@@ -918,93 +867,45 @@ impl Session<'_> {
             true => Some(crate::jumps::write(&self.staging, &found, edges.as_deref(), &law_names)?),
             false => None,
         };
-        // Paper Table 2 beside this run's spectral peaks, from the staged points table (of the
-        // whole sweep: a shard's is made by `merge`).
         let table2 = match spec.output.table2 && self.shard.is_none() {
             true => crate::table2::write(&self.staging, spec)?,
             false => Vec::new(),
         };
-        if manifest.backend.is_empty() {
-            manifest.backend = backend.describe();
-            manifest.precision = backend.precision().wgsl().to_string();
-        }
-        manifest.finish_notes(spec);
-        // Figures from this run's staged tables alone.
+        Ok(Derived { found, edges, jumps, table2 })
+    }
+
+    /// The figures of the staged tables (none for a shard); a figure that cannot be drawn is
+    /// a note and a warning, not a failed run.
+    fn figures(&self, manifest: &mut Manifest) -> Result<crate::plot::Drawn> {
+        let spec = self.spec;
         let fig_dir = self.staging.join(crate::format::FIGURES_DIR);
         if fig_dir.exists() {
             std::fs::remove_dir_all(&fig_dir).with_context(|| format!("removing {}", fig_dir.display()))?;
         }
-        let mut figures = 0;
-        let mut drawn_figures = crate::plot::Drawn::default();
-        if spec.output.figures && self.shard.is_none() {
-            let dir = self.staging.clone();
-            let opts = crate::plot::PlotOptions {
-                selection: spec.output.figure_selection.clone(),
-                run_spectra: Some(crate::plot::RunSpectra::of_spec(spec)),
-                ..crate::plot::PlotOptions::default()
+        if !spec.output.figures || self.shard.is_some() {
+            return Ok(crate::plot::Drawn::default());
+        }
+        let dir = self.staging.clone();
+        let opts = crate::plot::PlotOptions {
+            selection: spec.output.figure_selection.clone(),
+            run_spectra: Some(crate::plot::RunSpectra::of_spec(spec)),
+            ..crate::plot::PlotOptions::default()
+        };
+        let drawn =
+            match unless_stopped(self.opts.stop.as_ref(), move || crate::plot::draw_dir(&dir, &opts).map_err(anyhow::Error::from))? {
+                Ok(d) => d,
+                Err(sig) => return Err(self.interrupted(sig)),
             };
-            let drawn =
-                match unless_stopped(stop, move || crate::plot::draw_dir(&dir, &opts).map_err(anyhow::Error::from))? {
-                    Ok(d) => d,
-                    Err(sig) => return Err(self.interrupted(sig)),
-                };
-            match drawn {
-                Ok(d) => {
-                    figures = d.files.len();
-                    drawn_figures = d;
-                }
-                Err(e) => {
-                    let note = format!("figures could not be drawn: {e}");
-                    eprintln!("warning: {note}");
-                    manifest.notes.push(note);
-                }
-            }
-        }
-        if let Some(p) = &self.shard {
-            manifest.shard = Some(ShardInfo {
-                index: p.shard.index,
-                count: p.shard.count,
-                spec_sha256: crate::shard::spec_sha256(spec),
-                lanes: p.lanes,
-                total_lanes: p.total_lanes,
-                rows: p.rows,
-                total_rows: p.total_rows,
-                selection_notes: notes.clone(),
-                chunk_stats: journal.records().iter().map(|r| r.stats.clone()).collect(),
-                jump_edges: found.iter().map(|j| j.before.point_id).zip(edges.iter().flatten().copied()).collect(),
-            });
-        }
-        let mut all_notes = std::mem::take(&mut notes);
-        all_notes.append(&mut manifest.notes);
-        manifest.notes = all_notes;
-        manifest.run_id = staged.run_id.clone();
-        manifest.spec_path = staged.source.path.clone();
-        manifest.spec_text = staged.source.text.clone();
-        manifest.overrides = staged.source.overrides.clone();
-        manifest.command_line = staged.source.command_line.clone();
-        manifest.started_utc = staged.started_utc.clone();
-        manifest.adapter = adapter;
-        manifest.history = history.records().to_vec();
-        manifest.history.push(Event { chunks_done: Some(plan.chunks), ..Event::now("completed") });
-        manifest.finished_utc = manifest.history.last().map(|e| e.utc.clone()).unwrap_or_default();
-        manifest.files = csv_files.iter().map(|(_, d)| d.clone()).collect();
-        for p in jumps.iter().chain(&table2) {
-            manifest.files.push(crate::provenance::FileDigest::of_top_level(p)?);
-        }
-        manifest.files.extend(digest_tree(&self.staging, crate::format::FIGURES_DIR)?);
-        manifest.files.sort_by(|a, b| a.path.cmp(&b.path));
-        manifest.wall_time_s = started.elapsed().as_secs_f64();
-        manifest.write(&self.staging)?;
-        // The page that shows the run, last: it reads the manifest and lists the figures (a
-        // shard has none: `merge` writes the whole run's).
-        if self.shard.is_none() {
-            crate::plot::page::write_report(&self.staging, &drawn_figures)?;
-        }
-        self.check_stop()?;
-        // From here on the run completes. The bookkeeping goes first (a kill now leaves a
-        // staging directory that a resume starts anew), then publishing is one rename.
-        publish_staged(rundir, &self.staging)?;
-        let shown = &rundir.shown;
+        Ok(drawn.unwrap_or_else(|e| {
+            let note = format!("figures could not be drawn: {e}");
+            eprintln!("warning: {note}");
+            manifest.notes.push(note);
+            crate::plot::Drawn::default()
+        }))
+    }
+
+    /// What `run` prints: rows, time, rate, and every file written.
+    fn summary(&self, shown: &Path, manifest: &Manifest, chunks: &Integrated, written: &[&PathBuf], figures: usize) -> Result<String> {
         let mut s = String::new();
         write!(
             s,
@@ -1013,10 +914,10 @@ impl Session<'_> {
             manifest.failures.len(),
             manifest.wall_time_s,
             manifest.backend,
-            integration_s,
-            steps_here as f64 / integration_s
+            chunks.integration_s,
+            chunks.steps as f64 / chunks.integration_s
         )?;
-        for p in csv_files.iter().map(|(p, _)| p).chain(&jumps).chain(&table2) {
+        for p in written {
             write!(s, "\n  {}", shown.join(p.file_name().expect("a file")).display())?;
         }
         write!(s, "\n  {}", shown.join(crate::format::MANIFEST_JSON).display())?;
@@ -1030,89 +931,19 @@ impl Session<'_> {
     }
 }
 
-/// The plan of a spec in words: points, steps, estimated time on each backend, output size.
-pub fn check(spec: &Spec) -> Result<String> {
-    check_limited(spec, &MemoryLimit::available())
+/// What the chunks' integration leaves for the phases after it: the backend (after any
+/// fallback), the time and steps integrated here, and the seeds of jump refinement by row.
+struct Integrated {
+    backend: Box<dyn Backend + Send>,
+    integration_s: f64,
+    steps: u64,
+    seeds: std::collections::HashMap<usize, [f64; 4]>,
 }
 
-/// [`check`] against the host-memory budget `limit`: a plan over it is an input error. The plan
-/// is counted, estimated and sampled, not built, so a plan of any allowed size is checked in
-/// seconds and little memory.
-pub fn check_limited(spec: &Spec, limit: &MemoryLimit) -> Result<String> {
-    let schedule = engine::schedule(spec);
-    let totals = plan_totals(spec, &schedule)?;
-    let cores = rayon::current_num_threads();
-    let memory = limits::fit(spec, limit, CHUNK_BUDGET_BYTES, cores as u64)?;
-    let total = totals.steps();
-    let (min_n, max_n) = (totals.min_steps_per_rev, totals.max_steps_per_rev);
-    let rows = totals.rows;
-    let sizes = crate::outsize::estimate(spec);
-    let mut s = String::new();
-    let _ = writeln!(s, "spec `{}`: {}", spec.name, spec.description);
-    let _ = writeln!(
-        s,
-        "  {} {} × {} direction(s) = {rows} rows in {} lanes ({:?} mode)",
-        spec.n_points(),
-        match &spec.initial {
-            Some(_) => format!("points ({} initial states per parameter point)", spec.starts().len()),
-            None => "parameter points".to_string(),
-        },
-        spec.directions.len(),
-        totals.lanes,
-        spec.mode
-    );
-    let settle = match schedule.settle_tol {
-        Some(tol) => format!(
-            "settled when consecutive {}-revolution windows agree to {tol:e}, transient {}–{} (continuation points from {})",
-            schedule.window_revs, schedule.transient_revs, schedule.max_transient_revs, schedule.settle_revs
-        ),
-        None => format!("fixed transient {}, settle {}", schedule.transient_revs, schedule.settle_revs),
-    };
-    let _ = writeln!(
-        s,
-        "  steps per revolution {min_n}–{max_n}; revolutions: {settle}; record {}; Lyapunov exponents: {}",
-        schedule.record_revs,
-        schedule.lyapunov.name()
-    );
-    if let Some(n) = totals.sampled_points {
-        let _ = writeln!(
-            s,
-            "  (steps estimated from {n} sampled points of {rows}, the grid's corners among them; run checks every point)"
-        );
-    }
-    let _ = writeln!(s, "  total RK4 steps·instances: {:.3e} to {:.3e}", total.0 as f64, total.1 as f64);
-    let (cpu_cost, gpu_cost) = estimates(spec, &totals);
-    let _ = writeln!(s, "  {cpu_cost}");
-    let _ = writeln!(s, "  host memory: {memory}; limit {limit}");
-    if let Some(line) = gpu_cost {
-        let _ = writeln!(s, "  {line}");
-    }
-    let formats = spec.output.format.formats(rows as usize);
-    let bytes = crate::outsize::written_bytes(&sizes, formats);
-    let per_file: Vec<String> = sizes
-        .iter()
-        .map(|f| {
-            let mut files = Vec::new();
-            if formats.csv {
-                files.push(format!("{} {}", f.file, limits::bytes_text(f.csv_bytes)));
-            }
-            if formats.parquet {
-                let twin = crate::format::parquet_twin(f.file).unwrap_or(f.file);
-                files.push(format!("{twin} {}", limits::bytes_text(f.parquet_bytes)));
-            }
-            format!("{} ({} rows)", files.join(", "), f.rows)
-        })
-        .collect();
-    let _ = writeln!(
-        s,
-        "  estimated output size: {} in {} (output.format = \"{}\"): {}",
-        limits::bytes_text(bytes),
-        spec.output.dir.display(),
-        spec.output.format.name(),
-        per_file.join("; ")
-    );
-    if let Some(w) = crate::outsize::warning(&sizes, formats) {
-        let _ = writeln!(s, "warning: {w}");
-    }
-    Ok(s)
+/// The derived tables: the jumps found and their refined edges, and the files written.
+struct Derived {
+    found: Vec<crate::jumps::Jump>,
+    edges: Option<Vec<crate::jumps::Edge>>,
+    jumps: Option<PathBuf>,
+    table2: Vec<PathBuf>,
 }

@@ -16,7 +16,7 @@ use std::sync::OnceLock;
 use sweep_gpu::engine;
 use sweep_gpu::limits::{self, LimitSource, MemoryLimit};
 use sweep_gpu::spec::{parse, BackendChoice, Spec, SpecError, RANGE_KEYS, SECTIONS};
-use sweep_gpu::sweep;
+use sweep_gpu::check;
 use toml::{Table, Value};
 
 const PATH: &str = "fuzz.toml";
@@ -399,9 +399,9 @@ fn judge(text: &str) -> Result<Result<Spec, String>, TestCaseError> {
     let shape = engine::PlanShape::of(&spec).map_err(|e| TestCaseError::fail(e.to_string()))?;
     prop_assert_eq!(shape.base_lanes, engine::base_lanes(&spec) as u64);
     prop_assert!(shape.jobs().is_some_and(|n| n <= 2 * sweep_gpu::spec::MAX_POINTS as u64));
-    let estimate = limits::estimate(&spec, sweep::CHUNK_BUDGET_BYTES, 2);
+    let estimate = limits::estimate(&spec, limits::CHUNK_BUDGET_BYTES, 2);
     if spec.n_points() <= 256 {
-        let checked = sweep::check_limited(&spec, &LIMIT);
+        let checked = check::check_limited(&spec, &LIMIT);
         if let Err(e) = &checked {
             let input = e.chain().any(|c| c.is::<sweep_gpu::error::InputError>());
             prop_assert!(input, "check failed with a non-input error: {e:#}");
@@ -409,7 +409,7 @@ fn judge(text: &str) -> Result<Result<Spec, String>, TestCaseError> {
         }
         prop_assert!(estimate.is_ok());
         let schedule = engine::schedule(&spec);
-        let totals = sweep::plan_totals(&spec, &schedule).unwrap();
+        let totals = check::plan_totals(&spec, &schedule).unwrap();
         let lanes = engine::plan(&spec);
         prop_assert!(engine::validate_plan(&lanes).is_ok());
         prop_assert_eq!(totals.steps(), engine::total_steps(&lanes, &schedule));
@@ -522,7 +522,7 @@ fn through_the_cli_a_sample_exits_0_or_2_as_the_library_decides() {
             let code = out.status.code();
             let err = String::from_utf8_lossy(&out.stderr);
             let library = match parse(&text, PATH) {
-                Ok(spec) => sweep::check_limited(&spec, &LIMIT).map(|_| ()).map_err(|e| e.to_string()),
+                Ok(spec) => check::check_limited(&spec, &LIMIT).map(|_| ()).map_err(|e| e.to_string()),
                 Err(e) => Err(e.to_string()),
             };
             match &library {

@@ -93,8 +93,8 @@ fn a_sampled_check_estimates_what_the_exact_count_gives() {
     let small = common::spec(&format!("{base}clearance_um = {{ from = 1, to = 100, steps = 10 }}\n"));
     let large = common::spec(&format!("{base}clearance_um = {{ from = 1, to = 100, steps = 100000 }}\n"));
     let s = engine::schedule(&small);
-    let a = sweep_gpu::sweep::plan_totals(&small, &s).unwrap();
-    let b = sweep_gpu::sweep::plan_totals(&large, &s).unwrap();
+    let a = sweep_gpu::check::plan_totals(&small, &s).unwrap();
+    let b = sweep_gpu::check::plan_totals(&large, &s).unwrap();
     assert_eq!(a.sampled_points, None);
     assert!(b.sampled_points.is_some_and(|n| n < 100000), "{b:?}");
     assert_eq!(b.rows, 100000);
@@ -174,7 +174,7 @@ fn the_memory_budget_is_named_and_bad_sizes_exit_2() {
     // Chunks shrink to fit a budget smaller than the default chunk budget.
     let spec = common::spec("backend = \"cpu\"\n[axes]\nspeed_rad_s = { from = 300, to = 600, steps = 64 }\n");
     let tight = MemoryLimit { bytes: 4 << 20, source: LimitSource::Flag };
-    let e = sweep_gpu::limits::fit(&spec, &tight, sweep_gpu::sweep::CHUNK_BUDGET_BYTES, 2).unwrap();
+    let e = sweep_gpu::limits::fit(&spec, &tight, sweep_gpu::limits::CHUNK_BUDGET_BYTES, 2).unwrap();
     assert!(e.total_bytes <= tight.bytes, "{e}");
     assert!(e.chunk_points < 128, "chunks cut to fit: {e}");
 }

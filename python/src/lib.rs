@@ -70,7 +70,7 @@ fn spec_toml_from_json(json: &str) -> PyResult<String> {
 #[pyfunction]
 fn check(text: &str, label: &str) -> PyResult<String> {
     let spec = parse_spec(text, label)?;
-    sweep_gpu::sweep::check(&spec).map_err(to_py)
+    sweep_gpu::check::check(&spec).map_err(to_py)
 }
 
 /// Runs the spec `text` into `out` (`None`: the spec's `output.dir`; `figures` overrides

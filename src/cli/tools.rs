@@ -74,6 +74,6 @@ pub struct CheckArgs {
 /// Validates the spec and prints its plan.
 pub fn check(a: &CheckArgs) -> Result<()> {
     let spec = load_spec(&a.spec)?;
-    print!("{}", sweep_gpu::sweep::check_limited(&spec, &MemoryLimit::from_flag(a.memory_limit))?);
+    print!("{}", sweep_gpu::check::check_limited(&spec, &MemoryLimit::from_flag(a.memory_limit))?);
     Ok(())
 }
