@@ -428,6 +428,18 @@ fn violations(modules: &BTreeSet<String>, edges: &[Edge], stack: &BTreeMap<Strin
             bad.push(format!("`{}` imports `{}`, which ARCHITECTURE.md does not list for `{a}`", e.from, e.to));
         }
     }
+    // The rows stay exact: an import a row lists but the module no longer makes is stale.
+    let mut used: BTreeSet<(String, String)> = BTreeSet::new();
+    for e in edges {
+        used.insert((top(&e.from), top(&e.to)));
+    }
+    for (m, (_, allowed)) in stack {
+        for a in allowed {
+            if tops.contains(m) && !used.contains(&(m.clone(), a.clone())) {
+                bad.push(format!("ARCHITECTURE.md lists `{a}` for `{m}`, which does not import it"));
+            }
+        }
+    }
     // Cycles between files (a directory root's re-exports of its children aside).
     let mut next: BTreeMap<&str, Vec<&str>> = BTreeMap::new();
     for e in edges.iter().filter(|e| !e.facade) {
