@@ -29,6 +29,7 @@ pub mod shard;
 pub mod slurm;
 pub mod spec;
 pub mod statics;
+pub mod stop;
 pub mod sweep;
 pub mod table2;
 pub mod trace;

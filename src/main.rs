@@ -7,7 +7,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 use sweep_gpu::exit::{error_text, is_input_error};
-use sweep_gpu::sweep::Interrupted;
+use sweep_gpu::stop::Interrupted;
 
 #[derive(Parser)]
 #[command(name = "sweep-gpu", version, about = "Nonlinear rotor–ball-bearing dynamics over whole parameter grids")]
