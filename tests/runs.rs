@@ -420,6 +420,25 @@ fn the_manifest_says_where_a_run_came_from_and_from_reproduces_it() {
         .assert()
         .code(2)
         .stderr(contains("`overrides.out`").and(contains("give --out")));
+    // An edited spec_text (here one more revolution recorded) no longer gives the resolved
+    // spec_toml beside it: refused, naming the manifest, before anything runs.
+    let mut edited = manifest(&a);
+    let spec_text = edited["spec_text"].as_str().unwrap().to_string();
+    let changed = spec_text.replacen("record_revs = ", "record_revs = 1", 1);
+    assert_ne!(changed, spec_text, "the spec sets record_revs");
+    edited["spec_text"] = changed.into();
+    let tampered = tmp.path().join("tampered.json");
+    std::fs::write(&tampered, serde_json::to_string(&edited).unwrap()).unwrap();
+    let c_dir = tmp.path().join("c");
+    bin()
+        .args(["run", "-q", "--from"])
+        .arg(&tampered)
+        .arg("--out")
+        .arg(&c_dir)
+        .assert()
+        .code(2)
+        .stderr(contains("`--from`").and(contains("does not give its spec_toml")));
+    assert!(!c_dir.exists(), "nothing is run from an edited spec_text");
 }
 
 /// Nothing is written through a link, into a FIFO or onto a directory planted where the tool

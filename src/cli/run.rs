@@ -8,7 +8,8 @@ use sweep_gpu::bounded::{read_text_bounded, MAX_MANIFEST_BYTES, MAX_SPEC_BYTES};
 use sweep_gpu::error::InputError;
 use sweep_gpu::limits::MemoryLimit;
 use sweep_gpu::provenance::{Overrides, SpecSource};
-use sweep_gpu::spec::{BackendChoice, SpecError};
+use sweep_gpu::shard::Shard;
+use sweep_gpu::spec::{BackendChoice, Spec, SpecError};
 use sweep_gpu::sweep::RunOptions;
 
 #[derive(Args)]
@@ -46,7 +47,7 @@ pub struct RunArgs {
     /// with its own manifest to OUT.shards/K-of-N beside the run's output directory OUT
     /// (`--out` or the spec's). `merge OUT OUT.shards/*` joins the shards.
     #[arg(long, value_name = "K/N", value_parser = shard_arg)]
-    pub shard: Option<sweep_gpu::shard::Shard>,
+    pub shard: Option<Shard>,
     /// The GPU adapter to run on, by its number in `sweep-gpu info` (from 0); the same as
     /// setting SWEEP_GPU_ADAPTER. One per process on a multi-GPU node.
     #[arg(long, value_name = "N")]
@@ -54,8 +55,8 @@ pub struct RunArgs {
 }
 
 /// `--shard K/N`.
-pub fn shard_arg(s: &str) -> Result<sweep_gpu::shard::Shard, String> {
-    sweep_gpu::shard::Shard::parse("--shard", s).map_err(|e| e.allowed)
+pub fn shard_arg(s: &str) -> Result<Shard, String> {
+    Shard::parse("--shard", s).map_err(|e| e.allowed)
 }
 
 /// `run`: the spec from a file or a manifest, the command-line overrides, then the sweep.
@@ -67,7 +68,23 @@ pub fn run(a: RunArgs) -> Result<()> {
                 .map_err(|source| SpecError::Io { path: p.display().to_string(), source })?;
             (text, p.display().to_string(), Some(p.display().to_string()), Overrides::default())
         }
-        (None, Some(m)) => from_manifest(m)?,
+        (None, Some(m)) => {
+            let stored = from_manifest(m)?;
+            // The spec text (a file anyone can edit) is trusted only when it, run with its
+            // stored overrides, is the resolved spec the manifest recorded.
+            let mut rerun = sweep_gpu::spec::parse(&stored.text, &stored.label)?;
+            apply(&mut rerun, &stored.overrides)?;
+            if rerun.to_toml() != stored.spec_toml {
+                return Err(InputError::new(
+                    "--from",
+                    m.display(),
+                    "holds a spec_text that, with its overrides, does not give its spec_toml (the manifest was \
+                     edited, or written by another version of sweep-gpu); rerun the spec file itself",
+                )
+                .into());
+            }
+            (stored.text, stored.label, stored.spec_path, stored.overrides)
+        }
         (None, None) => unreachable!("clap requires one"),
     };
     let mut spec = sweep_gpu::spec::parse(&text, &label)?;
@@ -93,24 +110,10 @@ pub fn run(a: RunArgs) -> Result<()> {
             }
         }
     }
-    if let Some(b) = &overrides.backend {
-        spec.backend = BackendChoice::from_name(b)
-            .ok_or_else(|| InputError::new("overrides.backend", b, "must be auto, gpu or cpu"))?;
-    }
     if let Some(sh) = a.shard {
         overrides.shard = Some(sh.to_string());
     }
-    let shard = match &overrides.shard {
-        Some(s) => Some(sweep_gpu::shard::Shard::parse("overrides.shard", s)?),
-        None => None,
-    };
-    if let Some(o) = &overrides.out {
-        spec.output.dir = PathBuf::from(o);
-    }
-    if let Some(sh) = shard {
-        // The output directory is the whole run's; its shards go beside it.
-        spec.output.dir = sweep_gpu::shard::shards_dir(&spec.output.dir).join(sh.dir_name());
-    }
+    let shard = apply(&mut spec, &overrides)?;
     if let Some(n) = a.adapter {
         std::env::set_var(sweep_gpu::gpu::ADAPTER_ENV, n.to_string());
     }
@@ -129,19 +132,51 @@ pub fn run(a: RunArgs) -> Result<()> {
     Ok(())
 }
 
-/// The spec text stored in a run's manifest.json, a name for it in messages, the original
-/// spec path and the overrides it was run with.
-fn from_manifest(path: &std::path::Path) -> Result<(String, String, Option<String>, Overrides)> {
+/// Applies `overrides` to `spec`: the backend, the output directory, and for a shard its
+/// directory beside the run's (which it returns).
+fn apply(spec: &mut Spec, overrides: &Overrides) -> Result<Option<Shard>> {
+    if let Some(b) = &overrides.backend {
+        spec.backend = BackendChoice::from_name(b)
+            .ok_or_else(|| InputError::new("overrides.backend", b, "must be auto, gpu or cpu"))?;
+    }
+    let shard = match &overrides.shard {
+        Some(s) => Some(Shard::parse("overrides.shard", s)?),
+        None => None,
+    };
+    if let Some(o) = &overrides.out {
+        spec.output.dir = PathBuf::from(o);
+    }
+    if let Some(sh) = shard {
+        // The output directory is the whole run's; its shards go beside it.
+        spec.output.dir = sweep_gpu::shard::shards_dir(&spec.output.dir).join(sh.dir_name());
+    }
+    Ok(shard)
+}
+
+/// What `run --from` takes from a run's manifest.json.
+struct Stored {
+    /// The spec text as the run read it, and a name for it in messages.
+    text: String,
+    label: String,
+    /// The original spec path, the overrides the run had, and the resolved spec it ran.
+    spec_path: Option<String>,
+    overrides: Overrides,
+    spec_toml: String,
+}
+
+/// The spec of a run's manifest.json (its `spec_text`; `spec_toml` for manifests before
+/// provenance), with the overrides it was run with.
+fn from_manifest(path: &std::path::Path) -> Result<Stored> {
     let bad = |why: String| InputError::new("--from", path.display(), why);
     let text = read_text_bounded(path, MAX_MANIFEST_BYTES).map_err(|e| bad(format!("cannot be read: {e}")))?;
     let m: serde_json::Value =
         serde_json::from_str(&text).map_err(|e| bad(format!("is not a manifest.json of `sweep-gpu run`: {e}")))?;
-    let spec = m["spec_text"].as_str().or(m["spec_toml"].as_str()).ok_or_else(|| {
-        bad("holds no spec_text (it was written by a sweep-gpu before 0.1 provenance); rerun its spec file".into())
-    })?;
+    let spec_toml = m["spec_toml"]
+        .as_str()
+        .ok_or_else(|| bad("holds no spec_toml: it is not a manifest.json of `sweep-gpu run`".into()))?;
+    let spec = m["spec_text"].as_str().unwrap_or(spec_toml);
     let overrides: Overrides = serde_json::from_value(m["overrides"].clone()).unwrap_or_default();
-    let original = m["spec_path"].as_str().map(str::to_string);
-    let label = format!("{} (spec_text of {})", original.as_deref().unwrap_or("spec"), path.display());
-    Ok((spec.to_string(), label, original, overrides))
+    let spec_path = m["spec_path"].as_str().map(str::to_string);
+    let label = format!("{} (spec_text of {})", spec_path.as_deref().unwrap_or("spec"), path.display());
+    Ok(Stored { text: spec.to_string(), label, spec_path, overrides, spec_toml: spec_toml.to_string() })
 }
-
