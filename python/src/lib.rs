@@ -18,16 +18,18 @@ use sweep_gpu::exit::{error_text, is_input_error};
 use sweep_gpu::model::ContactLaw;
 use sweep_gpu::provenance::{Overrides, SpecSource};
 use sweep_gpu::report::{case_values, CaseValue};
-use sweep_gpu::spec::{BackendChoice, OutputFormat, Spec};
-use sweep_gpu::sweep::{Interrupted, RunOptions};
+use sweep_gpu::spec::{BackendChoice, OutputFormat, Spec, SpecError as SpecErrorRs};
+use sweep_gpu::stop::Interrupted;
+use sweep_gpu::sweep::RunOptions;
 
+// Named as the package exports them (`sweep_gpu.SpecError`), not by the extension module.
 create_exception!(
-    _native,
+    sweep_gpu,
     SpecError,
     PyValueError,
     "A bad sweep spec, parameter or run directory (the CLI's exit code 2)."
 );
-create_exception!(_native, SweepError, PyRuntimeError, "A run that failed for a reason other than its input.");
+create_exception!(sweep_gpu, SweepError, PyRuntimeError, "A run that failed for a reason other than its input.");
 
 /// How often the waiting Python thread looks at Ctrl-C and the progress, s.
 const POLL_S: f64 = 0.1;
@@ -43,12 +45,23 @@ fn to_py(e: anyhow::Error) -> PyErr {
         return SweepError::new_err(text);
     }
     let err = SpecError::new_err(text);
-    if let Some(i) = e.chain().find_map(|c| c.downcast_ref::<InputError>()) {
+    // The key, the value and what is allowed: of a bad value, or of a key the spec does not
+    // know (its value is the key as written, `allowed` the did-you-mean hint).
+    let fields = e.chain().find_map(|c| match (c.downcast_ref::<InputError>(), c.downcast_ref::<SpecErrorRs>()) {
+        (Some(i), _) => Some((i.key.clone(), i.value.clone(), i.allowed.clone())),
+        (_, Some(SpecErrorRs::UnknownKey { key, hint, .. })) => Some((
+            key.clone(),
+            key.clone(),
+            format!("a key its section knows{hint}"),
+        )),
+        _ => None,
+    });
+    if let Some((key, value, allowed)) = fields {
         Python::attach(|py| {
             let v = err.value(py);
-            let _ = v.setattr("key", &i.key);
-            let _ = v.setattr("value", &i.value);
-            let _ = v.setattr("allowed", &i.allowed);
+            let _ = v.setattr("key", key);
+            let _ = v.setattr("value", value);
+            let _ = v.setattr("allowed", allowed);
         });
     }
     err

@@ -157,8 +157,11 @@ def test_a_bad_spec_raises_the_cli_message_with_the_key(root, run_cli, tmp_path)
     assert isinstance(e.value, sweep_gpu.SpecError)
     assert done.stderr.strip() == f"error: {e.value}"
     assert e.value.key == "axes.clearance_um" and "-5" in e.value.value
-    with pytest.raises(sweep_gpu.SpecError, match="unknown key `output.colour`"):
+    with pytest.raises(sweep_gpu.SpecError, match="unknown key `output.colour`") as e:
         sweep_gpu.run(dict(SMALL, output=dict(SMALL["output"], colour="red")), progress=False)
+    # An unknown key is named too, and the classes print as the package names them.
+    assert e.value.key == "output.colour" and e.value.value == "output.colour"
+    assert type(e.value).__module__ == "sweep_gpu" and sweep_gpu.SweepError.__module__ == "sweep_gpu"
     with pytest.raises(sweep_gpu.SpecError, match="backend"):
         sweep_gpu.run(SMALL, backend="tpu", progress=False)
 
