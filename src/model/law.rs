@@ -13,7 +13,7 @@ pub const CUBIC_FIT_RANGE_M: f64 = 1000e-6;
 /// A per-ball contact law `Fe(δ)` for deformation `δ > 0` in m, force in N.
 ///
 /// Adding a law touches: a variant here with its `NAMES` entry, `name`, `validity_limit_m`,
-/// `coefficients`, `cast`, `force`, `stiffness` and `potential`; its keys in `src/spec.rs`
+/// `coefficients`, `cast`, `force`, `stiffness` and `potential`; its keys in `src/spec/validate.rs`
 /// (`laws.*`, parsing and the resolved coefficients); the per-bearing scaling in
 /// `src/statics.rs`; the chunk key in `src/engine/simd.rs` (or it runs on the scalar path);
 /// `LAW_CODES`, `law_code` and `scaled_coefficients` in `src/gpu/layout.rs`, `unsupported_law` in
