@@ -89,4 +89,3 @@ fn run(cli: Cli) -> Result<()> {
         Command::Check(a) => cli::tools::check(&a),
     }
 }
-

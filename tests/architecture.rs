@@ -38,7 +38,11 @@ fn sources(root: &Path) -> Vec<Source> {
                 if is_dir_root {
                     parts.pop();
                 }
-                out.push(Source { module: parts.join("::"), is_dir_root, text: std::fs::read_to_string(&path).unwrap() });
+                out.push(Source {
+                    module: parts.join("::"),
+                    is_dir_root,
+                    text: std::fs::read_to_string(&path).unwrap(),
+                });
             }
         }
     }
@@ -280,7 +284,11 @@ fn edges(srcs: &[Source]) -> Vec<Edge> {
     let mut cleaned = Vec::new();
     for s in srcs {
         let (code, test_mods) = without_tests(&code_only(&s.text));
-        let parent = if s.is_dir_root { s.module.clone() } else { s.module.rsplit_once("::").map_or(String::new(), |p| p.0.into()) };
+        let parent = if s.is_dir_root {
+            s.module.clone()
+        } else {
+            s.module.rsplit_once("::").map_or(String::new(), |p| p.0.into())
+        };
         for m in test_mods {
             test_only.insert(if parent.is_empty() { m } else { format!("{parent}::{m}") });
         }
@@ -331,7 +339,10 @@ fn edges(srcs: &[Source]) -> Vec<Edge> {
                         i += 1;
                     }
                     segs.push(chars[s0..i].iter().collect::<String>());
-                    if chars.get(i) == Some(&':') && chars.get(i + 1) == Some(&':') && is_ident(chars.get(i + 2).copied()) {
+                    if chars.get(i) == Some(&':')
+                        && chars.get(i + 1) == Some(&':')
+                        && is_ident(chars.get(i + 2).copied())
+                    {
                         i += 2;
                     } else {
                         break;
@@ -393,7 +404,11 @@ fn layers(doc: &str) -> BTreeMap<String, (u32, BTreeSet<String>)> {
 
 /// Everything wrong with `edges` under `stack`: modules it does not place, upward or
 /// undeclared imports, and cycles between files.
-fn violations(modules: &BTreeSet<String>, edges: &[Edge], stack: &BTreeMap<String, (u32, BTreeSet<String>)>) -> Vec<String> {
+fn violations(
+    modules: &BTreeSet<String>,
+    edges: &[Edge],
+    stack: &BTreeMap<String, (u32, BTreeSet<String>)>,
+) -> Vec<String> {
     let top = |m: &str| m.split("::").next().unwrap().to_string();
     let mut bad = Vec::new();
     let tops: BTreeSet<String> = modules.iter().filter(|m| !is_binary(m)).map(|m| top(m)).collect();
@@ -411,7 +426,9 @@ fn violations(modules: &BTreeSet<String>, edges: &[Edge], stack: &BTreeMap<Strin
         for a in allowed {
             match stack.get(a) {
                 Some((l, _)) if l <= layer => {}
-                Some((l, _)) => bad.push(format!("ARCHITECTURE.md lets `{m}` (layer {layer}) import `{a}` (layer {l}), above it")),
+                Some((l, _)) => {
+                    bad.push(format!("ARCHITECTURE.md lets `{m}` (layer {layer}) import `{a}` (layer {l}), above it"))
+                }
                 None => bad.push(format!("ARCHITECTURE.md lets `{m}` import `{a}`, which it does not place")),
             }
         }
@@ -446,7 +463,13 @@ fn violations(modules: &BTreeSet<String>, edges: &[Edge], stack: &BTreeMap<Strin
         next.entry(&e.from).or_default().push(&e.to);
     }
     let mut state: BTreeMap<&str, u8> = BTreeMap::new();
-    fn visit<'a>(v: &'a str, next: &BTreeMap<&'a str, Vec<&'a str>>, state: &mut BTreeMap<&'a str, u8>, path: &mut Vec<&'a str>, bad: &mut Vec<String>) {
+    fn visit<'a>(
+        v: &'a str,
+        next: &BTreeMap<&'a str, Vec<&'a str>>,
+        state: &mut BTreeMap<&'a str, u8>,
+        path: &mut Vec<&'a str>,
+        bad: &mut Vec<String>,
+    ) {
         state.insert(v, 1);
         path.push(v);
         for &w in next.get(v).into_iter().flatten() {
@@ -502,13 +525,18 @@ fn error_imports_nothing_of_the_crate() {
 /// children of one directory, and a re-export that is not a cycle.
 #[test]
 fn the_checker_finds_planted_violations() {
-    let src = |module: &str, is_dir_root: bool, text: &str| Source { module: module.into(), is_dir_root, text: text.into() };
+    let src =
+        |module: &str, is_dir_root: bool, text: &str| Source { module: module.into(), is_dir_root, text: text.into() };
     let doc = "| layer | module | owns | may import |\n|---|---|---|---|\n\
                | 0 | `error` | errors | — |\n| 1 | `engine` | backends | `error` |\n| 2 | `sweep` | runs | `engine`, `error` |\n";
     let stack = layers(doc);
     assert_eq!(stack["sweep"].0, 2);
     let clean = vec![
-        src("error", false, "//! Errors, with `crate::sweep` in a comment\npub struct E; const S: &str = \"crate::sweep::x\";"),
+        src(
+            "error",
+            false,
+            "//! Errors, with `crate::sweep` in a comment\npub struct E; const S: &str = \"crate::sweep::x\";",
+        ),
         src("engine", true, "pub mod cpu;\npub mod plan;\npub use cpu::run;\nuse crate::error::E;"),
         src("engine::cpu", false, "use super::plan::Job;\npub fn run(j: Job) {}"),
         src("engine::plan", false, "pub struct Job;\n#[cfg(test)]\nmod tests { use crate::sweep::go; }"),
@@ -530,7 +558,9 @@ fn the_checker_finds_planted_violations() {
     assert!(has("upward import: `engine::plan` (layer 1) imports `sweep` (layer 2)"), "{bad:?}");
     assert!(has("import cycle") && has("engine::cpu -> engine::plan"), "{bad:?}");
     let unplaced = [src("table9", false, "use crate::error::E;")];
-    assert!(violations(&modules(&unplaced), &edges(&unplaced), &stack).iter().any(|b| b.contains("`table9` has no row")));
+    assert!(violations(&modules(&unplaced), &edges(&unplaced), &stack)
+        .iter()
+        .any(|b| b.contains("`table9` has no row")));
 }
 
 /// The wheel shares `cargo test --workspace`'s compiled crates only while `python/Cargo.toml`

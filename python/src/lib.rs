@@ -49,11 +49,9 @@ fn to_py(e: anyhow::Error) -> PyErr {
     // know (its value is the key as written, `allowed` the did-you-mean hint).
     let fields = e.chain().find_map(|c| match (c.downcast_ref::<InputError>(), c.downcast_ref::<SpecErrorRs>()) {
         (Some(i), _) => Some((i.key.clone(), i.value.clone(), i.allowed.clone())),
-        (_, Some(SpecErrorRs::UnknownKey { key, hint, .. })) => Some((
-            key.clone(),
-            key.clone(),
-            format!("a key its section knows{hint}"),
-        )),
+        (_, Some(SpecErrorRs::UnknownKey { key, hint, .. })) => {
+            Some((key.clone(), key.clone(), format!("a key its section knows{hint}")))
+        }
         _ => None,
     });
     if let Some((key, value, allowed)) = fields {

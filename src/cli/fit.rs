@@ -22,7 +22,6 @@ pub struct FitArgs {
     pub quiet: bool,
 }
 
-
 /// Loads the fit file, applies the flags and runs the fit.
 pub fn run(a: FitArgs) -> Result<()> {
     let mut fit = sweep_gpu::fit::load(&a.fit)?;

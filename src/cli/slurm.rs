@@ -107,4 +107,3 @@ pub fn run(a: &SlurmArgs) -> Result<()> {
     }
     Ok(())
 }
-

@@ -119,4 +119,3 @@ pub fn run(a: &StaticArgs) -> Result<()> {
     }
     figures(&a.out)
 }
-

@@ -66,4 +66,3 @@ pub fn run(a: &TraceArgs) -> Result<()> {
     }
     Ok(())
 }
-

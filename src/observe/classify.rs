@@ -432,8 +432,8 @@ fn torus(k: usize) -> Motion {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::f64::consts::TAU;
     use crate::observe::SpectrumAnalyzer;
+    use std::f64::consts::TAU;
 
     /// Ball-pass (varying-compliance) order of the SKF 6312, `Nb κ`.
     const VC: f64 = 3.0789;

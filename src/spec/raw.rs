@@ -21,7 +21,8 @@ pub enum SpecError {
 }
 
 /// The top level's value keys (its other keys are the sections of [`SECTIONS`]).
-pub(super) const TOP_VALUE_KEYS: &[&str] = &["name", "description", "mode", "direction", "jump_tol_rad_s", "backend", "precision"];
+pub(super) const TOP_VALUE_KEYS: &[&str] =
+    &["name", "description", "mode", "direction", "jump_tol_rad_s", "backend", "precision"];
 pub(super) const BEARING_KEYS: &[&str] = &[
     "preset",
     "n_balls",
@@ -35,7 +36,8 @@ pub(super) const BEARING_KEYS: &[&str] = &[
     "contact_pressure_limit_mpa",
 ];
 /// The keys of [`BEARING_KEYS`] that give the geometry (all four, or a preset).
-pub(super) const BEARING_GEOMETRY_KEYS: &[&str] = &["n_balls", "ball_diameter_mm", "inner_race_radius_mm", "outer_race_radius_mm"];
+pub(super) const BEARING_GEOMETRY_KEYS: &[&str] =
+    &["n_balls", "ball_diameter_mm", "inner_race_radius_mm", "outer_race_radius_mm"];
 /// The keys of [`BEARING_KEYS`] for the contacts, each optional with or without a preset.
 pub(super) const BEARING_CONTACT_KEYS: &[&str] =
     &["inner_conformity", "outer_conformity", "elastic_modulus_gpa", "poisson_ratio", "contact_pressure_limit_mpa"];
@@ -181,7 +183,12 @@ impl Parser<'_> {
         Ok(())
     }
 
-    pub(super) fn section<'t>(&self, t: &'t Table, key: &str, allowed: &[&str]) -> Result<Option<&'t Table>, SpecError> {
+    pub(super) fn section<'t>(
+        &self,
+        t: &'t Table,
+        key: &str,
+        allowed: &[&str],
+    ) -> Result<Option<&'t Table>, SpecError> {
         match t.get(key) {
             None => Ok(None),
             Some(Value::Table(s)) => {
@@ -215,7 +222,13 @@ impl Parser<'_> {
         }
     }
 
-    pub(super) fn bool_or(&self, t: Option<&Table>, section: &str, key: &str, default: bool) -> Result<bool, SpecError> {
+    pub(super) fn bool_or(
+        &self,
+        t: Option<&Table>,
+        section: &str,
+        key: &str,
+        default: bool,
+    ) -> Result<bool, SpecError> {
         match t.and_then(|t| t.get(key)) {
             None => Ok(default),
             Some(Value::Boolean(b)) => Ok(*b),
@@ -230,7 +243,13 @@ impl Parser<'_> {
         }
     }
 
-    pub(super) fn choice<'t>(&self, t: &'t Table, key: &str, default: &'t str, allowed: &[&str]) -> Result<&'t str, SpecError> {
+    pub(super) fn choice<'t>(
+        &self,
+        t: &'t Table,
+        key: &str,
+        default: &'t str,
+        allowed: &[&str],
+    ) -> Result<&'t str, SpecError> {
         let v = self.str_or(t, key, default)?;
         if allowed.contains(&v) {
             Ok(v)
