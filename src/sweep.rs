@@ -9,8 +9,8 @@ use crate::provenance::{now_utc, Adapter, Build, Event, Host, SpecSource};
 use crate::results::{digest_tree, ChunkPlan, ChunkStats, Manifest, Segment, TableWriter};
 use crate::rundir::{Journal, RunDir, RunDirError, Verified};
 use crate::shard::{Shard, ShardInfo, ShardPlan};
-use crate::spec::Spec;
 use crate::spec::BackendChoice;
+use crate::spec::Spec;
 use crate::stop::{signal_name, stopped, unless_stopped, Interrupted};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -786,7 +786,12 @@ impl Session<'_> {
     /// The tables derived from the staged points: the jumps of the continuation curves
     /// (refined where their lanes ran) and paper Table 2. A shard writes neither (`merge`
     /// makes them for the whole sweep, with the shards' refined edges).
-    fn derived_tables(&self, chunks: &Integrated, schedule: &engine::Schedule, manifest: &mut Manifest) -> Result<Derived> {
+    fn derived_tables(
+        &self,
+        chunks: &Integrated,
+        schedule: &engine::Schedule,
+        manifest: &mut Manifest,
+    ) -> Result<Derived> {
         let spec = self.spec;
         let law_names: Vec<&str> = spec.laws.iter().map(|l| l.name).collect();
         let continuation = spec.mode == crate::spec::Mode::Continuation;
@@ -825,13 +830,15 @@ impl Session<'_> {
         let opts = crate::plot::PlotOptions {
             selection: spec.output.figure_selection.clone(),
             run_spectra: Some(crate::plot::RunSpectra::of_spec(spec)),
+            memory_limit: Some(self.opts.memory_limit),
             ..crate::plot::PlotOptions::default()
         };
-        let drawn =
-            match unless_stopped(self.opts.stop.as_ref(), move || crate::plot::draw_dir(&dir, &opts).map_err(anyhow::Error::from))? {
-                Ok(d) => d,
-                Err(sig) => return Err(self.interrupted(sig)),
-            };
+        let drawn = match unless_stopped(self.opts.stop.as_ref(), move || {
+            crate::plot::draw_dir(&dir, &opts).map_err(anyhow::Error::from)
+        })? {
+            Ok(d) => d,
+            Err(sig) => return Err(self.interrupted(sig)),
+        };
         Ok(drawn.unwrap_or_else(|e| {
             let note = format!("figures could not be drawn: {e}");
             eprintln!("warning: {note}");
@@ -841,7 +848,14 @@ impl Session<'_> {
     }
 
     /// What `run` prints: rows, time, rate, and every file written.
-    fn summary(&self, shown: &Path, manifest: &Manifest, chunks: &Integrated, written: &[&PathBuf], figures: usize) -> Result<String> {
+    fn summary(
+        &self,
+        shown: &Path,
+        manifest: &Manifest,
+        chunks: &Integrated,
+        written: &[&PathBuf],
+        figures: usize,
+    ) -> Result<String> {
         let mut s = String::new();
         write!(
             s,

@@ -246,6 +246,23 @@ fn plot_redraws_from_csv_alone_and_names_a_broken_file() {
     std::fs::remove_dir_all(out.join("figures")).unwrap();
     bin().arg("plot").arg(&out).assert().success();
     assert_eq!(names(&out), first);
+    // A budget the largest table does not fit is refused before it is read, naming the
+    // table, the memory it needs and the flag; the figures drawn before stay as they were.
+    let (largest, bytes) = ["points.csv", "poincare.csv", "spectra.csv"]
+        .map(|t| (t, std::fs::metadata(out.join(t)).unwrap().len()))
+        .into_iter()
+        .max_by_key(|&(_, b)| b)
+        .unwrap();
+    let need = bytes * sweep_gpu::plot::CSV_MEMORY_PER_BYTE + sweep_gpu::plot::FIGURES_BASE_MEMORY_BYTES;
+    bin()
+        .args(["plot", "--memory-limit"])
+        .arg(format!("{}", need - 1))
+        .arg(&out)
+        .assert()
+        .code(2)
+        .stderr(contains(format!("{largest}: drawing it needs about")).and(contains("(--memory-limit)")));
+    assert_eq!(names(&out), first);
+    bin().args(["plot", "--memory-limit"]).arg(format!("{need}")).arg(&out).assert().success();
     // Break a column of points.csv.
     let p = out.join("points.csv");
     let text = std::fs::read_to_string(&p).unwrap().replacen("x_half_p2p_um", "x_half_um", 1);

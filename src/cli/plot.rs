@@ -1,9 +1,11 @@
 //! `plot`: every figure of an output directory redrawn from its tables, after their checksums.
 
+use super::memory_size;
 use anyhow::Result;
 use clap::{Args, ValueEnum};
 use std::path::PathBuf;
 use sweep_gpu::error::InputError;
+use sweep_gpu::limits::MemoryLimit;
 use sweep_gpu::plot::{AmplitudeScale, FigureSelection, PlotOptions};
 use sweep_gpu::rundir::Verified;
 
@@ -34,6 +36,10 @@ pub struct PlotArgs {
     /// Draw even if the CSV files do not match the sizes and SHA-256 in manifest.json.
     #[arg(long)]
     pub no_verify: bool,
+    /// Memory drawing may take (e.g. 8G, 512M); each table is read whole, and a table whose
+    /// drawing would take more is refused before it is read. Default: the memory available.
+    #[arg(long, value_parser = memory_size)]
+    pub memory_limit: Option<u64>,
 }
 
 /// `--amplitude-scale`: the command line's names for [`AmplitudeScale`].
@@ -67,49 +73,47 @@ fn parse_fix(text: &str) -> Result<(String, f64), InputError> {
 
 /// Draws the figures and the report page of `a.dir`.
 pub fn run(a: PlotArgs) -> Result<()> {
-    let PlotArgs { dir, fix, facet, amplitude_scale, log_color, points, no_verify } = a;
-        let selection = FigureSelection {
-            fix: fix.iter().map(|f| parse_fix(f)).collect::<Result<_, _>>()?,
-            facet,
-            amplitude_scale: if log_color { AmplitudeScale::Log } else { amplitude_scale.into() },
-        };
-        let opts = PlotOptions { selection, points, ..PlotOptions::default() };
-        // Held while drawing: a run replacing `dir` waits for it.
-        let _reading = sweep_gpu::rundir::read_lock(&dir)?;
-        sweep_gpu::output::remove_stale_temporaries(&dir.join(sweep_gpu::format::FIGURES_DIR));
-        if !no_verify {
-            match sweep_gpu::rundir::verify(&dir)? {
-                Verified::NoChecksums => eprintln!(
-                    "note: {} predates checksums; the CSV files are not verified",
-                    dir.join(sweep_gpu::format::MANIFEST_JSON).display()
-                ),
-                // A run's tables without its manifest: drawn, but not silently.
-                Verified::NoManifest
-                    if [sweep_gpu::format::POINTS_CSV, sweep_gpu::format::POINTS_PARQUET]
-                        .iter()
-                        .any(|t| dir.join(t).is_file()) =>
-                {
-                    eprintln!(
-                        "warning: {} has no manifest.json, so its tables are drawn unverified (they may be edited \
+    let PlotArgs { dir, fix, facet, amplitude_scale, log_color, points, no_verify, memory_limit } = a;
+    let selection = FigureSelection {
+        fix: fix.iter().map(|f| parse_fix(f)).collect::<Result<_, _>>()?,
+        facet,
+        amplitude_scale: if log_color { AmplitudeScale::Log } else { amplitude_scale.into() },
+    };
+    let memory_limit = Some(MemoryLimit::from_flag(memory_limit));
+    let opts = PlotOptions { selection, points, memory_limit, ..PlotOptions::default() };
+    // Held while drawing: a run replacing `dir` waits for it.
+    let _reading = sweep_gpu::rundir::read_lock(&dir)?;
+    sweep_gpu::output::remove_stale_temporaries(&dir.join(sweep_gpu::format::FIGURES_DIR));
+    if !no_verify {
+        match sweep_gpu::rundir::verify(&dir)? {
+            Verified::NoChecksums => eprintln!(
+                "note: {} predates checksums; the CSV files are not verified",
+                dir.join(sweep_gpu::format::MANIFEST_JSON).display()
+            ),
+            // A run's tables without its manifest: drawn, but not silently.
+            Verified::NoManifest
+                if [sweep_gpu::format::POINTS_CSV, sweep_gpu::format::POINTS_PARQUET]
+                    .iter()
+                    .any(|t| dir.join(t).is_file()) =>
+            {
+                eprintln!(
+                    "warning: {} has no manifest.json, so its tables are drawn unverified (they may be edited \
                          or of several runs)",
-                        dir.display()
-                    )
-                }
-                Verified::NoManifest | Verified::Files(_) => {}
+                    dir.display()
+                )
             }
+            Verified::NoManifest | Verified::Files(_) => {}
         }
-        let drawn = sweep_gpu::plot::draw_dir(&dir, &opts)?;
-        let files = &drawn.files;
-        if files.is_empty() {
-            return Err(InputError::new(
-                "DIR",
-                dir.display(),
-                "must hold points.csv, trace.csv or the static CSV files",
-            )
-            .into());
-        }
-        println!("wrote {} figures into {}", files.len(), dir.join(sweep_gpu::format::FIGURES_DIR).display());
-        let page = sweep_gpu::plot::page::write_report(&dir, &drawn)?;
-        println!("wrote {}", page.display());
-        Ok(())
+    }
+    let drawn = sweep_gpu::plot::draw_dir(&dir, &opts)?;
+    let files = &drawn.files;
+    if files.is_empty() {
+        return Err(
+            InputError::new("DIR", dir.display(), "must hold points.csv, trace.csv or the static CSV files").into()
+        );
+    }
+    println!("wrote {} figures into {}", files.len(), dir.join(sweep_gpu::format::FIGURES_DIR).display());
+    let page = sweep_gpu::plot::page::write_report(&dir, &drawn)?;
+    println!("wrote {}", page.display());
+    Ok(())
 }

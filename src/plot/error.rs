@@ -69,6 +69,22 @@ pub enum PlotError {
     /// allow.
     #[error(transparent)]
     Selection(#[from] crate::error::InputError),
+    /// A table too large to draw within the memory budget (`plot` reads each table whole).
+    #[error(
+        "{}: drawing it needs about {} of memory ({} on disk, read whole), over the budget of {limit}",
+        file.display(),
+        crate::limits::bytes_text(*need_bytes),
+        crate::limits::bytes_text(*file_bytes)
+    )]
+    TooLarge {
+        /// The table.
+        file: PathBuf,
+        /// Its size on disk and the memory drawing it takes, bytes.
+        file_bytes: u64,
+        need_bytes: u64,
+        /// The budget, as [`crate::limits::MemoryLimit`] shows it (with where it came from).
+        limit: String,
+    },
     /// plotters failed while drawing a figure.
     #[error("{}: drawing failed: {message}", file.display())]
     Draw {
@@ -91,6 +107,7 @@ impl PlotError {
                 | PlotError::Csv { .. }
                 | PlotError::Parquet { .. }
                 | PlotError::Selection(_)
+                | PlotError::TooLarge { .. }
         )
     }
 }

@@ -143,6 +143,7 @@ mod trace;
 #[cfg(test)]
 mod tests;
 
+use crate::limits::MemoryLimit;
 use std::path::{Path, PathBuf};
 
 pub use crate::spec::{AmplitudeScale, FigureSelection};
@@ -169,6 +170,7 @@ pub fn plot_dir(dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotErro
 
 /// [`plot_dir`], returning the figures with their captions too (for [`page::write_report`]).
 pub fn draw_dir(dir: &Path, opts: &PlotOptions) -> Result<Drawn, PlotError> {
+    check_memory(dir, &opts.memory_limit.unwrap_or_else(MemoryLimit::available))?;
     let out = dir.join(FIGURES_DIR);
     let mut written = Drawn::default();
     let mut add = |d: Drawn| {
@@ -352,6 +354,32 @@ fn draw_static(
         statics::stiffness_force(&rows, out_dir, opts, &mut written)?;
     }
     Ok(written)
+}
+
+/// Memory drawing takes per byte of a table, as it reads each whole: CSV text and its parsed
+/// rows, and Parquet (zstd) decoded to them. Measured on `sweeps/quick.toml`'s tables (peak
+/// RSS less that without the table: 4.5 per CSV byte at 63 MB of poincare.csv, 12 per
+/// Parquet byte), with a margin.
+pub const CSV_MEMORY_PER_BYTE: u64 = 6;
+pub const PARQUET_MEMORY_PER_BYTE: u64 = 16;
+/// Memory the figures take besides their tables (fonts, bitmaps), bytes (measured: 30 MB).
+pub const FIGURES_BASE_MEMORY_BYTES: u64 = 64 << 20;
+
+/// Refuses a directory with a table too large to draw within `limit`: the tables are drawn
+/// one after another, each read whole, so the largest one decides
+/// ([`PlotError::TooLarge`], an input error naming the table).
+pub fn check_memory(dir: &Path, limit: &MemoryLimit) -> Result<(), PlotError> {
+    let tables = [POINTS_CSV, POINCARE_CSV, SPECTRA_CSV, BASINS_CSV, TRACE_CSV, crate::format::FIT_EVALUATIONS_CSV];
+    for file in tables.iter().filter_map(|t| table_file(&dir.join(t))) {
+        let file_bytes = std::fs::metadata(&file).map_err(|source| PlotError::Io { file: file.clone(), source })?.len();
+        let per_byte =
+            if file.extension().is_some_and(|e| e == "parquet") { PARQUET_MEMORY_PER_BYTE } else { CSV_MEMORY_PER_BYTE };
+        let need_bytes = file_bytes.saturating_mul(per_byte).saturating_add(FIGURES_BASE_MEMORY_BYTES);
+        if need_bytes > limit.bytes {
+            return Err(PlotError::TooLarge { file, file_bytes, need_bytes, limit: limit.to_string() });
+        }
+    }
+    Ok(())
 }
 
 /// Amplitude spectrum of a uniformly sampled signal with an integer number of samples per

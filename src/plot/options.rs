@@ -1,6 +1,7 @@
 //! What every figure is drawn with: the pixel sizes and the options a caller passes
 //! ([`PlotOptions`]), with what a run's spectra are ([`RunSpectra`]).
 
+use crate::limits::MemoryLimit;
 use crate::model::Bearing;
 use crate::spec::{FigureSelection, Spectra};
 use std::path::Path;
@@ -30,6 +31,9 @@ pub struct PlotOptions {
     /// What the run's `spectra.csv` holds and its ball-pass order, when the caller has the
     /// spec (`run`, `merge`); `None` (default): read from the directory's `manifest.json`.
     pub run_spectra: Option<RunSpectra>,
+    /// The memory drawing may take (`plot --memory-limit`); `None` (default): the memory
+    /// available. A table whose drawing would take more is refused ([`super::check_memory`]).
+    pub memory_limit: Option<MemoryLimit>,
 }
 
 impl Default for PlotOptions {
@@ -41,6 +45,7 @@ impl Default for PlotOptions {
             max_order: 8.0,
             trace_revolutions: 5,
             run_spectra: None,
+            memory_limit: None,
         }
     }
 }
