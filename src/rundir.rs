@@ -17,6 +17,7 @@
 
 use crate::output::remove_stale_temporaries;
 use crate::provenance::digest_file;
+use crate::stop::kill_point;
 use anyhow::{Context, Result};
 use serde::{de::DeserializeOwned, Serialize};
 use std::fs::{self, File, OpenOptions};
@@ -230,7 +231,9 @@ impl RunDir {
                 eprintln!("note: waiting for `sweep-gpu plot` to finish reading {}", self.shown.display());
                 d.lock().with_context(|| format!("locking {}", self.shown.display()))?;
             }
+            kill_point("publish:swap");
             if exchange(staging, &self.dir)? {
+                kill_point("publish:old");
                 fs::remove_dir_all(staging)
                     .with_context(|| format!("removing the previous run {}", staging.display()))?;
             } else {
@@ -241,9 +244,11 @@ impl RunDir {
                     return Err(e)
                         .with_context(|| format!("renaming {} to {}", staging.display(), self.shown.display()));
                 }
+                kill_point("publish:old");
                 fs::remove_dir_all(&aside).with_context(|| format!("removing {}", aside.display()))?;
             }
         } else {
+            kill_point("publish:swap");
             fs::rename(staging, &self.dir)
                 .with_context(|| format!("renaming {} to {}", staging.display(), self.shown.display()))?;
         }

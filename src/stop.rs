@@ -1,5 +1,6 @@
-//! Stopping a job on a signal: the error a stopped run returns ([`Interrupted`]), and work
-//! run on a thread of its own that a signal can leave behind while the job returns.
+//! Stopping a job on a signal: the error a stopped run returns ([`Interrupted`]), work run on
+//! a thread of its own that a signal can leave behind while the job returns, and the points
+//! where a test can have the process killed ([`kill_point`]).
 
 use anyhow::Result;
 use std::path::PathBuf;
@@ -68,6 +69,28 @@ pub fn unless_stopped<T: Send + 'static>(
                     Ok(()) => Err(anyhow::anyhow!("the worker thread ended without a result")),
                 };
             }
+        }
+    }
+}
+
+/// The environment variable that names a [`KILL_POINTS`] step at which the process kills
+/// itself (fault injection for the tests of publishing; unset, nothing happens).
+pub const KILL_AT_ENV: &str = "SWEEP_GPU_KILL_AT";
+
+/// Every step of publishing a run, in order, where [`kill_point`] can stop the process: before
+/// each piece of staging bookkeeping is dropped, before the swap into place, and before the
+/// previous run is removed. A kill at any of them must leave what `run --resume` completes.
+pub const KILL_POINTS: &[&str] =
+    &["publish:run.json", "publish:journal.jsonl", "publish:history.jsonl", "publish:parts", "publish:swap", "publish:old"];
+
+/// Kills the process with SIGKILL, which nothing can catch or clean up after, when
+/// [`KILL_AT_ENV`] names `point`.
+pub fn kill_point(point: &str) {
+    debug_assert!(KILL_POINTS.contains(&point), "{point} is not a kill point");
+    if std::env::var_os(KILL_AT_ENV).is_some_and(|v| v == point) {
+        // SAFETY: kill(2) on this process; no memory is touched.
+        unsafe {
+            libc::kill(libc::getpid(), libc::SIGKILL);
         }
     }
 }

@@ -393,6 +393,7 @@ fn check_plan(plan: &ChunkPlan, n_lanes: usize, ensemble: usize, records: &[Chun
 /// skipping what an interrupted publish already dropped, then swaps it in.
 fn publish_staged(rundir: &RunDir, staging: &Path) -> Result<()> {
     for f in crate::format::STAGING_FILES {
+        crate::stop::kill_point(&format!("publish:{f}"));
         let p = staging.join(f);
         match std::fs::remove_file(&p) {
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
@@ -402,6 +403,7 @@ fn publish_staged(rundir: &RunDir, staging: &Path) -> Result<()> {
         }
     }
     let parts = staging.join(crate::format::STAGED_PARTS_DIR);
+    crate::stop::kill_point("publish:parts");
     if parts.exists() {
         std::fs::remove_dir_all(&parts).with_context(|| format!("removing {}", parts.display()))?;
     }

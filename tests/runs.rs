@@ -573,6 +573,49 @@ fn resume_refuses_an_edited_chunk_plan() {
     run_cpu(&spec, &out, &["--resume"]).code(2).stderr(contains("does not fit the"));
 }
 
+/// Fault injection at every step of publishing ([`sweep_gpu::stop::KILL_POINTS`]): a run
+/// SIGKILLed there is finished by `run --resume` to the bytes of a run never killed, with
+/// nothing of the staging (or of the earlier run it replaced) left. The swap and the removal
+/// of the earlier run are also tried over one.
+#[test]
+fn a_kill_at_every_step_of_publishing_is_finished_by_resume() {
+    let tmp = tempfile::tempdir().unwrap();
+    // Quick72 cut to 8 points: publishing, not integration, is under test.
+    let small = |figures: bool| {
+        let text = std::fs::read_to_string(quick_spec(tmp.path(), figures)).unwrap();
+        let p = tmp.path().join(format!("small-{figures}.toml"));
+        std::fs::write(&p, text.replace("steps = 12", "steps = 4").replace("[10, 20, 40]", "[10, 40]")).unwrap();
+        p
+    };
+    let (spec, earlier) = (small(true), small(false));
+    let whole = tmp.path().join("whole");
+    run_cpu(&spec, &whole, &[]).success();
+    let over_a_run = ["publish:swap", "publish:old"];
+    let cases = sweep_gpu::stop::KILL_POINTS
+        .iter()
+        .filter(|p| **p != "publish:old")
+        .map(|p| (*p, false))
+        .chain(over_a_run.iter().map(|p| (*p, true)));
+    for (i, (point, over)) in cases.enumerate() {
+        let out = tmp.path().join(format!("k{i}")).join("out");
+        std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+        if over {
+            run_cpu(&earlier, &out, &[]).success();
+        }
+        let killed = bin()
+            .args(["run", "--backend", "cpu", "-q", "--out"])
+            .arg(&out)
+            .arg(&spec)
+            .env(sweep_gpu::stop::KILL_AT_ENV, point)
+            .output()
+            .unwrap();
+        assert_eq!(killed.status.signal(), Some(libc::SIGKILL), "killed at {point}, over a run: {over}");
+        run_cpu(&spec, &out, &["--resume"]).success();
+        common::assert_same_run(&whole, &out);
+        assert_eq!(names_beside(&out), ["out"], "{point}, over a run: {over}");
+    }
+}
+
 /// A kill after the bookkeeping is dropped but before the swap leaves the complete run in the
 /// staging: `--resume` publishes it as it is (no integration again), and no temporary a killed
 /// writer left there is published with it.
