@@ -61,33 +61,36 @@ pub fn shard_arg(s: &str) -> Result<Shard, String> {
 
 /// `run`: the spec from a file or a manifest, the command-line overrides, then the sweep.
 pub fn run(a: RunArgs) -> Result<()> {
-    // The text, its name in messages, the spec path recorded, the overrides so far.
-    let (text, label, path, mut overrides) = match (&a.spec, &a.from) {
+    // The text, its name in messages, the spec path recorded, the overrides so far, and for
+    // a manifest the resolved spec it recorded.
+    let (text, label, path, mut overrides, recorded) = match (&a.spec, &a.from) {
         (Some(p), _) => {
             let text = read_text_bounded(p, MAX_SPEC_BYTES)
                 .map_err(|source| SpecError::Io { path: p.display().to_string(), source })?;
-            (text, p.display().to_string(), Some(p.display().to_string()), Overrides::default())
+            (text, p.display().to_string(), Some(p.display().to_string()), Overrides::default(), None)
         }
         (None, Some(m)) => {
-            let stored = from_manifest(m)?;
-            // The spec text (a file anyone can edit) is trusted only when it, run with its
-            // stored overrides, is the resolved spec the manifest recorded.
-            let mut rerun = sweep_gpu::spec::parse(&stored.text, &stored.label)?;
-            apply(&mut rerun, &stored.overrides)?;
-            if rerun.to_toml() != stored.spec_toml {
-                return Err(InputError::new(
-                    "--from",
-                    m.display(),
-                    "holds a spec_text that, with its overrides, does not give its spec_toml (the manifest was \
-                     edited, or written by another version of sweep-gpu); rerun the spec file itself",
-                )
-                .into());
-            }
-            (stored.text, stored.label, stored.spec_path, stored.overrides)
+            let s = from_manifest(m)?;
+            (s.text, s.label, s.spec_path, s.overrides, Some((m, s.spec_toml)))
         }
         (None, None) => unreachable!("clap requires one"),
     };
     let mut spec = sweep_gpu::spec::parse(&text, &label)?;
+    // The spec text (a file anyone can edit) is trusted only when it, run with its stored
+    // overrides, is the resolved spec the manifest recorded.
+    if let Some((m, spec_toml)) = recorded {
+        let mut rerun = spec.clone();
+        apply(&mut rerun, &overrides)?;
+        if rerun.to_toml() != spec_toml {
+            return Err(InputError::new(
+                "--from",
+                m.display(),
+                "holds a spec_text that, with its overrides, does not give its spec_toml (the manifest was \
+                 edited, or written by another version of sweep-gpu); rerun the spec file itself",
+            )
+            .into());
+        }
+    }
     if let Some(b) = a.backend {
         overrides.backend = Some(BackendChoice::from(b).name().to_string());
     }
