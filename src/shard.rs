@@ -22,8 +22,8 @@
 use crate::engine::{self, Lane, Schedule};
 use crate::error::InputError;
 use crate::provenance::{now_utc, Adapter, Build, Event, FileDigest, Host, Overrides};
-use crate::results::{digest_tree, table_files, ChunkPlan, Manifest, MergedShard};
 pub use crate::results::ShardInfo;
+use crate::results::{digest_tree, table_files, ChunkPlan, Manifest, MergedShard};
 use crate::rundir::RunDir;
 use crate::spec::Spec;
 use anyhow::{Context, Result};

@@ -80,8 +80,14 @@ pub const KILL_AT_ENV: &str = "SWEEP_GPU_KILL_AT";
 /// Every step of publishing a run, in order, where [`kill_point`] can stop the process: before
 /// each piece of staging bookkeeping is dropped, before the swap into place, and before the
 /// previous run is removed. A kill at any of them must leave what `run --resume` completes.
-pub const KILL_POINTS: &[&str] =
-    &["publish:run.json", "publish:journal.jsonl", "publish:history.jsonl", "publish:parts", "publish:swap", "publish:old"];
+pub const KILL_POINTS: &[&str] = &[
+    "publish:run.json",
+    "publish:journal.jsonl",
+    "publish:history.jsonl",
+    "publish:parts",
+    "publish:swap",
+    "publish:old",
+];
 
 /// Kills the process with SIGKILL, which nothing can catch or clean up after, when
 /// [`KILL_AT_ENV`] names `point`.

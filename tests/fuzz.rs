@@ -13,10 +13,10 @@ use proptest::prelude::*;
 use proptest::test_runner::{Config, TestCaseError, TestRunner};
 use std::cell::{Cell, RefCell};
 use std::sync::OnceLock;
+use sweep_gpu::check;
 use sweep_gpu::engine;
 use sweep_gpu::limits::{self, LimitSource, MemoryLimit};
 use sweep_gpu::spec::{parse, BackendChoice, Spec, SpecError, RANGE_KEYS, SECTIONS};
-use sweep_gpu::check;
 use toml::{Table, Value};
 
 const PATH: &str = "fuzz.toml";

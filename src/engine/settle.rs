@@ -676,8 +676,7 @@ mod tests {
         .expect("spec");
         let job = &super::super::plan(&spec)[0].jobs[0];
         let w = job.point.speed_rad_s;
-        let mut t =
-            crate::integrate::Trajectory::new(&job.system, w, job.steps_per_rev, job.start_state());
+        let mut t = crate::integrate::Trajectory::new(&job.system, w, job.steps_per_rev, job.start_state());
         t.run(1344, |_| {}).expect("transient");
         let mut s = Vec::new();
         t.run(2048 + 64, |v| {

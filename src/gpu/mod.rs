@@ -27,12 +27,12 @@ mod tests;
 
 pub use crate::model::Precision;
 pub use batch::GpuBatch;
-pub use lane::{CoordStats, Health, LaneResult};
 pub use config::{BatchConfig, GpuInstance};
-pub use sizing::Sizing;
 pub use context::{
     adapter_index_from_env, list_adapters, AdapterChoice, AdapterSummary, GpuContext, GpuError, ADAPTER_ENV,
 };
+pub use lane::{CoordStats, Health, LaneResult};
+pub use sizing::Sizing;
 pub use throughput::{measure_throughput, measure_throughput_with, Throughput};
 
 /// Mesa's Vulkan loader complains on stderr when XDG_RUNTIME_DIR is unset (headless

@@ -7,10 +7,10 @@ use plotters::prelude::RGBColor;
 
 use super::csvio::Table;
 use super::data::{axis_cols, distinct, index_of, law_name, read_axes, same};
-use super::heatmap::{Cell, HeatmapFig, Scale};
-use super::style::{self, fmt_file, fmt_num, group_colors, Drawn, Legend};
 use super::error::PlotError;
+use super::heatmap::{Cell, HeatmapFig, Scale};
 use super::options::PlotOptions;
+use super::style::{self, fmt_file, fmt_num, group_colors, Drawn, Legend};
 use crate::format::col;
 
 /// One row of `basins.csv`.

@@ -12,14 +12,14 @@ use plotters::prelude::*;
 use super::data::{
     direction_words, index_of, law_name, same, sorted_laws, Coord, JumpRow, PoincareRow, PointRow, DIRECTIONS, SPEED,
 };
+use super::error::PlotError;
 use super::heatmap::{saturation_note, Scale};
+use super::options::PlotOptions;
 use super::panel::{Line, Panel, PanelFig, Scatter, BAND_COLOR, GREY_DARK};
 use super::select::{log_amplitudes, view, Family};
 use super::style::{
     self, cols_for, direction_color, diverging, grid_size, law_color, robust_absmax, Drawn, Legend, Marker, GREY,
 };
-use super::error::PlotError;
-use super::options::PlotOptions;
 
 const DASH: (u32, u32) = (10, 6);
 const DOT: (u32, u32) = (2, 5);

@@ -11,11 +11,11 @@ use plotters::prelude::RGBColor;
 use super::data::{
     direction_words, index_of, law_name, sorted_laws, Axis, Coord, PointRow, SpectrumRow, DIRECTIONS, SPEED,
 };
+use super::error::PlotError;
 use super::heatmap::{axis_kind, saturation_note, Cell, HeatmapFig, MapPanel, Scale};
+use super::options::PlotOptions;
 use super::select::{log_amplitudes, view, Family, View};
 use super::style::{self, cols_for, motion_color, motion_rank, robust_absmax, Drawn};
-use super::error::PlotError;
-use super::options::PlotOptions;
 
 /// The (law, direction) pairs present in `rows`, laws in display order.
 fn combos(rows: &[PointRow]) -> Vec<(String, &'static str)> {

@@ -372,8 +372,11 @@ pub fn check_memory(dir: &Path, limit: &MemoryLimit) -> Result<(), PlotError> {
     let tables = [POINTS_CSV, POINCARE_CSV, SPECTRA_CSV, BASINS_CSV, TRACE_CSV, crate::format::FIT_EVALUATIONS_CSV];
     for file in tables.iter().filter_map(|t| table_file(&dir.join(t))) {
         let file_bytes = std::fs::metadata(&file).map_err(|source| PlotError::Io { file: file.clone(), source })?.len();
-        let per_byte =
-            if file.extension().is_some_and(|e| e == "parquet") { PARQUET_MEMORY_PER_BYTE } else { CSV_MEMORY_PER_BYTE };
+        let per_byte = if file.extension().is_some_and(|e| e == "parquet") {
+            PARQUET_MEMORY_PER_BYTE
+        } else {
+            CSV_MEMORY_PER_BYTE
+        };
         let need_bytes = file_bytes.saturating_mul(per_byte).saturating_add(FIGURES_BASE_MEMORY_BYTES);
         if need_bytes > limit.bytes {
             return Err(PlotError::TooLarge { file, file_bytes, need_bytes, limit: limit.to_string() });

@@ -5,10 +5,10 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use super::csvio::Table;
-use super::heatmap::{Cell, HeatmapFig, Scale};
-use super::style::{self, fmt_num, Drawn, Legend};
 use super::error::PlotError;
+use super::heatmap::{Cell, HeatmapFig, Scale};
 use super::options::PlotOptions;
+use super::style::{self, fmt_num, Drawn, Legend};
 use crate::format::FIT_EVALUATIONS_COLUMNS;
 
 /// One heatmap per slice pair of `evaluations.csv`.

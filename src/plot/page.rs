@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 
 use super::csvio::{table_file, Table};
 use super::data::{direction_words, law_name, load_points, AXES};
-use super::style::{fmt_num, Drawn};
 use super::error::PlotError;
+use super::style::{fmt_num, Drawn};
 use crate::format::{FIGURES_DIR, JUMPS_CSV, MANIFEST_JSON, POINTS_CSV, REPORT_HTML, STREAMED_TABLES, TABLE2_CSV};
 use crate::output::{replace_atomically, Temporary};
 use crate::verdict::Verdict;

@@ -4,8 +4,8 @@
 //! the values the files hold, and said in every subtitle and file name.
 
 use super::data::{fixed_text, same, swept, Axis, SPEED};
-use super::style::fmt_file;
 use super::error::PlotError;
+use super::style::fmt_file;
 use crate::spec::{check_figure_selection, AmplitudeScale, FigureSelection, AUTO_LOG_SPAN, MAX_FACETS};
 
 /// What a figure family puts on its axes.

@@ -13,12 +13,12 @@ use std::path::Path;
 
 use super::curves::{law_dash, MAX_SECTION_POINTS};
 use super::data::{direction_words, law_name, sorted_laws, Coord, PointRow, SpectrumRow};
+use super::error::PlotError;
+use super::options::RunSpectra;
+use super::options::{PlotOptions, TALL_FIGURE_SIZE};
 use super::panel::{Line, Panel, PanelFig, Scatter};
 use super::style::{self, fmt_num, law_color, Drawn, Legend, Marker};
 use super::trace::{spectrum_marks, SPECTRUM_DECADES_FLOOR};
-use super::error::PlotError;
-use super::options::{PlotOptions, TALL_FIGURE_SIZE};
-use super::options::RunSpectra;
 use crate::spec::Spectra;
 
 /// Fewest bins of a full spectrum a spec allows (4 revolutions × 8 samples / 2).

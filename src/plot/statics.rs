@@ -6,10 +6,10 @@ use std::path::Path;
 use plotters::style::RGBColor;
 
 use super::data::NumTable;
-use super::panel::{Line, Panel, PanelFig};
-use super::style::{self, law_color, Drawn, Legend};
 use super::error::PlotError;
 use super::options::{PlotOptions, FIGURE_SIZE, TALL_FIGURE_SIZE};
+use super::panel::{Line, Panel, PanelFig};
+use super::style::{self, law_color, Drawn, Legend};
 
 const EQ3_COLOR: RGBColor = RGBColor(0, 0, 0);
 

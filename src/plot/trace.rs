@@ -9,10 +9,10 @@ use crate::observe::SpectrumAnalyzer;
 
 use super::curves::law_dash;
 use super::data::{distinct, law_name, same, sorted_laws, Coord, TraceRow};
-use super::panel::{Line, Panel, PanelFig, Scatter};
-use super::style::{self, fmt_file, fmt_num, law_color, Drawn, Legend, Marker};
 use super::error::PlotError;
 use super::options::{PlotOptions, TALL_FIGURE_SIZE};
+use super::panel::{Line, Panel, PanelFig, Scatter};
+use super::style::{self, fmt_file, fmt_num, law_color, Drawn, Legend, Marker};
 
 /// See [`super::amplitude_spectrum`]: the crate's spectrum analyser over the last whole
 /// revolutions (one-sided, Hann window, `A cos` shows as `A`, DC excluded).
