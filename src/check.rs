@@ -55,7 +55,7 @@ pub fn plan_totals(spec: &Spec, schedule: &engine::Schedule) -> Result<PlanTotal
                 .enumerate()
                 .fold(0u64, |c, (d, &len)| c * len as u64 + if corner >> d & 1 == 1 { len as u64 - 1 } else { 0 });
             match spec.mode {
-                crate::spec::Mode::Continuation => ids.push(combo),
+                crate::spec::Mode::Continuation | crate::spec::Mode::HarmonicBalance => ids.push(combo),
                 crate::spec::Mode::Independent => {
                     // The first initial state of the corner (the ensemble is fastest).
                     let ns = spec.starts().len() as u64;

@@ -11,6 +11,10 @@ pub const POINCARE_CSV: &str = "poincare.csv";
 pub const SPECTRA_CSV: &str = "spectra.csv";
 /// `jumps.csv`: the jumps and hysteresis bands of continuation curves.
 pub const JUMPS_CSV: &str = "jumps.csv";
+/// Harmonic-balance branches and their folds (`mode = "harmonic-balance"`, or a continuation
+/// with `[harmonic_balance]`).
+pub const BRANCHES_CSV: &str = "branches.csv";
+pub const FOLDS_CSV: &str = "folds.csv";
 /// `basins.csv`: the attractor of every cell of the basin grids (with `[initial]`).
 pub const BASINS_CSV: &str = "basins.csv";
 /// `table2.md`: the same as a markdown table, with the spectral convention.
@@ -77,6 +81,8 @@ pub const RUN_FILES: &[&str] = &[
     POINCARE_CSV,
     SPECTRA_CSV,
     JUMPS_CSV,
+    BRANCHES_CSV,
+    FOLDS_CSV,
     BASINS_CSV,
     POINTS_PARQUET,
     POINCARE_PARQUET,
@@ -102,6 +108,8 @@ pub const PLOT_INPUTS: &[&str] = &[
     POINCARE_CSV,
     SPECTRA_CSV,
     JUMPS_CSV,
+    BRANCHES_CSV,
+    FOLDS_CSV,
     BASINS_CSV,
     POINTS_PARQUET,
     POINCARE_PARQUET,
@@ -116,6 +124,12 @@ pub const PLOT_INPUTS: &[&str] = &[
 /// Column names that more than one file or reader uses.
 pub mod col {
     pub const POINT_ID: &str = "point_id";
+    pub const BRANCH: &str = "branch";
+    pub const ON_GRID: &str = "on_grid";
+    pub const ARCLENGTH: &str = "arclength";
+    pub const CONVERGED: &str = "converged";
+    pub const STABLE: &str = "stable";
+    pub const KIND: &str = "kind";
     pub const LAW: &str = "law";
     pub const POINT_ID_BEFORE: &str = "point_id_before";
     pub const POINT_ID_AFTER: &str = "point_id_after";
@@ -264,6 +278,47 @@ pub const JUMPS_COLUMNS: &[&str] = &[
     "edge_before_rad_s",
     "edge_after_rad_s",
     "refine_points",
+];
+
+/// Columns of `branches.csv`: one row per harmonic-balance solution, in arclength order per
+/// branch; `on_grid` rows are solved at exactly a speed of the spec's axis. A row with
+/// `converged = false` is where the branch ended short of the axis (`end_reason`).
+pub const BRANCHES_COLUMNS: &[&str] = &[
+    col::LAW,
+    col::BRANCH,
+    col::SPEED_RAD_S,
+    col::CLEARANCE_UM,
+    col::ECCENTRICITY_UM,
+    col::MASS_KG,
+    col::ON_GRID,
+    col::ARCLENGTH,
+    col::CONVERGED,
+    col::STABLE,
+    col::LYAP1_PER_S,
+    col::LYAP1_STDERR_PER_S,
+    col::X_HALF_P2P_UM,
+    col::Y_HALF_P2P_UM,
+    "x_amp_1x_um",
+    "x_amp_vc_um",
+    "max_deformation_um",
+    "harmonics",
+    "rel_residual",
+    "newton_iterations",
+    "truncation_rel",
+    "end_reason",
+];
+
+/// Columns of `folds.csv`: the turning points of each branch in speed.
+pub const FOLDS_COLUMNS: &[&str] = &[
+    col::LAW,
+    col::BRANCH,
+    col::SPEED_RAD_S,
+    col::CLEARANCE_UM,
+    col::ECCENTRICITY_UM,
+    col::MASS_KG,
+    col::KIND,
+    col::X_HALF_P2P_UM,
+    col::Y_HALF_P2P_UM,
 ];
 
 /// Columns of `table2.csv`: the parameter point, then for each of the four amplitudes (x and y

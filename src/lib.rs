@@ -1,6 +1,7 @@
 //! `sweep-gpu`: steady-state dynamics of a rigid rotor on nonlinear ball bearings, swept over
 //! parameter grids on the GPU (WGSL) with an f64 CPU reference.
 
+pub mod balance;
 pub mod bench;
 pub mod bounded;
 pub mod check;
@@ -12,6 +13,7 @@ pub mod exit;
 pub mod fit;
 pub mod format;
 pub mod gpu;
+pub mod hb;
 pub mod integrate;
 pub mod jumps;
 pub mod limits;

@@ -118,6 +118,9 @@ pub fn run_chunked(spec: &Spec, quiet: bool, chunk_budget_bytes: u64) -> Result<
 /// anything is allocated: a run over `opts.memory_limit` is an input error, and chunks are
 /// made smaller than `opts.chunk_budget_bytes` where the budget needs it.
 pub fn run_with(spec: &Spec, opts: &RunOptions) -> Result<String> {
+    if spec.mode == crate::spec::Mode::HarmonicBalance {
+        return run_balance(spec, opts);
+    }
     let threads = rayon::current_num_threads() as u64;
     let memory = limits::fit(spec, &opts.memory_limit, opts.chunk_budget_bytes, threads)?;
     let budget = memory.chunk_points.saturating_mul(memory.point_bytes).min(opts.chunk_budget_bytes);
@@ -169,17 +172,7 @@ pub fn run_on_with(
             (lanes, None)
         }
     };
-    let holder = format!(
-        "pid {}, since {}: {}",
-        std::process::id(),
-        now_utc(),
-        if opts.source.command_line.is_empty() {
-            "sweep_gpu::sweep".to_string()
-        } else {
-            opts.source.command_line.join(" ")
-        }
-    );
-    let rundir = RunDir::lock(&spec.output.dir, &holder)?;
+    let rundir = RunDir::lock(&spec.output.dir, &holder(opts))?;
     for n in &rundir.notes {
         eprintln!("note: {n}");
     }
@@ -306,6 +299,126 @@ pub fn run_on_with(
         }
         other => other,
     }
+}
+
+/// Who holds a run directory's lock: this process, since when, and its command line.
+fn holder(opts: &RunOptions) -> String {
+    format!(
+        "pid {}, since {}: {}",
+        std::process::id(),
+        now_utc(),
+        if opts.source.command_line.is_empty() {
+            "sweep_gpu::sweep".to_string()
+        } else {
+            opts.source.command_line.join(" ")
+        }
+    )
+}
+
+/// `mode = "harmonic-balance"`: the branches alone, no time integration, staged and published
+/// whole like a sweep. It has no chunks, so `--resume` of an interrupted one starts it anew.
+fn run_balance(spec: &Spec, opts: &RunOptions) -> Result<String> {
+    if opts.shard.is_some() {
+        return Err(crate::error::InputError::new(
+            "--shard",
+            "K/N",
+            "is for time-integration sweeps; a harmonic-balance run is not sharded",
+        )
+        .into());
+    }
+    let started = Instant::now();
+    let rundir = RunDir::lock(&spec.output.dir, &holder(opts))?;
+    for n in &rundir.notes {
+        eprintln!("note: {n}");
+    }
+    rundir.check_replaceable()?;
+    let spec_toml = spec.to_toml();
+    if opts.resume && completed_here(&rundir.dir, &spec_toml, None) {
+        rundir.discard_staging()?;
+        return Ok(format!(
+            "{} already holds this run, complete (manifest.json); nothing to resume",
+            rundir.shown.display()
+        ));
+    }
+    let staging = rundir.fresh_staging()?;
+    let started_utc = now_utc();
+    let interrupted = |signal| Interrupted { signal, done: 0, total: 1, staging: rundir.staging_shown() };
+    let owned = spec.clone();
+    let balanced = match unless_stopped(opts.stop.as_ref(), move || crate::balance::compute(&owned))? {
+        Ok(b) => b,
+        Err(sig) => return Err(interrupted(sig).into()),
+    };
+    let tables = crate::balance::write(&staging, spec, &balanced)?;
+    let mut manifest = Manifest::new(spec, ChunkPlan { lanes_per_chunk: balanced.branches.len(), chunks: 1 });
+    manifest.backend = "harmonic balance (CPU)".into();
+    manifest.precision = "f64".into();
+    manifest.rows = balanced.branches.iter().map(|b| b.branch.points.len()).sum();
+    manifest.notes.push(crate::balance::note(spec, &balanced));
+    let drawn = if spec.output.figures {
+        let dir = staging.clone();
+        let plot = crate::plot::PlotOptions {
+            selection: spec.output.figure_selection.clone(),
+            memory_limit: Some(opts.memory_limit),
+            ..crate::plot::PlotOptions::default()
+        };
+        match unless_stopped(opts.stop.as_ref(), move || {
+            crate::plot::draw_dir(&dir, &plot).map_err(anyhow::Error::from)
+        })? {
+            Ok(Ok(d)) => d,
+            Ok(Err(e)) => {
+                let note = format!("figures could not be drawn: {e}");
+                eprintln!("warning: {note}");
+                manifest.notes.push(note);
+                crate::plot::Drawn::default()
+            }
+            Err(sig) => return Err(interrupted(sig).into()),
+        }
+    } else {
+        crate::plot::Drawn::default()
+    };
+    manifest.run_id = format!("{}-{}", started_utc.replace([':', '-'], ""), std::process::id());
+    manifest.spec_path = opts.source.path.clone();
+    manifest.spec_text = opts.source.text.clone();
+    manifest.overrides = opts.source.overrides.clone();
+    manifest.command_line = opts.source.command_line.clone();
+    manifest.started_utc = started_utc;
+    manifest.history = vec![
+        Event {
+            command_line: Some(opts.source.command_line.clone()),
+            host: Some(Host::detect()),
+            ..Event::now("started")
+        },
+        Event { chunks_done: Some(1), ..Event::now("completed") },
+    ];
+    manifest.finished_utc = manifest.history.last().map(|e| e.utc.clone()).unwrap_or_default();
+    for p in &tables {
+        manifest.files.push(crate::provenance::FileDigest::of_top_level(p)?);
+    }
+    manifest.files.extend(digest_tree(&staging, crate::format::FIGURES_DIR)?);
+    manifest.files.sort_by(|a, b| a.path.cmp(&b.path));
+    manifest.wall_time_s = started.elapsed().as_secs_f64();
+    manifest.write(&staging)?;
+    crate::plot::page::write_report(&staging, &drawn)?;
+    if let Some(sig) = stopped(opts.stop.as_ref()) {
+        return Err(interrupted(sig).into());
+    }
+    publish_staged(&rundir, &staging)?;
+    let mut s = format!(
+        "{} harmonic-balance solutions on {} branches in {:.2} s (branches {:.2} s)\nwrote:",
+        manifest.rows,
+        balanced.branches.len(),
+        manifest.wall_time_s,
+        balanced.wall_s
+    );
+    for p in &tables {
+        write!(s, "\n  {}", rundir.shown.join(p.file_name().expect("a file")).display())?;
+    }
+    write!(s, "\n  {}", rundir.shown.join(crate::format::MANIFEST_JSON).display())?;
+    write!(s, "\n  {}", rundir.shown.join(crate::format::REPORT_HTML).display())?;
+    if !drawn.files.is_empty() {
+        write!(s, "\n  {} figures in {}", drawn.files.len(), rundir.shown.join(crate::format::FIGURES_DIR).display())?;
+    }
+    Ok(s)
 }
 
 /// Checks that a staged run can be continued with this spec and binary.
@@ -597,7 +710,7 @@ impl Session<'_> {
         manifest.history.push(Event { chunks_done: Some(plan.chunks), ..Event::now("completed") });
         manifest.finished_utc = manifest.history.last().map(|e| e.utc.clone()).unwrap_or_default();
         manifest.files = csv_files.iter().map(|(_, d)| d.clone()).collect();
-        for p in derived.jumps.iter().chain(&derived.table2) {
+        for p in derived.jumps.iter().chain(&derived.table2).chain(&derived.branches) {
             manifest.files.push(crate::provenance::FileDigest::of_top_level(p)?);
         }
         manifest.files.extend(digest_tree(&self.staging, crate::format::FIGURES_DIR)?);
@@ -613,8 +726,13 @@ impl Session<'_> {
         // From here on the run completes. The bookkeeping goes first (a kill now leaves a
         // staging directory that a resume starts anew), then publishing is one rename.
         publish_staged(rundir, &self.staging)?;
-        let written: Vec<&PathBuf> =
-            csv_files.iter().map(|(p, _)| p).chain(&derived.jumps).chain(&derived.table2).collect();
+        let written: Vec<&PathBuf> = csv_files
+            .iter()
+            .map(|(p, _)| p)
+            .chain(&derived.jumps)
+            .chain(&derived.table2)
+            .chain(&derived.branches)
+            .collect();
         self.summary(&rundir.shown, &manifest, &chunks, &written, drawn.files.len())
     }
 
@@ -814,7 +932,21 @@ impl Session<'_> {
             true => crate::table2::write(&self.staging, spec)?,
             false => Vec::new(),
         };
-        Ok(Derived { found, edges, jumps, table2 })
+        // A continuation's harmonic-balance branches, drawn over its curves (a shard has its
+        // lanes only, so `merge` leaves them to a run of the whole spec).
+        let branches = match spec.harmonic_balance.is_some() && self.shard.is_none() {
+            true => {
+                let owned = spec.clone();
+                let balanced = match unless_stopped(self.opts.stop.as_ref(), move || crate::balance::compute(&owned))? {
+                    Ok(b) => b,
+                    Err(sig) => return Err(self.interrupted(sig)),
+                };
+                manifest.notes.push(crate::balance::note(spec, &balanced));
+                crate::balance::write(&self.staging, spec, &balanced)?
+            }
+            false => Vec::new(),
+        };
+        Ok(Derived { found, edges, jumps, table2, branches })
     }
 
     /// The figures of the staged tables (none for a shard); a figure that cannot be drawn is
@@ -898,4 +1030,6 @@ struct Derived {
     edges: Option<Vec<crate::jumps::Edge>>,
     jumps: Option<PathBuf>,
     table2: Vec<PathBuf>,
+    /// `branches.csv` and `folds.csv` of a continuation with `[harmonic_balance]`.
+    branches: Vec<PathBuf>,
 }

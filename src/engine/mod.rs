@@ -346,7 +346,7 @@ pub fn base_lanes(spec: &Spec) -> usize {
         .iter()
         .fold(spec.laws.len(), |n, &k| n.saturating_mul(k));
     match spec.mode {
-        Mode::Continuation => combos,
+        Mode::Continuation | Mode::HarmonicBalance => combos,
         Mode::Independent => combos.saturating_mul(spec.speed_rad_s.len()).saturating_mul(spec.starts().len()),
     }
 }
@@ -355,7 +355,7 @@ pub fn base_lanes(spec: &Spec) -> usize {
 /// without building the others.
 pub fn base_lane(spec: &Spec, i: usize) -> Vec<Point> {
     let speeds: Vec<u64> = match spec.mode {
-        Mode::Continuation => (0..spec.speed_rad_s.len() as u64).collect(),
+        Mode::Continuation | Mode::HarmonicBalance => (0..spec.speed_rad_s.len() as u64).collect(),
         Mode::Independent => vec![0],
     };
     base_lane_points(spec, i, &speeds)
@@ -369,7 +369,7 @@ pub fn base_lane_points(spec: &Spec, i: usize, at: &[u64]) -> Vec<Point> {
     // Independent lanes run through the initial states fastest, so that the ensemble of one
     // parameter point is consecutive (one chunk holds it whole).
     let (combo, first_speed, start) = match spec.mode {
-        Mode::Continuation => (i, 0, Start::Equilibrium),
+        Mode::Continuation | Mode::HarmonicBalance => (i, 0, Start::Equilibrium),
         Mode::Independent => {
             let (j, k) = (i / starts.len(), i % starts.len());
             (j / n_speeds, j % n_speeds, starts[k])
@@ -416,7 +416,7 @@ impl PlanShape {
             .ok_or_else(overflow)?;
         let speeds = spec.speed_rad_s.len() as u64;
         let (base_lanes, jobs_per_lane) = match spec.mode {
-            Mode::Continuation => (combos, speeds),
+            Mode::Continuation | Mode::HarmonicBalance => (combos, speeds),
             Mode::Independent => (
                 combos
                     .checked_mul(speeds)

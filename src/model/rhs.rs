@@ -154,6 +154,14 @@ impl<T: Real> Coeffs<T> {
         ([vx, vy, ax, ay], dt, max_d)
     }
 
+    /// Bearing force `(Fx, Fy)` in N, stiffness `[Kxx, Kxy, Kyy]` in N/m and `max δ_j` in m at
+    /// `(x, y)` m from the one ball loop: what the tangent equations and harmonic balance's
+    /// Jacobian both use.
+    #[inline(always)]
+    pub fn force_and_stiffness(&self, x: T, y: T, cage: (T, T)) -> (T, T, [T; 3], T) {
+        self.contact(x, y, cage, true)
+    }
+
     /// Bearing stiffness matrix `∂F/∂(x, y)` in N/m at `(x, y)` m (balls in contact only).
     pub fn stiffness_matrix(&self, x: T, y: T, cage: (T, T)) -> [[T; 2]; 2] {
         let (_, _, [kxx, kxy, kyy], _) = self.contact(x, y, cage, true);

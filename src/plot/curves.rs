@@ -10,7 +10,8 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use super::data::{
-    direction_words, index_of, law_name, same, sorted_laws, Coord, JumpRow, PoincareRow, PointRow, DIRECTIONS, SPEED,
+    direction_words, index_of, law_name, same, sorted_laws, Balance, BranchRow, Coord, JumpRow, PoincareRow, PointRow,
+    DIRECTIONS, SPEED,
 };
 use super::error::PlotError;
 use super::heatmap::{saturation_note, Scale};
@@ -71,13 +72,21 @@ fn shared_range(panels: &[Panel], log: bool) -> Option<(f64, f64)> {
 pub(crate) fn freq_amp(
     rows: &[PointRow],
     jumps: &[JumpRow],
+    hb: &Balance,
     out: &Path,
     opts: &PlotOptions,
     written: &mut Drawn,
 ) -> Result<(), PlotError> {
-    let values = super::data::axis_values(&rows.iter().map(|r| r.p).collect::<Vec<_>>());
+    // The axes of the time-integration points (their speed grid breaks curves at gaps), or of
+    // the branches when there are none.
+    let params: Vec<[f64; 4]> = match rows.is_empty() {
+        false => rows.iter().map(|r| r.p).collect(),
+        true => hb.branches.iter().map(|r| r.p).collect(),
+    };
+    let values = super::data::axis_values(&params);
     let Some(v) = view(&opts.selection, &values, Family::Speed)? else { return Ok(()) };
-    let laws = sorted_laws(rows.iter().map(|r| r.law.as_str()));
+    let laws = sorted_laws(rows.iter().map(|r| r.law.as_str()).chain(hb.branches.iter().map(|r| r.law.as_str())));
+    let overlay = !rows.is_empty();
     let dirs: Vec<&str> = DIRECTIONS.iter().copied().filter(|d| rows.iter().any(|r| r.direction == *d)).collect();
     // Colour: the sweep direction when there are several, else the law (redundant with dash).
     let by_dir = dirs.len() > 1;
@@ -148,6 +157,9 @@ pub(crate) fn freq_amp(
                     panel.lines.push(line);
                 }
             }
+            for law in &laws {
+                hb_lines(&mut panel, hb, law, c, overlay, |p| v.keeps(p, *fv));
+            }
             panels.push(panel);
         }
         let log = log_amplitudes(opts.selection.amplitude_scale, panels.iter().flat_map(|p| p.points().map(|q| q.1)));
@@ -172,6 +184,14 @@ pub(crate) fn freq_amp(
         }
         if any_flag {
             legend.push(Legend::Marker(Marker::Cross, BLACK, "validity range exceeded".into()));
+        }
+        if !hb.branches.is_empty() {
+            legend.push(Legend::Heading("harmonic balance (branches.csv)".into()));
+            for law in &laws {
+                legend.push(Legend::Line(hb_color(law, overlay), HB_WIDTH, None, format!("{} stable", law_name(law))));
+            }
+            legend.push(Legend::Line(GREY_DARK, HB_WIDTH, Some(DOT), "unstable".into()));
+            legend.push(Legend::Marker(Marker::Ring, GREY_DARK, "fold (folds.csv)".into()));
         }
         if panels.iter().any(|p| !p.arrows.is_empty()) {
             legend.push(Legend::Heading("jumps (jumps.csv)".into()));
@@ -206,6 +226,58 @@ pub(crate) fn freq_amp(
         style::render(&fig, out, &format!("freq-amp_{}{}", c.key(), v.suffix()), opts, written)?;
     }
     Ok(())
+}
+
+/// Width of a harmonic-balance branch, px.
+const HB_WIDTH: u32 = 2;
+
+/// Colour of a law's harmonic-balance branches: the law's own alone, near-black (Hertz) or
+/// grey (cubic) over time-integration curves, whose colours mean direction.
+fn hb_color(law: &str, overlay: bool) -> RGBColor {
+    match (overlay, law) {
+        (false, _) => law_color(law),
+        (true, "hertz") => RGBColor(20, 20, 20),
+        (true, _) => RGBColor(120, 120, 120),
+    }
+}
+
+/// The harmonic-balance branches of `law` that `keep` keeps, into `panel`: each branch in
+/// arclength order, solid where stable and dotted where not, its folds as rings.
+fn hb_lines(panel: &mut Panel, hb: &Balance, law: &str, c: Coord, overlay: bool, keep: impl Fn(&[f64; 4]) -> bool) {
+    let color = hb_color(law, overlay);
+    let mut ids: Vec<&str> =
+        hb.branches.iter().filter(|r| r.law == law && keep(&r.p)).map(|r| r.branch.as_str()).collect();
+    ids.sort_unstable();
+    ids.dedup();
+    for id in ids {
+        let mut pts: Vec<&BranchRow> =
+            hb.branches.iter().filter(|r| r.branch == id && r.converged && r.amp(c).is_finite()).collect();
+        pts.sort_by(|a, b| a.arclength.total_cmp(&b.arclength));
+        // Runs of equal stability; each run starts at the last point of the one before, so
+        // the branch stays connected where its stability changes.
+        let mut runs: Vec<(bool, Vec<(f64, f64)>)> = Vec::new();
+        for r in pts {
+            let xy = (r.p[SPEED.0], r.amp(c));
+            match runs.last_mut() {
+                Some((s, seg)) if *s == r.stable => seg.push(xy),
+                Some((_, seg)) => {
+                    let last = *seg.last().expect("a run holds a point");
+                    runs.push((r.stable, vec![last, xy]));
+                }
+                None => runs.push((r.stable, vec![xy])),
+            }
+        }
+        for (stable, seg) in runs {
+            let mut line = Line::solid(seg, color, HB_WIDTH);
+            line.dash = (!stable).then_some(DOT);
+            panel.lines.push(line);
+        }
+    }
+    let folds: Vec<(f64, f64)> =
+        hb.folds.iter().filter(|f| f.law == law && keep(&f.p)).map(|f| (f.p[SPEED.0], f.amp(c))).collect();
+    if !folds.is_empty() {
+        panel.scatter.push(Scatter { points: folds, color, radius: 5, filled: false, colors: Vec::new() });
+    }
 }
 
 /// λ1 [1/s] of each row of `points.csv`, keyed by `(point_id, law, direction)`, the

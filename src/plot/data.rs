@@ -466,3 +466,109 @@ pub(crate) fn swept(values: &[Vec<f64>; 4]) -> Vec<Axis> {
 pub(crate) fn fixed_text(a: Axis, v: f64) -> String {
     format!("{} = {} {}", a.info().sym, super::style::fmt_num(v), a.info().unit)
 }
+
+/// One row of `branches.csv` (a harmonic-balance solution, or where its branch ended).
+#[derive(Debug, Clone)]
+pub(crate) struct BranchRow {
+    pub law: String,
+    pub branch: String,
+    /// speed, clearance, eccentricity, mass.
+    pub p: [f64; 4],
+    /// Arclength along the branch (rows of one branch are drawn in its order).
+    pub arclength: f64,
+    pub converged: bool,
+    pub stable: bool,
+    pub x_amp: f64,
+    pub y_amp: f64,
+}
+
+impl BranchRow {
+    pub fn amp(&self, coord: Coord) -> f64 {
+        match coord {
+            Coord::X => self.x_amp,
+            Coord::Y => self.y_amp,
+        }
+    }
+}
+
+/// The harmonic-balance tables of a run directory (empty when it has none).
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Balance {
+    pub branches: Vec<BranchRow>,
+    pub folds: Vec<FoldRow>,
+}
+
+impl Balance {
+    /// `branches.csv` and `folds.csv` in `dir`, when it holds them.
+    pub fn load(dir: &Path) -> Result<Self, PlotError> {
+        let (b, f) = (dir.join(crate::format::BRANCHES_CSV), dir.join(crate::format::FOLDS_CSV));
+        Ok(Balance {
+            branches: if b.is_file() { load_branches(&b)? } else { Vec::new() },
+            folds: if f.is_file() { load_folds(&f)? } else { Vec::new() },
+        })
+    }
+}
+
+/// One row of `folds.csv`.
+#[derive(Debug, Clone)]
+pub(crate) struct FoldRow {
+    pub law: String,
+    pub p: [f64; 4],
+    pub x_amp: f64,
+    pub y_amp: f64,
+}
+
+impl FoldRow {
+    pub fn amp(&self, coord: Coord) -> f64 {
+        match coord {
+            Coord::X => self.x_amp,
+            Coord::Y => self.y_amp,
+        }
+    }
+}
+
+/// Reads `branches.csv` (columns of [`crate::format::BRANCHES_COLUMNS`]); the rows where a
+/// branch ended (`converged = false`) are kept, without amplitudes.
+pub(crate) fn load_branches(path: &Path) -> Result<Vec<BranchRow>, PlotError> {
+    let t = Table::read(path)?;
+    let c_p = axis_cols(&t)?;
+    let [c_law, c_branch, c_s, c_conv, c_stable, c_x, c_y] =
+        [col::LAW, col::BRANCH, col::ARCLENGTH, col::CONVERGED, col::STABLE, col::X_HALF_P2P_UM, col::Y_HALF_P2P_UM]
+            .map(|n| t.col(n));
+    let (c_law, c_branch, c_s, c_conv, c_stable, c_x, c_y) = (c_law?, c_branch?, c_s?, c_conv?, c_stable?, c_x?, c_y?);
+    let mut out = Vec::with_capacity(t.rows.len());
+    for (line, rec) in &t.rows {
+        let line = *line;
+        let converged = t.bool(line, rec, c_conv)?;
+        let value = |c| if converged { t.f64(line, rec, c) } else { Ok(f64::NAN) };
+        out.push(BranchRow {
+            law: t.file_word(line, rec, c_law)?,
+            branch: t.nonempty(line, rec, c_branch)?,
+            p: read_axes(&t, line, rec, &c_p)?,
+            arclength: value(c_s)?,
+            converged,
+            stable: converged && t.bool(line, rec, c_stable)?,
+            x_amp: value(c_x)?,
+            y_amp: value(c_y)?,
+        });
+    }
+    Ok(out)
+}
+
+/// Reads `folds.csv` (columns of [`crate::format::FOLDS_COLUMNS`]).
+pub(crate) fn load_folds(path: &Path) -> Result<Vec<FoldRow>, PlotError> {
+    let t = Table::read(path)?;
+    let c_p = axis_cols(&t)?;
+    let (c_law, c_x, c_y) = (t.col(col::LAW)?, t.col(col::X_HALF_P2P_UM)?, t.col(col::Y_HALF_P2P_UM)?);
+    let mut out = Vec::with_capacity(t.rows.len());
+    for (line, rec) in &t.rows {
+        let line = *line;
+        out.push(FoldRow {
+            law: t.file_word(line, rec, c_law)?,
+            p: read_axes(&t, line, rec, &c_p)?,
+            x_amp: t.f64(line, rec, c_x)?,
+            y_amp: t.f64(line, rec, c_y)?,
+        });
+    }
+    Ok(out)
+}

@@ -181,6 +181,15 @@ pub fn draw_dir(dir: &Path, opts: &PlotOptions) -> Result<Drawn, PlotError> {
     if table_file(&p).is_some() {
         add(draw_points(&p, &out, opts)?);
     }
+    // Harmonic-balance branches without time-integration points (mode = "harmonic-balance");
+    // with points, they are drawn over the points' curves.
+    if table_file(&dir.join(POINTS_CSV)).is_none() && dir.join(crate::format::BRANCHES_CSV).is_file() {
+        let hb = data::Balance::load(dir)?;
+        let mut d = Drawn::default();
+        style::ensure_dir(&out)?;
+        curves::freq_amp(&[], &[], &hb, &out, opts, &mut d)?;
+        add(d);
+    }
     let p = dir.join(POINCARE_CSV);
     if table_file(&p).is_some() {
         add(draw_poincare(&p, &out, opts)?);
@@ -250,7 +259,8 @@ fn draw_points(points_csv: &Path, out_dir: &Path, opts: &PlotOptions) -> Result<
     // run wrote them.
     let jumps_csv = points_csv.parent().unwrap_or_else(|| Path::new(".")).join(crate::format::JUMPS_CSV);
     let jumps = if jumps_csv.is_file() { data::load_jumps(&jumps_csv)? } else { Vec::new() };
-    curves::freq_amp(&rows, &jumps, out_dir, opts, &mut written)?;
+    let hb = data::Balance::load(points_csv.parent().unwrap_or_else(|| Path::new(".")))?;
+    curves::freq_amp(&rows, &jumps, &hb, out_dir, opts, &mut written)?;
     Ok(written)
 }
 

@@ -46,7 +46,7 @@ impl Spec {
                             start: Start::Equilibrium,
                         });
                         match self.mode {
-                            Mode::Continuation => lanes.push(lane.collect()),
+                            Mode::Continuation | Mode::HarmonicBalance => lanes.push(lane.collect()),
                             Mode::Independent => {
                                 for p in lane {
                                     lanes.extend(self.starts().iter().map(|&start| vec![Point { start, ..p }]))

@@ -18,7 +18,7 @@ impl Spec {
         };
         line(format!("name = {}", toml_string(&self.name)));
         line(format!("description = {}", toml_string(&self.description)));
-        line(format!("mode = \"{}\"", if self.mode == Mode::Continuation { "continuation" } else { "independent" }));
+        line(format!("mode = \"{}\"", self.mode.name()));
         if self.mode == Mode::Continuation {
             let d = match self.directions.as_slice() {
                 [Direction::Up] => "up",
@@ -98,6 +98,16 @@ impl Spec {
         line(format!("settle_tol = {:?}", i.settle_tol));
         line(format!("settle = \"{}\"", enum_name(&i.settle)));
         line(format!("lyapunov = \"{}\"", i.lyapunov.name()));
+        if let Some(h) = &self.harmonic_balance {
+            line("\n[harmonic_balance]".into());
+            line(format!("harmonics_shaft = {}", h.harmonics_shaft));
+            line(format!("harmonics_vc = {}", h.harmonics_vc));
+            line(format!("oversampling = {}", h.oversampling));
+            line(format!("tolerance = {:?}", h.tolerance));
+            line(format!("max_newton_iterations = {}", h.max_newton_iterations));
+            line(format!("stability_revs = {}", h.stability_revs));
+            line(format!("truncation_check = {}", h.truncation_check));
+        }
         let o = &self.output;
         line("\n[output]".into());
         line(format!("dir = {}", toml_string(&o.dir.display().to_string())));

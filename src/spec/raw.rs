@@ -67,6 +67,15 @@ pub(super) const INTEGRATION_KEYS: &[&str] = &[
     "max_lyapunov_revs",
     "record_samples_per_rev",
 ];
+pub(super) const HARMONIC_BALANCE_KEYS: &[&str] = &[
+    "harmonics_shaft",
+    "harmonics_vc",
+    "oversampling",
+    "tolerance",
+    "max_newton_iterations",
+    "stability_revs",
+    "truncation_check",
+];
 pub(super) const OUTPUT_KEYS: &[&str] = &["dir", "poincare", "spectra", "spectra_peaks", "figures", "table2", "format"];
 pub(super) const INITIAL_KEYS: &[&str] = &[
     "states",
@@ -93,6 +102,7 @@ pub const SECTIONS: &[(&str, &[&str])] = &[
     ("initial", INITIAL_KEYS),
     ("integration", INTEGRATION_KEYS),
     ("output", OUTPUT_KEYS),
+    ("harmonic_balance", HARMONIC_BALANCE_KEYS),
 ];
 
 /// `" line N:"` for an error at line `N`, nothing when the line is not known.

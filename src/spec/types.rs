@@ -15,6 +15,54 @@ pub enum Mode {
     Independent,
     /// Along speed, each point from the state the previous one ended in.
     Continuation,
+    /// No time integration: the branches of regular responses by harmonic balance along speed
+    /// (`[harmonic_balance]`, src/hb).
+    HarmonicBalance,
+}
+
+impl Mode {
+    /// The mode as a spec writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Independent => "independent",
+            Mode::Continuation => "continuation",
+            Mode::HarmonicBalance => "harmonic-balance",
+        }
+    }
+}
+
+/// The `[harmonic_balance]` section: truncation, tolerances and the stability integration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct HarmonicBalance {
+    /// Highest harmonic of the shaft angle `H1` and of the ball-pass angle `H2`.
+    pub harmonics_shaft: u32,
+    pub harmonics_vc: u32,
+    /// Grid points per torus angle over the Nyquist count `2H + 1`.
+    pub oversampling: u32,
+    /// Relative residual at which Newton stops.
+    pub tolerance: f64,
+    /// Newton iterations allowed per solution.
+    pub max_newton_iterations: u32,
+    /// Revolutions of the variational equations along each torus for its λ1.
+    pub stability_revs: u32,
+    /// Re-solve some grid-speed points of each branch with `(H1 + 2, H2 + 1)` harmonics and
+    /// report the change (`truncation_rel`).
+    pub truncation_check: bool,
+}
+
+impl Default for HarmonicBalance {
+    /// The defaults of docs/model.md §10's truncation study.
+    fn default() -> Self {
+        HarmonicBalance {
+            harmonics_shaft: 6,
+            harmonics_vc: 6,
+            oversampling: 4,
+            tolerance: 1e-9,
+            max_newton_iterations: 20,
+            stability_revs: 256,
+            truncation_check: true,
+        }
+    }
 }
 
 /// Direction(s) of a continuation along speed.
@@ -384,6 +432,8 @@ pub struct Spec {
     /// The initial-condition ensemble (`[initial]`); `None`: every point from its equilibrium.
     pub initial: Option<Initial>,
     pub integration: Integration,
+    /// `[harmonic_balance]`, with `mode = "harmonic-balance"` only.
+    pub harmonic_balance: Option<HarmonicBalance>,
     pub output: Output,
 }
 

@@ -82,15 +82,17 @@ impl Parser<'_> {
                 format!("must be at most {MAX_DESCRIPTION_BYTES} bytes (it is copied into every manifest)"),
             ));
         }
-        let mode = match self.choice(t, "mode", "independent", &["independent", "continuation"])? {
+        let mode = match self.choice(t, "mode", "independent", &["independent", "continuation", "harmonic-balance"])? {
             "continuation" => Mode::Continuation,
+            "harmonic-balance" => Mode::HarmonicBalance,
             _ => Mode::Independent,
         };
         let directions = match (mode, t.get("direction")) {
             (Mode::Independent, None) => vec![Direction::None],
-            (Mode::Independent, Some(v)) => {
+            (Mode::Independent | Mode::HarmonicBalance, Some(v)) => {
                 return Err(self.bad("direction", v, "is only allowed with mode = \"continuation\""))
             }
+            (Mode::HarmonicBalance, None) => vec![Direction::None],
             (Mode::Continuation, _) => match self.choice(t, "direction", "both", &["up", "down", "both"])? {
                 "up" => vec![Direction::Up],
                 "down" => vec![Direction::Down],
@@ -99,7 +101,7 @@ impl Parser<'_> {
         };
         let jump_tol_rad_s = match (mode, t.get("jump_tol_rad_s")) {
             (_, None) => None,
-            (Mode::Independent, Some(v)) => {
+            (Mode::Independent | Mode::HarmonicBalance, Some(v)) => {
                 return Err(self.bad("jump_tol_rad_s", v, "is only allowed with mode = \"continuation\""))
             }
             (Mode::Continuation, Some(v)) => match number(v) {
@@ -246,6 +248,7 @@ impl Parser<'_> {
             max_lyapunov_revs,
             record_samples_per_rev,
         };
+        let harmonic_balance = self.harmonic_balance(t, mode, &speed_rad_s)?;
         let out = self.section(t, "output", OUTPUT_KEYS)?;
         let dir = match out.and_then(|o| o.get("dir")) {
             None => PathBuf::from("out").join(&name),
@@ -348,9 +351,54 @@ impl Parser<'_> {
             mass_kg,
             initial,
             integration,
+            harmonic_balance,
             output,
         };
         Ok(spec)
+    }
+
+    /// `[harmonic_balance]`: `Some` with `mode = "harmonic-balance"` (defaults without the
+    /// section) and with a continuation that has the section (its branches are drawn over the
+    /// run's curves); refused in independent mode.
+    fn harmonic_balance(&self, t: &Table, mode: Mode, speeds: &[f64]) -> Result<Option<HarmonicBalance>, SpecError> {
+        let s = self.section(t, "harmonic_balance", HARMONIC_BALANCE_KEYS)?;
+        match (mode, s) {
+            (Mode::Independent, Some(_)) => {
+                return Err(self.bad(
+                    "harmonic_balance",
+                    "[harmonic_balance]",
+                    "is only allowed with mode = \"harmonic-balance\" or \"continuation\"",
+                ))
+            }
+            (Mode::Independent, None) | (Mode::Continuation, None) => return Ok(None),
+            _ => {}
+        }
+        if speeds.len() < 2 {
+            return Err(self.bad(
+                "axes.speed_rad_s",
+                speeds.len(),
+                "must have at least 2 speeds for harmonic balance (a branch runs from the first to the last)",
+            ));
+        }
+        let d = HarmonicBalance::default();
+        let sec = "harmonic_balance";
+        let tolerance = self.f64_or(s, sec, "tolerance", d.tolerance)?;
+        if !(tolerance.is_finite() && (1e-14..=1e-3).contains(&tolerance)) {
+            return Err(self.bad(
+                "harmonic_balance.tolerance",
+                shown(tolerance),
+                "must be a relative residual from 1e-14 to 1e-3",
+            ));
+        }
+        Ok(Some(HarmonicBalance {
+            harmonics_shaft: self.u32_or(s, sec, "harmonics_shaft", d.harmonics_shaft, 1, 32)?,
+            harmonics_vc: self.u32_or(s, sec, "harmonics_vc", d.harmonics_vc, 0, 32)?,
+            oversampling: self.u32_or(s, sec, "oversampling", d.oversampling, 2, 16)?,
+            tolerance,
+            max_newton_iterations: self.u32_or(s, sec, "max_newton_iterations", d.max_newton_iterations, 1, 200)?,
+            stability_revs: self.u32_or(s, sec, "stability_revs", d.stability_revs, 8, 100_000)?,
+            truncation_check: self.bool_or(s, sec, "truncation_check", d.truncation_check)?,
+        }))
     }
 
     /// A list of numbers from `min` to `max` (repeats allowed), for `initial.KEY`.

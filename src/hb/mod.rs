@@ -1,0 +1,177 @@
+//! Harmonic balance on the 2-torus of the shaft and ball-pass frequencies (docs/model.md §10):
+//! whole branches of regular responses, unstable ones included, with their folds, stability
+//! and the truncation's own convergence check.
+//!
+//! From the bottom: `basis` (harmonics, grid, FFTs), `solve` (residual, Jacobian, Newton),
+//! `stability` (λ1 along the torus) and `branch` (continuation); this file ties them into the
+//! branches of one system over a speed axis.
+
+pub mod basis;
+pub mod branch;
+pub mod solve;
+pub mod stability;
+
+pub use basis::Basis;
+pub use branch::{Branch, BranchPoint, FoldKind, Stop, Trace};
+pub use solve::{Cover, NoConvergence, Problem, Solution};
+pub use stability::Stability;
+
+use crate::integrate::min_steps_per_rev;
+use crate::model::System;
+use crate::statics::equilibrium;
+
+/// Grid-speed points of a branch re-solved with more harmonics (evenly spread over it).
+pub const TRUNCATION_CHECKS: usize = 12;
+
+/// Grid points per angle of the fine grid the observables are read on (at least).
+const FINE_GRID: (usize, usize) = (512, 64);
+
+/// How the branches of one system are computed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Options {
+    /// Highest harmonic of the shaft's and of the ball pass's base angle.
+    pub harmonics_shaft: u32,
+    pub harmonics_vc: u32,
+    /// Grid points per angle over the Nyquist count `2H + 1`.
+    pub oversampling: u32,
+    pub cover: Cover,
+    pub trace: Trace,
+    /// RK4 steps per revolution of the stability integration (at least; the step floor at the
+    /// speed may ask more) and its revolutions.
+    pub steps_per_rev: u32,
+    pub stability_revs: u32,
+    /// Re-solve [`TRUNCATION_CHECKS`] grid-speed points of each branch with `(H1 + 2, H2 + 1)`
+    /// harmonics and report the change.
+    pub truncation_check: bool,
+}
+
+/// What a solution shows, in µm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observed {
+    pub x_half_p2p_um: f64,
+    pub y_half_p2p_um: f64,
+    /// Amplitude of the shaft harmonic `ω` and of the ball pass `ωvc` in x.
+    pub x_amp_1x_um: f64,
+    pub x_amp_vc_um: f64,
+    pub max_deformation_um: f64,
+}
+
+/// One solution with what it shows and its stability.
+#[derive(Debug, Clone)]
+pub struct Solved {
+    pub point: BranchPoint,
+    pub observed: Observed,
+    pub stability: Stability,
+    /// Relative change of `x_half_p2p_um` with `(H1 + 2, H2 + 1)` harmonics (NaN: not checked).
+    pub truncation_rel: f64,
+}
+
+/// The branch of one system over a speed axis.
+#[derive(Debug, Clone)]
+pub struct SystemBranch {
+    /// Arclength order.
+    pub points: Vec<Solved>,
+    pub folds: Vec<(FoldKind, Solution, Observed)>,
+    /// The speed it stopped at short of the axis, and why.
+    pub failure: Option<(f64, Stop)>,
+}
+
+/// The fine grid's observables of `sol`.
+pub fn observe(p: &Problem, fine: &Basis, sol: &Solution) -> Observed {
+    let m = p.basis.per_dof();
+    let um = |v: f64| v * 1e6;
+    let half_p2p = |c: &[f64]| {
+        let mut s = vec![0.0; fine.grid_len()];
+        fine.synthesize(&fine.carry(&p.basis, c), &mut s);
+        let (lo, hi) = s.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        um(0.5 * (hi - lo))
+    };
+    let amp = |k: (i32, i32)| {
+        p.basis.harmonics.iter().position(|&h| h == k).map_or(0.0, |i| um(sol.u[2 * i - 1].hypot(sol.u[2 * i])))
+    };
+    Observed {
+        x_half_p2p_um: half_p2p(&sol.u[..m]),
+        y_half_p2p_um: half_p2p(&sol.u[m..]),
+        x_amp_1x_um: amp((p.cover.shaft as i32, 0)),
+        x_amp_vc_um: amp((0, p.cover.vc as i32)),
+        max_deformation_um: um(p.samples(&sol.u, sol.speed_rad_s).max_deformation_m),
+    }
+}
+
+/// The problem of `system` on `opts`' truncation.
+pub fn problem(system: &System, opts: &Options, extra: (u32, u32)) -> Problem {
+    let basis = Basis::new(opts.harmonics_shaft + extra.0, opts.harmonics_vc + extra.1, opts.oversampling);
+    Problem::new(*system, basis, opts.cover)
+}
+
+/// The branches of `system` through the ascending `speeds_rad_s`: one from the static
+/// equilibrium at the first speed, run up; and one from the linear response at the last speed,
+/// run down, unless the first already holds that solution (a hard-spring curve whose fold lies
+/// beyond the axis has its lower branch reached from that end only).
+pub fn system_branches(system: &System, speeds_rad_s: &[f64], opts: &Options) -> Vec<SystemBranch> {
+    let p = problem(system, opts, (0, 0));
+    let fine = Basis::on_grid(p.basis.h1, p.basis.h2, FINE_GRID.0.max(p.basis.n1 * 4), FINE_GRID.1.max(p.basis.n2 * 2));
+    let check = opts.truncation_check.then(|| {
+        let big = problem(system, opts, (2, 1));
+        let fine = Basis::on_grid(big.basis.h1, big.basis.h2, fine.n1, fine.n2);
+        (big, fine)
+    });
+    let (lo, hi) = (speeds_rad_s[0], speeds_rad_s[speeds_rad_s.len() - 1]);
+    let (tol, iters) = (opts.trace.tol, opts.trace.max_newton);
+    let Ok(eq) = equilibrium(system, 0.0) else {
+        let e = NoConvergence { iterations: 0, rel_residual: f64::NAN };
+        let branch = Branch { points: Vec::new(), folds: Vec::new(), failure: Some((lo, Stop::NoConvergence(e))) };
+        return vec![finish(&p, &fine, &check, opts, branch)];
+    };
+    let traced = |start: Result<Solution, NoConvergence>, at: f64, up: bool| match start {
+        Ok(sol) => p.trace(&opts.trace, speeds_rad_s, sol, up),
+        Err(e) => Branch { points: Vec::new(), folds: Vec::new(), failure: Some((at, Stop::NoConvergence(e))) },
+    };
+    let first = traced(p.solve(&p.at_rest(eq.x_m, eq.y_m), lo, tol, iters), lo, true);
+    let mut out = vec![first];
+    if let Ok(top) = p.solve(&p.linear_response(&eq, hi), hi, tol, iters) {
+        let known = out[0].points.iter().any(|q| q.on_grid && q.sol.speed_rad_s == hi && p.same(&q.sol.u, &top.u));
+        if !known {
+            out.push(traced(Ok(top), hi, false));
+        }
+    }
+    out.into_iter().map(|b| finish(&p, &fine, &check, opts, b)).collect()
+}
+
+/// A traced branch with what its solutions show, their stability and the truncation check.
+fn finish(p: &Problem, fine: &Basis, check: &Option<(Problem, Basis)>, opts: &Options, branch: Branch) -> SystemBranch {
+    // The truncation check on every `every`-th grid-speed point: at most TRUNCATION_CHECKS.
+    let on_grid = branch.points.iter().filter(|q| q.on_grid).count();
+    let every = on_grid.div_ceil(TRUNCATION_CHECKS).max(1);
+    let mut grid_index = 0;
+    let points = branch
+        .points
+        .into_iter()
+        .map(|point| {
+            let checked = point.on_grid && grid_index % every == 0;
+            grid_index += point.on_grid as usize;
+            let observed = observe(p, fine, &point.sol);
+            let steps = min_steps_per_rev(&p.system, point.sol.speed_rad_s).max(opts.steps_per_rev);
+            let stability = stability::stability(p, &point.sol, steps, opts.stability_revs);
+            let truncation_rel = match (check, checked) {
+                (Some((big, fine_big)), true) => {
+                    let m = p.basis.per_dof();
+                    let u: Vec<f64> =
+                        [big.basis.carry(&p.basis, &point.sol.u[..m]), big.basis.carry(&p.basis, &point.sol.u[m..])]
+                            .concat();
+                    match big.solve(&u, point.sol.speed_rad_s, opts.trace.tol, opts.trace.max_newton) {
+                        Ok(s) => {
+                            let o = observe(big, fine_big, &s);
+                            (o.x_half_p2p_um - observed.x_half_p2p_um).abs() / o.x_half_p2p_um
+                        }
+                        Err(_) => f64::NAN,
+                    }
+                }
+                _ => f64::NAN,
+            };
+            Solved { point, observed, stability, truncation_rel }
+        })
+        .collect();
+    let folds = branch.folds.into_iter().map(|(k, s)| (k, s.clone(), observe(p, fine, &s))).collect();
+    SystemBranch { points, folds, failure: branch.failure }
+}
