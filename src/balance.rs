@@ -16,8 +16,9 @@ use std::time::Instant;
 /// Fewest RK4 steps per revolution of the stability integration (the step floor may ask more).
 const MIN_STABILITY_STEPS_PER_REV: u32 = 32;
 
-/// Arclength points allowed per branch, per speed of the axis.
+/// Arclength points allowed per branch: per speed of the axis, and at least.
 const POINTS_PER_SPEED: usize = 20;
+const MIN_POINTS: usize = 2000;
 
 /// One branch with the parameters it was computed for.
 pub struct BranchOf {
@@ -52,7 +53,7 @@ pub fn options(hb: &HarmonicBalance, system: &System, speeds_rad_s: &[f64]) -> O
             first_step: 1.0,
             max_step: 50.0,
             min_step: 1e-4,
-            max_points: POINTS_PER_SPEED * speeds_rad_s.len(),
+            max_points: (POINTS_PER_SPEED * speeds_rad_s.len()).max(MIN_POINTS),
             max_speed_step_rad_s: spacing,
             max_deformation_m: system.law.validity_limit_m().min(DIVERGENCE_LIMIT_M),
         },
@@ -153,7 +154,7 @@ pub fn write(dir: &Path, spec: &Spec, b: &Balanced) -> Result<Vec<PathBuf>> {
             r.push(br.harmonics.clone());
             let (res, it) = match why {
                 Stop::NoConvergence(e) => (num(e.rel_residual), e.iterations.to_string()),
-                Stop::Validity { .. } => (String::new(), String::new()),
+                Stop::Validity { .. } | Stop::PointCap { .. } => (String::new(), String::new()),
             };
             r.extend([res, it, String::new(), why.to_string()]);
             rows.push(r);

@@ -88,6 +88,8 @@ pub enum Stop {
     NoConvergence(NoConvergence),
     /// A ball deformed more than the law's validity limit, m.
     Validity { max_deformation_m: f64 },
+    /// The branch took its allowed number of points (`Trace::max_points`) inside the axis.
+    PointCap { points: usize },
 }
 
 impl std::fmt::Display for Stop {
@@ -103,6 +105,7 @@ impl std::fmt::Display for Stop {
             Stop::Validity { max_deformation_m } => {
                 write!(f, "a ball deforms {:.1} µm, beyond the law's validity limit", max_deformation_m * 1e6)
             }
+            Stop::PointCap { points } => write!(f, "the branch took its {points} allowed points inside the axis"),
         }
     }
 }
@@ -277,7 +280,11 @@ impl Problem {
         let mut arclength = 0.0;
         branch.points.push(BranchPoint { sol: here.sol.clone(), on_grid: true, arclength });
         let mut step = t.first_step;
-        while branch.points.len() < t.max_points {
+        loop {
+            if branch.points.len() >= t.max_points {
+                branch.failure = Some((here.sol.speed_rad_s, Stop::PointCap { points: branch.points.len() }));
+                break;
+            }
             let ds_w = t.max_speed_step_rad_s / (t.speed_scale_rad_s * here.tangent[n].abs());
             let ds = step.min(ds_w);
             let next = match self.step_to(t, &here, ds) {

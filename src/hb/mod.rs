@@ -20,6 +20,12 @@ use crate::integrate::min_steps_per_rev;
 use crate::model::System;
 use crate::statics::equilibrium;
 
+/// Steps of the unbalance ramp of a start where Newton does not converge at once.
+const UNBALANCE_RAMP_STEPS: u32 = 16;
+
+/// Halvings of the first speed tried for a lead-in (see [`lead_in`]).
+const LEAD_IN_HALVINGS: u32 = 4;
+
 /// Grid-speed points of a branch re-solved with more harmonics (evenly spread over it).
 pub const TRUNCATION_CHECKS: usize = 12;
 
@@ -127,15 +133,32 @@ pub fn system_branches(system: &System, speeds_rad_s: &[f64], opts: &Options) ->
         Ok(sol) => p.trace(&opts.trace, speeds_rad_s, sol, up),
         Err(e) => Branch { points: Vec::new(), folds: Vec::new(), failure: Some((at, Stop::NoConvergence(e))) },
     };
-    let first = traced(p.solve(&p.at_rest(eq.x_m, eq.y_m), lo, tol, iters), lo, true);
+    let rest = p.at_rest(eq.x_m, eq.y_m);
+    let low = p.solve(&rest, lo, tol, iters).or_else(|e| lead_in(&p, &opts.trace, &rest, lo).ok_or(e));
+    let first = traced(low, lo, true);
     let mut out = vec![first];
-    if let Ok(top) = p.solve(&p.linear_response(&eq, hi), hi, tol, iters) {
+    let top = p
+        .solve(&p.linear_response(&eq, hi), hi, tol, iters)
+        .or_else(|_| p.solve_ramped(&rest, hi, tol, iters, UNBALANCE_RAMP_STEPS));
+    if let Ok(top) = top {
         let known = out[0].points.iter().any(|q| q.on_grid && q.sol.speed_rad_s == hi && p.same(&q.sol.u, &top.u));
         if !known {
             out.push(traced(Ok(top), hi, false));
         }
     }
     out.into_iter().map(|b| finish(&p, &fine, &check, opts, b)).collect()
+}
+
+/// The solution at `speed_rad_s` reached along speed from rest at a lower speed where Newton
+/// from rest converges (halving down to 1/16 of it): the start of a branch whose first speed
+/// already has a large response.
+fn lead_in(p: &Problem, t: &Trace, rest: &[f64], speed_rad_s: f64) -> Option<Solution> {
+    (1..=LEAD_IN_HALVINGS).find_map(|k| {
+        let from = speed_rad_s / f64::from(1u32 << k);
+        let start = p.solve(rest, from, t.tol, t.max_newton).ok()?;
+        let branch = p.trace(t, &[from, speed_rad_s], start, true);
+        branch.points.into_iter().rev().find(|q| q.on_grid && q.sol.speed_rad_s == speed_rad_s).map(|q| q.sol)
+    })
 }
 
 /// A traced branch with what its solutions show, their stability and the truncation check.

@@ -150,6 +150,28 @@ impl Problem {
         u
     }
 
+    /// Newton at `speed_rad_s` from `guess` with the unbalance ramped up from zero in `steps`
+    /// equal steps, each solved from the last: a start for speeds where Newton from rest
+    /// does not converge at once (a large response; without unbalance only the ball pass
+    /// excites the rotor).
+    pub fn solve_ramped(
+        &self,
+        guess: &[f64],
+        speed_rad_s: f64,
+        tol: f64,
+        max_iter: u32,
+        steps: u32,
+    ) -> Result<Solution, NoConvergence> {
+        let e = self.system.rotor.eccentricity_m;
+        let mut u = guess.to_vec();
+        let mut ramp = self.clone();
+        for k in 0..=steps {
+            ramp.system.rotor.eccentricity_m = e * k as f64 / steps as f64;
+            u = ramp.solve(&u, speed_rad_s, tol, max_iter)?.u;
+        }
+        self.solve(&u, speed_rad_s, tol, max_iter)
+    }
+
     /// Whether two solutions at one speed are the same to 1e-6 of their size.
     pub fn same(&self, a: &[f64], b: &[f64]) -> bool {
         let d = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt();
