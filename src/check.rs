@@ -153,6 +153,39 @@ pub fn plan_totals(spec: &Spec, schedule: &engine::Schedule) -> Result<PlanTotal
 }
 
 /// The plan of a spec in words: points, steps, estimated time on each backend, output size.
+/// What `check` says of a harmonic-balance spec: its branches, unknowns and files (it
+/// integrates nothing, so there is no plan of lanes to cost).
+fn check_balance(spec: &Spec, hb: &crate::spec::HarmonicBalance) -> String {
+    let branches = spec.laws.len() * spec.clearance_um.len() * spec.eccentricity_um.len() * spec.mass_kg.len();
+    let harmonics = (2 * hb.harmonics_shaft + 1) * (2 * hb.harmonics_vc + 1);
+    let mut s = String::new();
+    let _ = writeln!(s, "spec `{}`: {}", spec.name, spec.description);
+    let _ = writeln!(
+        s,
+        "  harmonic balance: {branches} parameter sets, each traced over {} speeds ({}–{} rad/s) from the first speed up (and from the last down where that end holds another solution)",
+        spec.speed_rad_s.len(),
+        spec.speed_rad_s.iter().copied().fold(f64::INFINITY, f64::min),
+        spec.speed_rad_s.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+    );
+    let _ = writeln!(
+        s,
+        "  truncation H1 = {}, H2 = {}: {} unknowns a solution; Newton to a relative residual of {:e}; λ1 over at most {} revolutions a solution; no time integration",
+        hb.harmonics_shaft,
+        hb.harmonics_vc,
+        2 * harmonics - 2,
+        hb.tolerance,
+        hb.stability_revs
+    );
+    let _ = writeln!(
+        s,
+        "  writes {} and {} (with figures, manifest.json and report.html) into {}",
+        crate::format::BRANCHES_CSV,
+        crate::format::FOLDS_CSV,
+        spec.output.dir.display()
+    );
+    s
+}
+
 pub fn check(spec: &Spec) -> Result<String> {
     check_limited(spec, &MemoryLimit::available())
 }
@@ -161,6 +194,9 @@ pub fn check(spec: &Spec) -> Result<String> {
 /// is counted, estimated and sampled, not built, so a plan of any allowed size is checked in
 /// seconds and little memory.
 pub fn check_limited(spec: &Spec, limit: &MemoryLimit) -> Result<String> {
+    if let (crate::spec::Mode::HarmonicBalance, Some(hb)) = (spec.mode, &spec.harmonic_balance) {
+        return Ok(check_balance(spec, hb));
+    }
     let schedule = engine::schedule(spec);
     let totals = plan_totals(spec, &schedule)?;
     let cores = rayon::current_num_threads();

@@ -528,6 +528,8 @@ mod tests {
             (POINCARE_CSV, POINCARE_COLUMNS),
             (SPECTRA_CSV, SPECTRA_COLUMNS),
             (JUMPS_CSV, JUMPS_COLUMNS),
+            (BRANCHES_CSV, BRANCHES_COLUMNS),
+            (FOLDS_CSV, FOLDS_COLUMNS),
             (BASINS_CSV, BASINS_COLUMNS),
             (TABLE2_CSV, TABLE2_COLUMNS),
         ] {
