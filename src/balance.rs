@@ -2,7 +2,8 @@
 //! mass) over the speed axis, computed in parallel, and `branches.csv` / `folds.csv`
 //! (docs/model.md §10).
 
-use crate::format::{BRANCHES_COLUMNS, BRANCHES_CSV, FOLDS_COLUMNS, FOLDS_CSV};
+use crate::columnar::write_table;
+use crate::format::{BRANCHES_COLUMNS, BRANCHES_CSV, BRANCHES_PARQUET, FOLDS_COLUMNS, FOLDS_CSV, FOLDS_PARQUET};
 use crate::hb::{self, Cover, Options, Stop, SystemBranch, Trace};
 use crate::integrate::DIVERGENCE_LIMIT_M;
 use crate::model::System;
@@ -115,7 +116,8 @@ fn axes(p: &Point, speed_rad_s: f64) -> [String; 4] {
     [num(speed_rad_s), num(p.clearance_um), num(p.eccentricity_um), num(p.mass_kg)]
 }
 
-/// `branches.csv` and `folds.csv` in `dir`.
+/// `branches.csv` and `folds.csv` in `dir` (and their Parquet twins when `output.format` has
+/// Parquet).
 pub fn write(dir: &Path, spec: &Spec, b: &Balanced) -> Result<Vec<PathBuf>> {
     let mut rows = Vec::new();
     let mut folds = Vec::new();
@@ -166,10 +168,18 @@ pub fn write(dir: &Path, spec: &Spec, b: &Balanced) -> Result<Vec<PathBuf>> {
             folds.push(r);
         }
     }
-    let (bp, fp) = (dir.join(BRANCHES_CSV), dir.join(FOLDS_CSV));
-    write_csv(&bp, BRANCHES_COLUMNS, rows)?;
-    write_csv(&fp, FOLDS_COLUMNS, folds)?;
-    Ok(vec![bp, fp])
+    // CSV always (the tables are small, and `plot` reads them), Parquet beside them when the
+    // run's format has it.
+    let mut written = vec![dir.join(BRANCHES_CSV), dir.join(FOLDS_CSV)];
+    write_csv(&written[0], BRANCHES_COLUMNS, rows.iter())?;
+    write_csv(&written[1], FOLDS_COLUMNS, folds.iter())?;
+    if spec.output.format.formats(rows.len()).parquet {
+        let (bp, fp) = (dir.join(BRANCHES_PARQUET), dir.join(FOLDS_PARQUET));
+        write_table(&bp, BRANCHES_COLUMNS, &rows)?;
+        write_table(&fp, FOLDS_COLUMNS, &folds)?;
+        written.extend([bp, fp]);
+    }
+    Ok(written)
 }
 
 /// The manifest's note on the branches: counts, folds, ends short of the axis, and the time.

@@ -304,6 +304,28 @@ pub fn assemble(inputs: &[PathBuf], schema: &SchemaRef, out: &Path) -> Result<()
     .with_context(|| format!("writing {}", out.display()))
 }
 
+/// A whole small table of `columns` from its CSV text rows into the Parquet file `out`, written
+/// atomically (the tables that are not streamed chunk by chunk: `branches`, `folds`).
+pub fn write_table<R: AsRef<[S]>, S: AsRef<str>>(out: &Path, columns: &[&str], rows: &[R]) -> Result<()> {
+    let schema = schema(columns)?;
+    let mut enc = Encoder::new(schema.clone());
+    for r in rows {
+        enc.push(r.as_ref())?;
+    }
+    let batch = enc.take()?;
+    let write = |tmp: &Path| -> Result<()> {
+        let f = File::create(tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        let mut w = ArrowWriter::try_new(f, schema.clone(), Some(properties()?))?;
+        w.write(&batch)?;
+        w.into_inner()?.sync_all()?;
+        Ok(())
+    };
+    replace_atomically(out, Temporary::Partial, write, |e| {
+        anyhow::Error::new(e).context(format!("renaming into {}", out.display()))
+    })
+    .with_context(|| format!("writing {}", out.display()))
+}
+
 /// `batch` with its dictionary columns rebuilt from their values (so that how the rows were
 /// batched before cannot show in the file).
 fn normalized(batch: &RecordBatch, schema: &SchemaRef) -> Result<RecordBatch> {

@@ -15,6 +15,8 @@ pub const JUMPS_CSV: &str = "jumps.csv";
 /// with `[harmonic_balance]`).
 pub const BRANCHES_CSV: &str = "branches.csv";
 pub const FOLDS_CSV: &str = "folds.csv";
+pub const BRANCHES_PARQUET: &str = "branches.parquet";
+pub const FOLDS_PARQUET: &str = "folds.parquet";
 /// `basins.csv`: the attractor of every cell of the basin grids (with `[initial]`).
 pub const BASINS_CSV: &str = "basins.csv";
 /// `table2.md`: the same as a markdown table, with the spectral convention.
@@ -85,6 +87,8 @@ pub const RUN_FILES: &[&str] = &[
     FOLDS_CSV,
     BASINS_CSV,
     POINTS_PARQUET,
+    BRANCHES_PARQUET,
+    FOLDS_PARQUET,
     POINCARE_PARQUET,
     SPECTRA_PARQUET,
     BASINS_PARQUET,
@@ -479,6 +483,17 @@ const COLUMN_TYPES: &[(&str, ColumnKind, Option<&str>)] = {
         ("iy", Int, None),
         (col::X0_UM, Float, Some("um")),
         (col::Y0_UM, Float, Some("um")),
+        (col::BRANCH, Int, None),
+        (col::ON_GRID, Bool, None),
+        (col::ARCLENGTH, Float, None),
+        (col::CONVERGED, Bool, None),
+        (col::STABLE, Bool, None),
+        ("harmonics", Category, None),
+        ("rel_residual", Float, None),
+        ("newton_iterations", Int, None),
+        ("truncation_rel", Float, None),
+        ("end_reason", Text, None),
+        (col::KIND, Category, None),
     ]
 };
 
@@ -493,7 +508,15 @@ mod tests {
 
     #[test]
     fn every_column_of_a_streamed_table_has_one_type() {
-        for columns in [POINTS_COLUMNS, ENSEMBLE_COLUMNS, POINCARE_COLUMNS, SPECTRA_COLUMNS, BASINS_COLUMNS] {
+        for columns in [
+            POINTS_COLUMNS,
+            ENSEMBLE_COLUMNS,
+            POINCARE_COLUMNS,
+            SPECTRA_COLUMNS,
+            BASINS_COLUMNS,
+            BRANCHES_COLUMNS,
+            FOLDS_COLUMNS,
+        ] {
             for c in columns {
                 assert!(column_type(c).is_some(), "no Parquet type for column {c}");
             }

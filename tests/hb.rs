@@ -182,8 +182,13 @@ fn a_harmonic_balance_run_publishes_its_tables_and_figures_listed_in_the_manifes
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
     let files: Vec<&str> = m["files"].as_array().unwrap().iter().map(|f| f["path"].as_str().unwrap()).collect();
-    for f in ["branches.csv", "folds.csv", "figures/freq-amp_x.png"] {
+    for f in ["branches.csv", "folds.csv", "branches.parquet", "folds.parquet", "figures/freq-amp_x.png"] {
         assert!(files.contains(&f), "{f} not in the manifest: {files:?}");
+    }
+    // The Parquet twins hold the CSV tables value for value.
+    for t in ["branches", "folds"] {
+        let csv = std::fs::read(out.join(format!("{t}.csv"))).unwrap();
+        assert_eq!(sweep_gpu::columnar::csv_text(&out.join(format!("{t}.parquet"))).unwrap(), csv, "{t}");
     }
     assert_ne!(sweep_gpu::rundir::verify(&out).unwrap(), sweep_gpu::rundir::Verified::NoChecksums);
     let branches = rows(&out.join("branches.csv"));
