@@ -233,3 +233,25 @@ fn bad_harmonic_balance_keys_are_named() {
     let e = sweep_gpu::spec::parse(one_speed, "bad.toml").unwrap_err().to_string();
     assert!(e.contains("axes.speed_rad_s") && e.contains("at least 2"), "{e}");
 }
+
+#[test]
+fn a_point_started_on_its_torus_settles_sooner_on_the_same_attractor() {
+    // Hertz, 2δ0 = 20 µm, 600 rad/s: the lower branch of the hysteresis band, a slowly
+    // contracting torus from the static equilibrium (1216 revolutions measured).
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("start");
+    let text = format!(
+        "name = \"start\"\nbackend = \"cpu\"\n[laws]\nenabled = [\"hertz\"]\n[axes]\nspeed_rad_s = 600\nclearance_um = [20]\n\
+         [initial]\nstates = [\"equilibrium\", \"hb\"]\n[output]\ndir = {:?}\nfigures = false\n",
+        out.display().to_string()
+    );
+    let spec = sweep_gpu::spec::parse(&text, "start.toml").unwrap();
+    sweep_gpu::sweep::run(&spec, true).unwrap();
+    let points = rows(&out.join("points.csv"));
+    let of = |s: &str| points.iter().find(|r| r["initial_state"] == s).unwrap();
+    let (eq, hb) = (of("equilibrium"), of("hb"));
+    assert_eq!(eq["attractor_id"], hb["attractor_id"], "{eq:?}\n{hb:?}");
+    assert!(eq["settled"] == "true" && hb["settled"] == "true");
+    let (a, b) = (num(eq, "revs_integrated"), num(hb, "revs_integrated"));
+    assert!(b < 0.5 * a, "from the torus {b} revolutions, from the equilibrium {a}");
+}

@@ -49,6 +49,7 @@ impl Job {
             }
             Start::State { x_um, y_um, vx_mm_s, vy_mm_s } => [x_um * 1e-6, y_um * 1e-6, vx_mm_s * 1e-3, vy_mm_s * 1e-3],
             Start::Grid { x_um, y_um, .. } => [x_um * 1e-6, y_um * 1e-6, 0.0, 0.0],
+            Start::Torus => crate::hb::torus_start(&self.system, self.point.speed_rad_s).unwrap_or_else(equilibrium),
         }
     }
 }

@@ -17,8 +17,12 @@ pub use solve::{Cover, NoConvergence, Problem, Solution};
 pub use stability::Stability;
 
 use crate::integrate::min_steps_per_rev;
-use crate::model::System;
+use crate::model::{State, System};
 use crate::statics::equilibrium;
+
+/// The truncation `(H1, H2)` of the docs/model.md §10 study: the default of `[harmonic_balance]`
+/// and of the `hb` start.
+pub const DEFAULT_HARMONICS: (u32, u32) = (6, 6);
 
 /// Steps of the unbalance ramp of a start where Newton does not converge at once.
 const UNBALANCE_RAMP_STEPS: u32 = 16;
@@ -197,4 +201,26 @@ fn finish(p: &Problem, fine: &Basis, check: &Option<(Problem, Basis)>, opts: &Op
         .collect();
     let folds = branch.folds.into_iter().map(|(k, s)| (k, s.clone(), observe(p, fine, &s))).collect();
     SystemBranch { points, folds, failure: branch.failure }
+}
+
+/// The state `[x, y, ẋ, ẏ]` (m, m/s) at t = 0 on the torus of `system` at `speed_rad_s`, with the
+/// default truncation: Newton from the static equilibrium at rest, else a lead-in along speed
+/// from a lower one (`None` where neither converges). The start of `initial.states = ["hb"]`.
+pub fn torus_start(system: &System, speed_rad_s: f64) -> Option<State<f64>> {
+    let p = Problem::new(*system, Basis::new(DEFAULT_HARMONICS.0, DEFAULT_HARMONICS.1, 4), Cover::default());
+    let eq = equilibrium(system, 0.0).ok()?;
+    let rest = p.at_rest(eq.x_m, eq.y_m);
+    let t = Trace {
+        tol: 1e-9,
+        max_newton: 20,
+        speed_scale_rad_s: speed_rad_s / 100.0,
+        first_step: 1.0,
+        max_step: 50.0,
+        min_step: 1e-4,
+        max_points: 2000,
+        max_speed_step_rad_s: speed_rad_s / 20.0,
+        max_deformation_m: system.law.validity_limit_m().min(crate::integrate::DIVERGENCE_LIMIT_M),
+    };
+    let sol = p.solve(&rest, speed_rad_s, t.tol, t.max_newton).ok().or_else(|| lead_in(&p, &t, &rest, speed_rad_s))?;
+    Some(stability::state_at(&p, &sol, 0.0).0)
 }

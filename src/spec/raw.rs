@@ -89,7 +89,7 @@ pub(super) const INITIAL_KEYS: &[&str] = &[
     "attractor_tol",
 ];
 /// The named starts of `initial.states`.
-pub const NAMED_STARTS: &[&str] = &["equilibrium", "orbit"];
+pub const NAMED_STARTS: &[&str] = &["equilibrium", "orbit", "hb"];
 
 /// Every key a spec knows, by section (`""`: the top level's values), for tools that generate
 /// or check specs (the fuzzer in `tests/fuzz.rs`).

@@ -54,8 +54,8 @@ impl Default for HarmonicBalance {
     /// The defaults of docs/model.md §10's truncation study.
     fn default() -> Self {
         HarmonicBalance {
-            harmonics_shaft: 6,
-            harmonics_vc: 6,
+            harmonics_shaft: crate::hb::DEFAULT_HARMONICS.0,
+            harmonics_vc: crate::hb::DEFAULT_HARMONICS.1,
             oversampling: 4,
             tolerance: 1e-9,
             max_newton_iterations: 20,
@@ -485,6 +485,11 @@ pub enum Start {
     State { x_um: f64, y_um: f64, vx_mm_s: f64, vy_mm_s: f64 },
     /// Cell `(ix, iy)` of the basin grid: at rest at (`x_um`, `y_um`).
     Grid { x_um: f64, y_um: f64, ix: u32, iy: u32 },
+    /// On the point's harmonic-balance torus at t = 0 (docs/model.md §10): the one Newton finds
+    /// from the static equilibrium at rest (in a hysteresis band the small-amplitude branch),
+    /// else the one reached along speed from a lower speed; the static equilibrium where neither
+    /// converges.
+    Torus,
 }
 
 impl Start {
@@ -494,6 +499,7 @@ impl Start {
         match self {
             Start::Equilibrium => "equilibrium".into(),
             Start::Orbit { .. } => "orbit".into(),
+            Start::Torus => "hb".into(),
             Start::State { x_um, y_um, vx_mm_s, vy_mm_s } => {
                 format!("x0={x_um};y0={y_um};vx0={vx_mm_s};vy0={vy_mm_s}")
             }
@@ -509,7 +515,7 @@ pub const DEFAULT_ATTRACTOR_TOL: f64 = 1e-2;
 /// (independent mode only), and the tolerance that tells their attractors apart.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Initial {
-    /// Named starts, in the order written: `equilibrium`, `orbit`.
+    /// Named starts, in the order written: `equilibrium`, `orbit`, `hb`.
     pub states: Vec<String>,
     /// Radius of the `orbit` start, µm.
     pub orbit_radius_um: Option<f64>,
@@ -535,6 +541,7 @@ impl Initial {
         for n in &self.states {
             v.push(match n.as_str() {
                 "orbit" => Start::Orbit { radius_um: self.orbit_radius_um.unwrap_or(0.0) },
+                "hb" => Start::Torus,
                 _ => Start::Equilibrium,
             });
         }
