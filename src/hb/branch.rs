@@ -15,8 +15,9 @@ const COEFF_SCALE_M: f64 = 1e-6;
 const CHORD_EASY: u32 = 7;
 const CHORD_HARD: u32 = 14;
 
-/// The factor a corrector iteration must cut the residual by to keep its factorisation.
-const CHORD_CONTRACTION: f64 = 0.9;
+/// A corrector keeps its factorisation while each iteration leaves the residual below this
+/// factor times the last (1: while the residual falls).
+const CHORD_CONTRACTION: f64 = 1.0;
 
 /// The cosine of the largest turn of the tangent accepted in one step (about 37°).
 const MAX_TURN_COS: f64 = 0.8;
@@ -168,14 +169,19 @@ impl Problem {
         a.lu()
     }
 
-    /// Newton on the residual bordered by `c · (z − z_pred) = 0` from the predictor `z_pred`,
-    /// starting with `from`'s factorisation and factorising afresh at the iterate whenever the
-    /// residual falls by less than [`CHORD_CONTRACTION`] in an iteration.
+    /// Quasi-Newton on the residual bordered by `c · (z − z_pred) = 0` from the predictor
+    /// `z_pred`: `from`'s factorisation `B₀` with Broyden's updates (Kelley's `brsol`, in the
+    /// scaled path coordinates, no matrix formed), so the chord's linear convergence becomes
+    /// superlinear at the cost of a few dot products. A fresh factorisation at the iterate, and
+    /// no updates, whenever the residual does not fall ([`CHORD_CONTRACTION`]).
     fn correct(&self, t: &Trace, from: &PathPoint, u_pred: &[f64], w_pred: f64) -> Result<Solution, NoConvergence> {
         let n = self.len();
         let (mut u, mut w) = (u_pred.to_vec(), w_pred);
         let mut rel = f64::INFINITY;
         let mut fresh: Option<LU<f64, Dyn, Dyn>> = None;
+        // The steps since the factorisation in use, scaled, with their squared norms.
+        let mut steps: Vec<(Vec<f64>, f64)> = Vec::new();
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
         for it in 0..=t.max_newton {
             let r = self.residual(&u, w);
             let before = rel;
@@ -188,15 +194,34 @@ impl Problem {
             }
             if rel > CHORD_CONTRACTION * before {
                 fresh = Some(self.bordered(t, &u, w, &from.row));
+                steps.clear();
             }
             let lu = fresh.as_ref().unwrap_or(&from.lu);
-            let mut rhs = DVector::from_vec(r);
-            rhs = rhs.push(self.along(t, &from.row, &u, w, u_pred, w_pred));
+            let rhs = DVector::from_vec(r).push(self.along(t, &from.row, &u, w, u_pred, w_pred));
             let Some(d) = lu.solve(&rhs) else { break };
-            for c in 0..n {
-                u[c] -= d[c];
+            // z = −B₀⁻¹ F, then the updates: z += s_{j+1} (s_j·z)/|s_j|², s_new = z/(1 − s_n·z/|s_n|²).
+            let mut z: Vec<f64> = self.scaled(t, &d.as_slice()[..n], d[n]).iter().map(|v| -v).collect();
+            for j in 0..steps.len().saturating_sub(1) {
+                let f = dot(&steps[j].0, &z) / steps[j].1;
+                for (zi, si) in z.iter_mut().zip(&steps[j + 1].0) {
+                    *zi += f * si;
+                }
             }
-            w -= d[n];
+            if let Some((last, norm2)) = steps.last() {
+                let den = 1.0 - dot(last, &z) / norm2;
+                if den.abs() < 1e-8 {
+                    fresh = Some(self.bordered(t, &u, w, &from.row));
+                    steps.clear();
+                    continue;
+                }
+                z.iter_mut().for_each(|v| *v /= den);
+            }
+            for c in 0..n {
+                u[c] += z[c] * COEFF_SCALE_M;
+            }
+            w += z[n] * t.speed_scale_rad_s;
+            let norm2 = dot(&z, &z);
+            steps.push((z, norm2));
         }
         Err(NoConvergence { iterations: t.max_newton, rel_residual: rel })
     }
