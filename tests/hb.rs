@@ -191,6 +191,11 @@ fn a_harmonic_balance_run_publishes_its_tables_and_figures_listed_in_the_manifes
         assert_eq!(sweep_gpu::columnar::csv_text(&out.join(format!("{t}.parquet"))).unwrap(), csv, "{t}");
     }
     assert_ne!(sweep_gpu::rundir::verify(&out).unwrap(), sweep_gpu::rundir::Verified::NoChecksums);
+    let page = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(
+        page.contains("id=\"folds\"") && page.contains("freq-amp_x.png"),
+        "report.html lacks the folds or the figure"
+    );
     let branches = rows(&out.join("branches.csv"));
     let on_grid: Vec<f64> = branches.iter().filter(|r| r["on_grid"] == "true").map(|r| num(r, "speed_rad_s")).collect();
     for w in [100.0, 150.0, 200.0, 250.0, 300.0, 350.0, 400.0] {

@@ -1,6 +1,6 @@
 //! `report.html`: one self-contained page per run directory — run summary, the manifest's
 //! key facts, the verdicts per motion class, every figure of `figures/` with a one-line
-//! caption, the jumps / Table 2 tables when the run has them, and last the flagged points
+//! caption, the jumps / folds / Table 2 tables when the run has them, and last the flagged points
 //! (uncertified, failed, still drifting, validity exceeded) grouped by reason. Figures are linked beside it (relative paths), nothing is fetched from outside.
 
 use std::collections::BTreeMap;
@@ -11,7 +11,9 @@ use super::csvio::{table_file, Table};
 use super::data::{direction_words, law_name, load_points, AXES};
 use super::error::PlotError;
 use super::style::{fmt_num, Drawn};
-use crate::format::{FIGURES_DIR, JUMPS_CSV, MANIFEST_JSON, POINTS_CSV, REPORT_HTML, STREAMED_TABLES, TABLE2_CSV};
+use crate::format::{
+    FIGURES_DIR, FOLDS_CSV, JUMPS_CSV, MANIFEST_JSON, POINTS_CSV, REPORT_HTML, STREAMED_TABLES, TABLE2_CSV,
+};
 use crate::output::{replace_atomically, Temporary};
 use crate::verdict::Verdict;
 
@@ -109,6 +111,10 @@ pub fn report_html(dir: &Path, drawn: &Drawn) -> Result<String, PlotError> {
     let table2 = dir.join(TABLE2_CSV);
     if jumps.is_file() {
         sections.push(("jumps", "Jumps"));
+    }
+    let folds = dir.join(FOLDS_CSV);
+    if folds.is_file() {
+        sections.push(("folds", "Folds (harmonic balance)"));
     }
     if table2.is_file() {
         sections.push(("table2", "Table 2"));
@@ -231,7 +237,9 @@ pub fn report_html(dir: &Path, drawn: &Drawn) -> Result<String, PlotError> {
         h.push_str("</figcaption>\n</figure>\n");
     }
 
-    for (path, id, title) in [(&jumps, "jumps", "Jumps"), (&table2, "table2", "Table 2")] {
+    for (path, id, title) in
+        [(&jumps, "jumps", "Jumps"), (&folds, "folds", "Folds (harmonic balance)"), (&table2, "table2", "Table 2")]
+    {
         if path.is_file() {
             let file = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
             let _ = writeln!(
