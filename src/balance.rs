@@ -28,7 +28,7 @@ pub struct BranchOf {
     pub id: usize,
     pub point: Point,
     pub branch: SystemBranch,
-    /// Harmonics used, `H1xH2`.
+    /// Harmonics used, `H1xH2` (`H1xH2/P2` on the doubled cover: 2·H1 harmonics of ω/2).
     pub harmonics: String,
 }
 
@@ -101,12 +101,20 @@ pub fn compute(spec: &Spec) -> Balanced {
             (point, hb::system_branches(&system, &speeds, &options(&hb, &system, &speeds)))
         })
         .collect();
-    let harmonics = format!("{}x{}", hb.harmonics_shaft, hb.harmonics_vc);
     let branches = traced
         .into_iter()
         .flat_map(|(point, bs)| bs.into_iter().map(move |branch| (point, branch)))
         .enumerate()
-        .map(|(id, (point, branch))| BranchOf { id, point, branch, harmonics: harmonics.clone() })
+        .map(|(id, (point, branch))| {
+            // The truncation in harmonics of ω and ωvc; a doubled cover has twice as many of
+            // its base angle ω/2.
+            let q = branch.cover.shaft;
+            let harmonics = match q {
+                1 => format!("{}x{}", hb.harmonics_shaft, hb.harmonics_vc),
+                _ => format!("{}x{}/P{q}", hb.harmonics_shaft, hb.harmonics_vc),
+            };
+            BranchOf { id, point, branch, harmonics }
+        })
         .collect();
     Balanced { branches, wall_s: started.elapsed().as_secs_f64() }
 }
@@ -156,7 +164,7 @@ pub fn write(dir: &Path, spec: &Spec, b: &Balanced) -> Result<Vec<PathBuf>> {
             r.push(br.harmonics.clone());
             let (res, it) = match why {
                 Stop::NoConvergence(e) => (num(e.rel_residual), e.iterations.to_string()),
-                Stop::Validity { .. } | Stop::PointCap { .. } => (String::new(), String::new()),
+                Stop::Validity { .. } | Stop::PointCap { .. } | Stop::Retraced { .. } => (String::new(), String::new()),
             };
             r.extend([res, it, String::new(), why.to_string()]);
             rows.push(r);
@@ -165,6 +173,12 @@ pub fn write(dir: &Path, spec: &Spec, b: &Balanced) -> Result<Vec<PathBuf>> {
             let mut r = vec![law.clone(), br.id.to_string()];
             r.extend(axes(&br.point, sol.speed_rad_s));
             r.extend([kind.name().to_string(), num(o.x_half_p2p_um), num(o.y_half_p2p_um)]);
+            folds.push(r);
+        }
+        for c in &br.branch.changes {
+            let mut r = vec![law.clone(), br.id.to_string()];
+            r.extend(axes(&br.point, c.speed_rad_s));
+            r.extend(["stability_change".to_string(), num(c.x_half_p2p_um), num(c.y_half_p2p_um)]);
             folds.push(r);
         }
     }
@@ -187,8 +201,11 @@ pub fn note(spec: &Spec, b: &Balanced) -> String {
     let solutions: usize = b.branches.iter().map(|br| br.branch.points.len()).sum();
     let unstable: usize = b.branches.iter().flat_map(|br| &br.branch.points).filter(|s| !s.stability.stable()).count();
     let folds: usize = b.branches.iter().map(|br| br.branch.folds.len()).sum();
+    let changes: usize = b.branches.iter().map(|br| br.branch.changes.len()).sum();
+    let doubled = b.branches.iter().filter(|br| br.branch.cover.shaft > 1).count();
     let mut note = format!(
-        "harmonic balance: {} branches, {solutions} solutions ({unstable} unstable), {folds} folds in {:.2} s",
+        "harmonic balance: {} branches ({doubled} period-doubled), {solutions} solutions ({unstable} unstable), \
+         {folds} folds and {changes} changes of stability away from folds in {:.2} s",
         b.branches.len(),
         b.wall_s
     );

@@ -260,3 +260,34 @@ fn a_point_started_on_its_torus_settles_sooner_on_the_same_attractor() {
     let (a, b) = (num(eq, "revs_integrated"), num(hb, "revs_integrated"));
     assert!(b < 0.5 * a, "from the torus {b} revolutions, from the equilibrium {a}");
 }
+
+#[test]
+fn a_period_doubling_switches_to_the_doubled_cover_whose_torus_the_integrator_keeps() {
+    // Hertz, 2δ0 = 20 µm: the lower branch's 1-cover torus loses stability near 667 rad/s,
+    // where the run-down finds period-doubled tori (75 µm at 800 rad/s).
+    let sys = fig9_rotor(ContactLaw::PAPER_HERTZ);
+    let speeds: Vec<f64> = (0..=13).map(|i| 640.0 + 20.0 * i as f64).collect();
+    let mut hbopt = sweep_gpu::spec::HarmonicBalance::default();
+    hbopt.stability_revs = 128;
+    let opts = sweep_gpu::balance::options(&hbopt, &sys, &speeds);
+    let branches = hb::system_branches(&sys, &speeds, &opts);
+    let single = branches.iter().find(|b| b.cover.shaft == 1 && !b.changes.is_empty()).expect("a stability change");
+    let change = single.changes.iter().map(|c| c.speed_rad_s).find(|w| (650.0..690.0).contains(w));
+    assert!(change.is_some(), "no loss of stability near 667 rad/s: {:?}", single.changes);
+    let doubled = branches.iter().find(|b| b.cover.shaft == 2).expect("a period-doubled branch");
+    let at = doubled
+        .points
+        .iter()
+        .filter(|q| q.point.on_grid && q.point.sol.speed_rad_s == 800.0 && q.stability.stable())
+        .min_by(|a, b| a.observed.x_half_p2p_um.total_cmp(&b.observed.x_half_p2p_um))
+        .expect("a stable doubled torus at 800 rad/s");
+    let p2 =
+        Problem::new(sys, Basis::new(2 * opts.harmonics_shaft, opts.harmonics_vc, opts.oversampling), doubled.cover);
+    let (hx, _) = torus_half_p2p(&p2, &at.point.sol);
+    let (ix, _, dev) = integrated(&sys, &p2, &at.point.sol, 200, 64);
+    assert!((hx / ix - 1.0).abs() < 2e-2, "x {hx} µm on the doubled torus, {ix} µm integrated from it");
+    assert!(dev < 0.05 * hx, "{dev} µm from the doubled torus");
+    // The 1-cover torus at that speed is unstable: the run-down does not stay on it.
+    let one = single.points.iter().find(|q| q.point.on_grid && q.point.sol.speed_rad_s == 800.0).unwrap();
+    assert!(!one.stability.stable() && one.stability.lyap1_per_s > 5.0, "{:?}", one.stability);
+}

@@ -77,7 +77,8 @@ pub struct BranchPoint {
 #[derive(Debug, Clone)]
 pub struct Branch {
     pub points: Vec<BranchPoint>,
-    pub folds: Vec<(FoldKind, Solution)>,
+    /// Each fold with its solution and its arclength.
+    pub folds: Vec<(FoldKind, Solution, f64)>,
     /// The speed where it stopped short of the grid's end, and why.
     pub failure: Option<(f64, Stop)>,
 }
@@ -91,6 +92,9 @@ pub enum Stop {
     Validity { max_deformation_m: f64 },
     /// The branch took its allowed number of points (`Trace::max_points`) inside the axis.
     PointCap { points: usize },
+    /// The continuation came back to a fold it had passed (it turned round on its own path, or
+    /// the branch is a closed curve).
+    Retraced { fold_rad_s: f64 },
 }
 
 impl std::fmt::Display for Stop {
@@ -107,6 +111,12 @@ impl std::fmt::Display for Stop {
                 write!(f, "a ball deforms {:.1} µm, beyond the law's validity limit", max_deformation_m * 1e6)
             }
             Stop::PointCap { points } => write!(f, "the branch took its {points} allowed points inside the axis"),
+            Stop::Retraced { fold_rad_s } => {
+                write!(
+                    f,
+                    "the continuation came back to its fold at {fold_rad_s:.4} rad/s (a closed curve, or turned round)"
+                )
+            }
         }
     }
 }
@@ -266,7 +276,7 @@ impl Problem {
 
     /// The fold between `a` and the next point `s_b` along `a`'s tangent, where the tangent's
     /// speed component changes sign: regula falsi on that component, each trial corrected.
-    fn fold_between(&self, t: &Trace, a: &PathPoint, s_b: f64, tw_b: f64) -> Option<Solution> {
+    fn fold_between(&self, t: &Trace, a: &PathPoint, s_b: f64, tw_b: f64) -> Option<(Solution, f64)> {
         let n = self.len();
         let (mut lo, mut hi) = ((0.0, a.tangent[n]), (s_b, tw_b));
         let mut best = None;
@@ -274,7 +284,7 @@ impl Problem {
             let s = lo.0 - lo.1 * (hi.0 - lo.0) / (hi.1 - lo.1);
             let sol = self.step_to(t, a, s).ok()?;
             let tw = self.frame(t, sol.clone(), &a.tangent)?.tangent[n];
-            best = Some(sol);
+            best = Some((sol, s));
             if tw.abs() < 1e-7 {
                 break;
             }
@@ -291,6 +301,19 @@ impl Problem {
     /// `start` at one end of them, run towards higher speeds (`up`) or lower ones, until it
     /// leaves the grid's speed range.
     pub fn trace(&self, t: &Trace, speeds_rad_s: &[f64], start: Solution, up: bool) -> Branch {
+        self.trace_until(t, speeds_rad_s, start, up, |_| false)
+    }
+
+    /// [`Problem::trace`], ended before the first point where `ends` holds (a doubled-cover
+    /// branch back at the single-cover torus it came from).
+    pub fn trace_until(
+        &self,
+        t: &Trace,
+        speeds_rad_s: &[f64],
+        start: Solution,
+        up: bool,
+        ends: impl Fn(&Solution) -> bool,
+    ) -> Branch {
         let n = self.len();
         let (lo, hi) = (speeds_rad_s[0], *speeds_rad_s.last().expect("a speed axis"));
         let mut orientation = vec![0.0; n + 1];
@@ -331,6 +354,9 @@ impl Problem {
                 }
                 continue;
             };
+            if ends(&next.sol) {
+                break;
+            }
             let (w0, w1) = (here.sol.speed_rad_s, next.sol.speed_rad_s);
             // Exact solves at the grid speeds strictly between the two points.
             for &g in speeds_rad_s.iter().filter(|&&g| (w0 - g) * (w1 - g) < 0.0) {
@@ -342,8 +368,13 @@ impl Problem {
             }
             if here.tangent[n] * next.tangent[n] < 0.0 {
                 let kind = if here.tangent[n] > 0.0 { FoldKind::SpeedMax } else { FoldKind::SpeedMin };
-                if let Some(sol) = self.fold_between(t, &here, ds, next.tangent[n]) {
-                    branch.folds.push((kind, sol));
+                if let Some((sol, s)) = self.fold_between(t, &here, ds, next.tangent[n]) {
+                    let w = sol.speed_rad_s;
+                    if branch.folds.iter().any(|f| f.0 == kind && (f.1.speed_rad_s - w).abs() <= 1e-7 * w) {
+                        branch.failure = Some((w, Stop::Retraced { fold_rad_s: w }));
+                        break;
+                    }
+                    branch.folds.push((kind, sol, arclength + s));
                 }
             }
             arclength += ds;

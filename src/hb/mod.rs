@@ -27,6 +27,9 @@ pub const DEFAULT_HARMONICS: (u32, u32) = (6, 6);
 /// Steps of the unbalance ramp of a start where Newton does not converge at once.
 const UNBALANCE_RAMP_STEPS: u32 = 16;
 
+/// Period-doubled branches tried per system (at stability changes away from folds).
+const MAX_COVER_SWITCHES: usize = 4;
+
 /// Halvings of the first speed tried for a lead-in (see [`lead_in`]).
 const LEAD_IN_HALVINGS: u32 = 4;
 
@@ -76,12 +79,27 @@ pub struct Solved {
     pub truncation_rel: f64,
 }
 
+/// Where a branch's stability changes away from a fold: λ1 crosses zero between two of its
+/// points (a period doubling, a torus bifurcation, or their reverse).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StabilityChange {
+    /// Where λ1 = 0 by linear interpolation between the two points, rad/s and µm.
+    pub speed_rad_s: f64,
+    pub x_half_p2p_um: f64,
+    pub y_half_p2p_um: f64,
+    /// The index in `points` of the first grid-speed point on the unstable side.
+    pub unstable_at: Option<usize>,
+}
+
 /// The branch of one system over a speed axis.
 #[derive(Debug, Clone)]
 pub struct SystemBranch {
+    /// The torus's covers (2 for the shaft: a period-doubled branch).
+    pub cover: Cover,
     /// Arclength order.
     pub points: Vec<Solved>,
     pub folds: Vec<(FoldKind, Solution, Observed)>,
+    pub changes: Vec<StabilityChange>,
     /// The speed it stopped at short of the axis, and why.
     pub failure: Option<(f64, Stop)>,
 }
@@ -150,7 +168,148 @@ pub fn system_branches(system: &System, speeds_rad_s: &[f64], opts: &Options) ->
             out.push(traced(Ok(top), hi, false));
         }
     }
-    out.into_iter().map(|b| finish(&p, &fine, &check, opts, b)).collect()
+    let mut done: Vec<SystemBranch> = out.into_iter().map(|b| finish(&p, &fine, &check, opts, b)).collect();
+    let doubled = period_doubled(system, speeds_rad_s, opts, &p, &done);
+    done.extend(doubled);
+    done
+}
+
+/// The period-doubled branches (cover `q1 = 2`) that start where a branch of `p` loses its
+/// stability away from a fold: at the first grid speed past the change, the branch's torus
+/// with a subharmonic `ω/2` part added is solved on the doubled cover, and a solution whose
+/// subharmonic part does not vanish is traced both ways along speed, up to where that part
+/// vanishes again (the bifurcation on the other side). At most [`MAX_COVER_SWITCHES`] tries.
+fn period_doubled(
+    system: &System,
+    speeds_rad_s: &[f64],
+    opts: &Options,
+    p: &Problem,
+    branches: &[SystemBranch],
+) -> Vec<SystemBranch> {
+    if p.cover.shaft != 1 {
+        return Vec::new();
+    }
+    let cover = Cover { shaft: 2, vc: p.cover.vc };
+    let basis = Basis::new(2 * opts.harmonics_shaft, opts.harmonics_vc, opts.oversampling);
+    let p2 = Problem::new(*system, basis, cover);
+    let fine =
+        Basis::on_grid(p2.basis.h1, p2.basis.h2, FINE_GRID.0.max(p2.basis.n1 * 4), FINE_GRID.1.max(p2.basis.n2 * 2));
+    let starts: Vec<&Solution> = branches
+        .iter()
+        .flat_map(|b| b.changes.iter().filter_map(|c| c.unstable_at.map(|i| &b.points[i].point.sol)))
+        .take(MAX_COVER_SWITCHES)
+        .collect();
+    let mut out: Vec<SystemBranch> = Vec::new();
+    for sol in starts {
+        // A branch already found passes this speed with a subharmonic part: nothing new.
+        let w = sol.speed_rad_s;
+        if out.iter().any(|b| b.points.iter().any(|q| q.point.on_grid && q.point.sol.speed_rad_s == w)) {
+            continue;
+        }
+        let Some(start) = subharmonic_start(&p2, p, sol, opts) else { continue };
+        // Through the single-cover torus (the pitchfork's vertex) the odd part changes sign:
+        // past it the doubled cover retraces this branch shifted by one revolution.
+        let odd0 = odd_part(&p2, &start.u);
+        let back = |s: &Solution| odd_part(&p2, &s.u).iter().zip(&odd0).map(|(a, b)| a * b).sum::<f64>() <= 0.0;
+        let up = p2.trace_until(&opts.trace, speeds_rad_s, start.clone(), true, back);
+        let down = p2.trace_until(&opts.trace, speeds_rad_s, start, false, back);
+        let merged = joined(&p2, down, up);
+        out.push(finish(&p2, &fine, &None, opts, merged));
+    }
+    out
+}
+
+/// The share of the coefficients' energy (the mean aside) in odd harmonics of the doubled
+/// shaft angle: 0 on a torus of the single cover written on the doubled one.
+fn odd_share(p2: &Problem, u: &[f64]) -> f64 {
+    let (mut odd, mut all) = (0.0, 0.0);
+    let m = p2.basis.per_dof();
+    for d in 0..2 {
+        for i in 1..p2.basis.harmonics.len() {
+            let e = u[d * m + 2 * i - 1].powi(2) + u[d * m + 2 * i].powi(2);
+            all += e;
+            if p2.basis.harmonics[i].0 % 2 != 0 {
+                odd += e;
+            }
+        }
+    }
+    if all > 0.0 {
+        odd / all
+    } else {
+        0.0
+    }
+}
+
+/// Below this odd share a doubled-cover solution is the single-cover torus again.
+const MIN_ODD_SHARE: f64 = 1e-6;
+
+/// The coefficients of `u` in odd harmonics of the doubled shaft angle (the others zero): the
+/// part that one revolution's shift negates.
+fn odd_part(p2: &Problem, u: &[f64]) -> Vec<f64> {
+    let m = p2.basis.per_dof();
+    (0..u.len())
+        .map(|c| {
+            let i = (c % m).div_ceil(2);
+            if c % m > 0 && p2.basis.harmonics[i].0 % 2 != 0 {
+                u[c]
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// A doubled-cover solution at `sol`'s speed with a subharmonic part, from `sol` (of `p`)
+/// written on the doubled cover with each of four `ω/2` perturbations (x or y, cos or sin)
+/// of a third of its shaft harmonic.
+fn subharmonic_start(p2: &Problem, p: &Problem, sol: &Solution, opts: &Options) -> Option<Solution> {
+    let (m1, m2) = (p.basis.per_dof(), p2.basis.per_dof());
+    let mut u = vec![0.0; p2.len()];
+    for d in 0..2 {
+        u[d * m2] = sol.u[d * m1];
+        for (i, &(k1, k2)) in p.basis.harmonics.iter().enumerate().skip(1) {
+            if let Some(j) = p2.basis.harmonics.iter().position(|&h| h == (2 * k1, k2)) {
+                u[d * m2 + 2 * j - 1] = sol.u[d * m1 + 2 * i - 1];
+                u[d * m2 + 2 * j] = sol.u[d * m1 + 2 * i];
+            }
+        }
+    }
+    let shaft = p2.basis.harmonics.iter().position(|&h| h == (2, 0))?;
+    let half = p2.basis.harmonics.iter().position(|&h| h == (1, 0))?;
+    let amp = u[2 * shaft - 1].hypot(u[2 * shaft]) / 3.0;
+    (0..4).find_map(|k| {
+        let mut guess = u.clone();
+        guess[(k / 2) * m2 + 2 * half - 1 + k % 2] = amp;
+        let s = p2.solve(&guess, sol.speed_rad_s, opts.trace.tol, opts.trace.max_newton).ok()?;
+        (odd_share(p2, &s.u) > MIN_ODD_SHARE).then_some(s)
+    })
+}
+
+/// One branch from a trace run down and one run up from the same start: the down one reversed,
+/// then the up one, each cut where its subharmonic part vanishes (the single-cover torus it
+/// bifurcated from, which the doubled cover also solves). Arclength runs along the whole.
+fn joined(p2: &Problem, down: Branch, up: Branch) -> Branch {
+    let cut = |b: Branch| -> Branch {
+        let end = b.points.iter().position(|q| odd_share(p2, &q.sol.u) < MIN_ODD_SHARE).unwrap_or(b.points.len());
+        let last_s = b.points.get(end.saturating_sub(1)).map_or(0.0, |q| q.arclength);
+        let folds = b.folds.into_iter().filter(|f| f.2 <= last_s).collect();
+        let failure = if end < b.points.len() { None } else { b.failure };
+        Branch { points: b.points.into_iter().take(end).collect(), folds, failure }
+    };
+    let (down, up) = (cut(down), cut(up));
+    let mut points: Vec<BranchPoint> = down
+        .points
+        .into_iter()
+        .rev()
+        .map(|mut q| {
+            q.arclength = -q.arclength;
+            q
+        })
+        .collect();
+    // The start is the first point of both.
+    points.extend(up.points.into_iter().skip(1));
+    let folds = down.folds.into_iter().map(|(k, s, a)| (k, s, -a)).chain(up.folds).collect();
+    Branch { points, folds, failure: up.failure.or(down.failure) }
 }
 
 /// The solution at `speed_rad_s` reached along speed from rest at a lower speed where Newton
@@ -199,8 +358,40 @@ fn finish(p: &Problem, fine: &Basis, check: &Option<(Problem, Basis)>, opts: &Op
             Solved { point, observed, stability, truncation_rel }
         })
         .collect();
-    let folds = branch.folds.into_iter().map(|(k, s)| (k, s.clone(), observe(p, fine, &s))).collect();
-    SystemBranch { points, folds, failure: branch.failure }
+    let points: Vec<Solved> = points;
+    let changes = stability_changes(&points, &branch.folds);
+    let folds = branch.folds.into_iter().map(|(k, s, _)| (k, s.clone(), observe(p, fine, &s))).collect();
+    SystemBranch { cover: p.cover, points, folds, changes, failure: branch.failure }
+}
+
+/// The changes of stability between consecutive points of `points` that no fold of `folds`
+/// (with its arclength) lies between.
+fn stability_changes(points: &[Solved], folds: &[(FoldKind, Solution, f64)]) -> Vec<StabilityChange> {
+    let mut out = Vec::new();
+    for (i, w) in points.windows(2).enumerate() {
+        let (a, b) = (&w[0], &w[1]);
+        let (la, lb) = (a.stability.lyap1_per_s, b.stability.lyap1_per_s);
+        if a.stability.stable() == b.stability.stable() || !la.is_finite() || !lb.is_finite() {
+            continue;
+        }
+        let (sa, sb) = (a.point.arclength, b.point.arclength);
+        if folds.iter().any(|f| f.2 >= sa.min(sb) && f.2 <= sa.max(sb)) {
+            continue;
+        }
+        let f = la / (la - lb);
+        let lerp = |x: f64, y: f64| x + f * (y - x);
+        let unstable_side: Box<dyn Iterator<Item = usize>> =
+            if a.stability.stable() { Box::new(i + 1..points.len()) } else { Box::new((0..=i).rev()) };
+        let unstable_at =
+            unstable_side.take_while(|&j| !points[j].stability.stable()).find(|&j| points[j].point.on_grid);
+        out.push(StabilityChange {
+            speed_rad_s: lerp(a.point.sol.speed_rad_s, b.point.sol.speed_rad_s),
+            x_half_p2p_um: lerp(a.observed.x_half_p2p_um, b.observed.x_half_p2p_um),
+            y_half_p2p_um: lerp(a.observed.y_half_p2p_um, b.observed.y_half_p2p_um),
+            unstable_at,
+        });
+    }
+    out
 }
 
 /// The state `[x, y, ẋ, ẏ]` (m, m/s) at t = 0 on the torus of `system` at `speed_rad_s`, with the
