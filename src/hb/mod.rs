@@ -178,7 +178,8 @@ pub fn system_branches(system: &System, speeds_rad_s: &[f64], opts: &Options) ->
 /// stability away from a fold: at the first grid speed past the change, the branch's torus
 /// with a subharmonic `ω/2` part added is solved on the doubled cover, and a solution whose
 /// subharmonic part does not vanish is traced both ways along speed, up to where that part
-/// vanishes again (the bifurcation on the other side). At most [`MAX_COVER_SWITCHES`] tries.
+/// vanishes again (the bifurcation on the other side). At most [`MAX_COVER_SWITCHES`] tries,
+/// the changes with the most unstable side first.
 fn period_doubled(
     system: &System,
     speeds_rad_s: &[f64],
@@ -194,11 +195,12 @@ fn period_doubled(
     let p2 = Problem::new(*system, basis, cover);
     let fine =
         Basis::on_grid(p2.basis.h1, p2.basis.h2, FINE_GRID.0.max(p2.basis.n1 * 4), FINE_GRID.1.max(p2.basis.n2 * 2));
-    let starts: Vec<&Solution> = branches
-        .iter()
-        .flat_map(|b| b.changes.iter().filter_map(|c| c.unstable_at.map(|i| &b.points[i].point.sol)))
-        .take(MAX_COVER_SWITCHES)
-        .collect();
+    // The most unstable first: past a period doubling λ1 grows fast (the ω/2 mode), past a
+    // torus bifurcation slowly.
+    let mut starts: Vec<&Solved> =
+        branches.iter().flat_map(|b| b.changes.iter().filter_map(|c| c.unstable_at.map(|i| &b.points[i]))).collect();
+    starts.sort_by(|a, b| b.stability.lyap1_per_s.total_cmp(&a.stability.lyap1_per_s));
+    let starts: Vec<&Solution> = starts.into_iter().take(MAX_COVER_SWITCHES).map(|s| &s.point.sol).collect();
     let mut out: Vec<SystemBranch> = Vec::new();
     for sol in starts {
         // A branch already found passes this speed with a subharmonic part: nothing new.
