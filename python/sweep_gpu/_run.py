@@ -116,7 +116,8 @@ class Result:
 
     ``points``, ``poincare``, ``spectra`` and ``basins`` are pandas DataFrames read from the
     run's Parquet files (through Arrow, categorical ``law``/``direction``/``motion``); a table
-    the spec did not ask for is ``None``. ``manifest`` is ``manifest.json`` as a dict.
+    the spec did not ask for is ``None``. A harmonic-balance run (or a continuation with
+    ``[harmonic_balance]``) has ``branches`` and ``folds`` too. ``manifest`` is ``manifest.json`` as a dict.
     ``arrow(name)`` gives a table as a ``pyarrow.Table``, with the unit of each column in its
     field metadata (``b"unit"``).
     """
@@ -131,8 +132,8 @@ class Result:
         return f"<sweep_gpu.Result {self.dir}: {self.summary.splitlines()[0] if self.summary else ''}>"
 
     def arrow(self, name: str):
-        """Table ``name`` (``points``, ``poincare``, ``spectra``, ``basins``) as a pyarrow Table,
-        or ``None`` when the run did not write it."""
+        """Table ``name`` (``points``, ``poincare``, ``spectra``, ``basins``, ``branches``,
+        ``folds``) as a pyarrow Table, or ``None`` when the run did not write it."""
         path = self.dir / f"{name}.parquet"
         if not path.is_file():
             return None
@@ -161,6 +162,18 @@ class Result:
     def basins(self):
         """``basins.parquet``: the attractor of every basin-grid cell (with ``[initial]``)."""
         return self._frame("basins")
+
+    @functools.cached_property
+    def branches(self):
+        """``branches.parquet``: every harmonic-balance solution, in arclength order per branch
+        (``on_grid`` rows at exactly a speed of the axis; ``stable`` and ``lyap1_per_s``)."""
+        return self._frame("branches")
+
+    @functools.cached_property
+    def folds(self):
+        """``folds.parquet``: the folds (``speed_max``, ``speed_min``) and changes of stability
+        of every branch."""
+        return self._frame("folds")
 
     @functools.cached_property
     def manifest(self) -> dict:

@@ -264,3 +264,27 @@ def test_an_exception_in_the_progress_callback_stops_the_run(tmp_path):
             progress=broken,
         )
     assert not (out / "points.parquet").exists(), "a stopped run published its tables"
+
+
+def test_a_harmonic_balance_run_has_branches_and_folds_frames():
+    spec = {
+        "name": "hb",
+        "mode": "harmonic-balance",
+        "laws": {"enabled": ["hertz"]},
+        "axes": {"speed_rad_s": {"from": 480, "to": 720, "steps": 13}, "clearance_um": [20]},
+        "harmonic_balance": {"harmonics_shaft": 4, "harmonics_vc": 3, "stability_revs": 32},
+        "output": {"dir": "out/hb", "figures": False},
+    }
+    res = sweep_gpu.run(spec, progress=False)
+    assert res.points is None
+    b, f = res.branches, res.folds
+    assert b["on_grid"].dtype == bool and b["stable"].dtype == bool
+    assert isinstance(b["law"].dtype, pd.CategoricalDtype) and isinstance(f["kind"].dtype, pd.CategoricalDtype)
+    assert res.arrow("branches").schema.field("x_half_p2p_um").metadata[b"unit"] == b"um"
+    # Every speed of the axis is solved exactly on some branch, and the S-curve has its folds
+    # and an unstable middle branch.
+    grid = set(b.loc[b["on_grid"], "speed_rad_s"])
+    assert {480.0, 600.0, 720.0} <= grid
+    assert {"speed_min", "speed_max"} <= set(f["kind"])
+    at600 = b[b["on_grid"] & (b["speed_rad_s"] == 600.0)]
+    assert (~at600["stable"]).any() and at600["stable"].any()
