@@ -98,7 +98,12 @@ pub fn compute(spec: &Spec) -> Balanced {
         .into_par_iter()
         .map(|point| {
             let system = spec.system(&point);
-            (point, hb::system_branches(&system, &speeds, &options(&hb, &system, &speeds)))
+            let opts = options(&hb, &system, &speeds);
+            let branches = match hb.truncation_tol {
+                Some(tol) => hb::system_branches_to(&system, &speeds, &opts, tol),
+                None => hb::system_branches(&system, &speeds, &opts),
+            };
+            (point, branches)
         })
         .collect();
     let branches = traced
@@ -108,10 +113,10 @@ pub fn compute(spec: &Spec) -> Balanced {
         .map(|(id, (point, branch))| {
             // The truncation in harmonics of ω and ωvc; a doubled cover has twice as many of
             // its base angle ω/2.
-            let q = branch.cover.shaft;
+            let (q, (h1, h2)) = (branch.cover.shaft, branch.truncation);
             let harmonics = match q {
-                1 => format!("{}x{}", hb.harmonics_shaft, hb.harmonics_vc),
-                _ => format!("{}x{}/P{q}", hb.harmonics_shaft, hb.harmonics_vc),
+                1 => format!("{h1}x{h2}"),
+                _ => format!("{h1}x{h2}/P{q}"),
             };
             BranchOf { id, point, branch, harmonics }
         })

@@ -291,3 +291,29 @@ fn a_period_doubling_switches_to_the_doubled_cover_whose_torus_the_integrator_ke
     let one = single.points.iter().find(|q| q.point.on_grid && q.point.sol.speed_rad_s == 800.0).unwrap();
     assert!(!one.stability.stable() && one.stability.lyap1_per_s > 5.0, "{:?}", one.stability);
 }
+
+#[test]
+fn truncation_tol_raises_the_harmonics_until_the_check_passes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("tol");
+    let text = format!(
+        "name = \"tol\"\nmode = \"harmonic-balance\"\n[laws]\nenabled = [\"cubic\"]\n\
+         [axes]\nspeed_rad_s = {{ from = 150, to = 250, steps = 5 }}\nclearance_um = [20]\n\
+         [harmonic_balance]\nharmonics_shaft = 2\nharmonics_vc = 1\nstability_revs = 16\ntruncation_tol = 5e-3\n\
+         [output]\ndir = {:?}\nfigures = false\n",
+        out.display().to_string()
+    );
+    sweep_gpu::sweep::run(&sweep_gpu::spec::parse(&text, "tol.toml").unwrap(), true).unwrap();
+    let branches = rows(&out.join("branches.csv"));
+    let label = &branches[0]["harmonics"];
+    assert_ne!(label, "2x1", "the truncation was not raised");
+    let worst = branches.iter().filter_map(|r| r["truncation_rel"].parse::<f64>().ok()).fold(0.0, f64::max);
+    assert!(worst <= 5e-3 || label == "16x11", "{label}: truncation_rel up to {worst}");
+    let e = sweep_gpu::spec::parse(
+        "mode = \"harmonic-balance\"\n[axes]\nspeed_rad_s = [1, 2]\n[harmonic_balance]\ntruncation_check = false\ntruncation_tol = 1e-3\n",
+        "bad.toml",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("harmonic_balance.truncation_tol") && e.contains("truncation_check"), "{e}");
+}

@@ -96,6 +96,8 @@ pub struct StabilityChange {
 pub struct SystemBranch {
     /// The torus's covers (2 for the shaft: a period-doubled branch).
     pub cover: Cover,
+    /// The truncation `(H1, H2)` in harmonics of ω and ωvc (a doubled cover has `2·H1` of ω/2).
+    pub truncation: (u32, u32),
     /// Arclength order.
     pub points: Vec<Solved>,
     pub folds: Vec<(FoldKind, Solution, Observed)>,
@@ -314,6 +316,29 @@ fn joined(p2: &Problem, down: Branch, up: Branch) -> Branch {
     Branch { points, folds, failure: up.failure.or(down.failure) }
 }
 
+/// The largest truncation [`system_branches_to`] raises to, `(H1, H2)`.
+pub const MAX_HARMONICS: (u32, u32) = (16, 11);
+
+/// [`system_branches`], traced again with `(H1 + 2, H2 + 1)` harmonics while some checked
+/// point's `truncation_rel` exceeds `tol` (the check must be on), up to [`MAX_HARMONICS`]: the
+/// truncation chosen by its convergence check.
+pub fn system_branches_to(system: &System, speeds_rad_s: &[f64], opts: &Options, tol: f64) -> Vec<SystemBranch> {
+    let mut o = *opts;
+    loop {
+        let branches = system_branches(system, speeds_rad_s, &o);
+        let worst = branches
+            .iter()
+            .flat_map(|b| b.points.iter().map(|q| q.truncation_rel))
+            .filter(|v| v.is_finite())
+            .fold(0.0, f64::max);
+        let (h1, h2) = (o.harmonics_shaft + 2, o.harmonics_vc + 1);
+        if worst <= tol || !o.truncation_check || h1 > MAX_HARMONICS.0 || h2 > MAX_HARMONICS.1 {
+            return branches;
+        }
+        (o.harmonics_shaft, o.harmonics_vc) = (h1, h2);
+    }
+}
+
 /// The solution at `speed_rad_s` reached along speed from rest at a lower speed where Newton
 /// from rest converges (halving down to 1/16 of it): the start of a branch whose first speed
 /// already has a large response.
@@ -363,7 +388,8 @@ fn finish(p: &Problem, fine: &Basis, check: &Option<(Problem, Basis)>, opts: &Op
     let points: Vec<Solved> = points;
     let changes = stability_changes(&points, &branch.folds);
     let folds = branch.folds.into_iter().map(|(k, s, _)| (k, s.clone(), observe(p, fine, &s))).collect();
-    SystemBranch { cover: p.cover, points, folds, changes, failure: branch.failure }
+    let truncation = (p.basis.h1 / p.cover.shaft, p.basis.h2 / p.cover.vc);
+    SystemBranch { cover: p.cover, truncation, points, folds, changes, failure: branch.failure }
 }
 
 /// The changes of stability between consecutive points of `points` that no fold of `folds`

@@ -107,6 +107,9 @@ impl Spec {
             line(format!("max_newton_iterations = {}", h.max_newton_iterations));
             line(format!("stability_revs = {}", h.stability_revs));
             line(format!("truncation_check = {}", h.truncation_check));
+            if let Some(tol) = h.truncation_tol {
+                line(format!("truncation_tol = {tol:?}"));
+            }
         }
         let o = &self.output;
         line("\n[output]".into());

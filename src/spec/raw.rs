@@ -75,6 +75,7 @@ pub(super) const HARMONIC_BALANCE_KEYS: &[&str] = &[
     "max_newton_iterations",
     "stability_revs",
     "truncation_check",
+    "truncation_tol",
 ];
 pub(super) const OUTPUT_KEYS: &[&str] = &["dir", "poincare", "spectra", "spectra_peaks", "figures", "table2", "format"];
 pub(super) const INITIAL_KEYS: &[&str] = &[

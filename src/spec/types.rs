@@ -48,6 +48,10 @@ pub struct HarmonicBalance {
     /// Re-solve some grid-speed points of each branch with `(H1 + 2, H2 + 1)` harmonics and
     /// report the change (`truncation_rel`).
     pub truncation_check: bool,
+    /// With the check: raise the truncation by `(2, 1)` and trace again until every checked
+    /// point's `truncation_rel` is below this (up to [`crate::hb::MAX_HARMONICS`]); `None`: the
+    /// truncation as given.
+    pub truncation_tol: Option<f64>,
 }
 
 impl Default for HarmonicBalance {
@@ -61,6 +65,7 @@ impl Default for HarmonicBalance {
             max_newton_iterations: 20,
             stability_revs: 256,
             truncation_check: true,
+            truncation_tol: None,
         }
     }
 }

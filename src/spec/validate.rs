@@ -390,6 +390,23 @@ impl Parser<'_> {
                 "must be a relative residual from 1e-14 to 1e-3",
             ));
         }
+        let truncation_check = self.bool_or(s, sec, "truncation_check", d.truncation_check)?;
+        let truncation_tol = match s.and_then(|s| s.get("truncation_tol")) {
+            None => None,
+            Some(v) => match number(v) {
+                Some(tol) if !truncation_check => {
+                    return Err(self.bad("harmonic_balance.truncation_tol", tol, "needs truncation_check = true"))
+                }
+                Some(tol) if tol.is_finite() && tol > 0.0 && tol <= 0.1 => Some(tol),
+                _ => {
+                    return Err(self.bad(
+                        "harmonic_balance.truncation_tol",
+                        v,
+                        "must be a relative change of the amplitude in (0, 0.1]",
+                    ))
+                }
+            },
+        };
         Ok(Some(HarmonicBalance {
             harmonics_shaft: self.u32_or(s, sec, "harmonics_shaft", d.harmonics_shaft, 1, 32)?,
             harmonics_vc: self.u32_or(s, sec, "harmonics_vc", d.harmonics_vc, 0, 32)?,
@@ -397,7 +414,8 @@ impl Parser<'_> {
             tolerance,
             max_newton_iterations: self.u32_or(s, sec, "max_newton_iterations", d.max_newton_iterations, 1, 200)?,
             stability_revs: self.u32_or(s, sec, "stability_revs", d.stability_revs, 8, 100_000)?,
-            truncation_check: self.bool_or(s, sec, "truncation_check", d.truncation_check)?,
+            truncation_check,
+            truncation_tol,
         }))
     }
 
