@@ -31,6 +31,9 @@ pub const MANIFEST_JSON: &str = "manifest.json";
 pub const TRACE_CSV: &str = "trace.csv";
 /// Static force–deformation table of the `static` command (paper Fig. 3).
 pub const FIG3_CSV: &str = "fig3_force_deformation.csv";
+/// `static`'s marker in its output directory: every file it wrote there, with its digest, so
+/// that a later `static` replaces only those (and refuses a directory it did not make).
+pub const STATIC_JSON: &str = "static.json";
 /// Static stiffness–force table of the `static` command (paper Fig. 4).
 pub const FIG4_CSV: &str = "fig4_stiffness_force.csv";
 /// Sub-directory of an output directory that receives the figures.

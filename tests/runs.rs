@@ -641,3 +641,48 @@ fn resume_after_a_kill_during_publishing_publishes_the_staged_run() {
     assert_eq!(common::files(&out), made, "the staged run, published as it was");
     assert_eq!(names_beside(&out), ["pub", "quick-false.toml"]);
 }
+
+/// `static --out` writes only into a directory that is new, empty or its own (its
+/// `static.json` lists every file unchanged): a run directory, a user's same-named CSV or a file
+/// edited since are refused (exit 2) and left as they were; a rerun into its own directory,
+/// `--csv` inside it included, replaces its files.
+#[test]
+fn static_writes_only_into_its_own_directory() {
+    let tmp = tempfile::tempdir().unwrap();
+    let st = tmp.path().join("st");
+    let statics = |out: &std::path::Path| {
+        let mut c = bin();
+        c.args(["static", "--law", "hertz", "--out"]).arg(out).arg("--csv").arg(out.join("cases.csv"));
+        c
+    };
+    statics(&st).assert().success();
+    statics(&st).assert().success();
+    assert!(st.join("static.json").is_file() && st.join("cases.csv").is_file());
+    // A run directory.
+    let spec = quick_spec(tmp.path(), false);
+    let run = tmp.path().join("run");
+    run_cpu(&spec, &run, &[]).success();
+    let manifest = std::fs::read(run.join("manifest.json")).unwrap();
+    let names = |d: &std::path::Path| {
+        let mut v: Vec<_> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name()).collect();
+        v.sort();
+        v
+    };
+    let before = names(&run);
+    statics(&run).assert().code(2).stderr(contains("--out").and(contains("run directory")));
+    assert_eq!(names(&run), before);
+    assert_eq!(std::fs::read(run.join("manifest.json")).unwrap(), manifest);
+    // A user's file of the same name.
+    let user = tmp.path().join("user");
+    std::fs::create_dir(&user).unwrap();
+    std::fs::write(user.join("fig3_force_deformation.csv"), "mine").unwrap();
+    statics(&user).assert().code(2).stderr(contains("fig3_force_deformation.csv").and(contains("static.json")));
+    assert_eq!(std::fs::read_to_string(user.join("fig3_force_deformation.csv")).unwrap(), "mine");
+    // A file static wrote, edited since.
+    let fig4 = st.join("fig4_stiffness_force.csv");
+    let mut edited = std::fs::read(&fig4).unwrap();
+    edited.extend_from_slice(b"1,2\n");
+    std::fs::write(&fig4, &edited).unwrap();
+    statics(&st).assert().code(2).stderr(contains("fig4_stiffness_force.csv").and(contains("changed")));
+    assert_eq!(std::fs::read(&fig4).unwrap(), edited);
+}

@@ -1,9 +1,9 @@
 //! `static`: the paper's statics and the static equilibrium of any cases, from flags or a spec.
 
 use super::{figures, load_spec, LawChoice};
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use sweep_gpu::error::InputError;
 use sweep_gpu::model::{Bearing, ContactLaw};
 use sweep_gpu::output::ensure_dir;
@@ -13,7 +13,8 @@ use sweep_gpu::output::ensure_dir;
 #[derive(Args)]
 #[command(allow_negative_numbers = true)]
 pub struct StaticArgs {
-    /// Output directory for the Fig. 3/4 CSV files and figures.
+    /// Output directory for the Fig. 3/4 CSV files and figures: new, empty, or an earlier
+    /// `static`'s (its static.json lists what it wrote; nothing else is ever written over).
     #[arg(long, default_value = "out/static")]
     pub out: PathBuf,
     /// Take bearing, laws, rotor gravity and the cases from this sweep spec: one case per
@@ -108,6 +109,12 @@ pub fn run(a: &StaticArgs) -> Result<()> {
         };
         InputError { key, ..e }
     })?;
+    // Both targets are checked before anything is written, so a refusal leaves `--out` as it
+    // was; a `--csv` inside `--out` is one of static's files there, marked like the others.
+    if let Some(csv) = &a.csv {
+        sweep_gpu::output::check_replaceable(csv).with_context(|| format!("writing {}", csv.display()))?;
+    }
+    claim(&a.out)?;
     ensure_dir(&a.out)?;
     print!("{}", sweep_gpu::report::static_report(&bearing, &cases, &a.out)?);
     if let Some(csv) = &a.csv {
@@ -117,5 +124,77 @@ pub fn run(a: &StaticArgs) -> Result<()> {
         sweep_gpu::report::write_cases_csv(csv, &cases)?;
         println!("Wrote {} ({} cases)", csv.display(), cases.len());
     }
-    figures(&a.out)
+    figures(&a.out)?;
+    mark(&a.out)
+}
+
+/// Refuses `out` unless it is absent, empty, or holds only what an earlier `static` wrote there,
+/// unchanged (its `static.json` lists each file with its digest). A `run` directory (its
+/// `manifest.json`) or a user's file is never written over.
+fn claim(out: &Path) -> Result<()> {
+    use sweep_gpu::format::{FIGURES_DIR, MANIFEST_JSON, STATIC_JSON};
+    let refuse = |why: String| -> anyhow::Error { InputError::new("--out", out.display(), why).into() };
+    let Ok(meta) = std::fs::symlink_metadata(out) else { return Ok(()) };
+    if !meta.is_dir() {
+        return Err(refuse("is not a directory".into()));
+    }
+    let mut present = Vec::new();
+    for e in std::fs::read_dir(out)? {
+        let name = e?.file_name().to_string_lossy().into_owned();
+        if name == FIGURES_DIR {
+            present.extend(sweep_gpu::results::digest_tree(out, FIGURES_DIR)?);
+        } else if name != STATIC_JSON {
+            let p = out.join(&name);
+            if std::fs::symlink_metadata(&p)?.is_dir() {
+                return Err(refuse(format!("holds the directory {name}/, which `static` did not write")));
+            }
+            present.push(sweep_gpu::provenance::FileDigest::of_top_level(&p)?);
+        }
+    }
+    if present.is_empty() {
+        return Ok(());
+    }
+    if out.join(MANIFEST_JSON).exists() {
+        return Err(refuse(format!(
+            "is a run directory ({MANIFEST_JSON}); `static` writes a directory of its own, so choose another --out"
+        )));
+    }
+    let marker = out.join(STATIC_JSON);
+    let listed: Vec<sweep_gpu::provenance::FileDigest> = match std::fs::read_to_string(&marker) {
+        Ok(text) => serde_json::from_str::<serde_json::Value>(&text)
+            .ok()
+            .and_then(|v| serde_json::from_value(v["files"].clone()).ok())
+            .ok_or_else(|| refuse(format!("has a {STATIC_JSON} that does not list its files")))?,
+        Err(_) => Vec::new(),
+    };
+    for f in &present {
+        match listed.iter().find(|l| l.path == f.path) {
+            Some(l) if l == f => {}
+            Some(_) => {
+                return Err(refuse(format!("holds {}, changed since `static` wrote it; move it away first", f.path)))
+            }
+            None => return Err(refuse(format!("holds {}, which no {STATIC_JSON} shows `static` wrote", f.path))),
+        }
+    }
+    Ok(())
+}
+
+/// Writes `out/static.json`: every file of `out` (static's own, all just written).
+fn mark(out: &Path) -> Result<()> {
+    use sweep_gpu::format::{FIGURES_DIR, STATIC_JSON};
+    let mut files = sweep_gpu::results::digest_tree(out, FIGURES_DIR)?;
+    for e in std::fs::read_dir(out)? {
+        let p = e?.path();
+        let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        if name != STATIC_JSON && name != FIGURES_DIR && p.is_file() {
+            files.push(sweep_gpu::provenance::FileDigest::of_top_level(&p)?);
+        }
+    }
+    files.sort_by(|a, b| a.path.cmp(&b.path));
+    let marker =
+        serde_json::json!({ "tool": "sweep-gpu static", "version": env!("CARGO_PKG_VERSION"), "files": files });
+    sweep_gpu::output::write_atomic(&out.join(STATIC_JSON), |w| {
+        serde_json::to_writer_pretty(&mut *w, &marker)?;
+        Ok(())
+    })
 }
