@@ -4,7 +4,7 @@
 
 use crate::columnar::write_table;
 use crate::format::{BRANCHES_COLUMNS, BRANCHES_CSV, BRANCHES_PARQUET, FOLDS_COLUMNS, FOLDS_CSV, FOLDS_PARQUET};
-use crate::hb::{self, Cover, Options, Stop, SystemBranch, Trace};
+use crate::hb::{self, Cover, FoldKind, Options, Stop, SystemBranch, Trace};
 use crate::integrate::DIVERGENCE_LIMIT_M;
 use crate::model::System;
 use crate::output::{num, write_csv};
@@ -20,6 +20,12 @@ const MIN_STABILITY_STEPS_PER_REV: u32 = 32;
 /// Arclength points allowed per branch: per speed of the axis, and at least.
 const POINTS_PER_SPEED: usize = 20;
 const MIN_POINTS: usize = 2000;
+
+/// The `kind` of a change of stability away from a fold in `folds.csv`.
+pub const STABILITY_CHANGE: &str = "stability_change";
+
+/// Every `kind` of `folds.csv`.
+pub const FOLD_KINDS: [&str; 3] = [FoldKind::SpeedMax.name(), FoldKind::SpeedMin.name(), STABILITY_CHANGE];
 
 /// One branch with the parameters it was computed for.
 pub struct BranchOf {
@@ -183,7 +189,7 @@ pub fn write(dir: &Path, spec: &Spec, b: &Balanced) -> Result<Vec<PathBuf>> {
         for c in &br.branch.changes {
             let mut r = vec![law.clone(), br.id.to_string()];
             r.extend(axes(&br.point, c.speed_rad_s));
-            r.extend(["stability_change".to_string(), num(c.x_half_p2p_um), num(c.y_half_p2p_um)]);
+            r.extend([STABILITY_CHANGE.to_string(), num(c.x_half_p2p_um), num(c.y_half_p2p_um)]);
             folds.push(r);
         }
     }

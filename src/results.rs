@@ -62,12 +62,37 @@ fn opt(v: Option<u32>) -> String {
     v.map_or(String::new(), |v| v.to_string())
 }
 
+/// The `motion` of a point whose integration failed (NaN or divergence).
+pub const FAILED_MOTION: &str = "failed";
+
+/// The `coord` values of `spectra`.
+pub const COORDS: [&str; 2] = ["x", "y"];
+
+/// Every value each categorical column of the tables can hold, in a fixed order, so that
+/// readers can declare the full category set (a table holds only the values it met, in the
+/// order it met them). Columns of open sets (`backend`, `verdict_reason`, `harmonics`) are
+/// not listed.
+pub fn declared_categories() -> Vec<(&'static str, Vec<String>)> {
+    use crate::format::col;
+    let owned = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let mut motion: Vec<String> = crate::observe::Motion::all().iter().map(|m| m.to_string()).collect();
+    motion.push(FAILED_MOTION.to_string());
+    vec![
+        (col::LAW, owned(&crate::model::ContactLaw::NAMES)),
+        (col::DIRECTION, crate::spec::Direction::ALL.iter().map(|d| d.name().to_string()).collect()),
+        (col::MOTION, motion),
+        (col::VERDICT, crate::verdict::Verdict::ALL.iter().map(|v| v.name().to_string()).collect()),
+        (col::COORD, owned(&COORDS)),
+        (col::KIND, crate::balance::FOLD_KINDS.iter().map(|k| k.to_string()).collect()),
+    ]
+}
+
 /// The row of `basins.csv` for result `r` with id `id`, when it is a basin-grid cell.
 fn basins_row(id: usize, r: &PointResult) -> Option<Vec<String>> {
     let crate::spec::Start::Grid { x_um, y_um, ix, iy } = r.job.point.start else { return None };
     let p = &r.job.point;
     let amplitude = r.steady.as_ref().and_then(|s| Some(s.x.half_peak_to_peak?.max(s.y.half_peak_to_peak?)));
-    let motion = r.motion().map_or("failed".to_string(), |m| m.to_string());
+    let motion = r.motion().map_or(FAILED_MOTION.to_string(), |m| m.to_string());
     Some(vec![
         id.to_string(),
         r.job.system.law.name().to_string(),
@@ -97,7 +122,7 @@ fn points_row(id: usize, r: &PointResult, ensemble: bool) -> Vec<String> {
     row.push(r.job.steps_per_rev.to_string());
     row.push(r.status().to_string());
     let motion = r.motion();
-    row.push(motion.map_or("failed".to_string(), |m| m.to_string()));
+    row.push(motion.map_or(FAILED_MOTION.to_string(), |m| m.to_string()));
     row.push(motion.and_then(|m| m.subharmonic_order()).map_or(String::new(), |k| k.to_string()));
     let (verdict, reason) = crate::verdict::of(r);
     row.extend([verdict.to_string(), reason.to_string()]);
@@ -385,7 +410,7 @@ impl TableWriter {
             }
             if let (Some(t), Some((sx, sy))) = (self.table(SPECTRA_CSV), &r.spectra) {
                 let ids = id_fields(id, r);
-                for (coord, sp) in [("x", sx), ("y", sy)] {
+                for (coord, sp) in COORDS.into_iter().zip([sx, sy]) {
                     for (order, amp) in sp {
                         t.row(&[ids[0].as_str(), &ids[1], &ids[2], coord, &num(*order), &num(amp * UM)])?;
                     }

@@ -77,6 +77,12 @@ fn spec_toml_from_json(json: &str) -> PyResult<String> {
     toml::to_string(&value).map_err(|e| SpecError::new_err(format!("spec dict cannot be written as TOML: {e}")))
 }
 
+/// Every value of each categorical column of the tables, in order (`results::declared_categories`).
+#[pyfunction]
+fn categories() -> std::collections::BTreeMap<&'static str, Vec<String>> {
+    sweep_gpu::results::declared_categories().into_iter().collect()
+}
+
 /// `sweep-gpu check`: the plan, its memory and its cost, as text.
 #[pyfunction]
 fn check(text: &str, label: &str) -> PyResult<String> {
@@ -300,5 +306,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(trace, m)?)?;
     m.add_function(wrap_pyfunction!(static_cases, m)?)?;
+    m.add_function(wrap_pyfunction!(categories, m)?)?;
     Ok(())
 }

@@ -28,7 +28,9 @@ def _spec_text(spec: SpecLike) -> tuple[str, str, Optional[str]]:
     if isinstance(spec, Mapping):
         return _native.spec_toml_from_json(json.dumps(spec)), "<dict>", None
     one_line = isinstance(spec, str) and "\n" not in spec
-    if isinstance(spec, os.PathLike) or (one_line and (spec.endswith(".toml") or os.path.isfile(spec))):
+    # A one-line string without `=` holds no TOML key: it is a path (perhaps mistyped), never
+    # spec text.
+    if isinstance(spec, os.PathLike) or (one_line and (spec.endswith(".toml") or os.path.isfile(spec) or "=" not in spec)):
         path = os.fspath(spec)
         try:
             text = Path(path).read_text()
@@ -111,6 +113,23 @@ def run(
     return Result(Path(directory), summary, tmp)
 
 
+@functools.lru_cache(maxsize=None)
+def _categories() -> dict:
+    return _native.categories()
+
+
+def _declared(frame):
+    """``frame`` with every categorical column of a closed set given that whole set, in the
+    engine's order (a file holds only the values it met, in the order it met them), so that
+    ``pd.concat`` of two runs keeps the columns categorical. A value outside the set (a newer
+    engine's) is kept, after the declared ones."""
+    for col, declared in _categories().items():
+        if col in frame and hasattr(frame[col], "cat"):
+            extra = [c for c in frame[col].cat.categories if c not in declared]
+            frame[col] = frame[col].cat.set_categories(list(declared) + extra)
+    return frame
+
+
 class Result:
     """A finished run: its directory, summary and tables.
 
@@ -141,7 +160,9 @@ class Result:
 
     def _frame(self, name: str):
         table = self.arrow(name)
-        return None if table is None else table.to_pandas()
+        if table is None:
+            return None
+        return _declared(table.to_pandas())
 
     @functools.cached_property
     def points(self):

@@ -288,3 +288,21 @@ def test_a_harmonic_balance_run_has_branches_and_folds_frames():
     assert {"speed_min", "speed_max"} <= set(f["kind"])
     at600 = b[b["on_grid"] & (b["speed_rad_s"] == 600.0)]
     assert (~at600["stable"]).any() and at600["stable"].any()
+
+
+def test_categoricals_carry_the_declared_sets_so_concat_keeps_them(tmp_path):
+    a = sweep_gpu.run(SMALL, backend="cpu", progress=False)
+    b = sweep_gpu.run(dict(SMALL, laws={"enabled": ["cubic"]}), backend="cpu", progress=False)
+    declared = sweep_gpu._native.categories()
+    for col in ("law", "direction", "motion", "verdict"):
+        assert list(a.points[col].cat.categories) == declared[col], col
+    both = pd.concat([a.points, b.points], ignore_index=True)
+    for col in ("law", "motion", "verdict"):
+        assert isinstance(both[col].dtype, pd.CategoricalDtype), col
+    assert set(declared["motion"]) >= {"P1", "torus", "torus/P2", "chaotic", "failed"}
+    assert list(a.spectra["coord"].cat.categories) == ["x", "y"]
+
+
+def test_a_mistyped_path_is_reported_as_a_path_not_parsed_as_toml(tmp_path):
+    with pytest.raises(sweep_gpu.SpecError, match="tiny.tml"):
+        sweep_gpu.run(str(tmp_path / "tiny.tml"), progress=False)

@@ -55,7 +55,7 @@ pub enum FoldKind {
 }
 
 impl FoldKind {
-    pub fn name(self) -> &'static str {
+    pub const fn name(self) -> &'static str {
         match self {
             FoldKind::SpeedMax => "speed_max",
             FoldKind::SpeedMin => "speed_min",

@@ -24,6 +24,15 @@ pub enum Motion {
 }
 
 impl Motion {
+    /// Every class, in the order the tables' categories list them.
+    pub fn all() -> Vec<Motion> {
+        let mut v: Vec<Motion> = (1..=8).map(Motion::Period).collect();
+        v.push(Motion::Torus);
+        v.extend((2..=8).map(Motion::TorusAround));
+        v.extend([Motion::Chaotic, Motion::Unsettled, Motion::Undetermined]);
+        v
+    }
+
     /// The period, in shaft revolutions, of the orbit the motion is (`Pk`) or surrounds
     /// (`torus/Pk`; 1 for `torus`); `None` for chaotic, unsettled and undetermined motion.
     pub fn subharmonic_order(self) -> Option<u8> {
