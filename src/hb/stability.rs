@@ -144,7 +144,7 @@ pub fn state_at(p: &Problem, sol: &Solution, t_s: f64) -> (State<f64>, Phase<f64
 }
 
 /// Seconds of tangent integration that λ1 aims at (at most `revs` revolutions, at least
-/// [`MIN_STABILITY_REVS`]): the wobble's share of the slope falls as the square of it.
+/// [`MIN_STABILITY_REVS`]); the weighted average's error falls faster than any power of it.
 pub const STABILITY_WINDOW_S: f64 = 1.0;
 pub const MIN_STABILITY_REVS: u32 = 8;
 
