@@ -83,8 +83,9 @@ def run(
     ``out`` is the output directory; ``None`` runs into a temporary directory that lives as
     long as the result (figures are then off unless ``figures=True``). The GIL is released while
     the engine integrates; ``progress`` shows a tqdm bar when tqdm is installed. Ctrl-C stops
-    the run and raises ``KeyboardInterrupt``; the finished chunks stay staged, and the same call
-    with ``resume=True`` finishes it. A bad spec raises :class:`SpecError` (a ``ValueError``)
+    the run and raises ``KeyboardInterrupt``; the finished chunks stay staged in ``out``, and the
+    same call with ``resume=True`` finishes it (with ``out=None`` nothing stays, and the message
+    says so). A bad spec raises :class:`SpecError` (a ``ValueError``)
     with the command line's message.
     """
     text, label, path = _spec_text(spec)
@@ -107,6 +108,14 @@ def run(
             figures=figures,
             progress=update,
         )
+    except KeyboardInterrupt:
+        if tmp is None:
+            raise
+        # The staging lives in the temporary directory, which goes with this frame: no resume.
+        raise KeyboardInterrupt(
+            "the run was interrupted; it ran in a temporary directory (out=None), which is removed, so it "
+            "cannot be resumed: give out= to keep an interrupted run resumable"
+        ) from None
     finally:
         if bar is not None:
             bar.close()

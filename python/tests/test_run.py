@@ -306,3 +306,30 @@ def test_categoricals_carry_the_declared_sets_so_concat_keeps_them(tmp_path):
 def test_a_mistyped_path_is_reported_as_a_path_not_parsed_as_toml(tmp_path):
     with pytest.raises(sweep_gpu.SpecError, match="tiny.tml"):
         sweep_gpu.run(str(tmp_path / "tiny.tml"), progress=False)
+
+
+CHILD_TMP = r"""
+import sys, sweep_gpu
+print("started", flush=True)
+try:
+    sweep_gpu.run(sys.argv[1], backend="cpu", progress=False, chunk_lanes=2)
+except KeyboardInterrupt as e:
+    print("KeyboardInterrupt:", e, flush=True)
+    sys.exit(3)
+print("finished", flush=True)
+"""
+
+
+def test_ctrl_c_of_a_run_without_out_says_it_cannot_be_resumed(tmp_path):
+    speeds = {"from": 200, "to": 900, "steps": 12}
+    spec = dict(SMALL, axes=dict(SMALL["axes"], speed_rad_s=speeds, clearance_um=[10, 20]))
+    spec["integration"] = dict(spec["integration"], transient_revs=4000)
+    path = tmp_path / "slow.toml"
+    path.write_text(sweep_gpu._native.spec_toml_from_json(json.dumps(spec)))
+    child = subprocess.Popen([sys.executable, "-c", CHILD_TMP, str(path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert child.stdout.readline() == "started\n"
+    time.sleep(1.5)
+    child.send_signal(signal.SIGINT)
+    stdout, stderr = child.communicate(timeout=60)
+    assert child.returncode == 3, (child.returncode, stdout, stderr)
+    assert "cannot be resumed" in stdout and "out=" in stdout and "resume=True" not in stdout, stdout
