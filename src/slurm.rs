@@ -185,6 +185,14 @@ fn shard_backend(job: &SlurmJob) -> Result<Option<BackendChoice>, InputError> {
 /// Writes the scripts of `job` for `spec` (parsed from `job.spec_text`); refuses more shards
 /// than the spec has ensembles, a bad `--time` or `--partition`.
 pub fn write(job: &SlurmJob, spec: &Spec) -> Result<Written> {
+    if spec.mode == crate::spec::Mode::HarmonicBalance {
+        return Err(InputError::new(
+            "mode",
+            "\"harmonic-balance\"",
+            "runs in one process (`sweep-gpu run`, its branches in parallel on the node's cores), not in shards",
+        )
+        .into());
+    }
     let backend = shard_backend(job)?;
     if let Some(t) = &job.time {
         check_time(t)?;

@@ -317,3 +317,25 @@ fn truncation_tol_raises_the_harmonics_until_the_check_passes() {
     .to_string();
     assert!(e.contains("harmonic_balance.truncation_tol") && e.contains("truncation_check"), "{e}");
 }
+
+#[test]
+fn a_harmonic_balance_spec_is_not_sharded() {
+    let dir = tempfile::tempdir().unwrap();
+    let exe = env!("CARGO_BIN_EXE_sweep-gpu");
+    let out = dir.path().join("s");
+    let slurm = std::process::Command::new(exe)
+        .args(["slurm", "sweeps/fig9_harmonic_balance.toml", "--shards", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(slurm.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&slurm.stderr).contains("`mode`"));
+    assert!(std::fs::read_dir(dir.path()).unwrap().next().is_none(), "nothing is written");
+    let shard = std::process::Command::new(exe)
+        .args(["run", "sweeps/fig9_harmonic_balance.toml", "--shard", "1/2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(shard.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&shard.stderr).contains("--shard"));
+}
