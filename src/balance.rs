@@ -5,7 +5,6 @@
 use crate::columnar::write_table;
 use crate::format::{BRANCHES_COLUMNS, BRANCHES_CSV, BRANCHES_PARQUET, FOLDS_COLUMNS, FOLDS_CSV, FOLDS_PARQUET};
 use crate::hb::{self, Cover, FoldKind, Options, Stop, SystemBranch, Trace};
-use crate::integrate::DIVERGENCE_LIMIT_M;
 use crate::model::System;
 use crate::output::{num, write_csv};
 use crate::spec::{HarmonicBalance, Point, Spec, Start};
@@ -53,17 +52,14 @@ pub fn options(hb: &HarmonicBalance, system: &System, speeds_rad_s: &[f64]) -> O
         harmonics_vc: hb.harmonics_vc,
         oversampling: hb.oversampling,
         cover: Cover::default(),
-        trace: Trace {
-            tol: hb.tolerance,
-            max_newton: hb.max_newton_iterations,
-            speed_scale_rad_s: (hi - lo) / 100.0,
-            first_step: 1.0,
-            max_step: 50.0,
-            min_step: 1e-4,
-            max_points: (POINTS_PER_SPEED * speeds_rad_s.len()).max(MIN_POINTS),
-            max_speed_step_rad_s: spacing,
-            max_deformation_m: system.law.validity_limit_m().min(DIVERGENCE_LIMIT_M),
-        },
+        trace: Trace::over(
+            system,
+            (lo, hi),
+            spacing,
+            hb.tolerance,
+            hb.max_newton_iterations,
+            (POINTS_PER_SPEED * speeds_rad_s.len()).max(MIN_POINTS),
+        ),
         steps_per_rev: MIN_STABILITY_STEPS_PER_REV,
         stability_revs: hb.stability_revs,
         truncation_check: hb.truncation_check,

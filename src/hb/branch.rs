@@ -6,6 +6,7 @@
 //! weighs a micrometre of any coefficient like `W` rad/s of speed.
 
 use super::solve::{NoConvergence, Problem, Solution};
+use crate::model::System;
 use nalgebra::{DMatrix, DVector, Dyn, LU};
 
 /// Coefficient scale of the arclength, m.
@@ -43,6 +44,32 @@ pub struct Trace {
     pub max_speed_step_rad_s: f64,
     /// The branch ends where a ball deforms more than this, m (the law's validity limit).
     pub max_deformation_m: f64,
+}
+
+impl Trace {
+    /// The trace of `system` over `lo_rad_s`…`hi_rad_s` with speed steps of at most
+    /// `spacing_rad_s`: the speed scale 1/100 of the range, arclength steps from 1 to 50
+    /// (down to 1e-4), the branch ended at the law's validity limit (1 cm for any law).
+    pub fn over(
+        system: &System,
+        range_rad_s: (f64, f64),
+        spacing_rad_s: f64,
+        tol: f64,
+        max_newton: u32,
+        max_points: usize,
+    ) -> Self {
+        Trace {
+            tol,
+            max_newton,
+            speed_scale_rad_s: (range_rad_s.1 - range_rad_s.0) / 100.0,
+            first_step: 1.0,
+            max_step: 50.0,
+            min_step: 1e-4,
+            max_points,
+            max_speed_step_rad_s: spacing_rad_s,
+            max_deformation_m: system.law.validity_limit_m().min(crate::integrate::DIVERGENCE_LIMIT_M),
+        }
+    }
 }
 
 /// A fold (turning point) of the branch in speed.

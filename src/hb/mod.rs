@@ -429,17 +429,8 @@ pub fn torus_start(system: &System, speed_rad_s: f64) -> Option<State<f64>> {
     let p = Problem::new(*system, Basis::new(DEFAULT_HARMONICS.0, DEFAULT_HARMONICS.1, 4), Cover::default());
     let eq = equilibrium(system, 0.0).ok()?;
     let rest = p.at_rest(eq.x_m, eq.y_m);
-    let t = Trace {
-        tol: 1e-9,
-        max_newton: 20,
-        speed_scale_rad_s: speed_rad_s / 100.0,
-        first_step: 1.0,
-        max_step: 50.0,
-        min_step: 1e-4,
-        max_points: 2000,
-        max_speed_step_rad_s: speed_rad_s / 20.0,
-        max_deformation_m: system.law.validity_limit_m().min(crate::integrate::DIVERGENCE_LIMIT_M),
-    };
+    // The lead-in runs from a fraction of the speed to it, in steps of a twentieth of it.
+    let t = Trace::over(system, (0.0, speed_rad_s), speed_rad_s / 20.0, 1e-9, 20, 2000);
     let sol = p.solve(&rest, speed_rad_s, t.tol, t.max_newton).ok().or_else(|| lead_in(&p, &t, &rest, speed_rad_s))?;
     Some(stability::state_at(&p, &sol, 0.0).0)
 }
