@@ -7,7 +7,7 @@ use crate::format::{BRANCHES_COLUMNS, BRANCHES_CSV, BRANCHES_PARQUET, FOLDS_COLU
 use crate::hb::{self, Cover, FoldKind, Options, Stop, SystemBranch, Trace};
 use crate::model::System;
 use crate::output::{num, write_csv};
-use crate::spec::{HarmonicBalance, Point, Spec, Start};
+use crate::spec::{HarmonicBalance, Point, Spec};
 use anyhow::Result;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -28,8 +28,8 @@ pub const FOLD_KINDS: [&str; 3] = [FoldKind::SpeedMax.name(), FoldKind::SpeedMin
 
 /// One branch with the parameters it was computed for.
 pub struct BranchOf {
-    /// Index in sweep order (law, clearance, eccentricity, mass; then from the first speed up,
-    /// from the last speed down).
+    /// Index in sweep order (the spec's lanes: law, mass, eccentricity, clearance; within a
+    /// parameter set from the first speed up, from the last down, then the doubled cover).
     pub id: usize,
     pub point: Point,
     pub branch: SystemBranch,
@@ -79,23 +79,8 @@ pub fn compute(spec: &Spec) -> Balanced {
     let started = Instant::now();
     let hb = spec.harmonic_balance.unwrap_or_default();
     let speeds = speeds(spec);
-    let mut points = Vec::new();
-    for law_index in 0..spec.laws.len() {
-        for &clearance_um in &spec.clearance_um {
-            for &eccentricity_um in &spec.eccentricity_um {
-                for &mass_kg in &spec.mass_kg {
-                    points.push(Point {
-                        law_index,
-                        speed_rad_s: speeds[0],
-                        clearance_um,
-                        eccentricity_um,
-                        mass_kg,
-                        start: Start::Equilibrium,
-                    });
-                }
-            }
-        }
-    }
+    // One parameter set a lane of the spec (its continuation lanes, in sweep order).
+    let points: Vec<Point> = spec.lanes().into_iter().map(|lane| Point { speed_rad_s: speeds[0], ..lane[0] }).collect();
     let traced: Vec<(Point, Vec<SystemBranch>)> = points
         .into_par_iter()
         .map(|point| {

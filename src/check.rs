@@ -152,11 +152,10 @@ pub fn plan_totals(spec: &Spec, schedule: &engine::Schedule) -> Result<PlanTotal
     Ok(t)
 }
 
-/// The plan of a spec in words: points, steps, estimated time on each backend, output size.
 /// What `check` says of a harmonic-balance spec: its branches, unknowns and files (it
 /// integrates nothing, so there is no plan of lanes to cost).
 fn check_balance(spec: &Spec, hb: &crate::spec::HarmonicBalance) -> String {
-    let branches = spec.laws.len() * spec.clearance_um.len() * spec.eccentricity_um.len() * spec.mass_kg.len();
+    let branches = engine::base_lanes(spec);
     let harmonics = (2 * hb.harmonics_shaft + 1) * (2 * hb.harmonics_vc + 1);
     let mut s = String::new();
     let _ = writeln!(s, "spec `{}`: {}", spec.name, spec.description);
@@ -186,6 +185,7 @@ fn check_balance(spec: &Spec, hb: &crate::spec::HarmonicBalance) -> String {
     s
 }
 
+/// The plan of a spec in words: points, steps, estimated time on each backend, output size.
 pub fn check(spec: &Spec) -> Result<String> {
     check_limited(spec, &MemoryLimit::available())
 }
