@@ -301,6 +301,36 @@ pub fn run_on_with(
     }
 }
 
+/// The figures of the tables staged in `staging` (none when the spec turns them off), drawn on a
+/// thread a signal can leave behind: `Err(signal)` when a stop came first. A figure that cannot
+/// be drawn is a note in `manifest` and a warning, not a failed run.
+fn draw_staged(
+    spec: &Spec,
+    staging: &Path,
+    opts: &RunOptions,
+    manifest: &mut Manifest,
+) -> Result<std::result::Result<crate::plot::Drawn, i32>> {
+    if !spec.output.figures {
+        return Ok(Ok(crate::plot::Drawn::default()));
+    }
+    let dir = staging.to_path_buf();
+    let plot = crate::plot::PlotOptions {
+        selection: spec.output.figure_selection.clone(),
+        run_spectra: Some(crate::plot::RunSpectra::of_spec(spec)),
+        memory_limit: Some(opts.memory_limit),
+        ..crate::plot::PlotOptions::default()
+    };
+    Ok(unless_stopped(opts.stop.as_ref(), move || crate::plot::draw_dir(&dir, &plot).map_err(anyhow::Error::from))?
+        .map(|drawn| {
+            drawn.unwrap_or_else(|e| {
+                let note = format!("figures could not be drawn: {e}");
+                eprintln!("warning: {note}");
+                manifest.notes.push(note);
+                crate::plot::Drawn::default()
+            })
+        }))
+}
+
 /// Who holds a run directory's lock: this process, since when, and its command line.
 fn holder(opts: &RunOptions) -> String {
     format!(
@@ -354,28 +384,7 @@ fn run_balance(spec: &Spec, opts: &RunOptions) -> Result<String> {
     manifest.precision = "f64".into();
     manifest.rows = balanced.branches.iter().map(|b| b.branch.points.len()).sum();
     manifest.notes.push(crate::balance::note(spec, &balanced));
-    let drawn = if spec.output.figures {
-        let dir = staging.clone();
-        let plot = crate::plot::PlotOptions {
-            selection: spec.output.figure_selection.clone(),
-            memory_limit: Some(opts.memory_limit),
-            ..crate::plot::PlotOptions::default()
-        };
-        match unless_stopped(opts.stop.as_ref(), move || {
-            crate::plot::draw_dir(&dir, &plot).map_err(anyhow::Error::from)
-        })? {
-            Ok(Ok(d)) => d,
-            Ok(Err(e)) => {
-                let note = format!("figures could not be drawn: {e}");
-                eprintln!("warning: {note}");
-                manifest.notes.push(note);
-                crate::plot::Drawn::default()
-            }
-            Err(sig) => return Err(interrupted(sig).into()),
-        }
-    } else {
-        crate::plot::Drawn::default()
-    };
+    let drawn = draw_staged(spec, &staging, opts, &mut manifest)?.map_err(interrupted)?;
     manifest.run_id = format!("{}-{}", started_utc.replace([':', '-'], ""), std::process::id());
     manifest.spec_path = opts.source.path.clone();
     manifest.spec_text = opts.source.text.clone();
@@ -957,28 +966,10 @@ impl Session<'_> {
         if fig_dir.exists() {
             std::fs::remove_dir_all(&fig_dir).with_context(|| format!("removing {}", fig_dir.display()))?;
         }
-        if !spec.output.figures || self.shard.is_some() {
+        if self.shard.is_some() {
             return Ok(crate::plot::Drawn::default());
         }
-        let dir = self.staging.clone();
-        let opts = crate::plot::PlotOptions {
-            selection: spec.output.figure_selection.clone(),
-            run_spectra: Some(crate::plot::RunSpectra::of_spec(spec)),
-            memory_limit: Some(self.opts.memory_limit),
-            ..crate::plot::PlotOptions::default()
-        };
-        let drawn = match unless_stopped(self.opts.stop.as_ref(), move || {
-            crate::plot::draw_dir(&dir, &opts).map_err(anyhow::Error::from)
-        })? {
-            Ok(d) => d,
-            Err(sig) => return Err(self.interrupted(sig)),
-        };
-        Ok(drawn.unwrap_or_else(|e| {
-            let note = format!("figures could not be drawn: {e}");
-            eprintln!("warning: {note}");
-            manifest.notes.push(note);
-            crate::plot::Drawn::default()
-        }))
+        draw_staged(spec, &self.staging, self.opts, manifest)?.map_err(|sig| self.interrupted(sig))
     }
 
     /// What `run` prints: rows, time, rate, and every file written.
