@@ -132,24 +132,15 @@ pub fn run(a: &StaticArgs) -> Result<()> {
 /// unchanged (its `static.json` lists each file with its digest). A `run` directory (its
 /// `manifest.json`) or a user's file is never written over.
 fn claim(out: &Path) -> Result<()> {
-    use sweep_gpu::format::{FIGURES_DIR, MANIFEST_JSON, STATIC_JSON};
+    use sweep_gpu::format::{MANIFEST_JSON, STATIC_JSON};
     let refuse = |why: String| -> anyhow::Error { InputError::new("--out", out.display(), why).into() };
     let Ok(meta) = std::fs::symlink_metadata(out) else { return Ok(()) };
     if !meta.is_dir() {
         return Err(refuse("is not a directory".into()));
     }
-    let mut present = Vec::new();
-    for e in std::fs::read_dir(out)? {
-        let name = e?.file_name().to_string_lossy().into_owned();
-        if name == FIGURES_DIR {
-            present.extend(sweep_gpu::results::digest_tree(out, FIGURES_DIR)?);
-        } else if name != STATIC_JSON {
-            let p = out.join(&name);
-            if std::fs::symlink_metadata(&p)?.is_dir() {
-                return Err(refuse(format!("holds the directory {name}/, which `static` did not write")));
-            }
-            present.push(sweep_gpu::provenance::FileDigest::of_top_level(&p)?);
-        }
+    let (present, dirs) = files_of(out)?;
+    if let Some(name) = dirs.first() {
+        return Err(refuse(format!("holds the directory {name}/, which `static` did not write")));
     }
     if present.is_empty() {
         return Ok(());
@@ -179,21 +170,33 @@ fn claim(out: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Writes `out/static.json`: every file of `out` (static's own, all just written).
-fn mark(out: &Path) -> Result<()> {
+/// The digests of every file of `out` but its `static.json` (`figures/` included, sorted by
+/// path), and the names of any other directories in it.
+fn files_of(out: &Path) -> Result<(Vec<sweep_gpu::provenance::FileDigest>, Vec<String>)> {
     use sweep_gpu::format::{FIGURES_DIR, STATIC_JSON};
-    let mut files = sweep_gpu::results::digest_tree(out, FIGURES_DIR)?;
+    let (mut files, mut dirs) = (Vec::new(), Vec::new());
     for e in std::fs::read_dir(out)? {
-        let p = e?.path();
-        let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        if name != STATIC_JSON && name != FIGURES_DIR && p.is_file() {
+        let name = e?.file_name().to_string_lossy().into_owned();
+        let p = out.join(&name);
+        if name == FIGURES_DIR {
+            files.extend(sweep_gpu::results::digest_tree(out, FIGURES_DIR)?);
+        } else if std::fs::symlink_metadata(&p)?.is_dir() {
+            dirs.push(name);
+        } else if name != STATIC_JSON {
             files.push(sweep_gpu::provenance::FileDigest::of_top_level(&p)?);
         }
     }
     files.sort_by(|a, b| a.path.cmp(&b.path));
+    dirs.sort();
+    Ok((files, dirs))
+}
+
+/// Writes `out/static.json`: every file of `out` (static's own, all just written).
+fn mark(out: &Path) -> Result<()> {
+    let (files, _) = files_of(out)?;
     let marker =
         serde_json::json!({ "tool": "sweep-gpu static", "version": env!("CARGO_PKG_VERSION"), "files": files });
-    sweep_gpu::output::write_atomic(&out.join(STATIC_JSON), |w| {
+    sweep_gpu::output::write_atomic(&out.join(sweep_gpu::format::STATIC_JSON), |w| {
         serde_json::to_writer_pretty(&mut *w, &marker)?;
         Ok(())
     })
