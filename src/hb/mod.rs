@@ -39,6 +39,12 @@ pub const TRUNCATION_CHECKS: usize = 12;
 /// Grid points per angle of the fine grid the observables are read on (at least).
 const FINE_GRID: (usize, usize) = (512, 64);
 
+/// The fine grid of `basis`'s harmonics that observables are read on: at least [`FINE_GRID`]
+/// and four (two) times the residual's grid.
+fn fine_basis(basis: &Basis) -> Basis {
+    Basis::on_grid(basis.h1, basis.h2, FINE_GRID.0.max(basis.n1 * 4), FINE_GRID.1.max(basis.n2 * 2))
+}
+
 /// How the branches of one system are computed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Options {
@@ -140,7 +146,7 @@ pub fn problem(system: &System, opts: &Options, extra: (u32, u32)) -> Problem {
 /// beyond the axis has its lower branch reached from that end only).
 pub fn system_branches(system: &System, speeds_rad_s: &[f64], opts: &Options) -> Vec<SystemBranch> {
     let p = problem(system, opts, (0, 0));
-    let fine = Basis::on_grid(p.basis.h1, p.basis.h2, FINE_GRID.0.max(p.basis.n1 * 4), FINE_GRID.1.max(p.basis.n2 * 2));
+    let fine = fine_basis(&p.basis);
     let check = opts.truncation_check.then(|| {
         let big = problem(system, opts, (2, 1));
         let fine = Basis::on_grid(big.basis.h1, big.basis.h2, fine.n1, fine.n2);
@@ -195,8 +201,7 @@ fn period_doubled(
     let cover = Cover { shaft: 2, vc: p.cover.vc };
     let basis = Basis::new(2 * opts.harmonics_shaft, opts.harmonics_vc, opts.oversampling);
     let p2 = Problem::new(*system, basis, cover);
-    let fine =
-        Basis::on_grid(p2.basis.h1, p2.basis.h2, FINE_GRID.0.max(p2.basis.n1 * 4), FINE_GRID.1.max(p2.basis.n2 * 2));
+    let fine = fine_basis(&p2.basis);
     // The most unstable first: past a period doubling λ1 grows fast (the ω/2 mode), past a
     // torus bifurcation slowly.
     let mut starts: Vec<&Solved> =
@@ -226,19 +231,11 @@ fn period_doubled(
 /// The share of the coefficients' energy (the mean aside) in odd harmonics of the doubled
 /// shaft angle: 0 on a torus of the single cover written on the doubled one.
 fn odd_share(p2: &Problem, u: &[f64]) -> f64 {
-    let (mut odd, mut all) = (0.0, 0.0);
     let m = p2.basis.per_dof();
-    for d in 0..2 {
-        for i in 1..p2.basis.harmonics.len() {
-            let e = u[d * m + 2 * i - 1].powi(2) + u[d * m + 2 * i].powi(2);
-            all += e;
-            if p2.basis.harmonics[i].0 % 2 != 0 {
-                odd += e;
-            }
-        }
-    }
+    let squares = |v: &[f64]| v.iter().enumerate().filter(|(c, _)| c % m > 0).map(|(_, x)| x * x).sum::<f64>();
+    let all = squares(u);
     if all > 0.0 {
-        odd / all
+        squares(&odd_part(p2, u)) / all
     } else {
         0.0
     }

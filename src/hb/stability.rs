@@ -25,15 +25,12 @@ impl Stability {
 /// trajectory that drives the stability integration (a change of that order in `x`, `y`).
 const DRIVE_REL_CUTOFF: f64 = 1e-7;
 
-/// A solution as a trajectory: its harmonics `(k1, k2, Ω/ω, [a_x, b_x, a_y, b_y])` above a
-/// cutoff, with the torus frequencies.
+/// A solution as a trajectory: its harmonics `(Ω/ω, [a_x, b_x, a_y, b_y])` above a cutoff.
 pub struct Torus {
     mean: [f64; 2],
-    harmonics: Vec<(usize, i32, f64, [f64; 4])>,
+    harmonics: Vec<(f64, [f64; 4])>,
     speed_rad_s: f64,
-    base: (f64, f64),
     cage_ratio: f64,
-    h: (usize, usize),
 }
 
 impl Torus {
@@ -42,58 +39,47 @@ impl Torus {
         let m = p.basis.per_dof();
         let amp = |i: usize| (0..2).map(|d| sol.u[d * m + 2 * i - 1].hypot(sol.u[d * m + 2 * i])).fold(0.0, f64::max);
         let largest = (1..p.basis.harmonics.len()).map(amp).fold(0.0, f64::max);
-        let harmonics = p
-            .basis
-            .harmonics
-            .iter()
-            .enumerate()
-            .skip(1)
-            .filter(|&(i, _)| amp(i) > rel_cutoff * largest)
-            .map(|(i, &(k1, k2))| {
+        let harmonics = (1..p.basis.harmonics.len())
+            .filter(|&i| amp(i) > rel_cutoff * largest)
+            .map(|i| {
                 let c = |d: usize, o: usize| sol.u[d * m + 2 * i - 1 + o];
-                (k1 as usize, k2, p.nu[i], [c(0, 0), c(0, 1), c(1, 0), c(1, 1)])
+                (p.nu[i], [c(0, 0), c(0, 1), c(1, 0), c(1, 1)])
             })
             .collect();
-        let w = sol.speed_rad_s;
         Torus {
             mean: [sol.u[0], sol.u[m]],
             harmonics,
-            speed_rad_s: w,
-            base: (w / p.cover.shaft as f64, p.vc_order * w / p.cover.vc as f64),
+            speed_rad_s: sol.speed_rad_s,
             cage_ratio: p.system.bearing.cage_ratio(),
-            h: (p.basis.h1 as usize, p.basis.h2 as usize),
         }
     }
 
-    /// The state `[x, y, ẋ, ẏ]` (m, m/s) at time `t_s`, and the phases there.
-    pub fn at(&self, t_s: f64) -> (State<f64>, Phase<f64>) {
+    /// The rates of every harmonic's phase, then of the shaft's and the cage's, rad/s.
+    fn rates(&self) -> impl Iterator<Item = f64> + '_ {
         let w = self.speed_rad_s;
-        // e^{i k1 θ1} and e^{i k2 θ2} by powers: two sincos for every harmonic.
-        let powers = |theta: f64, h: usize| {
-            let (sn, cs) = theta.sin_cos();
-            let mut p = vec![(1.0, 0.0); h + 1];
-            for k in 1..=h {
-                let (c, s) = p[k - 1];
-                p[k] = (c * cs - s * sn, s * cs + c * sn);
-            }
-            p
-        };
-        let (p1, p2) = (powers(self.base.0 * t_s, self.h.0), powers(self.base.1 * t_s, self.h.1));
+        self.harmonics.iter().map(move |h| h.0 * w).chain([w, self.cage_ratio * w])
+    }
+
+    /// The state `[x, y, ẋ, ẏ]` (m, m/s) and the phases where the `(cos, sin)` of the phases
+    /// are `phases` (in the order of [`Torus::rates`]).
+    fn state(&self, phases: &[(f64, f64)]) -> (State<f64>, Phase<f64>) {
+        let w = self.speed_rad_s;
         let mut s = [self.mean[0], self.mean[1], 0.0, 0.0];
-        for &(k1, k2, nu, [ax, bx, ay, by]) in &self.harmonics {
-            let (c1, s1) = p1[k1];
-            let (c2, s2) = p2[k2.unsigned_abs() as usize];
-            let s2 = if k2 < 0 { -s2 } else { s2 };
-            let (cs, sn) = (c1 * c2 - s1 * s2, s1 * c2 + c1 * s2);
+        for (&(nu, [ax, bx, ay, by]), &(cs, sn)) in self.harmonics.iter().zip(phases) {
             let om = nu * w;
             s[0] += ax * cs + bx * sn;
             s[1] += ay * cs + by * sn;
             s[2] += om * (bx * cs - ax * sn);
             s[3] += om * (by * cs - ay * sn);
         }
-        let shaft = (w * t_s).sin_cos();
-        let cage = (self.cage_ratio * w * t_s).sin_cos();
-        (s, Phase { shaft: (shaft.1, shaft.0), cage: (cage.1, cage.0) })
+        let n = phases.len();
+        (s, Phase { shaft: phases[n - 2], cage: phases[n - 1] })
+    }
+
+    /// The state `[x, y, ẋ, ẏ]` (m, m/s) at time `t_s`, and the phases there.
+    pub fn at(&self, t_s: f64) -> (State<f64>, Phase<f64>) {
+        let phases: Vec<(f64, f64)> = self.rates().map(|r| (r * t_s).sin_cos()).map(|(s, c)| (c, s)).collect();
+        self.state(&phases)
     }
 }
 
@@ -102,7 +88,7 @@ impl Torus {
 /// harmonic and no trigonometry.
 struct Walk<'a> {
     torus: &'a Torus,
-    /// `(cos, sin)` of each harmonic's phase, then the shaft's and the cage's, now.
+    /// `(cos, sin)` of each phase now, in the order of [`Torus::rates`].
     now: Vec<(f64, f64)>,
     /// The rotation of each per step.
     step: Vec<(f64, f64)>,
@@ -111,30 +97,17 @@ struct Walk<'a> {
 impl<'a> Walk<'a> {
     /// From `t = 0` in steps of `dt_s`.
     fn new(torus: &'a Torus, dt_s: f64) -> Self {
-        let w = torus.speed_rad_s;
-        let rates: Vec<f64> = torus.harmonics.iter().map(|h| h.2 * w).chain([w, torus.cage_ratio * w]).collect();
-        let step = rates.iter().map(|r| (r * dt_s).sin_cos()).map(|(s, c)| (c, s)).collect();
-        Walk { torus, now: vec![(1.0, 0.0); rates.len()], step }
+        let step: Vec<(f64, f64)> = torus.rates().map(|r| (r * dt_s).sin_cos()).map(|(s, c)| (c, s)).collect();
+        Walk { torus, now: vec![(1.0, 0.0); step.len()], step }
     }
 
     /// The state and phases now, then one step on.
     fn next(&mut self) -> (State<f64>, Phase<f64>) {
-        let t = self.torus;
-        let w = t.speed_rad_s;
-        let mut s = [t.mean[0], t.mean[1], 0.0, 0.0];
-        for (&(_, _, nu, [ax, bx, ay, by]), &(cs, sn)) in t.harmonics.iter().zip(&self.now) {
-            let om = nu * w;
-            s[0] += ax * cs + bx * sn;
-            s[1] += ay * cs + by * sn;
-            s[2] += om * (bx * cs - ax * sn);
-            s[3] += om * (by * cs - ay * sn);
-        }
-        let n = self.now.len();
-        let phase = Phase { shaft: self.now[n - 2], cage: self.now[n - 1] };
+        let now = self.torus.state(&self.now);
         for (z, r) in self.now.iter_mut().zip(&self.step) {
             *z = (z.0 * r.0 - z.1 * r.1, z.1 * r.0 + z.0 * r.1);
         }
-        (s, phase)
+        now
     }
 }
 
