@@ -343,10 +343,7 @@ pub(crate) fn bifurcation(
                         .iter()
                         .filter(|r| &r.law == law && r.direction == dir && v.keeps(&r.p, *fv))
                         .map(|r| {
-                            let y = match c {
-                                Coord::X => r.x,
-                                Coord::Y => r.y,
-                            };
+                            let y = c.pick(r.x, r.y);
                             let l = lyap_of(lyap, r).copied();
                             any_off |= coloured && l.is_none();
                             ((r.p[SPEED.0], y), l.map_or(GREY, |l| diverging(l / absmax)))

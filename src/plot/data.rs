@@ -79,10 +79,7 @@ pub(crate) struct PointRow {
 
 impl PointRow {
     pub fn amp(&self, coord: Coord) -> Option<f64> {
-        match coord {
-            Coord::X => self.x_amp,
-            Coord::Y => self.y_amp,
-        }
+        coord.pick(self.x_amp, self.y_amp)
     }
 }
 
@@ -95,6 +92,13 @@ pub(crate) enum Coord {
 impl Coord {
     pub fn both() -> [Coord; 2] {
         [Coord::X, Coord::Y]
+    }
+    /// `x` or `y`, whichever this coordinate is.
+    pub fn pick<T>(self, x: T, y: T) -> T {
+        match self {
+            Coord::X => x,
+            Coord::Y => y,
+        }
     }
     pub fn key(self) -> &'static str {
         match self {
@@ -484,10 +488,7 @@ pub(crate) struct BranchRow {
 
 impl BranchRow {
     pub fn amp(&self, coord: Coord) -> f64 {
-        match coord {
-            Coord::X => self.x_amp,
-            Coord::Y => self.y_amp,
-        }
+        coord.pick(self.x_amp, self.y_amp)
     }
 }
 
@@ -520,10 +521,7 @@ pub(crate) struct FoldRow {
 
 impl FoldRow {
     pub fn amp(&self, coord: Coord) -> f64 {
-        match coord {
-            Coord::X => self.x_amp,
-            Coord::Y => self.y_amp,
-        }
+        coord.pick(self.x_amp, self.y_amp)
     }
 }
 

@@ -150,10 +150,7 @@ pub(crate) fn trace_figures(
                 };
             }
             for (k, c) in Coord::both().into_iter().enumerate() {
-                let get = |r: &TraceRow| match c {
-                    Coord::X => r.x,
-                    Coord::Y => r.y,
-                };
+                let get = |r: &TraceRow| c.pick(r.x, r.y);
                 let series: Vec<(f64, f64)> =
                     pts.iter().filter(|r| r.t >= t_from - 1e-12 * t_end.abs()).map(|r| (r.t, get(r))).collect();
                 time_panels[k].lines.push(Line::solid(decimate(&series, 2500), color, w));
