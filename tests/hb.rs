@@ -122,19 +122,26 @@ fn num(row: &std::collections::HashMap<String, String>, col: &str) -> f64 {
     row[col].parse().unwrap_or_else(|_| panic!("{col} = {:?}", row[col]))
 }
 
+/// Runs the spec `text` (without its `[output]`) into `dir/out` with `output` as the rest of
+/// that section; the output directory and the parsed spec.
+fn run_in(dir: &Path, text: &str, output: &str) -> (std::path::PathBuf, sweep_gpu::spec::Spec) {
+    let out = dir.join("out");
+    let text = format!("{text}[output]\ndir = {:?}\n{output}", out.display().to_string());
+    let spec = sweep_gpu::spec::parse(&text, "test.toml").unwrap();
+    sweep_gpu::sweep::run(&spec, true).unwrap();
+    (out, spec)
+}
+
 #[test]
 fn the_s_curve_has_an_unstable_middle_branch_whose_fold_is_the_refined_jump() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("s");
-    let text = format!(
+    let (out, _) = run_in(
+        dir.path(),
         "name = \"s_curve\"\nmode = \"continuation\"\ndirection = \"down\"\njump_tol_rad_s = 1.0\nbackend = \"cpu\"\n\
-         [laws]\nenabled = [\"hertz\"]\n[axes]\nspeed_rad_s = {{ from = 480, to = 720, steps = 13 }}\nclearance_um = [20]\n\
-         [integration]\nsteps_per_rev = 128\n[harmonic_balance]\nstability_revs = 128\n\
-         [output]\ndir = {:?}\nfigures = false\n",
-        out.display().to_string()
+         [laws]\nenabled = [\"hertz\"]\n[axes]\nspeed_rad_s = { from = 480, to = 720, steps = 13 }\nclearance_um = [20]\n\
+         [integration]\nsteps_per_rev = 128\n[harmonic_balance]\nstability_revs = 128\n",
+        "figures = false\n",
     );
-    let spec = sweep_gpu::spec::parse(&text, "s_curve.toml").unwrap();
-    sweep_gpu::sweep::run(&spec, true).unwrap();
     // The run-down falls off the lower branch at its fold.
     let jumps = rows(&out.join("jumps.csv"));
     assert_eq!(jumps.len(), 1, "{jumps:?}");
@@ -169,15 +176,13 @@ fn the_s_curve_has_an_unstable_middle_branch_whose_fold_is_the_refined_jump() {
 #[test]
 fn a_harmonic_balance_run_publishes_its_tables_and_figures_listed_in_the_manifest() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("hb");
-    let text = format!(
+    let (out, spec) = run_in(
+        dir.path(),
         "name = \"hb\"\nmode = \"harmonic-balance\"\n[laws]\nenabled = [\"cubic\"]\n\
-         [axes]\nspeed_rad_s = {{ from = 100, to = 400, steps = 7 }}\nclearance_um = [40]\n\
-         [harmonic_balance]\nharmonics_shaft = 4\nharmonics_vc = 3\nstability_revs = 32\n[output]\ndir = {:?}\n",
-        out.display().to_string()
+         [axes]\nspeed_rad_s = { from = 100, to = 400, steps = 7 }\nclearance_um = [40]\n\
+         [harmonic_balance]\nharmonics_shaft = 4\nharmonics_vc = 3\nstability_revs = 32\n",
+        "",
     );
-    let spec = sweep_gpu::spec::parse(&text, "hb.toml").unwrap();
-    sweep_gpu::sweep::run(&spec, true).unwrap();
     assert!(!out.join("points.csv").exists(), "a harmonic-balance run integrates nothing");
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
@@ -244,14 +249,12 @@ fn a_point_started_on_its_torus_settles_sooner_on_the_same_attractor() {
     // Hertz, 2δ0 = 20 µm, 600 rad/s: the lower branch of the hysteresis band, a slowly
     // contracting torus from the static equilibrium (1216 revolutions measured).
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("start");
-    let text = format!(
+    let (out, _) = run_in(
+        dir.path(),
         "name = \"start\"\nbackend = \"cpu\"\n[laws]\nenabled = [\"hertz\"]\n[axes]\nspeed_rad_s = 600\nclearance_um = [20]\n\
-         [initial]\nstates = [\"equilibrium\", \"hb\"]\n[output]\ndir = {:?}\nfigures = false\n",
-        out.display().to_string()
+         [initial]\nstates = [\"equilibrium\", \"hb\"]\n",
+        "figures = false\n",
     );
-    let spec = sweep_gpu::spec::parse(&text, "start.toml").unwrap();
-    sweep_gpu::sweep::run(&spec, true).unwrap();
     let points = rows(&out.join("points.csv"));
     let of = |s: &str| points.iter().find(|r| r["initial_state"] == s).unwrap();
     let (eq, hb) = (of("equilibrium"), of("hb"));
@@ -295,15 +298,13 @@ fn a_period_doubling_switches_to_the_doubled_cover_whose_torus_the_integrator_ke
 #[test]
 fn truncation_tol_raises_the_harmonics_until_the_check_passes() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("tol");
-    let text = format!(
+    let (out, _) = run_in(
+        dir.path(),
         "name = \"tol\"\nmode = \"harmonic-balance\"\n[laws]\nenabled = [\"cubic\"]\n\
-         [axes]\nspeed_rad_s = {{ from = 150, to = 250, steps = 5 }}\nclearance_um = [20]\n\
-         [harmonic_balance]\nharmonics_shaft = 2\nharmonics_vc = 1\nstability_revs = 16\ntruncation_tol = 5e-3\n\
-         [output]\ndir = {:?}\nfigures = false\n",
-        out.display().to_string()
+         [axes]\nspeed_rad_s = { from = 150, to = 250, steps = 5 }\nclearance_um = [20]\n\
+         [harmonic_balance]\nharmonics_shaft = 2\nharmonics_vc = 1\nstability_revs = 16\ntruncation_tol = 5e-3\n",
+        "figures = false\n",
     );
-    sweep_gpu::sweep::run(&sweep_gpu::spec::parse(&text, "tol.toml").unwrap(), true).unwrap();
     let branches = rows(&out.join("branches.csv"));
     let label = &branches[0]["harmonics"];
     assert_ne!(label, "2x1", "the truncation was not raised");

@@ -208,13 +208,19 @@ print("finished", flush=True)
 """
 
 
-def test_ctrl_c_stops_the_run_and_resume_finishes_it(tmp_path):
-    # 48 points of at least 2000 revolutions: several seconds, in 24 chunks of 2 lanes.
+def slow_spec(tmp_path, transient_revs: int):
+    """`slow.toml` in `tmp_path`: 48 points of at least `transient_revs` revolutions."""
     speeds = {"from": 200, "to": 900, "steps": 12}
     spec = dict(SMALL, axes=dict(SMALL["axes"], speed_rad_s=speeds, clearance_um=[10, 20]))
-    spec["integration"] = dict(spec["integration"], transient_revs=2000)
+    spec["integration"] = dict(spec["integration"], transient_revs=transient_revs)
     path = tmp_path / "slow.toml"
     path.write_text(sweep_gpu._native.spec_toml_from_json(json.dumps(spec)))
+    return path
+
+
+def test_ctrl_c_stops_the_run_and_resume_finishes_it(tmp_path):
+    # 48 points of at least 2000 revolutions: several seconds, in 24 chunks of 2 lanes.
+    path = slow_spec(tmp_path, 2000)
     out = tmp_path / "out"
     child = subprocess.Popen(
         [sys.executable, "-c", CHILD, str(path), str(out)],
@@ -321,11 +327,7 @@ print("finished", flush=True)
 
 
 def test_ctrl_c_of_a_run_without_out_says_it_cannot_be_resumed(tmp_path):
-    speeds = {"from": 200, "to": 900, "steps": 12}
-    spec = dict(SMALL, axes=dict(SMALL["axes"], speed_rad_s=speeds, clearance_um=[10, 20]))
-    spec["integration"] = dict(spec["integration"], transient_revs=4000)
-    path = tmp_path / "slow.toml"
-    path.write_text(sweep_gpu._native.spec_toml_from_json(json.dumps(spec)))
+    path = slow_spec(tmp_path, 4000)
     child = subprocess.Popen([sys.executable, "-c", CHILD_TMP, str(path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert child.stdout.readline() == "started\n"
     time.sleep(1.5)
