@@ -160,6 +160,8 @@ struct PathPoint {
     lu: LU<f64, Dyn, Dyn>,
     /// `B⁻¹ e_n`, unscaled: the unnormalised tangent.
     raw: DVector<f64>,
+    /// The largest ball deformation on the point's grid, m (from the same evaluation).
+    max_deformation_m: f64,
 }
 
 impl Problem {
@@ -178,7 +180,7 @@ impl Problem {
     /// its unit tangent oriented along `previous`.
     fn frame(&self, t: &Trace, sol: Solution, previous: &[f64]) -> Option<PathPoint> {
         let n = self.len();
-        let lu = self.bordered(t, &sol.u, sol.speed_rad_s, previous);
+        let (lu, max_deformation_m) = self.bordered(t, &sol.u, sol.speed_rad_s, previous);
         let mut rhs = DVector::zeros(n + 1);
         rhs[n] = 1.0;
         let raw = lu.solve(&rhs)?;
@@ -189,13 +191,14 @@ impl Problem {
         }
         let sign = if s.iter().zip(previous).map(|(a, b)| a * b).sum::<f64>() < 0.0 { -1.0 } else { 1.0 };
         s.iter_mut().for_each(|v| *v *= sign / norm);
-        Some(PathPoint { sol, tangent: s, row: previous.to_vec(), lu, raw })
+        Some(PathPoint { sol, tangent: s, row: previous.to_vec(), lu, raw, max_deformation_m })
     }
 
-    /// The bordered Jacobian `[∂R/∂u ∂R/∂ω; row]` at `(u, w)`, factorised.
-    fn bordered(&self, t: &Trace, u: &[f64], w: f64, row: &[f64]) -> LU<f64, Dyn, Dyn> {
+    /// The bordered Jacobian `[∂R/∂u ∂R/∂ω; row]` at `(u, w)`, factorised, and the largest
+    /// ball deformation there, m.
+    fn bordered(&self, t: &Trace, u: &[f64], w: f64, row: &[f64]) -> (LU<f64, Dyn, Dyn>, f64) {
         let n = self.len();
-        let (_, j, dw, _) = self.linearize(u, w);
+        let (_, j, dw, samples) = self.linearize(u, w);
         let mut a = DMatrix::zeros(n + 1, n + 1);
         a.view_mut((0, 0), (n, n)).copy_from(&j);
         a.view_mut((0, n), (n, 1)).copy_from(&dw);
@@ -203,7 +206,7 @@ impl Problem {
             a[(n, c)] = row[c] / COEFF_SCALE_M;
         }
         a[(n, n)] = row[n] / t.speed_scale_rad_s;
-        a.lu()
+        (a.lu(), samples.max_deformation_m)
     }
 
     /// Quasi-Newton on the residual bordered by `c · (z − z_pred) = 0` from the predictor
@@ -230,7 +233,7 @@ impl Problem {
                 break;
             }
             if rel > CHORD_CONTRACTION * before {
-                fresh = Some(self.bordered(t, &u, w, &from.row));
+                fresh = Some(self.bordered(t, &u, w, &from.row).0);
                 steps.clear();
             }
             let lu = fresh.as_ref().unwrap_or(&from.lu);
@@ -247,7 +250,7 @@ impl Problem {
             if let Some((last, norm2)) = steps.last() {
                 let den = 1.0 - dot(last, &z) / norm2;
                 if den.abs() < 1e-8 {
-                    fresh = Some(self.bordered(t, &u, w, &from.row));
+                    fresh = Some(self.bordered(t, &u, w, &from.row).0);
                     steps.clear();
                     continue;
                 }
@@ -418,7 +421,7 @@ impl Problem {
             } else {
                 ds
             };
-            let max_deformation_m = self.samples(&here.sol.u, w1).max_deformation_m;
+            let max_deformation_m = here.max_deformation_m;
             if max_deformation_m > t.max_deformation_m {
                 branch.failure = Some((w1, Stop::Validity { max_deformation_m }));
                 break;
