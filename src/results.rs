@@ -10,7 +10,7 @@ use crate::format::{
 };
 use crate::observe::AxisObservables;
 use crate::output::{num, write_atomic};
-use crate::provenance::{hex, Adapter, Build, Event, FileDigest, Host, Overrides};
+use crate::provenance::{hex, Adapter, Build, Event, FileDigest, Host, Overrides, SpecSource};
 use crate::spec::{Formats, Spec};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
@@ -745,6 +745,14 @@ impl<'a> Manifest<'a> {
             }
         }
         self.notes.extend(c.notes.iter().cloned());
+    }
+
+    /// Records where the run came from: the spec file, its text, the overrides and the command line.
+    pub fn record_source(&mut self, source: &SpecSource) {
+        self.spec_path = source.path.clone();
+        self.spec_text = source.text.clone();
+        self.overrides = source.overrides.clone();
+        self.command_line = source.command_line.clone();
     }
 
     /// Writes `manifest.json` into `dir`.

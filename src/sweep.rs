@@ -386,10 +386,7 @@ fn run_balance(spec: &Spec, opts: &RunOptions) -> Result<String> {
     manifest.notes.push(crate::balance::note(spec, &balanced));
     let drawn = draw_staged(spec, &staging, opts, &mut manifest)?.map_err(interrupted)?;
     manifest.run_id = format!("{}-{}", started_utc.replace([':', '-'], ""), std::process::id());
-    manifest.spec_path = opts.source.path.clone();
-    manifest.spec_text = opts.source.text.clone();
-    manifest.overrides = opts.source.overrides.clone();
-    manifest.command_line = opts.source.command_line.clone();
+    manifest.record_source(&opts.source);
     manifest.started_utc = started_utc;
     manifest.history = vec![
         Event {
@@ -709,10 +706,7 @@ impl Session<'_> {
         }
         manifest.notes = notes.into_iter().chain(std::mem::take(&mut manifest.notes)).collect();
         manifest.run_id = staged.run_id.clone();
-        manifest.spec_path = staged.source.path.clone();
-        manifest.spec_text = staged.source.text.clone();
-        manifest.overrides = staged.source.overrides.clone();
-        manifest.command_line = staged.source.command_line.clone();
+        manifest.record_source(&staged.source);
         manifest.started_utc = staged.started_utc.clone();
         manifest.adapter = adapter;
         manifest.history = history.records().to_vec();

@@ -225,7 +225,7 @@ impl Problem {
         for it in 0..=t.max_newton {
             let r = self.residual(&u, w);
             let before = rel;
-            rel = r.iter().map(|v| v * v).sum::<f64>().sqrt() / self.forcing_norm(w);
+            rel = self.rel_residual(&r, w);
             if rel <= t.tol {
                 return Ok(Solution { u, speed_rad_s: w, rel_residual: rel, iterations: it });
             }
@@ -280,7 +280,7 @@ impl Problem {
         let mut u = guess.to_vec();
         for it in 0..=t.max_newton {
             let r = self.residual(&u, speed_rad_s);
-            let rel = r.iter().map(|v| v * v).sum::<f64>().sqrt() / self.forcing_norm(speed_rad_s);
+            let rel = self.rel_residual(&r, speed_rad_s);
             if rel <= t.tol {
                 return Ok(Solution { u, speed_rad_s, rel_residual: rel, iterations: it });
             }

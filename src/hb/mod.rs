@@ -154,14 +154,13 @@ pub fn system_branches(system: &System, speeds_rad_s: &[f64], opts: &Options) ->
     });
     let (lo, hi) = (speeds_rad_s[0], speeds_rad_s[speeds_rad_s.len() - 1]);
     let (tol, iters) = (opts.trace.tol, opts.trace.max_newton);
-    let Ok(eq) = equilibrium(system, 0.0) else {
-        let e = NoConvergence { iterations: 0, rel_residual: f64::NAN };
-        let branch = Branch { points: Vec::new(), folds: Vec::new(), failure: Some((lo, Stop::NoConvergence(e))) };
-        return vec![finish(&p, &fine, &check, opts, branch)];
-    };
     let traced = |start: Result<Solution, NoConvergence>, at: f64, up: bool| match start {
         Ok(sol) => p.trace(&opts.trace, speeds_rad_s, sol, up),
         Err(e) => Branch { points: Vec::new(), folds: Vec::new(), failure: Some((at, Stop::NoConvergence(e))) },
+    };
+    let Ok(eq) = equilibrium(system, 0.0) else {
+        let e = NoConvergence { iterations: 0, rel_residual: f64::NAN };
+        return vec![finish(&p, &fine, &check, opts, traced(Err(e), lo, true))];
     };
     let rest = p.at_rest(eq.x_m, eq.y_m);
     let low = p.solve(&rest, lo, tol, iters).or_else(|e| lead_in(&p, &opts.trace, &rest, lo).ok_or(e));

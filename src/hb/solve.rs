@@ -222,6 +222,11 @@ impl Problem {
         (r.gravity_m_s2.powi(2) + 2.0 * (r.eccentricity_m * speed_rad_s * speed_rad_s).powi(2)).sqrt()
     }
 
+    /// `‖r‖ / ‖f‖` of a residual `r` at `speed_rad_s` ([`Solution::rel_residual`]).
+    pub fn rel_residual(&self, r: &[f64], speed_rad_s: f64) -> f64 {
+        r.iter().map(|v| v * v).sum::<f64>().sqrt() / self.forcing_norm(speed_rad_s)
+    }
+
     /// The residual in m/s² of `u` at `speed_rad_s`.
     pub fn residual(&self, u: &[f64], speed_rad_s: f64) -> Vec<f64> {
         self.residual_with(u, speed_rad_s, &self.samples_with(u, speed_rad_s, false))
@@ -325,8 +330,7 @@ impl Problem {
     /// Newton's method at fixed `speed_rad_s` from `start`, each step halved (up to 8 times)
     /// until the residual falls, to `tol` relative residual within `max_iter` iterations.
     pub fn solve(&self, start: &[f64], speed_rad_s: f64, tol: f64, max_iter: u32) -> Result<Solution, NoConvergence> {
-        let scale = self.forcing_norm(speed_rad_s);
-        let norm = |r: &[f64]| r.iter().map(|v| v * v).sum::<f64>().sqrt() / scale;
+        let norm = |r: &[f64]| self.rel_residual(r, speed_rad_s);
         let mut u = start.to_vec();
         let mut r = self.residual(&u, speed_rad_s);
         let mut rel = norm(&r);
