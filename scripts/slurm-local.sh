@@ -13,11 +13,15 @@
 # stops only the processes whose pids `up` recorded (munged only if `up` started it), never by
 # name, and removes the directory (SLURM_LOCAL_KEEP=1 keeps it, logs included).
 # Ports: SLURM_LOCAL_PORT (slurmctld, default 6817) and the next one (slurmd).
+# GPUs: SLURM_LOCAL_GPUS=N (default 0) declares N GPUs on the node (gres/gpu, AutoDetect off),
+# backed by stand-in device files in $SLURM_LOCAL_DIR, so that Slurm allocates GPU numbers and
+# sets SLURM_JOB_GPUS as on a GPU node; the jobs then run on whatever adapter wgpu sees.
 set -euo pipefail
 
 DIR=${SLURM_LOCAL_DIR:-/tmp/sweep-gpu-slurm}
 CONF=$DIR/slurm.conf
 PORT=${SLURM_LOCAL_PORT:-6817}
+GPUS=${SLURM_LOCAL_GPUS:-0}
 export SLURM_CONF=$CONF
 
 say() { echo "slurm-local: $*" >&2; }
@@ -80,9 +84,18 @@ munge_up() {
 }
 
 write_conf() {
-  local host cpus
+  local host cpus gres=""
   host=$(hostname)
   cpus=$(nproc)
+  if [ "$GPUS" -gt 0 ]; then
+    gres=" Gres=gpu:$GPUS"
+    echo "AutoDetect=off" >"$DIR/gres.conf"
+    for k in $(seq 0 $((GPUS - 1))); do
+      # A character device like /dev/null: Slurm needs one file per GPU, nothing opens it.
+      [ -e "$DIR/gpu$k" ] || mknod "$DIR/gpu$k" c 1 3
+      echo "Name=gpu File=$DIR/gpu$k" >>"$DIR/gres.conf"
+    done
+  fi
   cat >"$CONF" <<EOF
 # Written by scripts/slurm-local.sh: one node, $host, $cpus CPUs.
 ClusterName=sweepgpu
@@ -109,7 +122,8 @@ SlurmctldPidFile=$DIR/slurmctld.pid
 SlurmdPidFile=$DIR/slurmd.pid
 SlurmctldLogFile=$DIR/log/slurmctld.log
 SlurmdLogFile=$DIR/log/slurmd.log
-NodeName=$host CPUs=$cpus State=UNKNOWN
+$( [ "$GPUS" -gt 0 ] && echo "GresTypes=gpu" )
+NodeName=$host CPUs=$cpus State=UNKNOWN$gres
 PartitionName=local Nodes=$host Default=YES MaxTime=INFINITE State=UP
 EOF
 }

@@ -296,11 +296,9 @@ pub fn write(job: &SlurmJob, spec: &Spec) -> Result<Written> {
     if job.gpus_per_shard.is_some() {
         let _ = writeln!(
             sh,
-            "# Each task takes the first GPU Slurm gave it, by its number on the node, unless\n\
-             # {env} is set (this assumes wgpu lists the node's GPUs in Slurm's order;\n\
-             # `sweep-gpu info` shows the list).\n\
-             if [ -z \"${{{env}:-}}\" ]; then\n  gpus=${{SLURM_STEP_GPUS:-${{SLURM_JOB_GPUS:-}}}}\n  \
-             if [ -n \"$gpus\" ]; then export {env}=\"${{gpus%%,*}}\"; fi\nfi",
+            "# Each task runs on the first GPU Slurm gave it: sweep-gpu reads SLURM_STEP_GPUS or\n\
+             # SLURM_JOB_GPUS and finds that GPU among the adapters it sees, numbered as on the\n\
+             # node or, under cgroup ConstrainDevices, from 0. Set {env} to override.",
             env = crate::gpu::ADAPTER_ENV
         );
     }

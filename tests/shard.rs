@@ -320,6 +320,9 @@ fn the_slurm_scripts_run_the_shards_and_the_merge_when_slurm_sets_the_task_id() 
     for line in ["#SBATCH --gres=gpu:1", "SWEEP_GPU_ADAPTER", "--backend gpu"] {
         assert!(array.contains(line), "shards.sbatch lacks `{line}`:\n{array}");
     }
+    // The binary maps Slurm's GPU to its adapter (numbered as on the node, or from 0 under
+    // ConstrainDevices); the script does not guess a number.
+    assert!(!array.contains("export SWEEP_GPU_ADAPTER"), "{array}");
     let err = refused(&[&gpu[..], &["--backend", "cpu"]].concat());
     assert!(err.contains("`--backend` = cpu") && err.contains("--gpus-per-shard 1"), "{err}");
     // Shell-special characters in paths are quoted in the scripts' bodies.
@@ -445,4 +448,53 @@ fn sharded_jump_refinement_gives_the_single_runs_edges() {
     assert!(a.lines().count() > 2, "the spec has jumps to refine: {a}");
     assert_eq!(a, b, "jumps.csv of 7 shards");
     assert_same_run(&single, &out);
+}
+
+/// A shard under Slurm runs on the GPU Slurm gave it, read from `SLURM_STEP_GPUS` /
+/// `SLURM_JOB_GPUS` by the binary: node GPU 3 of a job whose devices are confined by cgroup is
+/// the one adapter the job sees (here the test adapter), numbered 0; GPUs that fit neither the
+/// node's numbering nor the confined one are refused (exit 2) with the way out, and
+/// `SWEEP_GPU_ADAPTER` overrides Slurm. Skipped without an adapter (SWEEP_GPU_REQUIRE_ADAPTER=1
+/// makes that a failure).
+#[test]
+fn a_shard_takes_the_gpu_slurm_gave_it_whether_or_not_devices_are_confined() {
+    if sweep_gpu::gpu::context::test_context(false).is_none() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = tmp.path().join("small.toml");
+    std::fs::write(
+        &spec,
+        "name = \"small\"\n[laws]\nenabled = [\"hertz\"]\n[axes]\nspeed_rad_s = [400, 600]\n\
+         [integration]\nsteps_per_rev = 128\ntransient_revs = 32\nrecord_revs = 32\n[output]\nfigures = false\n",
+    )
+    .unwrap();
+    let shard = |k: &str, env: &[(&str, &str)]| {
+        let mut c = Command::new(BIN);
+        c.args(["run", s(&spec), "--backend", "gpu", "-q", "--out", s(&tmp.path().join("run")), "--shard", k])
+            .env_remove("WGPU_ADAPTER_NAME")
+            .env_remove("SWEEP_GPU_ADAPTER")
+            .env_remove("SLURM_STEP_GPUS")
+            .env_remove("SLURM_JOB_GPUS");
+        c.envs(env.iter().copied());
+        c.output().unwrap()
+    };
+    let o = shard("1/2", &[("SLURM_JOB_GPUS", "3")]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = common::manifest(&tmp.path().join("run.shards/1-of-2"));
+    let notes = m["notes"].to_string();
+    assert!(notes.contains("Slurm GPU 3") && notes.contains("numbered from 0"), "{notes}");
+    for (env, says) in [
+        (("SLURM_JOB_GPUS", "3,4"), "fits neither the node's numbering nor a cgroup-confined one"),
+        (("SLURM_STEP_GPUS", "GPU-5f1c"), "SLURM_STEP_GPUS"),
+    ] {
+        let o = shard("2/2", &[env]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{env:?}: {err}");
+        assert!(err.contains(says) && err.contains("SWEEP_GPU_ADAPTER"), "{env:?}: {err}");
+    }
+    let o = shard("2/2", &[("SLURM_JOB_GPUS", "3,4"), ("SWEEP_GPU_ADAPTER", "0")]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let notes = common::manifest(&tmp.path().join("run.shards/2-of-2"))["notes"].to_string();
+    assert!(!notes.contains("Slurm"), "{notes}");
 }

@@ -2,7 +2,8 @@
 //! `sweep-gpu slurm` writes the job array and merge job for tests/fixtures/quick72.toml (4 shards, CPU
 //! backend), and the merged run is compared byte for byte with a single-process run. On the
 //! way, one shard is killed mid-run and its array task fails; resubmitted alone, it resumes,
-//! and the new merge job gives the same files.
+//! and the new merge job gives the same files. Last, a GPU sweep: the node declares two GPUs,
+//! and each shard runs on the one Slurm gave it.
 //!
 //! Needs root and `slurm-wlm` + `munge` (Debian packages). Without them the test says why and
 //! passes, unless `SWEEP_GPU_REQUIRE_SLURM=1` (`.ci/run`) makes that a failure.
@@ -48,6 +49,7 @@ impl Cluster {
             .arg(what)
             .env("SLURM_LOCAL_DIR", &self.dir)
             .env("SLURM_LOCAL_PORT", self.port.to_string())
+            .env("SLURM_LOCAL_GPUS", "2")
             .output()
             .unwrap()
     }
@@ -231,5 +233,34 @@ fn a_sharded_sweep_on_slurm_with_a_killed_shard_resubmitted_merges_to_the_single
     common::assert_same_run(&single, &out);
     let m = common::manifest(&out);
     assert_eq!(m["merged_from"].as_array().unwrap().len(), 4);
-    eprintln!("Slurm test: {:.1} s (cluster up, 5 array tasks, 2 merges)", t0.elapsed().as_secs_f64());
+
+    // On the GPUs: the node declares two (gres/gpu), each array task is given one by Slurm
+    // (SLURM_JOB_GPUS = 0 or 1), and sweep-gpu finds it among the adapters it sees, here the
+    // one test adapter: as a job whose devices are confined to its own sees it, numbered 0.
+    if sweep_gpu::gpu::context::test_context(false).is_some() {
+        let out = tmp.path().join("gpu");
+        let o = cluster
+            .cmd(BIN)
+            .args(["slurm", "tests/fixtures/quick72.toml", "--shards", "2", "--gpus-per-shard", "1", "--time", "10"])
+            .args(["--submit", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        let said = String::from_utf8_lossy(&o.stdout).into_owned();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let id = |k: &str| said.split_whitespace().find_map(|w| w.strip_prefix(k)).unwrap().to_string();
+        cluster.wait(&id("shards="), |_| false);
+        cluster.wait(&id("merge="), |_| false);
+        for k in 1..=2 {
+            let m = common::manifest(&tmp.path().join(format!("gpu.shards/{k}-of-2")));
+            let notes = m["notes"].to_string();
+            assert!(m["backend"].as_str().unwrap().starts_with("gpu ("), "shard {k}: {}", m["backend"]);
+            assert!(
+                (notes.contains("Slurm GPU 0") || notes.contains("Slurm GPU 1")) && notes.contains("numbered from 0"),
+                "shard {k}: {notes}"
+            );
+        }
+        assert_eq!(common::manifest(&out)["merged_from"].as_array().unwrap().len(), 2);
+    }
+    eprintln!("Slurm test: {:.1} s (cluster up, 7 array tasks, 3 merges)", t0.elapsed().as_secs_f64());
 }

@@ -125,7 +125,7 @@ pub fn decide(
                 "backend",
                 "\"auto\"",
                 format!(
-                    "the adapter named by --adapter, SWEEP_GPU_ADAPTER or WGPU_ADAPTER_NAME is not usable: \
+                    "the adapter named by --adapter, SWEEP_GPU_ADAPTER, WGPU_ADAPTER_NAME or Slurm's GPUs is not usable: \
                      {why}; name another (`sweep-gpu info`), unset it to let auto choose, or use \"cpu\""
                 ),
             )),
@@ -163,11 +163,13 @@ pub fn decide(
 }
 
 /// The adapter choice for `spec`: the environment's, restricted to SHADER_F64 adapters when
-/// the spec asks for f64, and whether the user named an adapter.
-fn adapter_choice(spec: &Spec) -> (AdapterChoice, bool) {
-    let env = AdapterChoice::from_env();
-    let named = env.name_contains.is_some() || env.index.is_some();
-    (AdapterChoice { require_f64: spec.precision == PrecisionChoice::F64, ..env }, named)
+/// the spec asks for f64, and whether the user (or Slurm, with the GPUs it gave the job) named
+/// an adapter. An unreadable `SLURM_*_GPUS` is an input error here, where a GPU is wanted.
+fn adapter_choice(spec: &Spec) -> Result<(AdapterChoice, bool), InputError> {
+    let slurm_gpus = crate::gpu::slurm_gpus_from_env()?;
+    let env = AdapterChoice { slurm_gpus, ..AdapterChoice::from_env() };
+    let named = env.name_contains.is_some() || env.index.is_some() || env.slurm_gpus.is_some();
+    Ok((AdapterChoice { require_f64: spec.precision == PrecisionChoice::F64, ..env }, named))
 }
 
 /// The backend a spec asks for, and notes on how it was chosen ([`decide`]).
@@ -181,7 +183,7 @@ pub fn select_backend(spec: &Spec) -> Result<Selected> {
     if spec.backend == BackendChoice::Cpu {
         return Ok(cpu(Decided { decision: Decision::Cpu, notes: Vec::new(), warnings: Vec::new() }));
     }
-    let (choice, named) = adapter_choice(spec);
+    let (choice, named) = adapter_choice(spec)?;
     let ctx = GpuContext::new(&choice);
     let tangents = spec.integration.lyapunov.vectors();
     let decided = decide(spec.backend, spec.precision, &spec.laws, ctx.as_ref().map(|c| &c.summary), named, tangents)?;
@@ -194,10 +196,12 @@ pub fn select_backend(spec: &Spec) -> Result<Selected> {
         driver: s.driver.clone(),
         driver_info: s.driver_info.clone(),
     };
+    let mut notes = decided.notes;
+    notes.extend(ctx.chosen_by.as_ref().map(|why| format!("adapter chosen by {why}")));
     Ok(Selected {
         backend: Box::new(GpuBackend::new(Arc::new(ctx), precision)),
         adapter: Some(adapter),
-        notes: decided.notes,
+        notes,
         warnings: decided.warnings,
     })
 }
@@ -208,7 +212,9 @@ pub fn select_backend(spec: &Spec) -> Result<Selected> {
 pub fn estimates(spec: &Spec, totals: &PlanTotals) -> (String, Option<String>) {
     let cpu = CpuSimdBackend::new().estimate(spec, totals);
     let gpu = (spec.backend != BackendChoice::Cpu).then(|| {
-        let ctx = GpuContext::new(&adapter_choice(spec).0).map_err(|e| e.to_string());
+        let ctx = adapter_choice(spec)
+            .map_err(|e| e.to_string())
+            .and_then(|(choice, _)| GpuContext::new(&choice).map_err(|e| e.to_string()));
         let opened = ctx.and_then(|c| {
             let (p, _) = gpu_precision(spec.precision, &spec.laws, &c.summary).map_err(|e| e.to_string())?;
             Ok(GpuBackend::new(Arc::new(c), p))

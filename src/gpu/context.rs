@@ -137,6 +137,67 @@ pub struct AdapterChoice {
     /// This adapter of the list `sweep-gpu info` prints (numbered from 0), e.g. from
     /// [`ADAPTER_ENV`]: one GPU per process on a multi-GPU node.
     pub index: Option<usize>,
+    /// The GPUs Slurm gave this job or step, by their numbers on the node
+    /// (`SLURM_STEP_GPUS`, else `SLURM_JOB_GPUS`), when no adapter is named: the first of
+    /// them is taken ([`slurm_position`] maps it to wgpu's list).
+    pub slurm_gpus: Option<Vec<usize>>,
+}
+
+/// The GPU numbers in Slurm's `SLURM_STEP_GPUS` (else `SLURM_JOB_GPUS`): `Ok(None)` when
+/// neither is set, an error naming the variable when it is not a list of numbers and ranges
+/// (`0,2-3`).
+pub fn slurm_gpus_from_env() -> Result<Option<Vec<usize>>, crate::error::InputError> {
+    for var in ["SLURM_STEP_GPUS", "SLURM_JOB_GPUS"] {
+        match std::env::var(var) {
+            Ok(v) if !v.trim().is_empty() => return parse_slurm_gpus(var, &v).map(Some),
+            _ => {}
+        }
+    }
+    Ok(None)
+}
+
+/// The GPU numbers of `value`, Slurm's list of numbers and ranges (`0,2-3`) in variable `var`.
+pub fn parse_slurm_gpus(var: &str, value: &str) -> Result<Vec<usize>, crate::error::InputError> {
+    let bad = || {
+        crate::error::InputError::new(
+            var,
+            format!("\"{value}\""),
+            format!(
+                "must be GPU numbers such as `0,2-3` as Slurm writes them; or set {ADAPTER_ENV} to the adapter number"
+            ),
+        )
+    };
+    let mut gpus = Vec::new();
+    for part in value.split(',') {
+        let part = part.trim();
+        let (a, b) = part.split_once('-').unwrap_or((part, part));
+        let (a, b): (usize, usize) = (a.parse().map_err(|_| bad())?, b.parse().map_err(|_| bad())?);
+        if b < a {
+            return Err(bad());
+        }
+        gpus.extend(a..=b);
+    }
+    Ok(gpus)
+}
+
+/// Where the first of Slurm's `gpus` (numbers on the node) sits among the `visible` GPU
+/// adapters wgpu lists, and why. With cgroup `ConstrainDevices` a job sees only its own GPUs,
+/// so as many as it was given, numbered from 0; without it, the whole node, in node order.
+/// Any other count fits neither numbering and is an error that says so.
+pub fn slurm_position(gpus: &[usize], visible: usize) -> Result<(usize, String), String> {
+    let Some(&first) = gpus.first() else { return Err("Slurm named no GPU".into()) };
+    let max = gpus.iter().copied().max().unwrap_or(first);
+    if visible == gpus.len() {
+        Ok((0, format!("Slurm GPU {first}: the job sees only its {visible} GPU(s), numbered from 0")))
+    } else if visible > max {
+        Ok((first, format!("Slurm GPU {first}: numbered as on the node, {visible} GPUs visible")))
+    } else {
+        Err(format!(
+            "Slurm gave this job GPU(s) {gpus:?} but wgpu sees {visible} GPU adapter(s), which fits \
+             neither the node's numbering nor a cgroup-confined one (as many as given); set {ADAPTER_ENV} \
+             to the adapter number `sweep-gpu info` lists"
+        ))
+    }
 }
 
 /// The environment variable naming the adapter by its number in `sweep-gpu info` (from 0);
@@ -161,13 +222,15 @@ pub fn adapter_index_from_env() -> Result<Option<usize>, crate::error::InputErro
 
 impl AdapterChoice {
     /// Name filter from the `WGPU_ADAPTER_NAME` environment variable and adapter number from
-    /// [`ADAPTER_ENV`], if set (an unreadable number is left out here; the binary refuses it
-    /// at start-up with [`adapter_index_from_env`]).
+    /// [`ADAPTER_ENV`], if set, and Slurm's GPUs (unreadable values are left out here; the
+    /// binary refuses them at start-up with [`adapter_index_from_env`] and
+    /// [`slurm_gpus_from_env`]).
     pub fn from_env() -> Self {
         AdapterChoice {
             name_contains: std::env::var("WGPU_ADAPTER_NAME").ok().filter(|s| !s.is_empty()),
             require_f64: false,
             index: adapter_index_from_env().ok().flatten(),
+            slurm_gpus: slurm_gpus_from_env().ok().flatten(),
         }
     }
 }
@@ -178,6 +241,8 @@ pub struct GpuContext {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub summary: AdapterSummary,
+    /// Why this adapter, when it was not the default pick (Slurm's GPU: [`slurm_position`]).
+    pub chosen_by: Option<String>,
     errors: Arc<Mutex<Vec<GpuError>>>,
     /// The host-readable buffer every read-back copies into, kept between reads and grown to
     /// the largest read so far (`gpu::batch::read_back`).
@@ -200,9 +265,29 @@ fn type_rank(t: wgpu::DeviceType) -> u32 {
     }
 }
 
+/// The positions in `all` of the GPUs a Slurm number can mean: the compute-capable hardware
+/// adapters of one API (Vulkan where it lists any, since a GPU may also appear under GL), in
+/// wgpu's order. Where there is no hardware adapter, the software ones stand in (llvmpipe in
+/// tests).
+fn gpu_adapters(all: &[wgpu::Adapter]) -> Vec<usize> {
+    let usable: Vec<(usize, wgpu::AdapterInfo)> =
+        all.iter().enumerate().filter(|(_, a)| compute_capable(a)).map(|(i, a)| (i, a.get_info())).collect();
+    let hardware = usable.iter().any(|(_, a)| a.device_type != wgpu::DeviceType::Cpu);
+    let kind: Vec<&(usize, wgpu::AdapterInfo)> =
+        usable.iter().filter(|(_, a)| (a.device_type != wgpu::DeviceType::Cpu) == hardware).collect();
+    let api = if kind.iter().any(|(_, a)| a.backend == wgpu::Backend::Vulkan) {
+        Some(wgpu::Backend::Vulkan)
+    } else {
+        kind.first().map(|(_, a)| a.backend)
+    };
+    kind.iter().filter(|(_, a)| Some(a.backend) == api).map(|(i, _)| *i).collect()
+}
+
 impl GpuContext {
-    /// Picks an adapter (discrete before integrated before CPU, f64-capable first) and opens a
-    /// device with the adapter's own limits and SHADER_F64 when the adapter has it.
+    /// Picks an adapter and opens a device with the adapter's own limits and SHADER_F64 when
+    /// the adapter has it: the one named by number; else, with Slurm's GPUs and no name, the
+    /// first of them ([`slurm_position`]); else the best match of the name filter, discrete
+    /// before integrated before CPU, f64-capable first.
     pub fn new(choice: &AdapterChoice) -> Result<Self, GpuError> {
         let inst = instance();
         let all = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
@@ -214,7 +299,15 @@ impl GpuContext {
             ));
         }
         let names: Vec<String> = all.iter().map(|a| a.get_info().name).collect();
-        let all = match choice.index {
+        let (index, chosen_by) = match (choice.index, &choice.slurm_gpus, &choice.name_contains) {
+            (None, Some(gpus), None) => {
+                let gpu_adapters = gpu_adapters(&all);
+                let (k, why) = slurm_position(gpus, gpu_adapters.len()).map_err(GpuError::NoAdapter)?;
+                (Some(gpu_adapters[k]), Some(why))
+            }
+            (index, ..) => (index, None),
+        };
+        let all = match index {
             None => all,
             Some(i) if i < all.len() => all.into_iter().skip(i).take(1).collect(),
             Some(i) => {
@@ -252,11 +345,11 @@ impl GpuContext {
             return Err(GpuError::NoAdapter(format!(
                 "no compute-capable adapter matches{}{}; adapters seen: {}",
                 choice.name_contains.as_ref().map(|n| format!(" name `{n}`")).unwrap_or_default(),
-                choice.index.map(|i| format!(" number {i}")).unwrap_or_default(),
+                index.map(|i| format!(" number {i}")).unwrap_or_default(),
                 names.join(", ")
             )));
         };
-        Self::with_adapter(adapter)
+        Ok(GpuContext { chosen_by, ..Self::with_adapter(adapter)? })
     }
 
     /// Opens a device on a given adapter.
@@ -288,7 +381,7 @@ impl GpuContext {
                 }
             }
         });
-        Ok(GpuContext { adapter, device, queue, summary, errors, staging: Mutex::new(None) })
+        Ok(GpuContext { adapter, device, queue, summary, chosen_by: None, errors, staging: Mutex::new(None) })
     }
 
     /// Adapter from `WGPU_ADAPTER_NAME` (if set), else the best one.

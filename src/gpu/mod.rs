@@ -29,7 +29,8 @@ pub use crate::model::Precision;
 pub use batch::GpuBatch;
 pub use config::{BatchConfig, GpuInstance};
 pub use context::{
-    adapter_index_from_env, list_adapters, AdapterChoice, AdapterSummary, GpuContext, GpuError, ADAPTER_ENV,
+    adapter_index_from_env, list_adapters, slurm_gpus_from_env, slurm_position, AdapterChoice, AdapterSummary,
+    GpuContext, GpuError, ADAPTER_ENV,
 };
 pub use lane::{CoordStats, Health, LaneResult};
 pub use sizing::Sizing;

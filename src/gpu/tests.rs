@@ -266,8 +266,7 @@ fn adapter_listing_and_context() {
     assert!(all.iter().any(|a| a.name == c.summary.name));
     let none = GpuContext::new(&super::context::AdapterChoice {
         name_contains: Some("no-such-adapter-xyz".into()),
-        require_f64: false,
-        index: None,
+        ..Default::default()
     });
     assert!(matches!(none, Err(GpuError::NoAdapter(_))));
     // By number, as `info` lists them: each compute-capable one opens as itself.
@@ -860,4 +859,37 @@ fn memory_plan_counts_the_tangent_buffers() {
         let lanes = z.lanes_per_sub_batch as u64;
         assert_eq!(b - b0, lanes * 4 * k * 8 + (z.record_buffer_bytes / 4 * k).next_multiple_of(16));
     }
+}
+
+// ---------------------------------------------------------------- Slurm's GPU numbers
+
+#[test]
+fn slurm_gpu_lists_are_read_as_slurm_writes_them_and_refused_otherwise() {
+    use super::context::parse_slurm_gpus;
+    assert_eq!(parse_slurm_gpus("SLURM_JOB_GPUS", "3").unwrap(), vec![3]);
+    assert_eq!(parse_slurm_gpus("SLURM_JOB_GPUS", "0,2-4").unwrap(), vec![0, 2, 3, 4]);
+    for bad in ["GPU-5f1c", "2-1", "1,,2"] {
+        let e = parse_slurm_gpus("SLURM_STEP_GPUS", bad).unwrap_err().to_string();
+        assert!(e.contains("SLURM_STEP_GPUS") && e.contains(bad) && e.contains("SWEEP_GPU_ADAPTER"), "{e}");
+    }
+}
+
+#[test]
+fn a_slurm_gpu_maps_to_the_node_numbering_or_the_confined_one() {
+    use super::context::slurm_position;
+    // cgroup ConstrainDevices: the job sees only its own GPUs, numbered from 0.
+    let (k, why) = slurm_position(&[3], 1).unwrap();
+    assert_eq!(k, 0);
+    assert!(why.contains("GPU 3") && why.contains("numbered from 0"), "{why}");
+    assert_eq!(slurm_position(&[2, 3], 2).unwrap().0, 0);
+    // The whole node visible: the node's own number.
+    let (k, why) = slurm_position(&[3], 4).unwrap();
+    assert_eq!(k, 3);
+    assert!(why.contains("as on the node"), "{why}");
+    // Neither: fewer visible than given, or too few for the node's numbers.
+    for (gpus, visible) in [(vec![3, 4], 1), (vec![5], 3), (vec![], 2)] {
+        assert!(slurm_position(&gpus, visible).is_err(), "{gpus:?} with {visible} visible");
+    }
+    let e = slurm_position(&[5], 3).unwrap_err();
+    assert!(e.contains("[5]") && e.contains("sees 3") && e.contains("SWEEP_GPU_ADAPTER"), "{e}");
 }
