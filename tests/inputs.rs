@@ -164,7 +164,9 @@ fn each_error_is_printed_once() {
 fn keys_inside_inline_tables_are_reported_at_their_line() {
     let text = "# a comment\n[axes]\nclearance_um = 20\n\nspeed_rad_s = { from = 100, to = 200, stepz = 3 }\n";
     match parse(text, "i.toml").unwrap_err() {
-        SpecError::UnknownKey { key, line, .. } => assert_eq!((key.as_str(), line), ("axes.speed_rad_s.stepz", 5)),
+        SpecError::UnknownKey { key, line, .. } => {
+            assert_eq!((key.as_str(), line), ("axes.speed_rad_s.stepz", Some(5)))
+        }
         e => panic!("{e}"),
     }
     // A bad value inside an inline table, and a dotted key, at their own lines.
@@ -180,9 +182,24 @@ fn keys_inside_inline_tables_are_reported_at_their_line() {
     // A key that also appears, commented out, further up is still found at its own line.
     let text = "# stepz = 1\n[axes]\nspeed_rad_s = { stepz = 3, from = 1, to = 2, steps = 2 }\n";
     match parse(text, "i.toml").unwrap_err() {
-        SpecError::UnknownKey { line, .. } => assert_eq!(line, 3),
+        SpecError::UnknownKey { line, .. } => assert_eq!(line, Some(3)),
         e => panic!("{e}"),
     }
+}
+
+/// Text a program wrote from the user's table (the Python package's dict) is not the user's:
+/// its errors name the key, the value and what is allowed, and no line.
+#[test]
+fn errors_in_generated_spec_text_name_keys_and_no_line() {
+    let text = "[axes]\nclearance_um = 20\nspeed_rad_s = { from = 100, to = 200, stepz = 3 }\n";
+    match sweep_gpu::spec::parse_generated(text, "<dict>").unwrap_err() {
+        SpecError::UnknownKey { key, line, .. } => assert_eq!((key.as_str(), line), ("axes.speed_rad_s.stepz", None)),
+        e => panic!("{e}"),
+    }
+    let text = "[axes]\nclearance_um = 20\nspeed_rad_s = { from = 100, to = 200, steps = 0 }\n";
+    let msg = sweep_gpu::spec::parse_generated(text, "<dict>").unwrap_err().to_string();
+    assert!(msg.starts_with("<dict>: invalid `axes.speed_rad_s.steps` = 0"), "{msg}");
+    assert!(!msg.contains("line"), "{msg}");
 }
 
 #[test]

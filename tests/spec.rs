@@ -190,7 +190,7 @@ fn an_unknown_key_is_an_error_with_a_suggestion_and_its_line() {
     match &err {
         SpecError::UnknownKey { key, line: l, .. } => {
             assert_eq!(key, "rotor.dampin_n_s_per_m");
-            assert_eq!(*l, line);
+            assert_eq!(*l, Some(line));
         }
         e => panic!("wrong error {e:?}"),
     }

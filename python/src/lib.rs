@@ -65,8 +65,17 @@ fn to_py(e: anyhow::Error) -> PyErr {
     err
 }
 
+/// The label of a spec given as a dict (`sweep_gpu._native.DICT_LABEL`): its TOML text was
+/// written by [`spec_toml_from_json`], so its errors cite keys and no lines.
+const DICT_LABEL: &str = "<dict>";
+
 fn parse_spec(text: &str, label: &str) -> PyResult<Spec> {
-    sweep_gpu::spec::parse(text, label).map_err(|e| to_py(e.into()))
+    let parsed = if label == DICT_LABEL {
+        sweep_gpu::spec::parse_generated(text, label)
+    } else {
+        sweep_gpu::spec::parse(text, label)
+    };
+    parsed.map_err(|e| to_py(e.into()))
 }
 
 /// A spec given as a dict (its JSON text, from `json.dumps`) as TOML text.
@@ -299,6 +308,7 @@ fn static_cases<'py>(
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     sweep_gpu::gpu::set_runtime_dir();
     m.add("SpecError", m.py().get_type::<SpecError>())?;
+    m.add("DICT_LABEL", DICT_LABEL)?;
     m.add("SweepError", m.py().get_type::<SweepError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(spec_toml_from_json, m)?)?;

@@ -11,8 +11,8 @@ pub enum SpecError {
     /// A value not allowed; `line` is where the key stands in the file (when it does).
     #[error("{path}:{} {source}", line_prefix(*.line))]
     Input { path: String, line: Option<usize>, source: InputError },
-    #[error("{path}: unknown key `{key}` (line {line}){hint}")]
-    UnknownKey { path: String, key: String, line: usize, hint: String },
+    #[error("{path}: unknown key `{key}`{}{hint}", line.map_or(String::new(), |l| format!(" (line {l})")))]
+    UnknownKey { path: String, key: String, line: Option<usize>, hint: String },
     /// A TOML syntax error at `line`, `column` (1-based), with the line shown around it.
     #[error("{path}: malformed TOML at line {line}, column {column}: {message}\n  | {snippet}\n  | {caret}")]
     Syntax { path: String, line: usize, column: usize, message: String, snippet: String, caret: String },
@@ -156,13 +156,20 @@ fn key_line<'k>(text: &str, key: impl IntoIterator<Item = &'k str>) -> Option<us
 pub(super) struct Parser<'a> {
     pub(super) text: &'a str,
     pub(super) path: &'a str,
+    /// Whether errors cite lines of `text`: not when a program wrote it ([`super::parse_generated`]).
+    pub(super) lines: bool,
 }
 
 impl Parser<'_> {
+    /// The line of key path `key` in the text, when errors cite lines ([`key_line`]).
+    fn line<'k>(&self, key: impl IntoIterator<Item = &'k str>) -> Option<usize> {
+        self.lines.then(|| key_line(self.text, key)).flatten()
+    }
+
     pub(super) fn err(&self, e: InputError) -> SpecError {
         // The key as written: its first word (`axes.mass_kg` of `axes.mass_kg × …`).
         let key = e.key.split([' ', ',']).next().unwrap_or_default();
-        SpecError::Input { path: self.path.to_string(), line: key_line(self.text, key.split('.')), source: e }
+        SpecError::Input { path: self.path.to_string(), line: self.line(key.split('.')), source: e }
     }
 
     pub(super) fn bad(&self, key: &str, v: impl std::fmt::Display, allowed: impl Into<String>) -> SpecError {
@@ -182,7 +189,7 @@ impl Parser<'_> {
                     _ => format!("; allowed keys: {}", allowed.join(", ")),
                 };
                 let path = section.split('.').filter(|p| !p.is_empty()).chain([key.as_str()]);
-                let line = key_line(self.text, path).unwrap_or(0);
+                let line = self.line(path);
                 return Err(SpecError::UnknownKey {
                     path: self.path.to_string(),
                     key: qualified(section, key),
