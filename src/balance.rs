@@ -181,8 +181,9 @@ pub fn write(dir: &Path, spec: &Spec, b: &Balanced) -> Result<Vec<PathBuf>> {
     write_csv(&written[1], FOLDS_COLUMNS, folds.iter())?;
     if spec.output.format.formats(rows.len()).parquet {
         let (bp, fp) = (dir.join(BRANCHES_PARQUET), dir.join(FOLDS_PARQUET));
-        write_table(&bp, BRANCHES_COLUMNS, &rows)?;
-        write_table(&fp, FOLDS_COLUMNS, &folds)?;
+        let meta = spec.file_meta();
+        write_table(&bp, BRANCHES_COLUMNS, &rows, &meta)?;
+        write_table(&fp, FOLDS_COLUMNS, &folds, &meta)?;
         written.extend([bp, fp]);
     }
     Ok(written)

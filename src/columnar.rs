@@ -21,6 +21,7 @@ use arrow_select::concat::concat_batches;
 use parquet::arrow::arrow_reader::{ParquetRecordBatchReader, ParquetRecordBatchReaderBuilder};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
+use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 use std::collections::HashMap;
 use std::fs::File;
@@ -60,12 +61,47 @@ pub fn schema(columns: &[&str]) -> Result<SchemaRef> {
     Ok(Arc::new(Schema::new(fields)))
 }
 
-/// The writer settings of every file: zstd, row groups of at most [`ROW_GROUP_ROWS`] rows.
-fn properties() -> Result<WriterProperties> {
+/// What a final file says of itself in its file-level metadata (keys [`META_PREFIX`]`…`):
+/// the table, the sweep's name and [`Spec::sha256`](crate::spec::Spec::sha256), and the
+/// version of the tool. Nothing of one run alone (its run id, times, host) is in it, so a
+/// resumed run and a merge of shards keep giving the single run's bytes; `manifest.json`
+/// holds those, with each file's SHA-256.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FileMeta {
+    pub spec_sha256: String,
+    pub spec_name: String,
+}
+
+/// The prefix of the file-level metadata keys ([`FileMeta`]).
+pub const META_PREFIX: &str = "sweep_gpu.";
+
+impl FileMeta {
+    fn pairs(&self, table: &str) -> Vec<KeyValue> {
+        [
+            ("table", table),
+            ("spec_name", &self.spec_name),
+            ("spec_sha256", &self.spec_sha256),
+            ("version", env!("CARGO_PKG_VERSION")),
+        ]
+        .into_iter()
+        .map(|(k, v)| KeyValue::new(format!("{META_PREFIX}{k}"), v.to_string()))
+        .collect()
+    }
+}
+
+/// The table a final file holds: its name without `.parquet`.
+fn table_of(out: &Path) -> String {
+    out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+}
+
+/// The writer settings of every file: zstd, row groups of at most [`ROW_GROUP_ROWS`] rows,
+/// and the final files' metadata (`meta`; none on the staged parts).
+fn properties(meta: Option<Vec<KeyValue>>) -> Result<WriterProperties> {
     Ok(WriterProperties::builder()
         .set_compression(Compression::ZSTD(ZstdLevel::try_new(ZSTD_LEVEL)?))
         .set_max_row_group_row_count(Some(ROW_GROUP_ROWS))
         .set_max_row_group_bytes(None)
+        .set_key_value_metadata(meta)
         .build())
 }
 
@@ -206,7 +242,7 @@ impl PartWriter {
             std::fs::create_dir_all(&self.dir).with_context(|| format!("creating {}", self.dir.display()))?;
             let p = self.part(self.chunk);
             let f = File::create(&p).with_context(|| format!("creating {}", p.display()))?;
-            self.open = Some(ArrowWriter::try_new(f, self.schema.clone(), Some(properties()?))?);
+            self.open = Some(ArrowWriter::try_new(f, self.schema.clone(), Some(properties(None)?))?);
         }
         Ok(self.open.as_mut().expect("opened above"))
     }
@@ -263,10 +299,11 @@ fn batches(path: &Path) -> Result<ParquetRecordBatchReader> {
 /// Writes `out` (atomically: complete or not at all) from the rows of the Parquet files
 /// `inputs` in order, which must all have `schema`: row groups of [`ROW_GROUP_ROWS`] rows from
 /// the first row on, each written in one call, so the file depends on the rows alone.
-pub fn assemble(inputs: &[PathBuf], schema: &SchemaRef, out: &Path) -> Result<()> {
+pub fn assemble(inputs: &[PathBuf], schema: &SchemaRef, out: &Path, meta: &FileMeta) -> Result<()> {
     let write = |tmp: &Path| -> Result<()> {
         let f = File::create(tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        let mut w = ArrowWriter::try_new(f, schema.clone(), Some(properties()?))?;
+        let props = properties(Some(meta.pairs(&table_of(out))))?;
+        let mut w = ArrowWriter::try_new(f, schema.clone(), Some(props))?;
         let mut pending: Vec<RecordBatch> = Vec::new();
         let mut rows = 0;
         let emit = |w: &mut ArrowWriter<File>, batch: RecordBatch| -> Result<()> {
@@ -306,7 +343,12 @@ pub fn assemble(inputs: &[PathBuf], schema: &SchemaRef, out: &Path) -> Result<()
 
 /// A whole small table of `columns` from its CSV text rows into the Parquet file `out`, written
 /// atomically (the tables that are not streamed chunk by chunk: `branches`, `folds`).
-pub fn write_table<R: AsRef<[S]>, S: AsRef<str>>(out: &Path, columns: &[&str], rows: &[R]) -> Result<()> {
+pub fn write_table<R: AsRef<[S]>, S: AsRef<str>>(
+    out: &Path,
+    columns: &[&str],
+    rows: &[R],
+    meta: &FileMeta,
+) -> Result<()> {
     let schema = schema(columns)?;
     let mut enc = Encoder::new(schema.clone());
     for r in rows {
@@ -315,7 +357,7 @@ pub fn write_table<R: AsRef<[S]>, S: AsRef<str>>(out: &Path, columns: &[&str], r
     let batch = enc.take()?;
     let write = |tmp: &Path| -> Result<()> {
         let f = File::create(tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        let mut w = ArrowWriter::try_new(f, schema.clone(), Some(properties()?))?;
+        let mut w = ArrowWriter::try_new(f, schema.clone(), Some(properties(Some(meta.pairs(&table_of(out))))?))?;
         w.write(&batch)?;
         w.into_inner()?.sync_all()?;
         Ok(())

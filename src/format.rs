@@ -263,9 +263,20 @@ pub const POINCARE_COLUMNS: &[&str] = &[
     "vy_mm_s",
 ];
 
-/// Columns of `spectra.csv`.
-pub const SPECTRA_COLUMNS: &[&str] =
-    &[col::POINT_ID, col::LAW, col::DIRECTION, col::COORD, col::ORDER, col::AMPLITUDE_UM];
+/// Columns of `spectra.csv` ([`ID_COLUMNS`], then the coordinate and its spectrum), so that
+/// a table of spectra is read by its axes without a join on `points`.
+pub const SPECTRA_COLUMNS: &[&str] = &[
+    col::POINT_ID,
+    col::LAW,
+    col::DIRECTION,
+    col::SPEED_RAD_S,
+    col::CLEARANCE_UM,
+    col::ECCENTRICITY_UM,
+    col::MASS_KG,
+    col::COORD,
+    col::ORDER,
+    col::AMPLITUDE_UM,
+];
 
 /// Columns of `jumps.csv`.
 pub const JUMPS_COLUMNS: &[&str] = &[
@@ -539,7 +550,7 @@ mod tests {
     fn the_tables_of_a_point_start_with_the_identifying_columns() {
         assert_eq!(POINTS_COLUMNS[..7], ID_COLUMNS);
         assert_eq!(POINCARE_COLUMNS[..7], ID_COLUMNS);
-        assert_eq!(SPECTRA_COLUMNS[..3], ID_COLUMNS[..3]);
+        assert_eq!(SPECTRA_COLUMNS[..7], ID_COLUMNS);
         assert_eq!(ID_COLUMNS[3..], AXIS_COLUMNS);
     }
 

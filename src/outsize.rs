@@ -18,12 +18,12 @@ pub const POINTS_ROW_BYTES: u64 = 420;
 pub const POINTS_ENSEMBLE_ROW_BYTES: u64 = 40;
 /// Bytes of one `poincare.csv` row (measured: quick72, 4608 rows, 490219 B: 106 B a row).
 pub const POINCARE_ROW_BYTES: u64 = 106;
-/// Bytes of one `spectra.csv` row of a full spectrum (measured: quick72 with
-/// `spectra = "full"`, 147456 rows, 7032299 B: 48 B a row).
-pub const SPECTRUM_FULL_ROW_BYTES: u64 = 48;
+/// Bytes of one `spectra.csv` row of a full spectrum, the point's axes included (measured:
+/// quick72 with `spectra = "full"`, 147456 rows, 9136433 B: 62 B a row).
+pub const SPECTRUM_FULL_ROW_BYTES: u64 = 62;
 /// Bytes of one `spectra.csv` row of the peaks (measured: quick72 with `spectra = "peaks"`,
-/// 1152 rows, 48135 B: 42 B a row; peaks are seldom the tiny amplitudes in exponent form).
-pub const SPECTRUM_PEAK_ROW_BYTES: u64 = 42;
+/// 1152 rows, 64618 B: 56 B a row; peaks are seldom the tiny amplitudes in exponent form).
+pub const SPECTRUM_PEAK_ROW_BYTES: u64 = 56;
 /// Bytes of one `basins.csv` row (measured: the 4 × 4 basin grid, 16 rows, 1165 B: 73 B a row).
 pub const BASINS_ROW_BYTES: u64 = 73;
 
@@ -33,7 +33,8 @@ pub const POINTS_PARQUET_ROW_BYTES: u64 = 161;
 /// Parquet bytes of one `poincare` row (measured: quick.toml, 128000 rows, 4885047 B: 38 B).
 pub const POINCARE_PARQUET_ROW_BYTES: u64 = 38;
 /// Parquet bytes of one `spectra` row, full or peaks (measured: quick.toml's peaks, 32000 rows,
-/// 320176 B; quick72's full spectra, 147456 rows, 1429776 B: 10 B a row either way).
+/// 322539 B; quick72's full spectra, 147456 rows, 1435555 B: 10 B a row either way, the axes
+/// columns included, which compress to almost nothing).
 pub const SPECTRUM_PARQUET_ROW_BYTES: u64 = 10;
 /// Parquet bytes of one `basins` row (not measured at scale: `basins.csv`'s ratio to its CSV
 /// row taken as the poincaré table's, about 1/3).

@@ -246,6 +246,8 @@ pub struct TableWriter {
     next_id: usize,
     /// Whether `points.csv` has the [`ENSEMBLE_COLUMNS`].
     ensemble: bool,
+    /// The final Parquet files' metadata.
+    meta: crate::columnar::FileMeta,
 }
 
 impl TableWriter {
@@ -280,7 +282,13 @@ impl TableWriter {
             };
             tables.push(Table { name, path, csv, parquet });
         }
-        Ok(TableWriter { dir: dir.to_path_buf(), tables, next_id: first_id, ensemble: spec.initial.is_some() })
+        Ok(TableWriter {
+            dir: dir.to_path_buf(),
+            tables,
+            next_id: first_id,
+            ensemble: spec.initial.is_some(),
+            meta: spec.file_meta(),
+        })
     }
 
     /// Reopens the tables in `dir` of an interrupted run whose chunks were journaled with
@@ -382,6 +390,7 @@ impl TableWriter {
             tables,
             next_id: first_id + rows(kept),
             ensemble: spec.initial.is_some(),
+            meta: spec.file_meta(),
         };
         Ok((w, kept))
     }
@@ -412,7 +421,9 @@ impl TableWriter {
                 let ids = id_fields(id, r);
                 for (coord, sp) in COORDS.into_iter().zip([sx, sy]) {
                     for (order, amp) in sp {
-                        t.row(&[ids[0].as_str(), &ids[1], &ids[2], coord, &num(*order), &num(amp * UM)])?;
+                        let mut row = ids.to_vec();
+                        row.extend([coord.to_string(), num(*order), num(amp * UM)]);
+                        t.row(&row)?;
                     }
                 }
             }
@@ -460,7 +471,7 @@ impl TableWriter {
             if let Some(p) = &t.parquet {
                 let name = parquet_twin(t.name).expect("streamed");
                 let path = self.dir.join(name);
-                crate::columnar::assemble(&p.parts(), &p.schema(), &path)?;
+                crate::columnar::assemble(&p.parts(), &p.schema(), &path, &self.meta)?;
                 out.push((path.clone(), FileDigest::of_top_level(&path)?));
             }
         }
@@ -566,6 +577,9 @@ pub struct Manifest<'a> {
     /// The spec as run, every default filled in, and the same as TOML.
     pub spec: &'a Spec,
     pub spec_toml: String,
+    /// [`Spec::sha256`](crate::spec::Spec::sha256): what each Parquet file carries in its
+    /// file-level metadata (`sweep_gpu.spec_sha256`).
+    pub spec_sha256: String,
     pub backend: String,
     /// The arithmetic that actually ran: `f64` on the CPU, the kernel's on the GPU.
     pub precision: String,
@@ -608,7 +622,7 @@ pub struct ShardInfo {
     /// `K` (from 1) and `N`.
     pub index: usize,
     pub count: usize,
-    /// [`crate::shard::spec_sha256`] of the spec it ran.
+    /// [`Spec::sha256`](crate::spec::Spec::sha256) of the spec it ran.
     pub spec_sha256: String,
     /// Lanes `[first, end)` of the whole plan, and the plan's lanes.
     pub lanes: [usize; 2],
@@ -705,6 +719,7 @@ impl<'a> Manifest<'a> {
             history: Vec::new(),
             spec,
             spec_toml: spec.to_toml(),
+            spec_sha256: spec.sha256(),
             backend: String::new(),
             precision: String::new(),
             adapter: None,

@@ -28,7 +28,6 @@ use crate::rundir::RunDir;
 use crate::spec::Spec;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 use std::fmt;
 use std::io::{BufRead, BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -222,15 +221,6 @@ pub fn plan_lanes(spec: &Spec, shard: Shard) -> Result<(ShardPlan, Vec<Lane>), I
     let p = plan_of(spec, &costs, &jobs, shard)?;
     let lanes = (p.lanes[0]..p.lanes[1]).into_par_iter().map(|l| lane_of(l / base, l % base)).collect();
     Ok((p, lanes))
-}
-
-/// SHA-256 of the spec as resolved TOML with its output directory left out: the same for
-/// every shard of one sweep wherever each was written, different for any other spec or
-/// backend choice.
-pub fn spec_sha256(spec: &Spec) -> String {
-    let mut s = spec.clone();
-    s.output.dir = PathBuf::new();
-    crate::provenance::hex(&Sha256::digest(s.to_toml().as_bytes()))
 }
 
 impl From<&ShardInfo> for Shard {
@@ -502,7 +492,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>, allow_mixe
     let first = &given[0];
     let label = format!("spec_toml of {}", first.dir.join(crate::format::MANIFEST_JSON).display());
     let mut spec = crate::spec::parse(&first.m.spec_toml, &label)?;
-    if spec_sha256(&spec) != first.info.spec_sha256 {
+    if spec.sha256() != first.info.spec_sha256 {
         return Err(MergeError(format!(
             "the spec stored in {} does not hash to its spec_sha256; the manifest was edited or written by another \
              build",
@@ -537,7 +527,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>, allow_mixe
                         MergeError(format!("{}: no such file (the spec writes {twin})", missing.display())).into()
                     );
                 }
-                crate::columnar::assemble(&inputs, &crate::columnar::schema(&columns)?, &p)?;
+                crate::columnar::assemble(&inputs, &crate::columnar::schema(&columns)?, &p, &spec.file_meta())?;
                 files.push(FileDigest::of_top_level(&p)?);
             }
         }
@@ -771,8 +761,8 @@ mod tests {
         let a = spec("[output]\ndir = \"x\"\n");
         let b = spec("[output]\ndir = \"y/z\"\n");
         let c = spec("[output]\ndir = \"x\"\nspectra = true\n");
-        assert_eq!(spec_sha256(&a), spec_sha256(&b));
-        assert_ne!(spec_sha256(&a), spec_sha256(&c));
+        assert_eq!(a.sha256(), b.sha256());
+        assert_ne!(a.sha256(), c.sha256());
     }
 
     #[test]
@@ -781,6 +771,6 @@ mod tests {
         let a = spec("[output]\ndir = \"x\"\npoincare = true\n");
         let b = crate::spec::parse(&a.to_toml(), "again").unwrap();
         assert_eq!(a.to_toml(), b.to_toml());
-        assert_eq!(spec_sha256(&a), spec_sha256(&b));
+        assert_eq!(a.sha256(), b.sha256());
     }
 }

@@ -689,7 +689,7 @@ impl Session<'_> {
             manifest.shard = Some(ShardInfo {
                 index: p.shard.index,
                 count: p.shard.count,
-                spec_sha256: crate::shard::spec_sha256(spec),
+                spec_sha256: spec.sha256(),
                 lanes: p.lanes,
                 total_lanes: p.total_lanes,
                 rows: p.rows,

@@ -300,11 +300,13 @@ type Series = std::collections::BTreeMap<(String, String, String, String), Vec<(
 fn spectra_series(path: &Path) -> Series {
     let (h, rows) = common::csv(path);
     assert_eq!(h, SPECTRA_COLUMNS);
+    let at = |name: &str| h.iter().position(|c| c == name).unwrap();
+    let (coord, order, amp) = (at("coord"), at("order"), at("amplitude_um"));
     let mut out = Series::new();
     for r in &rows {
-        let key = (r[0].to_string(), r[1].to_string(), r[2].to_string(), r[3].to_string());
-        let (o, a) = (r[4].parse::<f64>().unwrap(), r[5].parse::<f64>().unwrap());
-        out.entry(key).or_default().push((o, a, format!("{},{}", &r[4], &r[5])));
+        let key = (r[0].to_string(), r[1].to_string(), r[2].to_string(), r[coord].to_string());
+        let (o, a) = (r[order].parse::<f64>().unwrap(), r[amp].parse::<f64>().unwrap());
+        out.entry(key).or_default().push((o, a, format!("{},{}", &r[order], &r[amp])));
     }
     out
 }

@@ -1,5 +1,6 @@
 //! A spec printed back as TOML with every default resolved (`spec_toml` of a manifest):
-//! parsing it gives the same spec.
+//! parsing it gives the same spec. Its SHA-256, and the file-level metadata of the Parquet
+//! files, come from that text.
 
 use super::types::*;
 use crate::model::ContactLaw;
@@ -7,6 +8,20 @@ use serde::Serialize;
 use toml::Value;
 
 impl Spec {
+    /// The SHA-256 (hex) of the resolved spec without its output directory: equal for two runs
+    /// (or shards) of one sweep wherever they write, different for any other sweep.
+    pub fn sha256(&self) -> String {
+        use sha2::{Digest, Sha256};
+        let mut s = self.clone();
+        s.output.dir = std::path::PathBuf::new();
+        crate::provenance::hex(&Sha256::digest(s.to_toml().as_bytes()))
+    }
+
+    /// The file-level metadata of this sweep's Parquet files.
+    pub fn file_meta(&self) -> crate::columnar::FileMeta {
+        crate::columnar::FileMeta { spec_sha256: self.sha256(), spec_name: self.name.clone() }
+    }
+
     /// The spec as TOML, defaults resolved: parsing it gives this spec back.
     pub fn to_toml(&self) -> String {
         let list = |v: &[f64]| format!("[{}]", v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(", "));
