@@ -6,12 +6,13 @@ DataFrames read from the run's Parquet files through Arrow.
 >>> res = sweep_gpu.run("sweeps/quick.toml", backend="cpu")
 >>> res.points[["speed_rad_s", "clearance_um", "x_half_p2p_um"]].head()
 >>> ds = res.to_xarray()          # a Dataset over the swept axes, units in attrs
+>>> p = res.point(law="hertz", speed_rad_s=500, clearance_um=20)   # its row, section and spectrum
 
 Errors in a spec raise :class:`SpecError` (a ``ValueError``) with the command line's message.
 """
 
 from ._native import SpecError, SweepError, __version__
-from ._run import Result, check, run
+from ._run import Point, Result, check, run
 from ._tools import Trace, static, trace
 
-__all__ = ["Result", "SpecError", "SweepError", "Trace", "__version__", "check", "run", "static", "trace"]
+__all__ = ["Point", "Result", "SpecError", "SweepError", "Trace", "__version__", "check", "run", "static", "trace"]

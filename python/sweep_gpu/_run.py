@@ -8,7 +8,7 @@ import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Mapping, Optional, Union
+from typing import Any, Mapping, NamedTuple, Optional, Union
 
 import pyarrow.parquet as pq
 
@@ -26,7 +26,7 @@ POINT_KEYS = ("law", "direction")
 def _spec_text(spec: SpecLike) -> tuple[str, str, Optional[str]]:
     """The spec's TOML text, its name in messages and its path (when it is a file)."""
     if isinstance(spec, Mapping):
-        return _native.spec_toml_from_json(json.dumps(spec)), "<dict>", None
+        return _native.spec_toml_from_json(json.dumps(spec)), _native.DICT_LABEL, None
     one_line = isinstance(spec, str) and "\n" not in spec
     # A one-line string without `=` holds no TOML key: it is a path (perhaps mistyped), never
     # spec text.
@@ -221,23 +221,131 @@ class Result:
             if f.metadata and b"unit" in f.metadata
         }
 
-    def to_xarray(self):
-        """``points`` as an ``xarray.Dataset`` over the swept axes (and ``law``, ``direction``,
-        ``initial_state`` for ensembles), every variable and coordinate with its unit in
-        ``attrs["units"]``; ``point_id`` is kept as a variable, so that a cell leads back to its
-        Poincaré and spectrum rows, and ``attrs["sweep"]`` is the spec's name."""
+    def to_xarray(self, table: str = "points"):
+        """Table ``table`` as an ``xarray.Dataset`` over its point's coordinates, every variable
+        and coordinate with its unit in ``attrs["units"]``.
+
+        - ``"points"``: over ``law``, ``direction``, the four swept axes (and ``initial_state``
+          for ensembles); ``point_id`` is kept as a variable, so that a cell leads back to its
+          Poincaré and spectrum rows.
+        - ``"poincare"``: the same coordinates and ``rev``, the revolution of each sample.
+        - ``"spectra"``: the same coordinates, ``coord`` (``x``/``y``) and ``order`` (the
+          frequency over the shaft's); the peaks of one point at other orders than another's
+          are NaN there.
+
+        The word axes (``law``, ``direction``, ``initial_state``, ``coord``) are picked by their
+        exact label even when ``.sel(..., method="nearest")`` looks up the numeric ones.
+        ``attrs["sweep"]`` is the spec's name, ``attrs["source"]`` the run directory.
+        """
         import xarray as xr  # noqa: F401  (an optional dependency: pip install xarray)
 
-        df = self.points
-        dims = [c for c in (*POINT_KEYS, *AXES, "initial_state") if c in df.columns]
+        if table not in _XARRAY_DIMS:
+            raise ValueError(f"table must be one of {', '.join(_XARRAY_DIMS)}, not {table!r}")
+        df = self._frame(table)
+        if df is None:
+            raise ValueError(f"this run has no {table} table (the spec did not ask for it)")
+        if table != "points" and "initial_state" in self.points.columns:
+            df = df.merge(self.points[["point_id", "initial_state"]], on="point_id", how="left")
+        dims = [c for c in (*POINT_KEYS, *AXES, "initial_state", *_XARRAY_DIMS[table]) if c in df.columns]
         frame = df.copy()
-        for c in POINT_KEYS:
+        for c in _WORD_AXES:
             if c in frame.columns:
                 frame[c] = frame[c].astype(str)
         ds = frame.set_index(dims).to_xarray()
-        for name, unit in self.units("points").items():
+        ds = _exact_word_axes(ds, [c for c in _WORD_AXES if c in dims])
+        for name, unit in self.units(table).items():
             if name in ds.variables:
                 ds[name].attrs["units"] = unit
         ds.attrs["sweep"] = self.manifest.get("spec", {}).get("name", self.dir.name)
         ds.attrs["source"] = str(self.dir)
+        ds.attrs["table"] = table
         return ds
+
+    def point(self, **at) -> "Point":
+        """One point of the run: its ``points`` row with its Poincaré section and spectrum.
+
+        ``at`` names the point: words (``law``, ``direction``, ``initial_state``) exactly, the
+        axes (``speed_rad_s``, ``clearance_um``, ``eccentricity_um``, ``mass_kg``) by the
+        nearest value the run has, or ``point_id``. Whatever is left out must have one value
+        at the point; otherwise the ``ValueError`` lists the values to choose from, as it does
+        for an unknown name or word.
+        """
+        df = self.points
+        known = ("point_id", *POINT_KEYS, *AXES, "initial_state")
+        unknown = [k for k in at if k not in known or k not in df.columns]
+        if unknown:
+            names = [k for k in known if k in df.columns]
+            raise ValueError(f"point() knows {', '.join(names)}; not {', '.join(unknown)}")
+        rows = df
+        for key, value in at.items():
+            if key in AXES:
+                gap = (rows[key] - float(value)).abs()
+                rows = rows[gap == gap.min()]
+            else:
+                have = rows[key].astype(str) if key != "point_id" else rows[key]
+                picked = rows[have == (str(value) if key != "point_id" else int(value))]
+                if picked.empty:
+                    raise ValueError(f"no point with {key} = {value!r}; the run has {_values(rows[key])}")
+                rows = picked
+        if len(rows) != 1:
+            open_keys = [k for k in known[1:] if k in rows.columns and rows[k].nunique() > 1]
+            choices = "; ".join(f"{k}: {_values(rows[k])}" for k in open_keys)
+            raise ValueError(f"{len(rows)} points match {at}: name {', '.join(open_keys)} too ({choices})")
+        row = rows.iloc[0]
+        pid = int(row["point_id"])
+
+        def of(frame):
+            return None if frame is None else frame[frame["point_id"] == pid].reset_index(drop=True)
+
+        return Point(row=row, poincare=of(self.poincare), spectrum=of(self.spectra))
+
+    def report(self, open_browser: bool = True) -> Path:
+        """The run's ``report.html``, opened in the web browser unless ``open_browser=False``;
+        its path. Every run writes one (with its figures when it has them); a directory without
+        one is a ``FileNotFoundError`` that says how to write it."""
+        page = self.dir / "report.html"
+        if not page.is_file():
+            raise FileNotFoundError(f"{page} does not exist; `sweep-gpu plot {self.dir}` writes it")
+        if open_browser:
+            import webbrowser
+
+            webbrowser.open(page.resolve().as_uri())
+        return page
+
+
+#: The dimensions each table adds to a point's in :meth:`Result.to_xarray`.
+_XARRAY_DIMS = {"points": (), "poincare": ("rev",), "spectra": ("coord", "order")}
+#: The word-valued dimensions (picked by exact label).
+_WORD_AXES = (*POINT_KEYS, "initial_state", "coord")
+
+
+def _values(column) -> str:
+    """The distinct values of a column, as an error lists them."""
+    vals = sorted(set(column.astype(str) if column.dtype.kind not in "iuf" else column))
+    shown = ", ".join(map(str, vals[:12]))
+    return shown + (f", … ({len(vals)} in all)" if len(vals) > 12 else "")
+
+
+def _exact_word_axes(ds, words):
+    """``ds`` with the word dimensions ``words`` indexed by labels that ``.sel`` matches
+    exactly, whatever ``method`` (``"nearest"``) it is given for the numeric dimensions: pandas
+    cannot take the nearest of a string."""
+    from xarray.indexes import PandasIndex
+
+    class LabelIndex(PandasIndex):
+        def sel(self, labels, method=None, tolerance=None):
+            return super().sel(labels)
+
+    for w in words:
+        ds = ds.drop_indexes(w).set_xindex(w, LabelIndex)
+    return ds
+
+
+class Point(NamedTuple):
+    """One point of a run (:meth:`Result.point`): its ``points`` row (a pandas Series), and its
+    Poincaré samples and spectrum rows (DataFrames; ``None`` when the spec wrote no such
+    table)."""
+
+    row: Any
+    poincare: Any
+    spectrum: Any

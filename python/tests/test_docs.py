@@ -21,6 +21,8 @@ def test_the_readme_python_example_runs_as_written(root, monkeypatch, tmp_path):
     points = scope["res"].points
     assert len(points) == 2000 and set(points["law"].astype(str)) == {"hertz", "cubic"}
     assert scope["ds"]["y_half_p2p_um"].attrs["units"] == "um"
+    p = scope["p"]
+    assert p.row["law"] == "cubic" and abs(p.row["speed_rad_s"] - 700) < 15 and len(p.poincare) > 0
 
 
 def test_the_fig9_example_draws_its_figure(root, tmp_path):

@@ -129,6 +129,81 @@ def test_to_xarray_is_a_dataset_over_the_swept_axes_with_units(quick):
     assert ds.attrs["sweep"] == "quick" and res.dir.name == "py"
 
 
+def test_sel_nearest_works_beside_the_word_axes(quick):
+    _, res = quick
+    ds = res.to_xarray()
+    row = res.points.iloc[321]
+    cell = ds["x_half_p2p_um"].sel(
+        law=row["law"],
+        direction=row["direction"],
+        speed_rad_s=row["speed_rad_s"] + 0.4,
+        clearance_um=row["clearance_um"] - 0.1,
+        method="nearest",
+    )
+    assert float(cell.squeeze()) == row["x_half_p2p_um"]
+    # A word is still matched exactly: a wrong one is a KeyError, never the "nearest" law.
+    with pytest.raises(KeyError):
+        ds["x_half_p2p_um"].sel(law="herz", speed_rad_s=500, method="nearest")
+
+
+def test_poincare_and_spectra_datasets_hold_the_tables_rows(quick):
+    _, res = quick
+    row = res.points.iloc[77]
+    at = {k: row[k] for k in ("law", "direction", "speed_rad_s", "clearance_um")}
+    pc = res.to_xarray("poincare")
+    samples = res.poincare[res.poincare["point_id"] == row["point_id"]]
+    assert pc.sizes["rev"] == samples["rev"].max() + 1 == len(samples)
+    assert pc.attrs["table"] == "poincare" and pc["x_um"].attrs["units"] == "um"
+    got = pc["x_um"].sel(**at).squeeze().values
+    np.testing.assert_array_equal(got, samples.sort_values("rev")["x_um"].to_numpy())
+    sp = res.to_xarray("spectra")
+    peaks = res.spectra[(res.spectra["point_id"] == row["point_id"]) & (res.spectra["coord"] == "y")]
+    assert len(peaks) > 0 and set(sp["coord"].values) == {"x", "y"}
+    line = sp["amplitude_um"].sel(coord="y", **at).squeeze()
+    for order, amp in zip(peaks["order"], peaks["amplitude_um"]):
+        assert float(line.sel(order=order)) == amp
+    # Every other order of this point is a peak of some other point only: NaN here.
+    assert int(line.notnull().sum()) == len(peaks)
+    with pytest.raises(ValueError, match="points, poincare, spectra"):
+        res.to_xarray("jumps")
+
+
+def test_point_gives_a_row_with_its_section_and_spectrum(quick, tmp_path):
+    cli, res = quick
+    row = res.points.iloc[200]
+    p = res.point(law=row["law"], speed_rad_s=row["speed_rad_s"] + 1.0, clearance_um=row["clearance_um"])
+    assert p.row["point_id"] == row["point_id"] and p.row["x_half_p2p_um"] == row["x_half_p2p_um"]
+    assert len(p.poincare) == len(res.poincare) // len(res.points) > 0
+    assert (p.poincare["point_id"] == row["point_id"]).all() and (p.spectrum["point_id"] == row["point_id"]).all()
+    assert set(p.spectrum["coord"]) == {"x", "y"}
+    assert res.point(point_id=int(row["point_id"])).row["speed_rad_s"] == row["speed_rad_s"]
+    # Too little named, a wrong word, a wrong name: each says what to choose from.
+    with pytest.raises(ValueError, match="name speed_rad_s, clearance_um too"):
+        res.point(law="hertz")
+    with pytest.raises(ValueError, match="no point with law = 'herz'; the run has cubic, hertz"):
+        res.point(law="herz", speed_rad_s=500, clearance_um=20)
+    with pytest.raises(ValueError, match="not colour"):
+        res.point(colour="red")
+    # report(): the run's page; a directory without one says how to write it.
+    page = sweep_gpu.Result(cli, "").report(open_browser=False)
+    assert page == cli / "report.html" and "<html" in page.read_text()[:200].lower()
+    with pytest.raises(FileNotFoundError, match="sweep-gpu plot"):
+        sweep_gpu.Result(tmp_path, "").report(open_browser=False)
+
+
+def test_parquet_files_say_which_sweep_they_belong_to(quick):
+    _, res = quick
+    for table in ("points", "poincare", "spectra"):
+        meta = pq.read_metadata(res.dir / f"{table}.parquet").metadata
+        assert meta[b"sweep_gpu.table"] == table.encode()
+        assert meta[b"sweep_gpu.spec_name"] == b"quick"
+        assert meta[b"sweep_gpu.spec_sha256"].decode() == res.manifest["spec_sha256"]
+        assert meta[b"sweep_gpu.version"].decode() == res.manifest["version"] == sweep_gpu.__version__
+    # The spectra carry their point's axes, so they are read without a join on points.
+    sp = res.spectra.merge(res.points[["point_id", "speed_rad_s", "mass_kg"]], on="point_id", suffixes=("", "_p"))
+    assert (sp["speed_rad_s"] == sp["speed_rad_s_p"]).all() and (sp["mass_kg"] == sp["mass_kg_p"]).all()
+
+
 def test_a_dict_a_toml_string_and_a_file_run_the_same(tmp_path):
     a = sweep_gpu.run(SMALL, backend="cpu", progress=False)
     toml_text = sweep_gpu._native.spec_toml_from_json(json.dumps(SMALL))
@@ -159,8 +234,13 @@ def test_a_bad_spec_raises_the_cli_message_with_the_key(root, run_cli, tmp_path)
     assert e.value.key == "axes.clearance_um" and "-5" in e.value.value
     with pytest.raises(sweep_gpu.SpecError, match="unknown key `output.colour`") as e:
         sweep_gpu.run(dict(SMALL, output=dict(SMALL["output"], colour="red")), progress=False)
-    # An unknown key is named too, and the classes print as the package names them.
+    # An unknown key is named too, and the classes print as the package names them. A dict's
+    # errors cite no line of the TOML written from it.
     assert e.value.key == "output.colour" and e.value.value == "output.colour"
+    assert "line" not in str(e.value)
+    with pytest.raises(sweep_gpu.SpecError, match="^<dict>: invalid `axes.clearance_um`") as e:
+        sweep_gpu.run(bad, progress=False)
+    assert "line" not in str(e.value)
     assert type(e.value).__module__ == "sweep_gpu" and sweep_gpu.SweepError.__module__ == "sweep_gpu"
     with pytest.raises(sweep_gpu.SpecError, match="backend"):
         sweep_gpu.run(SMALL, backend="tpu", progress=False)
@@ -245,7 +325,7 @@ def test_progress_reaches_the_total(tmp_path):
     seen = []
     sweep_gpu._native.run(
         sweep_gpu._native.spec_toml_from_json(json.dumps(SMALL)),
-        "<dict>",
+        sweep_gpu._native.DICT_LABEL,
         backend="cpu",
         out=str(tmp_path / "out"),
         figures=False,
@@ -263,7 +343,7 @@ def test_an_exception_in_the_progress_callback_stops_the_run(tmp_path):
     with pytest.raises(ZeroDivisionError, match="progress display broke"):
         sweep_gpu._native.run(
             sweep_gpu._native.spec_toml_from_json(json.dumps(SMALL)),
-            "<dict>",
+            sweep_gpu._native.DICT_LABEL,
             backend="cpu",
             out=str(out),
             chunk_lanes=2,
