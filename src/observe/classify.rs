@@ -403,8 +403,10 @@ impl LabelRule {
         if around.is_empty() {
             return false;
         }
-        around.sort_by(f64::total_cmp);
-        a0 >= self.sub_min_background_ratio * around[around.len() / 2]
+        // The median (the upper one of an even count), without sorting the rest.
+        let mid = around.len() / 2;
+        let median = *around.select_nth_unstable_by(mid, f64::total_cmp).1;
+        a0 >= self.sub_min_background_ratio * median
     }
 }
 

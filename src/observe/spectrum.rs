@@ -69,6 +69,9 @@ pub struct Peak {
     pub order: f64,
 }
 
+/// Samples between exact phases in [`Spectrum::amplitude_at`].
+const PHASE_RESYNC: usize = 32;
+
 /// Reusable FFT plan, Hann window and scratch for one record layout
 /// (`samples_per_rev · revolutions` samples). Build once per sweep, call
 /// [`SpectrumAnalyzer::analyze`] for every record.
@@ -223,21 +226,28 @@ impl Spectrum {
 
     /// Amplitude (unit of the samples) of the component at `order` (multiple of ω), by a
     /// Hann-windowed DFT projection; `None` for an order outside `(0, Nyquist]` or NaN.
+    ///
+    /// The phase of sample `i` is `2π (bin·i mod n) / n`, taken exactly every
+    /// [`PHASE_RESYNC`] samples and advanced by one rotation in between: one `sin_cos` per
+    /// block instead of per sample (the motion classifier asks this for dozens of orders per
+    /// point, and it was 44 % of the main job's time), with a relative error of order
+    /// `PHASE_RESYNC` ulps.
     pub fn amplitude_at(&self, order: f64) -> Option<f64> {
         let n = self.bins.len() as f64;
         let bin = order * self.revolutions as f64;
         if !(bin > 0.0 && bin <= n / 2.0) {
             return None;
         }
-        let projection: Complex<f64> = self
-            .windowed
-            .iter()
-            .enumerate()
-            .map(|(i, &v)| {
-                let (s, c) = (TAU * (bin * i as f64).rem_euclid(n) / n).sin_cos();
-                Complex::new(v * c, -v * s)
-            })
-            .sum();
+        let step = Complex::from_polar(1.0, -TAU * bin / n);
+        let mut projection = Complex::new(0.0, 0.0);
+        for (b, block) in self.windowed.chunks(PHASE_RESYNC).enumerate() {
+            let (s, c) = (TAU * (bin * (b * PHASE_RESYNC) as f64).rem_euclid(n) / n).sin_cos();
+            let mut phasor = Complex::new(c, -s);
+            for &v in block {
+                projection += phasor * v;
+                phasor *= step;
+            }
+        }
         let factor = if 2.0 * bin == n { 1.0 } else { 2.0 };
         Some(factor * projection.norm() / self.window_sum)
     }
@@ -311,6 +321,31 @@ mod tests {
         assert!((spec[0].0 - 0.05).abs() < 1e-12);
         assert!(spec.iter().all(|&(_, a)| a < 12.0 * 1.0001));
         assert!((spec[19].0 - 1.0).abs() < 1e-12 && rel(spec[19].1, 12.0) < 1e-4);
+    }
+
+    /// The projection with the phase advanced by rotations between exact ones is the direct
+    /// sum with an exact phase per sample, to a few ulps of the record's scale.
+    #[test]
+    fn amplitude_at_matches_the_projection_with_an_exact_phase_per_sample() {
+        let mut an = SpectrumAnalyzer::new(32, 64).unwrap();
+        let x = tones(32, 64, 5.0, &[(7.0, 1.0, 0.2), (0.02, VC, 1.3), (1.5, 0.5, 2.0), (0.3, 2.37, 0.1)]);
+        let s = an.analyze(&x).unwrap();
+        let n = s.bins.len() as f64;
+        for order in [1.0, VC, 0.5, 2.37, 1.0 / 3.0, 5.71, 15.9] {
+            let bin = order * s.revolutions as f64;
+            let direct: Complex<f64> = s
+                .windowed
+                .iter()
+                .enumerate()
+                .map(|(i, &v)| {
+                    let (sn, c) = (TAU * (bin * i as f64).rem_euclid(n) / n).sin_cos();
+                    Complex::new(v * c, -v * sn)
+                })
+                .sum();
+            let want = 2.0 * direct.norm() / s.window_sum;
+            let got = s.amplitude_at(order).unwrap();
+            assert!((got - want).abs() < 1e-14 * 7.0, "order {order}: {got} vs {want}");
+        }
     }
 
     #[test]
