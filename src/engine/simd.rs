@@ -309,12 +309,26 @@ impl CpuSimdBackend {
                 })
                 .collect();
             rev += revs as u64;
+            // Each lane's settler judges its window on its own (section residuals, the λ1
+            // record, ...), in parallel: serial, this was a quarter of the main job's time.
+            let mut windows: Vec<Option<Ended>> = (0..live.len()).map(|_| None).collect();
+            for (i, e) in ended {
+                windows[i] = Some(e);
+            }
+            let fed: Vec<Fed> = live
+                .par_iter_mut()
+                .zip(windows.into_par_iter())
+                .map(|(p, w)| {
+                    let (window, tangents) = w.expect("every live lane is in a chunk");
+                    p.state = window.final_state;
+                    p.tangents = tangents;
+                    p.settler.feed(window)
+                })
+                .collect();
             let mut done = vec![false; live.len()];
-            for (i, (window, tangents)) in ended {
+            for (i, fed) in fed.into_iter().enumerate() {
                 let p = &mut live[i];
-                p.state = window.final_state;
-                p.tangents = tangents;
-                if let Fed::Done(raw) = p.settler.feed(window) {
+                if let Fed::Done(raw) = fed {
                     let failed = raw.failure.is_some();
                     out[p.lane].push(*raw);
                     progress(1);
