@@ -171,23 +171,31 @@ pub mod col {
     pub const Y0_UM: &str = "y0_um";
 }
 
-/// The identifying columns `points.csv` and `poincare.csv` start with (`spectra.csv` takes the
-/// first three): which row, law and direction, and the point's four axis values.
-pub const ID_COLUMNS: [&str; 7] =
-    [col::POINT_ID, col::LAW, col::DIRECTION, col::SPEED_RAD_S, col::CLEARANCE_UM, col::ECCENTRICITY_UM, col::MASS_KG];
+/// A table's columns: the identifying ones ([`ID_COLUMNS`]), then `rest`.
+macro_rules! after_ids {
+    ($($rest:expr),* $(,)?) => {
+        [
+            col::POINT_ID,
+            col::LAW,
+            col::DIRECTION,
+            col::SPEED_RAD_S,
+            col::CLEARANCE_UM,
+            col::ECCENTRICITY_UM,
+            col::MASS_KG,
+            $($rest),*
+        ]
+    };
+}
+
+/// The identifying columns `points.csv`, `poincare.csv` and `spectra.csv` start with: which
+/// row, law and direction, and the point's four axis values.
+pub const ID_COLUMNS: [&str; 7] = after_ids!();
 
 /// The axis columns of [`ID_COLUMNS`]: speed, clearance, eccentricity, mass.
 pub const AXIS_COLUMNS: [&str; 4] = [col::SPEED_RAD_S, col::CLEARANCE_UM, col::ECCENTRICITY_UM, col::MASS_KG];
 
 /// Columns of `points.csv`, in order ([`ID_COLUMNS`] first).
-pub const POINTS_COLUMNS: &[&str] = &[
-    col::POINT_ID,
-    col::LAW,
-    col::DIRECTION,
-    col::SPEED_RAD_S,
-    col::CLEARANCE_UM,
-    col::ECCENTRICITY_UM,
-    col::MASS_KG,
+pub const POINTS_COLUMNS: &[&str] = &after_ids!(
     "damping_n_s_per_m",
     "steps_per_rev",
     col::STATUS,
@@ -222,7 +230,7 @@ pub const POINTS_COLUMNS: &[&str] = &[
     col::MAX_CONTACT_PRESSURE_MPA,
     col::VALIDITY_EXCEEDED,
     "backend",
-];
+);
 
 /// Columns `points.csv` has after [`POINTS_COLUMNS`] when the spec has `[initial]`: the
 /// start's label, the attractor and the number of coexisting attractors ([`crate::ensemble`]).
@@ -248,35 +256,11 @@ pub const BASINS_COLUMNS: &[&str] = &[
 ];
 
 /// Columns of `poincare.csv` ([`ID_COLUMNS`], then the revolution and the state).
-pub const POINCARE_COLUMNS: &[&str] = &[
-    col::POINT_ID,
-    col::LAW,
-    col::DIRECTION,
-    col::SPEED_RAD_S,
-    col::CLEARANCE_UM,
-    col::ECCENTRICITY_UM,
-    col::MASS_KG,
-    "rev",
-    col::X_UM,
-    col::Y_UM,
-    "vx_mm_s",
-    "vy_mm_s",
-];
+pub const POINCARE_COLUMNS: &[&str] = &after_ids!("rev", col::X_UM, col::Y_UM, "vx_mm_s", "vy_mm_s",);
 
 /// Columns of `spectra.csv` ([`ID_COLUMNS`], then the coordinate and its spectrum), so that
 /// a table of spectra is read by its axes without a join on `points`.
-pub const SPECTRA_COLUMNS: &[&str] = &[
-    col::POINT_ID,
-    col::LAW,
-    col::DIRECTION,
-    col::SPEED_RAD_S,
-    col::CLEARANCE_UM,
-    col::ECCENTRICITY_UM,
-    col::MASS_KG,
-    col::COORD,
-    col::ORDER,
-    col::AMPLITUDE_UM,
-];
+pub const SPECTRA_COLUMNS: &[&str] = &after_ids!(col::COORD, col::ORDER, col::AMPLITUDE_UM,);
 
 /// Columns of `jumps.csv`.
 pub const JUMPS_COLUMNS: &[&str] = &[
