@@ -673,6 +673,22 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>, allow_mixe
 mod tests {
     use super::*;
 
+    /// A merge reads the shards' records (jump edges, accounting) back from JSON, and the
+    /// merged files must be the single run's: every f64 comes back exactly. serde_json's
+    /// default float parser is off by an ulp on some values (the first here, an objective of
+    /// `fit`, checked against a build without the feature); the crate enables `float_roundtrip`.
+    #[test]
+    fn floats_read_back_from_json_are_the_floats_written() {
+        for text in
+            ["0.00019115788785334966", "0.0001911578878533497", "812.3456789012345", "2.2250738585072014e-308", "1e300"]
+        {
+            let v: f64 = text.parse().unwrap();
+            let back: f64 = serde_json::from_str(&serde_json::to_string(&v).unwrap()).unwrap();
+            assert_eq!(back.to_bits(), v.to_bits(), "{text}");
+            assert_eq!(serde_json::from_str::<f64>(text).unwrap().to_bits(), v.to_bits(), "{text}");
+        }
+    }
+
     #[test]
     fn shard_numbers_are_one_based_and_bad_ones_are_named() {
         assert_eq!(Shard::parse("--shard", "2/4").unwrap(), Shard { index: 2, count: 4 });
