@@ -594,6 +594,11 @@ pub struct Manifest<'a> {
     pub unsettled_rows: usize,
     /// Wall time of the invocation that finished the run, s.
     pub wall_time_s: f64,
+    /// Where that invocation's wall time went, s by phase: the backend's own (`kernels`,
+    /// `settling` on the vectorised path) and the rest of its runs (`backend_other`), the
+    /// points' `summaries` (spectra, labels), the chunks' `tables` rows, `finish_tables`
+    /// (Parquet files, jumps, Table 2) and `figures`. Empty for a merge.
+    pub timings: BTreeMap<String, f64>,
     pub failures: Vec<FailedPoint>,
     /// Rows that left a declared validity limit (column `validity_exceeded`): the sum over
     /// the limits below, a row counted once.
@@ -728,6 +733,7 @@ impl<'a> Manifest<'a> {
             total_rk4_steps: 0,
             unsettled_rows: 0,
             wall_time_s: 0.0,
+            timings: BTreeMap::new(),
             failures: Vec::new(),
             validity_exceeded_rows: 0,
             contact_pressure_exceeded_rows: 0,

@@ -145,7 +145,8 @@ pub fn run_on(
 
 /// What the worker thread did with a chunk.
 enum Outcome {
-    Done(Result<Vec<engine::PointResult>>),
+    /// The points, and the seconds their summaries took.
+    Done(Result<Vec<engine::PointResult>>, f64),
     BackendFailed(anyhow::Error),
 }
 
@@ -677,14 +678,18 @@ impl Session<'_> {
         bar.finish_and_clear();
         let chunks = chunks?;
         self.check_stop()?;
+        let t = Instant::now();
         let csv_files = tables.finish()?;
         let derived = self.derived_tables(&chunks, &schedule, &mut manifest)?;
+        manifest.timings.insert("finish_tables".into(), t.elapsed().as_secs_f64());
         if manifest.backend.is_empty() {
             manifest.backend = chunks.backend.describe();
             manifest.precision = chunks.backend.precision().wgsl().to_string();
         }
         manifest.finish_notes(spec);
+        let t = Instant::now();
         let drawn = self.figures(&mut manifest)?;
+        manifest.timings.insert("figures".into(), t.elapsed().as_secs_f64());
         if let Some(p) = &self.shard {
             manifest.shard = Some(ShardInfo {
                 index: p.shard.index,
@@ -832,7 +837,7 @@ impl Session<'_> {
         let lanes = Arc::new(lanes);
         let stop = self.opts.stop.as_ref();
         let mut fell_back = false;
-        let (mut integration_s, mut steps) = (0.0, 0u64);
+        let (mut integration_s, mut summaries_s, mut tables_s, mut steps) = (0.0, 0.0, 0.0, 0u64);
         // With `jump_tol_rad_s`: per row, the state a jump refinement continues from.
         let mut seeds: std::collections::HashMap<usize, [f64; 4]> = Default::default();
         for i in self.chunks_done..plan.chunks {
@@ -846,7 +851,11 @@ impl Session<'_> {
                 let work = move || {
                     let chunk = &l[range.0..range.1];
                     let out = match backend.run(chunk, &s, &|n| b.inc(n)) {
-                        Ok(raws) => Outcome::Done(engine::summarize(chunk, raws, &s, spectra)),
+                        Ok(raws) => {
+                            let t = Instant::now();
+                            let r = engine::summarize(chunk, raws, &s, spectra);
+                            Outcome::Done(r, t.elapsed().as_secs_f64())
+                        }
                         Err(e) => Outcome::BackendFailed(e),
                     };
                     (backend, out)
@@ -857,7 +866,8 @@ impl Session<'_> {
                 };
                 backend = b;
                 match out {
-                    Outcome::Done(r) => {
+                    Outcome::Done(r, t) => {
+                        summaries_s += t;
                         let mut r = r?;
                         crate::ensemble::assign(&mut r, spec);
                         break r;
@@ -897,12 +907,22 @@ impl Session<'_> {
                     }
                 }
             }
+            let t = Instant::now();
             tables.write(&results)?;
             let files = tables.checkpoint()?;
             journal.append(ChunkRecord { chunk: i, lanes: [range.0, range.1], files, stats: stats.clone() })?;
+            tables_s += t.elapsed().as_secs_f64();
             manifest.add(&stats);
             self.chunks_done = i + 1;
         }
+        // Where the time went ([`Manifest::timings`]): the backend's own phases, the rest of
+        // its runs, the summaries and the chunks' table rows.
+        let inner = backend.phase_seconds();
+        let run_s = integration_s - summaries_s;
+        let mut timings: Vec<(&'static str, f64)> = inner.clone();
+        timings.push(("backend_other", run_s - inner.iter().map(|p| p.1).sum::<f64>()));
+        timings.extend([("summaries", summaries_s), ("tables", tables_s)]);
+        manifest.timings.extend(timings.into_iter().map(|(k, v)| (k.to_string(), v.max(0.0))));
         Ok(Integrated { backend, integration_s, steps, seeds })
     }
 
@@ -978,7 +998,7 @@ impl Session<'_> {
         let mut s = String::new();
         write!(
             s,
-            "{} rows ({} failed) in {:.2} s on {}; integration {:.2} s at {:.3e} RK4 steps·instances/s\nwrote:",
+            "{} rows ({} failed) in {:.2} s on {}; integration {:.2} s at {:.3e} RK4 steps·instances/s",
             manifest.rows,
             manifest.failures.len(),
             manifest.wall_time_s,
@@ -986,6 +1006,17 @@ impl Session<'_> {
             chunks.integration_s,
             chunks.steps as f64 / chunks.integration_s
         )?;
+        if !manifest.timings.is_empty() {
+            // In the order the run goes through them.
+            const ORDER: [&str; 7] =
+                ["kernels", "settling", "backend_other", "summaries", "tables", "finish_tables", "figures"];
+            let rank = |k: &str| ORDER.iter().position(|o| *o == k).unwrap_or(ORDER.len());
+            let mut phases: Vec<(&String, &f64)> = manifest.timings.iter().collect();
+            phases.sort_by_key(|(k, _)| rank(k));
+            let phases: Vec<String> = phases.into_iter().map(|(k, v)| format!("{k} {v:.2}")).collect();
+            write!(s, "\nphases (s): {}", phases.join(", "))?;
+        }
+        write!(s, "\nwrote:")?;
         for p in written {
             write!(s, "\n  {}", shown.join(p.file_name().expect("a file")).display())?;
         }

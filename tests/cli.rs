@@ -39,6 +39,14 @@ fn run_quick_writes_every_file_with_the_documented_columns_and_rows() {
     assert_eq!(manifest["rows"], 72);
     assert_eq!(manifest["spec"]["name"], "quick");
     assert_eq!(manifest["points_by_backend"]["cpu-simd"], 72, "independent points run vectorised");
+    // Where the time went: the vectorised backend's kernels and settlers, and the phases
+    // around them, each a real share of the wall time and together no more than it.
+    let t = manifest["timings"].as_object().unwrap();
+    let phases = ["kernels", "settling", "backend_other", "summaries", "tables", "finish_tables", "figures"];
+    assert_eq!(t.keys().map(String::as_str).collect::<std::collections::BTreeSet<_>>(), phases.into_iter().collect());
+    let sum: f64 = t.values().map(|v| v.as_f64().unwrap()).sum();
+    assert!(t["kernels"].as_f64().unwrap() > 0.0 && t["figures"].as_f64().unwrap() > 0.0, "{t:?}");
+    assert!(sum <= manifest["wall_time_s"].as_f64().unwrap(), "{t:?}");
     assert!(manifest["failures"].as_array().unwrap().is_empty());
     let figures = std::fs::read_dir(out.join("figures")).unwrap().count();
     assert!(figures >= 20, "{figures} figure files");

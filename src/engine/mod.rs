@@ -227,6 +227,11 @@ pub trait Backend: Sync {
         let _ = (spec, totals);
         format!("{}: no cost estimate", self.describe())
     }
+    /// Wall seconds of the phases inside [`run`](Self::run), summed over its calls, by name
+    /// (the vectorised path: `kernels`, `settling`); empty where a backend keeps none.
+    fn phase_seconds(&self) -> Vec<(&'static str, f64)> {
+        Vec::new()
+    }
 }
 
 /// Steps per revolution at a point: at least `requested` and the stability floor, rounded up

@@ -28,6 +28,9 @@ use crate::observe::Extremes;
 use crate::spec::Spec;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
 
 /// Instances per chunk by default.
 pub const DEFAULT_WIDTH: usize = 16;
@@ -42,10 +45,25 @@ const MAX_BALLS: usize = 64;
 /// Integrates independent Hertz and cubic lanes in f64 in chunks of `width` instances with the
 /// same steps per revolution and bearing, one chunk per rayon task; continuation lanes and
 /// other laws run on the scalar reference.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct CpuSimdBackend {
     width: usize,
     isa: Isa,
+    /// The wall time of the waves' phases (shared by clones: [`Backend::phase_seconds`]).
+    clock: Arc<WaveClock>,
+}
+
+/// Nanoseconds of wall time a wave spent in its chunk kernels and in its settlers.
+#[derive(Debug, Default)]
+struct WaveClock {
+    kernels_ns: AtomicU64,
+    settling_ns: AtomicU64,
+}
+
+impl WaveClock {
+    fn add(counter: &AtomicU64, since: Instant) {
+        counter.fetch_add(since.elapsed().as_nanos() as u64, Ordering::Relaxed);
+    }
 }
 
 /// The vector instructions a chunk is compiled for (picked at run time).
@@ -90,7 +108,7 @@ impl Isa {
 
 impl Default for CpuSimdBackend {
     fn default() -> Self {
-        CpuSimdBackend { width: DEFAULT_WIDTH, isa: Isa::best() }
+        CpuSimdBackend { width: DEFAULT_WIDTH, isa: Isa::best(), clock: Arc::default() }
     }
 }
 
@@ -236,6 +254,11 @@ impl Backend for CpuSimdBackend {
         Ok(out)
     }
 
+    fn phase_seconds(&self) -> Vec<(&'static str, f64)> {
+        let s = |c: &AtomicU64| c.load(Ordering::Relaxed) as f64 * 1e-9;
+        vec![("kernels", s(&self.clock.kernels_ns)), ("settling", s(&self.clock.settling_ns))]
+    }
+
     /// Wall time from [`cpu_seconds`] on this machine's rayon threads.
     fn estimate(&self, spec: &Spec, totals: &PlanTotals) -> String {
         let cores = rayon::current_num_threads();
@@ -271,6 +294,7 @@ impl CpuSimdBackend {
             .collect();
         let mut rev = 0u64;
         while !live.is_empty() {
+            let kernels = Instant::now();
             let revs = live[0].settler.window_revs();
             let mut groups: BTreeMap<Key, Vec<usize>> = BTreeMap::new();
             for (i, p) in live.iter().enumerate() {
@@ -308,6 +332,8 @@ impl CpuSimdBackend {
                     members.clone().into_iter().zip(ended)
                 })
                 .collect();
+            WaveClock::add(&self.clock.kernels_ns, kernels);
+            let settling = Instant::now();
             rev += revs as u64;
             // Each lane's settler judges its window on its own (section residuals, the λ1
             // record, ...), in parallel: serial, this was a quarter of the main job's time.
@@ -351,6 +377,7 @@ impl CpuSimdBackend {
                 i += 1;
                 !done[i - 1]
             });
+            WaveClock::add(&self.clock.settling_ns, settling);
         }
         out
     }

@@ -65,6 +65,7 @@ pub fn stable_manifest(mut m: serde_json::Value) -> serde_json::Value {
         "host",
         "history",
         "wall_time_s",
+        "timings",
         "overrides",
         "spec_toml",
         "spec_path",
