@@ -1,7 +1,11 @@
 //! Throughput measurements shared by `sweep-gpu bench` and `benches/`: RK4 steps·instances/s
 //! and points/s of each backend on the paper's 8-ball rotor, and the `bench` table of them.
 
-use crate::engine::{cpu::CpuBackend, simd::CpuSimdBackend, Backend, Job, Lane, Schedule};
+use crate::engine::{
+    cpu::CpuBackend,
+    simd::{CpuSimdBackend, Isa},
+    Backend, Job, Lane, Schedule,
+};
 use crate::error::InputError;
 use crate::gpu::{measure_throughput_with, GpuContext};
 use crate::integrate::MAX_STEPS_PER_REV;
@@ -102,9 +106,21 @@ pub fn gpu(
     })
 }
 
-/// The CPU backends measured: the scalar f64 reference and the vectorised default.
+/// The CPU backends measured: the scalar f64 reference, and the vectorised path with every
+/// vector instruction set this CPU has, widest first (an AVX-512 machine measures its AVX2
+/// path too, which is what most laptops and workstations run).
 pub fn cpu_backends() -> Vec<Box<dyn Backend>> {
-    vec![Box::new(CpuBackend), Box::new(CpuSimdBackend::new())]
+    let simd = CpuSimdBackend::new();
+    let mut out: Vec<Box<dyn Backend>> = vec![Box::new(CpuBackend)];
+    for isa in [Isa::Avx512, Isa::Avx2] {
+        if let Some(b) = simd.clone().with_isa(isa) {
+            out.push(Box::new(b));
+        }
+    }
+    if out.len() == 1 {
+        out.push(Box::new(simd));
+    }
+    out
 }
 
 /// A table row.
