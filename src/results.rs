@@ -597,8 +597,9 @@ pub struct Manifest<'a> {
     /// Where that invocation's wall time went, s by phase: the backend's own (`kernels`,
     /// `settling` on the vectorised path) and the rest of its runs (`backend_other`), the
     /// points' `summaries` (spectra, labels), the chunks' `tables` rows, `finish_tables`
-    /// (Parquet files, jumps, Table 2) and `figures`. Empty for a merge.
-    pub timings: BTreeMap<String, f64>,
+    /// (Parquet files, jumps, Table 2) and `figures`, in that order. Empty for a merge.
+    #[serde(serialize_with = "in_order")]
+    pub timings: Vec<(String, f64)>,
     pub failures: Vec<FailedPoint>,
     /// Rows that left a declared validity limit (column `validity_exceeded`): the sum over
     /// the limits below, a row counted once.
@@ -643,6 +644,11 @@ pub struct ShardInfo {
     /// row id of the point before each jump (merge writes them into `jumps.csv`).
     #[serde(default)]
     pub jump_edges: Vec<(usize, crate::jumps::Edge)>,
+}
+
+/// `pairs` as a JSON object whose keys keep their order.
+fn in_order<S: serde::Serializer>(pairs: &[(String, f64)], s: S) -> Result<S::Ok, S::Error> {
+    s.collect_map(pairs.iter().map(|(k, v)| (k, v)))
 }
 
 /// One entry of a merged run's `merged_from`: where and when a shard ran.
@@ -733,7 +739,7 @@ impl<'a> Manifest<'a> {
             total_rk4_steps: 0,
             unsettled_rows: 0,
             wall_time_s: 0.0,
-            timings: BTreeMap::new(),
+            timings: Vec::new(),
             failures: Vec::new(),
             validity_exceeded_rows: 0,
             contact_pressure_exceeded_rows: 0,

@@ -512,6 +512,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>, allow_mixe
         let mut files = Vec::new();
         // The formats of the whole sweep's rows, as every shard chose them.
         let formats = spec.output.format.formats(first_total(&given).1 as usize);
+        let meta = spec.file_meta();
         for (name, columns) in table_files(&spec) {
             if formats.csv {
                 let p = staging.join(name);
@@ -527,7 +528,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf], command_line: Vec<String>, allow_mixe
                         MergeError(format!("{}: no such file (the spec writes {twin})", missing.display())).into()
                     );
                 }
-                crate::columnar::assemble(&inputs, &crate::columnar::schema(&columns)?, &p, &spec.file_meta())?;
+                crate::columnar::assemble(&inputs, &crate::columnar::schema(&columns)?, &p, &meta)?;
                 files.push(FileDigest::of_top_level(&p)?);
             }
         }

@@ -681,7 +681,7 @@ impl Session<'_> {
         let t = Instant::now();
         let csv_files = tables.finish()?;
         let derived = self.derived_tables(&chunks, &schedule, &mut manifest)?;
-        manifest.timings.insert("finish_tables".into(), t.elapsed().as_secs_f64());
+        manifest.timings.push(("finish_tables".into(), t.elapsed().as_secs_f64()));
         if manifest.backend.is_empty() {
             manifest.backend = chunks.backend.describe();
             manifest.precision = chunks.backend.precision().wgsl().to_string();
@@ -689,12 +689,12 @@ impl Session<'_> {
         manifest.finish_notes(spec);
         let t = Instant::now();
         let drawn = self.figures(&mut manifest)?;
-        manifest.timings.insert("figures".into(), t.elapsed().as_secs_f64());
+        manifest.timings.push(("figures".into(), t.elapsed().as_secs_f64()));
         if let Some(p) = &self.shard {
             manifest.shard = Some(ShardInfo {
                 index: p.shard.index,
                 count: p.shard.count,
-                spec_sha256: spec.sha256(),
+                spec_sha256: manifest.spec_sha256.clone(),
                 lanes: p.lanes,
                 total_lanes: p.total_lanes,
                 rows: p.rows,
@@ -917,10 +917,9 @@ impl Session<'_> {
         }
         // Where the time went ([`Manifest::timings`]): the backend's own phases, the rest of
         // its runs, the summaries and the chunks' table rows.
-        let inner = backend.phase_seconds();
-        let run_s = integration_s - summaries_s;
-        let mut timings: Vec<(&'static str, f64)> = inner.clone();
-        timings.push(("backend_other", run_s - inner.iter().map(|p| p.1).sum::<f64>()));
+        let mut timings = backend.phase_seconds();
+        let inner_s: f64 = timings.iter().map(|p| p.1).sum();
+        timings.push(("backend_other", integration_s - summaries_s - inner_s));
         timings.extend([("summaries", summaries_s), ("tables", tables_s)]);
         manifest.timings.extend(timings.into_iter().map(|(k, v)| (k.to_string(), v.max(0.0))));
         Ok(Integrated { backend, integration_s, steps, seeds })
@@ -1007,13 +1006,7 @@ impl Session<'_> {
             chunks.steps as f64 / chunks.integration_s
         )?;
         if !manifest.timings.is_empty() {
-            // In the order the run goes through them.
-            const ORDER: [&str; 7] =
-                ["kernels", "settling", "backend_other", "summaries", "tables", "finish_tables", "figures"];
-            let rank = |k: &str| ORDER.iter().position(|o| *o == k).unwrap_or(ORDER.len());
-            let mut phases: Vec<(&String, &f64)> = manifest.timings.iter().collect();
-            phases.sort_by_key(|(k, _)| rank(k));
-            let phases: Vec<String> = phases.into_iter().map(|(k, v)| format!("{k} {v:.2}")).collect();
+            let phases: Vec<String> = manifest.timings.iter().map(|(k, v)| format!("{k} {v:.2}")).collect();
             write!(s, "\nphases (s): {}", phases.join(", "))?;
         }
         write!(s, "\nwrote:")?;

@@ -21,6 +21,8 @@ SpecError = _native.SpecError
 AXES = ("speed_rad_s", "clearance_um", "eccentricity_um", "mass_kg")
 #: The columns that tell apart the rows of one parameter point (besides the axes).
 POINT_KEYS = ("law", "direction")
+#: Everything that names a point besides its ``point_id``, in the order of the Datasets' dims.
+_POINT_COORDS = (*POINT_KEYS, *AXES, "initial_state")
 
 
 def _spec_text(spec: SpecLike) -> tuple[str, str, Optional[str]]:
@@ -246,7 +248,7 @@ class Result:
             raise ValueError(f"this run has no {table} table (the spec did not ask for it)")
         if table != "points" and "initial_state" in self.points.columns:
             df = df.merge(self.points[["point_id", "initial_state"]], on="point_id", how="left")
-        dims = [c for c in (*POINT_KEYS, *AXES, "initial_state", *_XARRAY_DIMS[table]) if c in df.columns]
+        dims = [c for c in (*_POINT_COORDS, *_XARRAY_DIMS[table]) if c in df.columns]
         frame = df.copy()
         for c in _WORD_AXES:
             if c in frame.columns:
@@ -271,7 +273,7 @@ class Result:
         for an unknown name or word.
         """
         df = self.points
-        known = ("point_id", *POINT_KEYS, *AXES, "initial_state")
+        known = ("point_id", *_POINT_COORDS)
         unknown = [k for k in at if k not in known or k not in df.columns]
         if unknown:
             names = [k for k in known if k in df.columns]
@@ -281,14 +283,16 @@ class Result:
             if key in AXES:
                 gap = (rows[key] - float(value)).abs()
                 rows = rows[gap == gap.min()]
+                continue
+            if key == "point_id":
+                picked = rows[rows[key] == int(value)]
             else:
-                have = rows[key].astype(str) if key != "point_id" else rows[key]
-                picked = rows[have == (str(value) if key != "point_id" else int(value))]
-                if picked.empty:
-                    raise ValueError(f"no point with {key} = {value!r}; the run has {_values(rows[key])}")
-                rows = picked
+                picked = rows[rows[key].astype(str) == str(value)]
+            if picked.empty:
+                raise ValueError(f"no point with {key} = {value!r}; the run has {_values(rows[key])}")
+            rows = picked
         if len(rows) != 1:
-            open_keys = [k for k in known[1:] if k in rows.columns and rows[k].nunique() > 1]
+            open_keys = [k for k in _POINT_COORDS if k in rows.columns and rows[k].nunique() > 1]
             choices = "; ".join(f"{k}: {_values(rows[k])}" for k in open_keys)
             raise ValueError(f"{len(rows)} points match {at}: name {', '.join(open_keys)} too ({choices})")
         row = rows.iloc[0]

@@ -222,15 +222,15 @@ pub fn adapter_index_from_env() -> Result<Option<usize>, crate::error::InputErro
 
 impl AdapterChoice {
     /// Name filter from the `WGPU_ADAPTER_NAME` environment variable and adapter number from
-    /// [`ADAPTER_ENV`], if set, and Slurm's GPUs (unreadable values are left out here; the
-    /// binary refuses them at start-up with [`adapter_index_from_env`] and
-    /// [`slurm_gpus_from_env`]).
+    /// [`ADAPTER_ENV`], if set (an unreadable number is left out here; the binary refuses it
+    /// at start-up with [`adapter_index_from_env`]). Slurm's GPUs are not read here: a run
+    /// adds them where it picks its backend, refusing unreadable ones ([`slurm_gpus_from_env`]).
     pub fn from_env() -> Self {
         AdapterChoice {
             name_contains: std::env::var("WGPU_ADAPTER_NAME").ok().filter(|s| !s.is_empty()),
             require_f64: false,
             index: adapter_index_from_env().ok().flatten(),
-            slurm_gpus: slurm_gpus_from_env().ok().flatten(),
+            slurm_gpus: None,
         }
     }
 }

@@ -27,14 +27,17 @@ pub fn load(path: &Path) -> Result<Spec, SpecError> {
 
 /// Parses and validates spec text; `path` is used in messages only.
 pub fn parse(text: &str, path: &str) -> Result<Spec, SpecError> {
-    let table: Table = text.parse().map_err(|e: toml::de::Error| raw::syntax_error(text, path, &e))?;
-    Parser { text, path, lines: true }.spec(&table)
+    parse_with(text, path, true)
 }
 
 /// Parses and validates spec text that a program wrote from a table the user gave (the Python
 /// package's dict): as [`parse`], but the errors name keys, never a line of text the user did
 /// not write.
 pub fn parse_generated(text: &str, path: &str) -> Result<Spec, SpecError> {
+    parse_with(text, path, false)
+}
+
+fn parse_with(text: &str, path: &str, lines: bool) -> Result<Spec, SpecError> {
     let table: Table = text.parse().map_err(|e: toml::de::Error| raw::syntax_error(text, path, &e))?;
-    Parser { text, path, lines: false }.spec(&table)
+    Parser { text, path, lines }.spec(&table)
 }
